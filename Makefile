@@ -1,0 +1,30 @@
+# The two commands: `make run` (reproduce the paper's experiments) and `make test`.
+# Both bootstrap .venv on a fresh machine.
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+
+.PHONY: run test build validate clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[test]'
+	touch $(STAMP)
+
+build: $(STAMP)
+	$(VENV)/bin/usmforce build
+
+validate: build
+	$(VENV)/bin/usmforce validate
+
+test: build
+	$(VENV)/bin/usmforce validate
+	$(PY) -m pytest -q
+
+run: build
+	$(VENV)/bin/usmforce suite paper
+
+clean:
+	rm -rf fmus build results

@@ -1,0 +1,92 @@
+"""Variable tables: the single source of every FMU's interface.
+
+Each FMU (plant, reference, each controller) declares its variables once, as a tuple of `Var`.
+The same table drives the pythonfmu registration (`usmforce.fmislave`), the modelDescription
+units and structure (`usmforce.build`), the SSD connectors (`usmforce.ssp`), the parameter docs
+(`usmforce.docs`) and the range checks on every parameter value.
+
+Pure Python, no dependencies: this module is shipped inside every FMU.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Iterable, Mapping, Optional
+
+PARAMETER = "parameter"
+INPUT = "input"
+OUTPUT = "output"
+REAL = "Real"
+INTEGER = "Integer"
+
+
+@dataclass(frozen=True)
+class Var:
+    """One FMU variable (SI units).
+
+    `lo`/`hi` are the admissible bounds; `lo_open`/`hi_open` make a bound strict.
+    `source` says where a parameter value comes from (datasheet, paper, or estimate: reasoning).
+    """
+
+    name: str
+    causality: str
+    unit: str
+    start: float
+    description: str
+    source: str = ""
+    lo: Optional[float] = None
+    hi: Optional[float] = None
+    lo_open: bool = False
+    hi_open: bool = False
+    type: str = REAL
+
+    def admissible(self) -> str:
+        """Human-readable admissible range, e.g. '(0, inf)' or '[1, 3]'."""
+        lo = "-inf" if self.lo is None else f"{self.lo:g}"
+        hi = "inf" if self.hi is None else f"{self.hi:g}"
+        left = "(" if (self.lo is None or self.lo_open) else "["
+        right = ")" if (self.hi is None or self.hi_open) else "]"
+        return f"{left}{lo}, {hi}{right}"
+
+    def check(self, value) -> Optional[str]:
+        """Return an error message if `value` is not admissible, else None."""
+        try:
+            v = float(value)
+        except (TypeError, ValueError):
+            return f"{self.name} = {value!r} is not a number"
+        if not math.isfinite(v):
+            return f"{self.name} = {v!r} is not finite"
+        if self.type == INTEGER and v != int(v):
+            return f"{self.name} = {v!r} must be an integer"
+        bad_lo = self.lo is not None and (v < self.lo or (self.lo_open and v == self.lo))
+        bad_hi = self.hi is not None and (v > self.hi or (self.hi_open and v == self.hi))
+        if bad_lo or bad_hi:
+            return f"{self.name} = {v!r} {self.unit} is outside its admissible range {self.admissible()}"
+        return None
+
+
+class ParameterError(ValueError):
+    """A parameter value or combination is not admissible; the message names the variable."""
+
+
+def defaults(table: Iterable[Var], causality: str = PARAMETER) -> dict:
+    """Start values of the variables of one causality, by name."""
+    return {v.name: v.start for v in table if v.causality == causality}
+
+
+def by_name(table: Iterable[Var]) -> dict:
+    return {v.name: v for v in table}
+
+
+def check_values(table: Iterable[Var], values: Mapping[str, float]) -> dict:
+    """Validate parameter values against a table; unknown names and bad values raise."""
+    known = {v.name: v for v in table if v.causality == PARAMETER}
+    out = defaults(known.values())
+    for name, value in values.items():
+        if name not in known:
+            raise ParameterError(f"unknown parameter {name!r}; known: {', '.join(sorted(known))}")
+        msg = known[name].check(value)
+        if msg:
+            raise ParameterError(msg)
+        out[name] = int(value) if known[name].type == INTEGER else float(value)
+    return out
