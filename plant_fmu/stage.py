@@ -1,0 +1,297 @@
+"""Ultrasonic-motor stage touching a Hunt-Crossley soft membrane, with its sensors (pure core).
+
+Stage dynamics, paper eq. (1), x positive towards the membrane:
+
+    m x'' + c x' + k x + f_c + f_h + f_d = b u - f_e                                     # (1)
+
+| symbol | code        | unit        | meaning                                             |
+|--------|-------------|-------------|-----------------------------------------------------|
+| m      | m           | kg          | effective moving mass                               |
+| c      | c           | N s/m       | effective damping                                   |
+| k      | k           | N/m         | effective stiffness                                 |
+| b      | b           | N/V         | electromechanical ratio                             |
+| u      | u           | V           | drive command (zero-order hold over a step)         |
+| f_c    | f_fric      | N           | LuGre friction (Canudas de Wit 1995)                 |
+| f_h    | f_hyst      | N           | bounded Bouc-Wen hysteresis (n = 1, gamma = 0)      |
+| f_d    | f_dist      | N           | bounded, slowly varying disturbance                 |
+| f_e    | f_true      | N           | Hunt-Crossley contact force, eq. (4)                |
+
+Friction, LuGre, with bristle deflection z [m]:
+    g(v)  = F_c + (F_s - F_c) exp(-(v/v_s)^2)
+    z'    = v - sigma_0 |v| z / g(v)
+    f_c   = sigma_0 z + sigma_1 z' + sigma_2 v
+Off when F_c = F_s = 0.
+
+Hysteresis, Bouc-Wen with n = 1, gamma = 0 (the Dahl form), w dimensionless, |w| <= 1:
+    w'  = (|v| / x_h) (sign(v) - w),    f_h = f_h_max w
+Off when f_h_max = 0.
+
+Disturbance: f_d(t) = f_d_max sum_i a_i sin(2 pi nu_i t + phi_i), sum a_i = 1, so |f_d| <= f_d_max
+and |f_d'| <= 2 pi f_d_fmax f_d_max (Assumption 1). Frequencies, phases and weights come from `seed`.
+Off when f_d_max = 0.
+
+Environment, Hunt-Crossley, d = x - x_e:
+    f_e = k_e d^n + c_e d^n x'   for d > 0, clipped at 0 (never pulling); 0 out of contact    # (4)
+
+Sensors (sampled at each communication point): position quantised to `x_resolution`
+(round to nearest), force = f_e + N(0, f_noise^2) quantised by a `adc_bits` converter spanning
++/- `f_range` and clipped to that span. Noise-free `x_true`, `v_true`, `f_true` are outputs too.
+
+Numerics: each communication step H is split into n = ceil(H / h_max) equal inner steps
+h = H / n. Per inner step, Strang splitting:
+ 1. half a step of the exact flow of the stiff first-order states z (bristles) and w
+    (hysteresis) with v frozen (exponential update: unconditionally stable however fast the
+    stage slides);
+ 2. a classical RK4 step of (x, v) with z, w held, friction f_c = sigma_0 z + sigma_1 z'(v)
+    and the contact force (4) evaluated at every stage;
+ 3. the second half step of 1.
+With friction and hysteresis off this is plain RK4. Measured against h_max = 1 us
+(`python -m plant_fmu.accuracy`, all effects on, stick-slip, contact and free motion at up to
+0.3 m/s): the default h_max = 0.2 ms keeps |x error| <= 9e-8 m (below the 0.3 um encoder step)
+and |f_e error| <= 2e-5 N (below the 0.45 mN force-converter step); see docs/plant.md.
+"""
+from __future__ import annotations
+
+import math
+import random
+
+from usmforce.interface import INPUT, INTEGER, OUTPUT, PARAMETER, ParameterError, Var, check_values
+
+# ---- nominal values, each with its provenance ----------------------------------------------------
+PRELOAD = 0.05          # N, estimate (parameters.md): keeps the tool in contact under a 0.1 N S-curve
+N_HC = 1.5              # 1, estimate (parameters.md): plausible 1.2-2.5 for thin polymer films
+K_E_LAYER = 7.0e3       # N/m^1.5 per layer, estimate (parameters.md): 0.1 N at ~0.6 mm for one layer
+ALPHA_HC = 0.5          # s/m, estimate: c_e = 1.5 alpha k_e with alpha in 0.2-10 s/m (parameters.md)
+M_STAGE = 0.05          # kg, estimate (parameters.md): moving mass of the M-663 carriage + tool
+SIGMA_0 = 1.0e5         # N/m, estimate (parameters.md): pre-sliding of F_c/sigma_0 = 1.5 um
+
+
+def static_position(force: float, k_e: float, n: float, x_e: float = 0.0) -> float:
+    """Static contact position for a contact force, eq. (7): x_s = x_e + (f / k_e)^(1/n)."""
+    return x_e + (force / k_e) ** (1.0 / n)  # (7)
+
+
+def membrane(layers: int) -> dict:
+    """Hunt-Crossley parameters of 1, 2 or 3 stacked membrane layers.
+
+    Estimate (parameters.md): stiffness scales with the number of layers (k_e = 7e3, 1.4e4,
+    2.1e4 N/m^1.5); the same damping ratio alpha, so c_e = 1.5 alpha k_e; the same n.
+    """
+    if layers not in (1, 2, 3):
+        raise ParameterError(f"layers = {layers!r}: the membrane parameter sets are for 1, 2 or 3 layers")
+    k_e = K_E_LAYER * layers
+    return {"k_e": k_e, "c_e": 1.5 * ALPHA_HC * k_e, "n": N_HC}
+
+
+_ONE = membrane(1)
+X0_PRELOAD = static_position(PRELOAD, _ONE["k_e"], N_HC)
+
+PARAMETERS = (
+    # stage, eq. (1)
+    Var("m", PARAMETER, "kg", M_STAGE, "effective moving mass",
+        "estimate (parameters.md): M-663 carriage plus tool, range 0.03-0.1 kg", lo=0.0, lo_open=True),
+    Var("c", PARAMETER, "N.s/m", 6.0, "effective viscous damping",
+        "estimate (parameters.md): linear force-velocity curve, ~2 N stall / ~0.25 m/s at 10 V gives 5-8 N s/m",
+        lo=0.0),
+    Var("k", PARAMETER, "N/m", 10.0, "effective stiffness",
+        "estimate (parameters.md): 0-50 N/m, no real spring in the stage", lo=0.0),
+    Var("b", PARAMETER, "N/V", 0.2, "electromechanical ratio",
+        "estimate (parameters.md): ~2 N stall force at 10 V", lo=0.0, lo_open=True),
+    # friction (LuGre)
+    Var("F_c", PARAMETER, "N", 0.15, "Coulomb friction level (0 with F_s = 0: friction off)",
+        "estimate (parameters.md): 0.1-0.2 N", lo=0.0),
+    Var("F_s", PARAMETER, "N", 0.2, "static (breakaway) friction level",
+        "estimate (parameters.md): about 1.3 F_c", lo=0.0),
+    Var("v_s", PARAMETER, "m/s", 1.0e-3, "Stribeck velocity",
+        "estimate (parameters.md): about 1 mm/s", lo=0.0, lo_open=True),
+    Var("sigma_0", PARAMETER, "N/m", SIGMA_0, "LuGre bristle stiffness",
+        "estimate (parameters.md): pre-sliding of a few um", lo=0.0, lo_open=True),
+    Var("sigma_1", PARAMETER, "N.s/m", 2.0 * math.sqrt(SIGMA_0 * M_STAGE), "LuGre bristle damping",
+        "estimate (parameters.md): 2 sqrt(sigma_0 m), critically damped bristles", lo=0.0),
+    Var("sigma_2", PARAMETER, "N.s/m", 0.0, "LuGre viscous friction",
+        "estimate: 0, the viscous part is already in c", lo=0.0),
+    # hysteresis (Bouc-Wen, n = 1, gamma = 0)
+    Var("f_h_max", PARAMETER, "N", 0.02, "hysteresis force bound (0: hysteresis off)",
+        "estimate (parameters.md): at most about 0.02 N for a friction-driven USM", lo=0.0),
+    Var("x_h", PARAMETER, "m", 1.0e-5, "hysteresis characteristic displacement",
+        "estimate: of the order of the pre-sliding range, 10 um", lo=0.0, lo_open=True),
+    # disturbance
+    Var("f_d_max", PARAMETER, "N", 0.01, "disturbance bound (0: disturbance off)",
+        "estimate (parameters.md): bounded, about 0.01-0.02 N", lo=0.0),
+    Var("f_d_fmax", PARAMETER, "Hz", 1.0, "highest frequency in the disturbance",
+        "estimate: 'slowly varying' (heat, cable drag), below the 0.25-1 Hz references' harmonics",
+        lo=0.0, lo_open=True),
+    # environment, eq. (4)
+    Var("k_e", PARAMETER, "N/m^n", _ONE["k_e"], "Hunt-Crossley stiffness (one membrane layer)",
+        "estimate (parameters.md): 0.1 N at about 0.6 mm for one layer", lo=0.0, lo_open=True),
+    Var("c_e", PARAMETER, "N.s/m^(n+1)", _ONE["c_e"], "Hunt-Crossley damping",
+        "estimate (parameters.md): 1.5 alpha k_e with alpha = 0.5 s/m", lo=0.0),
+    Var("n", PARAMETER, "1", N_HC, "Hunt-Crossley exponent",
+        "estimate (parameters.md): about 1.5", lo=1.0),
+    Var("x_e", PARAMETER, "m", 0.0, "membrane rest position (contact when x > x_e)",
+        "choice: stage coordinate origin at the membrane surface"),
+    # sensors
+    Var("x_resolution", PARAMETER, "m", 3.0e-7, "encoder resolution (0: ideal)",
+        "datasheet: PI M-663 minimum incremental motion 0.3 um (paper section II)", lo=0.0),
+    Var("f_noise", PARAMETER, "N", 1.0e-3, "force-sensor noise standard deviation (0: ideal)",
+        "estimate: the FS1500NS datasheet gives none; the paper's frequency-independent "
+        "BCITSMC floor e_rms = 1.6 mN (Table I) suggests about 1 mN", lo=0.0),
+    Var("f_range", PARAMETER, "N", 14.7, "force converter span +/- f_range",
+        "datasheet: FS1500NS 0-1500 g = 14.7 N", lo=0.0, lo_open=True),
+    Var("adc_bits", PARAMETER, "1", 16, "force converter resolution in bits (0: not quantised)",
+        "datasheet: dSPACE DS1104 16-bit ADC (assumed, parameters.md)", lo=0, hi=32, type=INTEGER),
+    Var("seed", PARAMETER, "1", 0, "seed of the noise and disturbance generators",
+        "choice", lo=0, hi=2**31 - 1, type=INTEGER),
+    # initial state
+    Var("x0", PARAMETER, "m", X0_PRELOAD, "initial position",
+        "eq. (7): resting in contact at the preload 0.05 N on one layer"),
+    Var("v0", PARAMETER, "m/s", 0.0, "initial velocity", "choice: at rest"),
+    # numerics
+    Var("h_max", PARAMETER, "s", 2.0e-4, "largest inner integration step",
+        "measured: python -m plant_fmu.accuracy (docs/plant.md)", lo=0.0, lo_open=True, hi=1e-3),
+)
+
+INPUTS = (
+    Var("u", INPUT, "V", 0.0, "drive command"),
+)
+
+OUTPUTS = (
+    Var("x", OUTPUT, "m", X0_PRELOAD, "measured position (encoder model)"),
+    Var("f", OUTPUT, "N", PRELOAD, "measured contact force (sensor model)"),
+    Var("x_true", OUTPUT, "m", X0_PRELOAD, "true position"),
+    Var("v_true", OUTPUT, "m/s", 0.0, "true velocity"),
+    Var("f_true", OUTPUT, "N", PRELOAD, "true contact force, eq. (4)"),
+)
+
+VARIABLES = PARAMETERS + INPUTS + OUTPUTS
+
+
+def validate(values: dict) -> dict:
+    """Full parameter dict from defaults + `values`, range-checked and cross-checked."""
+    p = check_values(PARAMETERS, values)
+    friction = p["F_c"] > 0.0 or p["F_s"] > 0.0
+    if friction and p["F_c"] <= 0.0:
+        raise ParameterError(f"F_c = {p['F_c']!r} N: with static friction F_s > 0 the Coulomb level F_c must be > 0")
+    if friction and p["F_s"] < p["F_c"]:
+        raise ParameterError(f"F_s = {p['F_s']!r} N must be >= F_c = {p['F_c']!r} N (static friction at least Coulomb)")
+    return p
+
+
+class USMStage:
+    """The plant core. `step(t, H, u)` advances [t, t+H) with u held; outputs are attributes."""
+
+    def __init__(self, params: dict):
+        p = validate(params)
+        self.p = p
+        self.m, self.c, self.k, self.b = p["m"], p["c"] + p["sigma_2"], p["k"], p["b"]
+        self.friction = p["F_c"] > 0.0 or p["F_s"] > 0.0
+        self.hysteresis = p["f_h_max"] > 0.0
+        self.k_e, self.c_e, self.n, self.x_e = p["k_e"], p["c_e"], p["n"], p["x_e"]
+        self.h_max = p["h_max"]
+        self.x = p["x0"]
+        self.v = p["v0"]
+        self.z = 0.0      # bristle deflection [m]
+        self.w = 0.0      # hysteresis state [1]
+        self.f_dist = 0.0
+        self._noise = random.Random(f"usmforce-noise-{p['seed']}")
+        self._dist = self._disturbance_terms(p)
+        bits = p["adc_bits"]
+        self._lsb = 2.0 * p["f_range"] / 2 ** bits if bits > 0 else 0.0
+        self.sample(0.0)
+
+    @staticmethod
+    def _disturbance_terms(p):
+        if p["f_d_max"] <= 0.0:
+            return ()
+        rng = random.Random(f"usmforce-disturbance-{p['seed']}")
+        raw = [(rng.uniform(0.2, 1.0), rng.uniform(0.05, 1.0) * p["f_d_fmax"], rng.uniform(0.0, 2.0 * math.pi))
+               for _ in range(4)]
+        total = sum(a for a, _, _ in raw)
+        return tuple((p["f_d_max"] * a / total, 2.0 * math.pi * nu, phi) for a, nu, phi in raw)
+
+    def contact_force(self, x: float, v: float) -> float:
+        """Hunt-Crossley force (4), zero out of contact and never pulling."""
+        d = x - self.x_e
+        if d <= 0.0:
+            return 0.0
+        dn = d ** self.n
+        f = self.k_e * dn + self.c_e * dn * v  # (4)
+        return f if f > 0.0 else 0.0
+
+    def step(self, t: float, H: float, u: float) -> None:
+        n_sub = max(1, math.ceil(H / self.h_max - 1e-9))
+        h = H / n_sub
+        half = 0.5 * h
+        m, c, k, bu = self.m, self.c, self.k, self.b * u
+        fe_of = self.contact_force
+        p = self.p
+        x, v, z, w = self.x, self.v, self.z, self.w
+        friction, hysteresis, dist = self.friction, self.hysteresis, self._dist
+        sigma_0, sigma_1 = p["sigma_0"], p["sigma_1"]
+        F_c, dF, v_s = p["F_c"], p["F_s"] - p["F_c"], p["v_s"]
+        f_h_max, x_h = p["f_h_max"], p["x_h"]
+        exp = math.exp
+        f_dist = 0.0
+
+        def relax(z, w, v, dt):
+            """Exact flow of the bristle and hysteresis states over dt with v frozen."""
+            if friction:
+                a = sigma_0 * (v if v >= 0.0 else -v) / (F_c + dF * exp(-(v / v_s) ** 2))
+                if a * dt > 1e-12:
+                    zss = v / a
+                    z = zss + (z - zss) * exp(-a * dt)
+                else:
+                    z = z + v * dt
+            if hysteresis and v != 0.0:
+                s = 1.0 if v > 0.0 else -1.0
+                w = s + (w - s) * exp(-(v if v >= 0.0 else -v) * dt / x_h)
+            return z, w
+
+        def accel(x, v):
+            """x'' from (1) with z, w, f_d held: LuGre f_c = sigma_0 z + sigma_1 z' at this v."""
+            f = bu - c * v - k * x - fe_of(x, v) - f_dist - f_h_max * w
+            if friction:
+                av = v if v >= 0.0 else -v
+                zdot = v - sigma_0 * av * z / (F_c + dF * exp(-(v / v_s) ** 2))
+                f -= sigma_0 * z + sigma_1 * zdot
+            return f / m  # (1)
+
+        for i in range(n_sub):
+            # Strang splitting: half flow of (z, w), RK4 of (x, v), half flow of (z, w)
+            z, w = relax(z, w, v, half)
+            if dist:
+                f_dist = 0.0
+                tm = t + (i + 0.5) * h
+                for a_i, om, phi in dist:
+                    f_dist += a_i * math.sin(om * tm + phi)
+            a1 = accel(x, v)
+            v2 = v + half * a1
+            a2 = accel(x + half * v, v2)
+            v3 = v + half * a2
+            a3 = accel(x + half * v2, v3)
+            v4 = v + h * a3
+            a4 = accel(x + h * v3, v4)
+            x += h * (v + 2.0 * v2 + 2.0 * v3 + v4) / 6.0
+            v += h * (a1 + 2.0 * a2 + 2.0 * a3 + a4) / 6.0
+            z, w = relax(z, w, v, half)
+        self.x, self.v, self.z, self.w = x, v, z, w
+        self.f_dist = f_dist
+        self.sample(t + H)
+
+    def sample(self, t: float) -> None:
+        """Sensor models at a communication point."""
+        p = self.p
+        x = self.x
+        self.x_true = x
+        self.v_true = self.v
+        self.f_true = self.contact_force(x, self.v)
+        res = p["x_resolution"]
+        self.x_meas = round(x / res) * res if res > 0.0 else x
+        f = self.f_true
+        if p["f_noise"] > 0.0:
+            f += self._noise.gauss(0.0, p["f_noise"])
+        lsb = self._lsb
+        if lsb > 0.0:
+            f = round(f / lsb) * lsb
+        rng = p["f_range"]
+        self.f_meas = rng if f > rng else (-rng if f < -rng else f)

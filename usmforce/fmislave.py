@@ -1,0 +1,195 @@
+"""Table-driven pythonfmu slave base: the thin FMI layer shared by every usmforce FMU.
+
+A subclass names its variable table (`VARIABLES`, a tuple of `usmforce.interface.Var`) and
+implements `make_core(params)` and `step(t, h)`. This base registers the variables, checks
+every parameter value as it is set (an invalid value logs its reason and returns fmi2Error),
+builds the core at the end of initialisation, refuses non-finite inputs, and writes the complete
+modelDescription (units, descriptions, output dependencies) that pythonfmu alone does not.
+
+No physics or control logic lives here. Shipped inside every FMU (see `usmforce.build`).
+"""
+from __future__ import annotations
+
+import ctypes
+import math
+from xml.etree.ElementTree import Element, SubElement
+
+from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu.enums import Fmi2Status
+
+from usmforce.interface import INPUT, INTEGER, OUTPUT, PARAMETER, ParameterError, Var
+
+# Base-unit exponents (FMI 2.0 section 2.2.2) of the units used by the tables.
+_BASE_UNITS = {
+    "m": {"m": 1},
+    "m/s": {"m": 1, "s": -1},
+    "m/s2": {"m": 1, "s": -2},
+    "s": {"s": 1},
+    "Hz": {"s": -1},
+    "rad/s": {"rad": 1, "s": -1},
+    "1/s": {"s": -1},
+    "1/s2": {"s": -2},
+    "kg": {"kg": 1},
+    "N": {"kg": 1, "m": 1, "s": -2},
+    "N.s/m": {"kg": 1, "s": -1},
+    "N/m": {"kg": 1, "s": -2},
+    "N/(m/s)": {"kg": 1, "s": -1},
+    "V": {"kg": 1, "m": 2, "s": -3, "A": -1},
+    "N/V": {"s": 1, "A": 1, "m": -1},
+    "1": {},
+}
+
+
+class SlaveFault(RuntimeError):
+    """Raised inside a slave after logging the reason; pythonfmu turns it into fmi2Fatal."""
+
+
+def _donate_reference(obj) -> None:
+    """Add one reference to obj that nobody will release (a deliberate, bounded leak)."""
+    ctypes.pythonapi.Py_IncRef(ctypes.py_object(obj))
+
+
+class TableSlave(Fmi2Slave):
+    """Abstract base; subclasses set VARIABLES, DESCRIPTION and implement make_core / step."""
+
+    VARIABLES: tuple = ()
+    DESCRIPTION = ""
+    #: True for models whose outputs depend directly on the inputs (controllers).
+    FEEDTHROUGH = False
+
+    author = "usmforce developers"
+    license = "MIT"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.description = self.DESCRIPTION
+        self.core = None
+        self._value = {v.name: (int(v.start) if v.type == INTEGER else float(v.start)) for v in self.VARIABLES}
+        self._inputs = [v.name for v in self.VARIABLES if v.causality == INPUT]
+        for var in self.VARIABLES:
+            self.register_variable(self._make_variable(var))
+
+    # -- registration ---------------------------------------------------------------------------
+    def _make_variable(self, var: Var):
+        name = var.name
+        value = self._value
+
+        def getter(name=name):
+            return value[name]
+
+        if var.causality == PARAMETER:
+            causality, variability, initial = Fmi2Causality.parameter, Fmi2Variability.fixed, None
+            setter = self._parameter_setter(var)
+        elif var.causality == INPUT:
+            causality, variability, initial = Fmi2Causality.input, Fmi2Variability.continuous, None
+            setter = self._input_setter(var)
+        else:
+            causality, variability, initial = Fmi2Causality.output, Fmi2Variability.continuous, Fmi2Initial.exact
+            setter = None
+        cls = Integer if var.type == INTEGER else Real
+        return cls(name, causality=causality, variability=variability, initial=initial,
+                   description=var.description, getter=getter, setter=setter)
+
+    def _parameter_setter(self, var: Var):
+        def setter(v, var=var):
+            msg = var.check(v)
+            if msg:
+                self.fail(f"invalid parameter: {msg}")
+            self._value[var.name] = int(v) if var.type == INTEGER else float(v)
+        return setter
+
+    def _input_setter(self, var: Var):
+        def setter(v, name=var.name):
+            v = float(v)
+            if not math.isfinite(v):
+                self.fail(f"input {name} = {v!r} is not finite; refused (last finite value kept)")
+            self._value[name] = v
+        return setter
+
+    def fail(self, msg: str):
+        """Log `msg` through the FMI logger with status error and abort the current FMI call."""
+        self.log(f"{self.instance_name}: {msg}", Fmi2Status.error)
+        # pythonfmu 0.7.0 turns the exception into fmi2Fatal and, on the way, releases its references
+        # to the slave class, this instance and its log queue once more than it took (its handler
+        # cleans them and fmi2FreeInstance cleans them again); a later garbage collection would free
+        # live objects and crash the host. Give each of them the reference that will be taken.
+        for obj in (self, type(self), self.log_queue):
+            _donate_reference(obj)
+        raise SlaveFault(msg)
+
+    def _guarded(self, what: str, fn, *args):
+        """Run fn; any unexpected exception becomes a logged failure (never a raw traceback)."""
+        try:
+            return fn(*args)
+        except SlaveFault:
+            raise
+        except Exception as exc:  # a bug in a core: report it through the FMI logger
+            self.fail(f"{what}: {type(exc).__name__}: {exc}")
+
+    # -- life cycle -----------------------------------------------------------------------------
+    def parameters(self) -> dict:
+        return {v.name: self._value[v.name] for v in self.VARIABLES if v.causality == PARAMETER}
+
+    def exit_initialization_mode(self):
+        try:
+            self.core = self.make_core(self.parameters())
+        except ParameterError as exc:
+            self.fail(f"invalid parameters: {exc}")
+        except Exception as exc:
+            self.fail(f"initialisation: {type(exc).__name__}: {exc}")
+        self._guarded("initialisation", self.publish)
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        if self.core is None:
+            self.fail("doStep called before initialisation")
+        if not step_size > 0.0:
+            self.fail(f"communication step size {step_size!r} s must be > 0")
+        self._guarded(f"step at t = {current_time:.6g} s", self.step, current_time, step_size)
+        return True
+
+    def make_core(self, params: dict):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def step(self, t: float, h: float):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def publish(self):
+        """Copy the core's outputs into the output variables (called after init and each step)."""
+        raise NotImplementedError
+
+    # -- model description ----------------------------------------------------------------------
+    def to_xml(self, model_options=dict()) -> Element:
+        root = super().to_xml(model_options)
+        reals = {}
+        for sv in root.iter("ScalarVariable"):
+            reals[sv.get("name")] = sv
+        units = []
+        for var in self.VARIABLES:
+            child = reals[var.name][0]
+            if var.type != INTEGER and var.unit:
+                child.set("unit", var.unit)
+                if var.unit not in units:
+                    units.append(var.unit)
+        if units:
+            ud = Element("UnitDefinitions")
+            for u in units:
+                ue = SubElement(ud, "Unit", name=u)
+                if u in _BASE_UNITS:
+                    SubElement(ue, "BaseUnit", {k: str(e) for k, e in _BASE_UNITS[u].items()})
+            idx = list(root).index(root.find("CoSimulation")) + 1
+            root.insert(idx, ud)
+        # ModelStructure: outputs with their direct dependencies on inputs (FMI 2.0 section 2.2.8).
+        index = {sv.get("name"): i + 1 for i, sv in enumerate(root.iter("ScalarVariable"))}
+        structure = root.find("ModelStructure")
+        for child in list(structure):
+            structure.remove(child)
+        outputs = [v for v in self.VARIABLES if v.causality == OUTPUT]
+        if outputs:
+            node = SubElement(structure, "Outputs")
+            deps = " ".join(str(index[n]) for n in self._inputs) if self.FEEDTHROUGH else ""
+            for v in outputs:
+                attrs = {"index": str(index[v.name]), "dependencies": deps}
+                if deps:
+                    attrs["dependenciesKind"] = " ".join("dependent" for _ in self._inputs)
+                SubElement(node, "Unknown", attrs)
+        return root

@@ -1,0 +1,198 @@
+"""One FMI 2.0 co-simulation FMU instance driven through FMPy, with a fast per-step path.
+
+`FmuInstance` extracts the FMU safely (no entry may leave the temporary folder), instantiates it
+with a logger that keeps the FMU's messages, sets start values by name, initialises, and gives
+preallocated ctypes arrays for the per-step calls (`fmi2SetReal`, `fmi2DoStep`, `fmi2GetReal`
+called directly, without FMPy's per-call array building). Every failure raises `FmuError`
+naming the FMU instance, the call, the time and the FMU's own last messages. `free()` always
+releases the instance and removes the temporary folder; use it as a context manager.
+"""
+from __future__ import annotations
+
+import shutil
+import tempfile
+import zipfile
+from pathlib import Path, PurePosixPath
+
+from fmpy import read_model_description
+from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2CallbackAllocateMemoryTYPE, \
+    fmi2CallbackFreeMemoryTYPE, fmi2Integer, fmi2Real, fmi2ValueReference
+from fmpy.fmi1 import calloc, free as c_free
+
+_STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
+
+
+class FmuError(RuntimeError):
+    """An FMU could not be loaded, or one of its FMI calls failed."""
+
+
+def safe_extract(archive: Path, dest: Path) -> Path:
+    """Extract a zip archive (FMU or SSP) into `dest`, refusing entries that would leave it."""
+    archive = Path(archive)
+    if not archive.is_file():
+        raise FmuError(f"{archive}: no such file")
+    if not zipfile.is_zipfile(archive):
+        raise FmuError(f"{archive}: not a zip archive (an FMU/SSP must be a zip file)")
+    dest = Path(dest).resolve()
+    with zipfile.ZipFile(archive) as zf:
+        for name in zf.namelist():
+            p = PurePosixPath(name.replace("\\", "/"))
+            if p.is_absolute() or ".." in p.parts or ":" in name:
+                raise FmuError(f"{archive}: entry {name!r} would be written outside the extraction folder; refused")
+        zf.extractall(dest)
+    return dest
+
+
+class FmuInstance:
+    def __init__(self, path: Path, name: str, logging_on: bool = True):
+        self.path = Path(path)
+        self.name = name
+        self.messages: list[tuple[str, str]] = []
+        self._tmp = Path(tempfile.mkdtemp(prefix=f"usmforce_{name}_"))
+        self._fmu = None
+        try:
+            safe_extract(self.path, self._tmp)
+            try:
+                self.md = read_model_description(str(self._tmp / "modelDescription.xml"))
+            except Exception as exc:
+                raise FmuError(f"{self.path}: unreadable modelDescription.xml: {exc}") from None
+            if self.md.coSimulation is None:
+                raise FmuError(f"{self.path}: not a co-simulation FMU")
+            self.variables = {v.name: v for v in self.md.modelVariables}
+            try:
+                self._fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=str(self._tmp),
+                                      modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+            except Exception as exc:
+                raise FmuError(f"{self.path}: cannot load its binary for this platform: {exc}") from None
+            self._callbacks = fmi2CallbackFunctions()
+            self._callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
+            self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+            self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(c_free)
+            try:
+                self._fmu.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
+            except Exception:
+                self._fmu.freeLibrary()
+                self._fmu = None
+                raise FmuError(self._explain("fmi2Instantiate", None)) from None
+            self._instantiated = True
+            f = self._fmu._functions
+            self._c = self._fmu.component
+            self._do_step = f["fmi2DoStep"]
+            self._set_real = f["fmi2SetReal"]
+            self._get_real = f["fmi2GetReal"]
+        except BaseException:
+            self.free()
+            raise
+
+    # -- logging and errors ---------------------------------------------------------------------
+    def _log(self, env, instance, status, category, message):
+        text = message.decode("utf-8", "replace") if message else ""
+        self.messages.append((_STATUS[status] if 0 <= status < 6 else str(status), text))
+
+    def _explain(self, call: str, t: float | None) -> str:
+        when = "" if t is None else f" at t = {t:.6g} s"
+        last = [m for s, m in self.messages if s in ("error", "fatal", "warning")][-3:]
+        why = ("; FMU says: " + " | ".join(last)) if last else ""
+        return f"FMU {self.name!r} ({self.path.name}): {call} failed{when}{why}"
+
+    def _check(self, status: int, call: str, t: float | None = None) -> None:
+        if status > 1:
+            raise FmuError(self._explain(f"{call} (status {_STATUS[status] if status < 6 else status})", t))
+
+    # -- set-up -----------------------------------------------------------------------------------
+    def var(self, name: str):
+        try:
+            return self.variables[name]
+        except KeyError:
+            raise FmuError(f"FMU {self.name!r} ({self.path.name}) has no variable {name!r}") from None
+
+    def set(self, values: dict) -> None:
+        """Set start values by name (Real or Integer), before `initialize`."""
+        for name, value in values.items():
+            v = self.var(name)
+            vr = (fmi2ValueReference * 1)(v.valueReference)
+            try:
+                if v.type == "Integer":
+                    if float(value) != int(value):
+                        raise FmuError(f"FMU {self.name!r}: {name} is an Integer; got {value!r}")
+                    status = self._fmu.fmi2SetInteger(self._c, vr, 1, (fmi2Integer * 1)(int(value)))
+                elif v.type == "Real":
+                    status = self._fmu.fmi2SetReal(self._c, vr, 1, (fmi2Real * 1)(float(value)))
+                else:
+                    raise FmuError(f"FMU {self.name!r}: {name} has type {v.type}; only Real and Integer can be set")
+            except FmuError:
+                raise
+            except Exception:
+                raise FmuError(self._explain(f"setting {name} = {value!r}", None)) from None
+            self._check(status, f"setting {name} = {value!r}")
+
+    def initialize(self, t0: float = 0.0, stop_time: float | None = None) -> None:
+        for call, args in (("fmi2SetupExperiment", dict(startTime=t0, stopTime=stop_time)),
+                           ("fmi2EnterInitializationMode", {}), ("fmi2ExitInitializationMode", {})):
+            try:
+                {"fmi2SetupExperiment": self._fmu.setupExperiment,
+                 "fmi2EnterInitializationMode": self._fmu.enterInitializationMode,
+                 "fmi2ExitInitializationMode": self._fmu.exitInitializationMode}[call](**args)
+            except Exception:
+                raise FmuError(self._explain(call, t0)) from None
+
+    def get(self, names) -> list[float]:
+        """Read Real variables by name (slow path, for set-up and checks)."""
+        vrs = self.real_refs(names)
+        buf = (fmi2Real * len(names))()
+        self._check(self._get_real(self._c, vrs, len(names), buf), "fmi2GetReal")
+        return list(buf)
+
+    def set_inputs(self, names, values) -> None:
+        """Write Real inputs by name (slow path; the master uses `step_functions`)."""
+        vrs = self.real_refs(names)
+        buf = (fmi2Real * len(names))(*values)
+        self._check(self._set_real(self._c, vrs, len(names), buf), "fmi2SetReal")
+
+    def do_step(self, t: float, h: float) -> None:
+        status = self._do_step(self._c, t, h, 1)
+        if status > 1:
+            raise self.step_failed(status, t)
+
+    # -- fast path ----------------------------------------------------------------------------------
+    def real_refs(self, names):
+        for n in names:
+            if self.var(n).type != "Real":
+                raise FmuError(f"FMU {self.name!r}: {n} is not a Real variable")
+        return (fmi2ValueReference * len(names))(*[self.var(n).valueReference for n in names])
+
+    def step_functions(self):
+        """(component, fmi2DoStep, fmi2SetReal, fmi2GetReal): raw ctypes functions for the master loop."""
+        return self._c, self._do_step, self._set_real, self._get_real
+
+    def step_failed(self, status: int, t: float, call: str = "fmi2DoStep") -> FmuError:
+        return FmuError(self._explain(f"{call} (status {_STATUS[status] if 0 <= status < 6 else status})", t))
+
+    # -- tear-down --------------------------------------------------------------------------------
+    def free(self) -> None:
+        fmu, self._fmu = self._fmu, None
+        if fmu is not None:
+            try:
+                fmu.fmi2Terminate(fmu.component)
+            except Exception:
+                pass
+            try:
+                fmu.fmi2FreeInstance(fmu.component)
+            finally:
+                fmu.freeLibrary()
+        if self._tmp is not None:
+            shutil.rmtree(self._tmp, ignore_errors=True)
+            self._tmp = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.free()
+
+    def __del__(self):
+        try:
+            self.free()
+        except Exception:
+            pass
+
