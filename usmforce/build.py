@@ -46,10 +46,7 @@ class FmuSpec:
 def specs() -> list[FmuSpec]:
     """Every FMU of the project: plant, reference, and one per registered controller law."""
     out = [FmuSpec("USMPlant", "plant_fmu", "slaves"), FmuSpec("ForceReference", "plant_fmu", "slaves")]
-    try:
-        from controller_fmu import LAWS
-    except ImportError:  # controllers not written yet
-        LAWS = {}
+    from controller_fmu import LAWS
     out += [FmuSpec(name, "controller_fmu", "slaves") for name in LAWS]
     return out
 

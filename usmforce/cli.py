@@ -8,8 +8,11 @@ from pathlib import Path
 
 def _cmd_build(args) -> int:
     from .build import build
-    for path in build(Path(args.dest), args.only or None):
+    from .ssp import build_archive
+    dest = Path(args.dest)
+    for path in build(dest, args.only or None):
         print(f"built {path}")
+    print(f"built {build_archive(dest)}")
     return 0
 
 

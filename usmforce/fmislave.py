@@ -17,28 +17,7 @@ from xml.etree.ElementTree import Element, SubElement
 from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Status
 
-from usmforce.interface import INPUT, INTEGER, OUTPUT, PARAMETER, ParameterError, Var
-
-# Base-unit exponents (FMI 2.0 section 2.2.2) of the units used by the tables.
-_BASE_UNITS = {
-    "m": {"m": 1},
-    "m/s": {"m": 1, "s": -1},
-    "m/s2": {"m": 1, "s": -2},
-    "s": {"s": 1},
-    "Hz": {"s": -1},
-    "rad/s": {"rad": 1, "s": -1},
-    "1/s": {"s": -1},
-    "1/s2": {"s": -2},
-    "kg": {"kg": 1},
-    "N": {"kg": 1, "m": 1, "s": -2},
-    "N.s/m": {"kg": 1, "s": -1},
-    "N/m": {"kg": 1, "s": -2},
-    "N/(m/s)": {"kg": 1, "s": -1},
-    "V": {"kg": 1, "m": 2, "s": -3, "A": -1},
-    "N/V": {"s": 1, "A": 1, "m": -1},
-    "1": {},
-}
-
+from usmforce.interface import BASE_UNITS, INPUT, INTEGER, OUTPUT, PARAMETER, ParameterError, Var
 
 class SlaveFault(RuntimeError):
     """Raised inside a slave after logging the reason; pythonfmu turns it into fmi2Fatal."""
@@ -174,8 +153,8 @@ class TableSlave(Fmi2Slave):
             ud = Element("UnitDefinitions")
             for u in units:
                 ue = SubElement(ud, "Unit", name=u)
-                if u in _BASE_UNITS:
-                    SubElement(ue, "BaseUnit", {k: str(e) for k, e in _BASE_UNITS[u].items()})
+                if u in BASE_UNITS:
+                    SubElement(ue, "BaseUnit", {k: str(e) for k, e in BASE_UNITS[u].items()})
             idx = list(root).index(root.find("CoSimulation")) + 1
             root.insert(idx, ud)
         # ModelStructure: outputs with their direct dependencies on inputs (FMI 2.0 section 2.2.8).

@@ -19,6 +19,26 @@ OUTPUT = "output"
 REAL = "Real"
 INTEGER = "Integer"
 
+# SI base-unit exponents (FMI 2.0 section 2.2.2, SSP ssc:BaseUnit) of the units used by the tables.
+BASE_UNITS = {
+    "m": {"m": 1},
+    "m/s": {"m": 1, "s": -1},
+    "m/s2": {"m": 1, "s": -2},
+    "s": {"s": 1},
+    "Hz": {"s": -1},
+    "rad/s": {"rad": 1, "s": -1},
+    "1/s": {"s": -1},
+    "1/s2": {"s": -2},
+    "kg": {"kg": 1},
+    "N": {"kg": 1, "m": 1, "s": -2},
+    "N.s/m": {"kg": 1, "s": -1},
+    "N/m": {"kg": 1, "s": -2},
+    "N/(m/s)": {"kg": 1, "s": -1},
+    "V": {"kg": 1, "m": 2, "s": -3, "A": -1},
+    "N/V": {"s": 1, "A": 1, "m": -1},
+    "1": {},
+}
+
 
 @dataclass(frozen=True)
 class Var:

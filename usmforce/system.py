@@ -1,0 +1,83 @@
+"""From an SSP (archive or folder) and a choice of variant/controller to the master's components.
+
+Parameter values come from the SSD's bindings (.ssv files and inline sets, in order), then from
+the caller's overrides. Every name is checked against the FMU's modelDescription, so a .ssv or a
+scenario that sets a variable the FMU does not have is an error that names both.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from fmpy import read_model_description
+
+from .fmu import FmuError
+from .master import ComponentSpec
+from .ssp import SspError, SystemDescription
+
+#: The controller interface every controller FMU must have (DESIGN.md): name -> (causality, unit).
+CONTROLLER_INTERFACE = {"x": ("input", "m"), "f": ("input", "N"), "f_ref": ("input", "N"), "u": ("output", "V")}
+
+
+def model_variables(fmu: Path) -> dict:
+    try:
+        md = read_model_description(str(fmu))
+    except Exception as exc:
+        raise FmuError(f"{fmu}: cannot read its modelDescription.xml: {exc}") from None
+    return {v.name: v for v in md.modelVariables}
+
+
+def check_controller_interface(fmu: Path) -> None:
+    """Raise FmuError unless `fmu` has the controller interface (names, causality, units)."""
+    variables = model_variables(fmu)
+    problems = []
+    for name, (causality, unit) in CONTROLLER_INTERFACE.items():
+        v = variables.get(name)
+        if v is None:
+            problems.append(f"missing {causality} {name!r} [{unit}]")
+        elif v.causality != causality:
+            problems.append(f"{name!r} is {v.causality}, must be {causality}")
+        elif v.type != "Real":
+            problems.append(f"{name!r} is {v.type}, must be Real")
+        elif v.unit not in (None, unit):
+            problems.append(f"{name!r} has unit {v.unit!r}, must be {unit!r}")
+    if problems:
+        raise FmuError(f"{fmu}: not a controller FMU with the usmforce interface: " + "; ".join(problems))
+
+
+def component_specs(desc: SystemDescription, overrides: dict | None = None,
+                    controller_fmu: Path | None = None, keep_bindings: bool = True) -> list[ComponentSpec]:
+    """ComponentSpecs in SSD order; `controller_fmu` replaces the controller component's FMU."""
+    overrides = overrides or {}
+    for comp in overrides:
+        if comp not in desc.components:
+            raise SspError(f"overrides name the unknown component {comp!r}; components: {', '.join(desc.components)}")
+    inputs = {name: [] for name in desc.components}
+    for a, ac, b, bc in desc.connections:
+        inputs[b].append((bc, a, ac))
+    specs = []
+    for name, comp in desc.components.items():
+        fmu = comp.source
+        params = dict(comp.parameters)
+        if name == "controller" and controller_fmu is not None:
+            fmu = Path(controller_fmu)
+            if not fmu.is_file():
+                raise FmuError(f"controller FMU {fmu}: no such file")
+            check_controller_interface(fmu)
+            if not keep_bindings:
+                params = {}
+        variables = model_variables(fmu)
+        for pname, value in params.items():
+            if pname not in variables:
+                raise SspError(f"{desc.path}: a parameter binding of component {name!r} sets {pname!r}, "
+                               f"which {fmu.name} does not have")
+        for pname, value in overrides.get(name, {}).items():
+            v = variables.get(pname)
+            if v is None or v.causality != "parameter":
+                raise SspError(f"override {name}.{pname}: {fmu.name} has no parameter {pname!r}")
+            params[pname] = value
+        outputs = [c for c, (kind, _) in comp.connectors.items() if kind == "output"]
+        for c in outputs + [i[0] for i in inputs[name]]:
+            if c not in variables:
+                raise SspError(f"{desc.path}: connector {name}.{c} does not exist in {fmu.name}")
+        specs.append(ComponentSpec(name, fmu, params, outputs, inputs[name]))
+    return specs
