@@ -5,6 +5,16 @@ import argparse
 import sys
 from pathlib import Path
 
+from .fmu import FmuError
+from .interface import ParameterError
+from .scenario import ScenarioError
+from .ssp import SspError
+
+
+def _user_errors():
+    from .run import RunError
+    return (FmuError, ParameterError, ScenarioError, SspError, RunError, FileNotFoundError)
+
 
 def _cmd_build(args) -> int:
     from .build import build
@@ -21,6 +31,39 @@ def _cmd_validate(args) -> int:
     return validate_all([Path(p) for p in args.fmus] or None)
 
 
+def _cmd_info(args) -> int:
+    from .fmutools import info
+    print(info(Path(args.fmu)))
+    return 0
+
+
+def _cmd_run(args) -> int:
+    from .run import RESULTS, run_scenario
+    from .scenario import load, resolve
+    sc = load(resolve(args.scenario))
+    if args.mode:
+        sc.mode = args.mode
+    o = run_scenario(sc, Path(args.out) if args.out else RESULTS, progress=_progress(sc.stop_time))
+    print()
+    m = o.metrics
+    print(f"{sc.name}: e_rms {m['measured']['e_rms']:.5f} N, e_max {m['measured']['e_max']:.5f} N "
+          f"(true force: {m['true']['e_rms']:.5f} / {m['true']['e_max']:.5f} N), "
+          f"{sc.stop_time / o.wall:.1f}x real time; results in {o.folder}")
+    return 0
+
+
+def _cmd_suite(args) -> int:
+    from .run import RESULTS, run_suite
+    run_suite(args.suite, Path(args.out) if args.out else RESULTS)
+    return 0
+
+
+def _progress(stop):
+    def report(k, n):
+        print(f"\r  {100 * k // max(n, 1):3d} %", end="", flush=True)
+    return report
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="usmforce", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -31,8 +74,27 @@ def main(argv=None) -> int:
     p = sub.add_parser("validate", help="run fmpy's validation on every built FMU; non-zero exit on any problem")
     p.add_argument("fmus", nargs="*", help="FMU files (default: fmus/*.fmu)")
     p.set_defaults(func=_cmd_validate)
+    p = sub.add_parser("info", help="list an FMU's interface: variables, units, causality, defaults")
+    p.add_argument("fmu")
+    p.set_defaults(func=_cmd_info)
+    p = sub.add_parser("run", help="run one scenario (TOML); writes CSV, metrics.json and plots")
+    p.add_argument("scenario", help="scenario file, or a name under scenarios/")
+    p.add_argument("--out", help="results folder (default: results/)")
+    p.add_argument("--mode", choices=["gauss-seidel", "jacobi"], help="override the scenario's master mode")
+    p.set_defaults(func=_cmd_run)
+    p = sub.add_parser("suite", help="run a suite (scenarios/suites/NAME.toml) and print the table beside the paper's")
+    p.add_argument("suite", help="suite name (table1, table2, table3, fig7, paper) or file")
+    p.add_argument("--out", help="results folder (default: results/)")
+    p.set_defaults(func=_cmd_suite)
     args = parser.parse_args(argv)
-    return args.func(args)
+    try:
+        return args.func(args)
+    except KeyboardInterrupt:
+        print("\ninterrupted", file=sys.stderr)
+        return 130
+    except _user_errors() as exc:
+        print(f"usmforce {args.command}: error: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

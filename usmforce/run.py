@@ -1,0 +1,218 @@
+"""Running scenarios and suites, writing results that survive later failures.
+
+`run_scenario` writes, into its own folder: `timeseries.csv` (FMPy-style CSV: quoted header,
+"time" first), `metrics.json` and `force.png`. The folder is written under a temporary name and
+renamed when complete, so a folder that exists is whole. A run that fails writes what it has
+(the rows computed before the failure and `error.json`) into its folder and raises `RunError`;
+other runs' folders are never touched.
+
+A suite (scenarios/suites/*.toml) is a list of runs, each a scenario overlay on the suite's base,
+optionally tied to a row of one of the paper's tables; `includes` pulls in other suites. It
+writes every run, then `table.md` (the project's numbers beside the paper's) and `summary.json`.
+"""
+from __future__ import annotations
+
+import json
+import shutil
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import metrics as metrics_mod
+from . import paper
+from .fmu import FmuError
+from .master import SimulationError, simulate
+from .scenario import ROOT, Scenario, ScenarioError, _load_toml, _merge, from_dict, load_raw, resolve
+from .ssp import SspError, SspFolder, read_ssv
+from .system import component_specs
+
+RESULTS = ROOT / "results"
+
+
+class RunError(RuntimeError):
+    """A run failed; its folder holds the partial result and error.json."""
+
+
+@dataclass
+class Outcome:
+    scenario: Scenario
+    folder: Path
+    metrics: dict
+    wall: float
+
+
+def write_csv(path: Path, names, data) -> None:
+    header = ",".join(f'"{n}"' for n in names)
+    np.savetxt(path, data, delimiter=",", fmt="%.17g", header=header, comments="")
+
+
+def read_csv(path: Path):
+    """(names, data) of a CSV written by write_csv."""
+    with open(path) as fh:
+        names = [n.strip('"') for n in fh.readline().strip().split(",")]
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    return names, data
+
+
+def _overrides(sc: Scenario, folder: SspFolder) -> dict:
+    """Parameter sets (in order), then the scenario's own overrides, per component."""
+    out = {}
+    for comp, names in sc.parameter_sets.items():
+        for name in names:
+            path = Path(name) if name.endswith(".ssv") else folder.root / "resources" / f"{name}.ssv"
+            if not path.is_file():
+                raise ScenarioError(f"{sc.path}: parameter set {name!r} for {comp!r}: no such .ssv ({path})")
+            out.setdefault(comp, {}).update(read_ssv(path))
+    for comp, values in sc.overrides.items():
+        out.setdefault(comp, {}).update(values)
+    return out
+
+
+def simulate_scenario(sc: Scenario, progress=None):
+    """Run a scenario; returns the master's Result (raises SimulationError with partial rows)."""
+    with SspFolder(sc.system) as folder:
+        desc = folder.ssd(sc.variant if sc.controller_fmu is None else None)
+        specs = component_specs(desc, _overrides(sc, folder), controller_fmu=sc.controller_fmu)
+        return simulate(specs, sc.stop_time, sc.step_size, mode=sc.mode, record=sc.record, progress=progress)
+
+
+def run_scenario(sc: Scenario, out_dir: Path, progress=None) -> Outcome:
+    out_dir = Path(out_dir)
+    final = out_dir / sc.name
+    tmp = out_dir / f".{sc.name}.partial"
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    t0 = time.perf_counter()
+    try:
+        try:
+            result = simulate_scenario(sc, progress)
+        except SimulationError as exc:
+            write_csv(tmp / "timeseries.csv", exc.result.names, exc.result.data)
+            raise RunError(f"scenario {sc.name!r}: {exc} ({len(exc.result.data)} rows kept in {final})") from None
+        except (FmuError, SspError, ScenarioError, ValueError) as exc:
+            raise RunError(f"scenario {sc.name!r} ({sc.path}): {exc}") from None
+        wall = time.perf_counter() - t0
+        write_csv(tmp / "timeseries.csv", result.names, result.data)
+        m = metrics_mod.compute(result, sc.metrics_window, sc.settle_band)
+        m.update({"scenario": sc.name, "variant": sc.variant if sc.controller_fmu is None else str(sc.controller_fmu),
+                  "stop_time": sc.stop_time, "step_size": sc.step_size, "mode": sc.mode, "wall_time_s": wall,
+                  "real_time_factor": sc.stop_time / wall if wall > 0 else None})
+        (tmp / "metrics.json").write_text(json.dumps(m, indent=2) + "\n")
+        from .plots import force_plot
+        force_plot(result, tmp / "force.png", title=sc.name, window=sc.metrics_window)
+    except RunError as exc:
+        (tmp / "error.json").write_text(json.dumps({"scenario": sc.name, "error": str(exc)}, indent=2) + "\n")
+        _replace(tmp, final)
+        raise
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    _replace(tmp, final)
+    return Outcome(sc, final, m, wall)
+
+
+def _replace(tmp: Path, final: Path) -> None:
+    old = final.with_name(f".{final.name}.old")
+    if final.exists():
+        shutil.rmtree(old, ignore_errors=True)
+        final.rename(old)
+    tmp.rename(final)
+    shutil.rmtree(old, ignore_errors=True)
+
+
+# -- suites ---------------------------------------------------------------------------------------
+_SUITE_KEYS = {"title", "base", "paper_table", "runs", "includes", "description"}
+_RUN_KEYS = {"id", "row"}
+
+
+def load_suite(name_or_path: str) -> list:
+    """[(suite title, paper table, [(run id, row, Scenario)])] for the suite and its includes."""
+    path = resolve(name_or_path, "suites").resolve()
+    raw = _load_toml(path)
+    unknown = sorted(set(raw) - _SUITE_KEYS)
+    if unknown:
+        raise ScenarioError(f"{path}: unknown key {unknown[0]!r}; allowed: {', '.join(sorted(_SUITE_KEYS))}")
+    out = []
+    for inc in raw.get("includes", []):
+        out += load_suite(str(path.parent / f"{inc}.toml"))
+    if "runs" not in raw:
+        return out
+    base = load_raw(path.parent / raw["base"]) if "base" in raw else {"_file": str(path)}
+    runs = []
+    for i, run in enumerate(raw["runs"]):
+        where = f"{path}: runs[{i}]"
+        if not isinstance(run, dict) or "id" not in run:
+            raise ScenarioError(f"{where}: each run needs an 'id'")
+        body = {k: v for k, v in run.items() if k not in _RUN_KEYS}
+        merged = _merge(base, body)
+        merged["name"] = run["id"]
+        runs.append((run["id"], run.get("row"), from_dict(merged, f"{where} (id {run['id']!r})")))
+    out.append((raw.get("title", path.stem), raw.get("paper_table"), runs))
+    return out
+
+
+def run_suite(name_or_path: str, out_dir: Path = RESULTS, echo=print) -> Path:
+    parts = load_suite(name_or_path)
+    suite_dir = Path(out_dir) / Path(name_or_path).stem
+    suite_dir.mkdir(parents=True, exist_ok=True)
+    total = sum(len(r) for _, _, r in parts)
+    done, failed, rows = 0, 0, []
+    t_start = time.perf_counter()
+    for title, table, runs in parts:
+        for run_id, row, sc in runs:
+            done += 1
+            try:
+                o = run_scenario(sc, suite_dir)
+                m = o.metrics["measured"]
+                rate = (time.perf_counter() - t_start) / done
+                echo(f"[{done}/{total}] {run_id:<28} e_rms {m['e_rms']:.4f} N  e_max {m['e_max']:.4f} N  "
+                     f"({o.wall:.1f} s, ETA {rate * (total - done):.0f} s)")
+                rows.append((title, table, run_id, row, sc, o.metrics, None))
+            except RunError as exc:
+                failed += 1
+                echo(f"[{done}/{total}] {run_id:<28} FAILED: {exc}")
+                rows.append((title, table, run_id, row, sc, None, str(exc)))
+    md = suite_table(rows)
+    (suite_dir / "table.md").write_text(md)
+    summary = [{"suite": t, "paper_table": tb, "id": i, "row": r, "metrics": m, "error": e}
+               for t, tb, i, r, _, m, e in rows]
+    (suite_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    from .plots import suite_overview
+    suite_overview(suite_dir, [(i, sc) for _, _, i, _, sc, m, _ in rows if m is not None], suite_dir / "overview.png")
+    echo(md)
+    echo(f"{done - failed} of {total} runs done, {failed} failed; results in {suite_dir}")
+    if failed:
+        raise RunError(f"{failed} of {total} runs failed (see the table and each run's error.json)")
+    return suite_dir
+
+
+def _fmt(v):
+    return "-" if v is None else f"{v:.4f}"
+
+
+def suite_table(rows) -> str:
+    lines = []
+    current = None
+    for title, table, run_id, row, sc, m, err in rows:
+        if title != current:
+            current = title
+            lines += ["", f"### {title}", "",
+                      "| run | e_rms [N] | paper e_rms | e_max [N] | paper e_max | e_rms true [N] | u_rms [V] |",
+                      "|---|---|---|---|---|---|---|"]
+        freq = sc.overrides.get("reference", {}).get("frequency")
+        p_rms = paper.lookup(table, row, "e_rms", freq) if table and row else None
+        p_max = paper.lookup(table, row, "e_max", freq) if table and row else None
+        if m is None:
+            lines.append(f"| {run_id} | failed | {_fmt(p_rms)} | | {_fmt(p_max)} | | |")
+            continue
+        line = (f"| {run_id} | {_fmt(m['measured']['e_rms'])} | {_fmt(p_rms)} | {_fmt(m['measured']['e_max'])} | "
+                f"{_fmt(p_max)} | {_fmt(m['true']['e_rms'])} | {_fmt(m['effort']['u_rms'])} |")
+        lines.append(line)
+        if "contact" in m:
+            c = m["contact"]
+            settle = "never" if c.get("settling_time") is None else f"{c['settling_time']:.3f} s"
+            lines.append(f"|   contact: overshoot {_fmt(c['overshoot'])} N, settled (band +/-{c.get('band')} N) at "
+                         f"{settle}, first contact at {_fmt(c['contact_time'])} s | | | | | | |")
+    return "\n".join(lines).lstrip() + "\n"

@@ -1,0 +1,216 @@
+"""Scenario files (TOML): what to simulate, checked key by key.
+
+A scenario names the system and the controller, parameter sets and overrides, the reference, the
+run length and the metrics window. `base = "other.toml"` inherits another scenario (tables are
+merged key by key, the file's own values win). Every problem raises `ScenarioError` naming the
+file and the key. Keys:
+
+| key              | type                          | default                                  |
+|------------------|-------------------------------|------------------------------------------|
+| name             | string                        | the file name without .toml              |
+| description      | string                        | ""                                       |
+| base             | string: path of a scenario    | none                                     |
+| system           | string: .ssp or SSD folder    | the project's ssp/ folder                |
+| variant          | string: controller variant    | "BCITSMC"                                |
+| controller_fmu   | string: path of a controller FMU (replaces the variant's FMU)           |
+| parameter_sets   | table: component -> list of .ssv names/paths, applied after the SSD's   |
+| reference        | table: ForceReference parameters (shape may be "scurve", "step", ...)   |
+| plant            | table: USMPlant parameter overrides                                     |
+| controller       | table: controller parameter overrides                                   |
+| stop_time        | number > 0 [s]                | 10.0                                     |
+| step_size        | number > 0 [s], divides stop  | 0.001                                    |
+| mode             | "gauss-seidel" or "jacobi"    | "gauss-seidel"                           |
+| metrics_window   | [t0, t1] [s], 0 <= t0 < t1 <= stop_time | [2.0, stop_time]               |
+| settle_band      | number > 0 [N]: also report contact overshoot and settling time         |
+| record           | list of "component.output"    | every connector output                   |
+"""
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+from .ssp import DEFAULT_VARIANT, SSP_DIR
+
+ROOT = Path(__file__).resolve().parent.parent
+SCENARIO_DIR = ROOT / "scenarios"
+COMPONENT_TABLES = ("reference", "plant", "controller")
+
+
+class ScenarioError(ValueError):
+    """A scenario or suite file is wrong; the message names the file and the key."""
+
+
+@dataclass
+class Scenario:
+    name: str
+    path: Path | None
+    description: str = ""
+    system: Path = SSP_DIR
+    variant: str = DEFAULT_VARIANT
+    controller_fmu: Path | None = None
+    parameter_sets: dict = field(default_factory=dict)
+    overrides: dict = field(default_factory=dict)   # component -> {name: value}
+    stop_time: float = 10.0
+    step_size: float = 1e-3
+    mode: str = "gauss-seidel"
+    metrics_window: tuple = (2.0, 10.0)
+    settle_band: float | None = None
+    record: list | None = None
+
+
+_KEYS = {"name", "description", "base", "system", "variant", "controller_fmu", "parameter_sets",
+         "stop_time", "step_size", "mode", "metrics_window", "settle_band", "record", *COMPONENT_TABLES}
+
+
+def _load_toml(path: Path) -> dict:
+    try:
+        with open(path, "rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise ScenarioError(f"{path}: no such scenario file") from None
+    except IsADirectoryError:
+        raise ScenarioError(f"{path}: is a folder, not a scenario file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{path}: malformed TOML: {exc}") from None
+
+
+def _merge(base: dict, top: dict) -> dict:
+    out = dict(base)
+    for k, v in top.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = _merge(out[k], v)
+        else:
+            out[k] = v
+    return out
+
+
+def load_raw(path: Path, _seen=()) -> dict:
+    """The scenario's table with its `base` chain resolved (paths made absolute)."""
+    path = Path(path).resolve()
+    if path in _seen:
+        raise ScenarioError(f"{path}: `base` chain loops back to this file")
+    raw = _load_toml(path)
+    _absolutize(raw, path)
+    if "base" in raw:
+        if not isinstance(raw["base"], str):
+            raise ScenarioError(f"{path}: key 'base': expected a string (path of a scenario), got {raw['base']!r}")
+        parent = load_raw(Path(raw.pop("base")), _seen + (path,))
+        parent.pop("name", None)
+        raw = _merge(parent, raw)
+    raw["_file"] = str(path)
+    return raw
+
+
+def _absolutize(raw: dict, path: Path) -> None:
+    for key in ("base", "system", "controller_fmu"):
+        if isinstance(raw.get(key), str):
+            raw[key] = str((path.parent / raw[key]).resolve())
+    sets = raw.get("parameter_sets")
+    if isinstance(sets, dict):
+        for comp, names in sets.items():
+            if isinstance(names, list):
+                sets[comp] = [str((path.parent / n).resolve()) if isinstance(n, str) and n.endswith(".ssv") else n
+                              for n in names]
+
+
+def _number(where, key, value, positive=False, lo=None):
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ScenarioError(f"{where}: key {key!r}: expected a number, got {type(value).__name__} {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ScenarioError(f"{where}: key {key!r}: {v!r} is not finite")
+    if positive and not v > 0:
+        raise ScenarioError(f"{where}: key {key!r}: must be > 0, got {v!r}")
+    if lo is not None and v < lo:
+        raise ScenarioError(f"{where}: key {key!r}: must be >= {lo}, got {v!r}")
+    return v
+
+
+def _string(where, key, value):
+    if not isinstance(value, str):
+        raise ScenarioError(f"{where}: key {key!r}: expected a string, got {type(value).__name__} {value!r}")
+    return value
+
+
+def from_dict(raw: dict, where: str, name: str | None = None) -> Scenario:
+    """Check a scenario table (already merged with its base) and build the Scenario."""
+    from plant_fmu.reference import SHAPES
+    unknown = sorted(k for k in raw if k not in _KEYS and not k.startswith("_"))
+    if unknown:
+        raise ScenarioError(f"{where}: unknown key {unknown[0]!r}; allowed keys: {', '.join(sorted(_KEYS))}")
+    path = Path(raw["_file"]) if "_file" in raw else None
+    sc = Scenario(name=_string(where, "name", raw.get("name", name or (path.stem if path else "scenario"))), path=path)
+    sc.description = _string(where, "description", raw.get("description", ""))
+    if "system" in raw:
+        sc.system = Path(_string(where, "system", raw["system"]))
+    sc.variant = _string(where, "variant", raw.get("variant", DEFAULT_VARIANT))
+    if "controller_fmu" in raw:
+        sc.controller_fmu = Path(_string(where, "controller_fmu", raw["controller_fmu"]))
+    sets = raw.get("parameter_sets", {})
+    if not isinstance(sets, dict):
+        raise ScenarioError(f"{where}: key 'parameter_sets': expected a table component -> list of .ssv names")
+    for comp, names in sets.items():
+        if comp not in COMPONENT_TABLES:
+            raise ScenarioError(f"{where}: key 'parameter_sets.{comp}': unknown component; use {', '.join(COMPONENT_TABLES)}")
+        if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+            raise ScenarioError(f"{where}: key 'parameter_sets.{comp}': expected a list of strings, got {names!r}")
+    sc.parameter_sets = {c: list(n) for c, n in sets.items()}
+    for comp in COMPONENT_TABLES:
+        table = raw.get(comp, {})
+        if not isinstance(table, dict):
+            raise ScenarioError(f"{where}: key {comp!r}: expected a table of parameter values, got {table!r}")
+        values = {}
+        for k, v in table.items():
+            if comp == "reference" and k == "shape" and isinstance(v, str):
+                if v not in SHAPES:
+                    raise ScenarioError(f"{where}: key 'reference.shape': unknown shape {v!r}; use {', '.join(SHAPES)}")
+                v = SHAPES[v]
+            values[k] = _number(where, f"{comp}.{k}", v)
+        if values:
+            sc.overrides[comp] = values
+    sc.stop_time = _number(where, "stop_time", raw.get("stop_time", 10.0), positive=True)
+    sc.step_size = _number(where, "step_size", raw.get("step_size", 1e-3), positive=True)
+    n = sc.stop_time / sc.step_size
+    if abs(n - round(n)) > 1e-9 * max(1.0, n):
+        raise ScenarioError(f"{where}: key 'step_size': {sc.step_size!r} s does not divide stop_time = {sc.stop_time!r} s")
+    sc.mode = _string(where, "mode", raw.get("mode", "gauss-seidel"))
+    if sc.mode not in ("gauss-seidel", "jacobi"):
+        raise ScenarioError(f"{where}: key 'mode': {sc.mode!r}; use 'gauss-seidel' or 'jacobi'")
+    window = raw.get("metrics_window", [min(2.0, sc.stop_time / 2), sc.stop_time])
+    if not (isinstance(window, list) and len(window) == 2):
+        raise ScenarioError(f"{where}: key 'metrics_window': expected [t0, t1] in seconds, got {window!r}")
+    t0, t1 = (_number(where, "metrics_window", w, lo=0.0) for w in window)
+    if not t0 < t1 <= sc.stop_time + 1e-12:
+        raise ScenarioError(f"{where}: key 'metrics_window': need 0 <= t0 < t1 <= stop_time = {sc.stop_time}, got {window!r}")
+    sc.metrics_window = (t0, t1)
+    if "settle_band" in raw:
+        sc.settle_band = _number(where, "settle_band", raw["settle_band"], positive=True)
+    if "record" in raw:
+        rec = raw["record"]
+        if not isinstance(rec, list) or not all(isinstance(r, str) and "." in r for r in rec):
+            raise ScenarioError(f"{where}: key 'record': expected a list of 'component.output' strings, got {rec!r}")
+        sc.record = list(rec)
+    return sc
+
+
+def load(path: Path) -> Scenario:
+    path = Path(path)
+    raw = load_raw(path)
+    return from_dict(raw, str(path))
+
+
+def resolve(name_or_path: str, folder: str = "") -> Path:
+    """A scenario/suite path: as given, or found under scenarios/ (with or without .toml)."""
+    p = Path(name_or_path)
+    candidates = [p, p.with_suffix(".toml"), SCENARIO_DIR / folder / p, SCENARIO_DIR / folder / p.with_suffix(".toml")]
+    for c in candidates:
+        if c.is_file():
+            return c
+    raise ScenarioError(f"{name_or_path}: no such file (looked in ., {SCENARIO_DIR / folder})")
