@@ -80,14 +80,14 @@ def plant(tmp_path_factory):
 
 # ---- helpers ---------------------------------------------------------------------------------------
 def host_args(host: Path, plant, params: dict, u_file: Path | None, steps: int,
-              u_const: float = 0.0, libpython: Path | None = None) -> list[str]:
+              u_const: float = 0.0, libpython: Path | None = None, local: bool = False) -> list[str]:
     where, md = plant
     vr = {v.name: v for v in md.modelVariables}
     args = [str(host), "--so", str(where / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"),
             "--resources", (where / "resources").as_uri(), "--guid", md.guid,
             "--steps", str(steps), "--h", repr(H)]
     if libpython is not None:
-        args += ["--libpython", str(libpython)]
+        args += ["--libpython-local" if local else "--libpython", str(libpython)]
     for name, value in params.items():
         v = vr[name]
         if v.type == "Integer":
@@ -116,6 +116,14 @@ def test_fmu_binary_cannot_be_loaded_without_libpython(host, plant):
     proc = run_host(host_args(host, plant, {}, None, 1), env={})
     assert proc.returncode == 3, proc.stderr
     assert "dlopen" in proc.stderr and "undefined symbol: _Py" in proc.stderr, proc.stderr
+
+
+def test_libpython_loaded_rtld_local_does_not_help(host, plant, libpython):
+    """The Py* symbols must be in the global scope: dlopen(libpython, RTLD_LOCAL) first is not enough."""
+    proc = run_host(host_args(host, plant, {}, None, 1, libpython=libpython, local=True),
+                    env={"PYTHONHOME": python_home()})
+    assert proc.returncode == 3, proc.stderr
+    assert "undefined symbol: _Py" in proc.stderr, proc.stderr
 
 
 # ---- native host == FMPy, bit for bit ---------------------------------------------------------------

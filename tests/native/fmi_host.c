@@ -22,6 +22,7 @@
  *
  * --libpython PATH: dlopen(PATH, RTLD_NOW | RTLD_GLOBAL) before the FMU binary, so that the
  * Py* symbols the pythonfmu binary leaves undefined are found (an alternative to LD_PRELOAD).
+ * --libpython-local PATH: the same with RTLD_LOCAL instead (shown by the tests not to work).
  *
  * Exit status: 0 ok; 2 usage error; 3 load error (dlopen/dlsym); 4 an FMI call failed.
  * Every error is one line on stderr naming the call; the FMU's log messages go to stderr too.
@@ -171,6 +172,7 @@ static void *sym(void *lib, const char *name) {
 
 int main(int argc, char **argv) {
     const char *so = NULL, *resources = NULL, *guid = NULL, *instance = "native", *libpython = NULL;
+    int libpython_mode = RTLD_GLOBAL;
     unsigned long steps = 0;
     double h = 0.0, t0 = 0.0;
     int have_steps = 0, have_h = 0;
@@ -189,7 +191,8 @@ int main(int argc, char **argv) {
         else if (!strcmp(opt, "--resources")) resources = val;
         else if (!strcmp(opt, "--guid")) guid = val;
         else if (!strcmp(opt, "--instance")) instance = val;
-        else if (!strcmp(opt, "--libpython")) libpython = val;
+        else if (!strcmp(opt, "--libpython")) { libpython = val; libpython_mode = RTLD_GLOBAL; }
+        else if (!strcmp(opt, "--libpython-local")) { libpython = val; libpython_mode = RTLD_LOCAL; }
         else if (!strcmp(opt, "--steps")) { steps = parse_ulong(val, "--steps"); have_steps = 1; }
         else if (!strcmp(opt, "--h")) { h = parse_double(val, "--h"); have_h = 1; }
         else if (!strcmp(opt, "--t0")) t0 = parse_double(val, "--t0");
@@ -228,8 +231,8 @@ int main(int argc, char **argv) {
     for (size_t j = 0; j < n_inputs; j++)
         if (input_files[j]) inputs[j].series = read_series(input_files[j], steps);
 
-    /* Optional: make libpython's symbols global before the FMU binary is loaded. */
-    if (libpython && !dlopen(libpython, RTLD_NOW | RTLD_GLOBAL)) {
+    /* Optional: load libpython (globally, unless --libpython-local) before the FMU binary. */
+    if (libpython && !dlopen(libpython, RTLD_NOW | libpython_mode)) {
         fprintf(stderr, "fmi_host: dlopen(%s) failed: %s\n", libpython, dlerror());
         return 3;
     }
