@@ -92,6 +92,9 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("\ninterrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # e.g. `usmforce info X.fmu | head`
+        sys.stderr.close()
+        return 0
     except _user_errors() as exc:
         print(f"usmforce {args.command}: error: {exc}", file=sys.stderr)
         return 2

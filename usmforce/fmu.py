@@ -91,7 +91,9 @@ class FmuInstance:
 
     def _explain(self, call: str, t: float | None) -> str:
         when = "" if t is None else f" at t = {t:.6g} s"
-        last = [m for s, m in self.messages if s in ("error", "fatal", "warning")][-3:]
+        # pythonfmu adds its own "Fatal py exception encountered: [call] ..." after the FMU's reason
+        last = [" ".join(m.split()) for s, m in self.messages
+                if s in ("error", "fatal", "warning") and "Fatal py exception encountered" not in m][-3:]
         why = ("; FMU says: " + " | ".join(last)) if last else ""
         return f"FMU {self.name!r} ({self.path.name}): {call} failed{when}{why}"
 
@@ -136,12 +138,20 @@ class FmuInstance:
             except Exception:
                 raise FmuError(self._explain(call, t0)) from None
 
-    def get(self, names) -> list[float]:
-        """Read Real variables by name (slow path, for set-up and checks)."""
-        vrs = self.real_refs(names)
-        buf = (fmi2Real * len(names))()
-        self._check(self._get_real(self._c, vrs, len(names), buf), "fmi2GetReal")
-        return list(buf)
+    def get(self, names) -> list:
+        """Read Real or Integer variables by name (slow path, for set-up and checks)."""
+        out = []
+        for n in names:
+            v = self.var(n)
+            vr = (fmi2ValueReference * 1)(v.valueReference)
+            if v.type == "Integer":
+                buf = (fmi2Integer * 1)()
+                self._check(self._fmu.fmi2GetInteger(self._c, vr, 1, buf), f"fmi2GetInteger({n})")
+            else:
+                buf = (fmi2Real * 1)()
+                self._check(self._get_real(self._c, vr, 1, buf), f"fmi2GetReal({n})")
+            out.append(buf[0])
+        return out
 
     def set_inputs(self, names, values) -> None:
         """Write Real inputs by name (slow path; the master uses `step_functions`)."""

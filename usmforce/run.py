@@ -3,8 +3,8 @@
 `run_scenario` writes, into its own folder: `timeseries.csv` (FMPy-style CSV: quoted header,
 "time" first), `metrics.json` and `force.png`. The folder is written under a temporary name and
 renamed when complete, so a folder that exists is whole. A run that fails writes what it has
-(the rows computed before the failure and `error.json`) into its folder and raises `RunError`;
-other runs' folders are never touched.
+(the rows computed before the failure and `error.json`) into `<name>.failed/` and raises
+`RunError`; `<name>/` keeps the last successful result, and other runs' folders are never touched.
 
 A suite (scenarios/suites/*.toml) is a list of runs, each a scenario overlay on the suite's base,
 optionally tied to a row of one of the paper's tables; `includes` pulls in other suites. It
@@ -81,6 +81,7 @@ def simulate_scenario(sc: Scenario, progress=None):
 def run_scenario(sc: Scenario, out_dir: Path, progress=None) -> Outcome:
     out_dir = Path(out_dir)
     final = out_dir / sc.name
+    failed = out_dir / f"{sc.name}.failed"
     tmp = out_dir / f".{sc.name}.partial"
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
@@ -90,7 +91,8 @@ def run_scenario(sc: Scenario, out_dir: Path, progress=None) -> Outcome:
             result = simulate_scenario(sc, progress)
         except SimulationError as exc:
             write_csv(tmp / "timeseries.csv", exc.result.names, exc.result.data)
-            raise RunError(f"scenario {sc.name!r}: {exc} ({len(exc.result.data)} rows kept in {final})") from None
+            kept = f" ({len(exc.result.data)} rows kept in {failed})" if len(exc.result.data) else ""
+            raise RunError(f"scenario {sc.name!r}: {exc}{kept}") from None
         except (FmuError, SspError, ScenarioError, ValueError) as exc:
             raise RunError(f"scenario {sc.name!r} ({sc.path}): {exc}") from None
         wall = time.perf_counter() - t0
@@ -104,12 +106,13 @@ def run_scenario(sc: Scenario, out_dir: Path, progress=None) -> Outcome:
         force_plot(result, tmp / "force.png", title=sc.name, window=sc.metrics_window)
     except RunError as exc:
         (tmp / "error.json").write_text(json.dumps({"scenario": sc.name, "error": str(exc)}, indent=2) + "\n")
-        _replace(tmp, final)
+        _replace(tmp, failed)
         raise
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     _replace(tmp, final)
+    shutil.rmtree(failed, ignore_errors=True)
     return Outcome(sc, final, m, wall)
 
 

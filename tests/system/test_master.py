@@ -1,0 +1,60 @@
+"""The orchestrator against an independent second implementation, and its data flow."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from usmforce.fmu import FmuInstance
+from usmforce.inprocess import COLUMNS, simulate_cores
+from usmforce.master import simulate
+from usmforce.run import _overrides
+from usmforce.scenario import from_dict
+from usmforce.ssp import SSP_DIR, SspFolder
+from usmforce.system import component_specs
+
+
+def _specs(variant="BCITSMC", overrides=None):
+    with SspFolder(SSP_DIR) as folder:
+        return component_specs(folder.ssd(variant), overrides)
+
+
+@pytest.mark.parametrize("variant", ["BCITSMC", "PIDC"])
+def test_gauss_seidel_equals_inprocess_cores_bit_for_bit(variant):
+    res = simulate(_specs(variant), 1.5)
+    assert res.names == COLUMNS
+    _, ref = simulate_cores(variant, stop=1.5)
+    assert np.array_equal(res.data, ref)  # the FMI layer adds no error at all
+
+
+def test_jacobi_equals_the_loop_with_one_step_delay_on_the_command():
+    res = simulate(_specs(), 1.0, mode="jacobi")
+    _, ref = simulate_cores("BCITSMC", stop=1.0, mode="jacobi")
+    assert np.array_equal(res.data, ref)
+    # and the delay is exactly one step: the command applied at t_k is what GS would compute
+    # from the same controller inputs one step earlier: u_J[k] = law(inputs at t_(k-1))
+    gs = simulate(_specs(), 1.0)
+    u_j, u_gs = res.column("controller.u"), gs.column("controller.u")
+    assert u_j[0] == 0.0 and u_j[1] == u_gs[0]  # same state until the delayed command acts
+    assert not np.array_equal(u_j[2:], u_gs[2:])
+
+
+def test_time_comes_from_an_integer_counter():
+    res = simulate(_specs(), 2.0, step=1e-3)
+    assert np.array_equal(res.time, np.arange(2001) * 1e-3)
+
+
+def test_parameter_sets_and_overrides_reach_the_fmus():
+    sc = from_dict({"parameter_sets": {"plant": ["membrane_3layer"]}, "plant": {"seed": 7, "c": 5.5},
+                    "controller": {"k_i": 12.0}, "reference": {"frequency": 1.0}}, "test")
+    with SspFolder(SSP_DIR) as folder:
+        specs = component_specs(folder.ssd("BCITSMC"), _overrides(sc, folder))
+    from plant_fmu import stage
+    expect = {"plant": dict(stage.membrane(3), c=5.5, x0=stage.static_position(stage.PRELOAD, 2.1e4, 1.5)),
+              "controller": {"k_i": 12.0}, "reference": {"frequency": 1.0}}
+    for spec in specs:
+        with FmuInstance(spec.fmu, spec.name) as inst:
+            inst.set(spec.parameters)
+            names = list(expect[spec.name])
+            assert inst.get(names) == pytest.approx([expect[spec.name][n] for n in names], rel=1e-15)
+            if spec.name == "plant":
+                assert inst.get(["seed"]) == [7]  # an Integer parameter
