@@ -1,0 +1,210 @@
+"""BCITSMC: integral backstepping impedance control with an integral terminal sliding function
+(paper section IV, equations (16)-(43)).
+
+Target impedance, general form (3) (k_i = 0 gives the paper's (15)):
+    m_i dde_p + c_i de_p + k_i e_p = -k_f e_f,      e_p = x - x_d,  e_f = f - f_ref       (3)
+Augmented impedance error and auxiliary variable:
+    eps_bar = dde_p + C_i de_p + K_i e_p + K_f e_f                                       (17)
+    de_l = K_f e_f + K_i e_p - B_i e_l,   z = de_p + e_l,   eps_bar = z' + C_i z          (18), (42)
+(18) holds only with B_i = C_i, so B_i is set to C_i = c_i/m_i (not a free gain); k_i enters
+through the filter input K_i e_p (the paper's (42) is the k_i = 0 case).
+Integral terminal sliding function and the backstepping variables:
+    sigma_1 = sigma = int (z + k_1 z' + k_2 sig(z)^rho) dt
+            = k_1 (z - z(0)) + int (z + k_2 sig(z)^rho) dt                              (19)
+    sigma_2 = sigma_1' = k_1 z' + z + k_2 sig(z)^rho,   z' = dde_p + de_l                (21), (22)
+    chi_1 = int sigma_1 dt                                                              (23)
+    phi = -xi_1 sigma_1 - lambda_1 chi_1                                                (26)
+    eps = sigma_2 - phi,   chi_2 = int eps dt                                           (27)
+Control law (43), with x_d'' = 0 and -K_f e_f + B_i e_l generalised to -de_l:
+    u = (1/b)[c_n v + k_n x + f - int K_s^ sign(eps) dt] + (m_n/b)(-de_l)
+        - m_n/(b k_1) [z + k_2 sig(z)^rho - phi + int (sigma_1 + xi_2 eps + lambda_2 chi_2) dt]   (43)
+Adaptive gain (33) inside the projection (41):
+    K_s^' = Proj_[K_s_min, K_s_max]( gamma k_1/m_n |eps| )                               (33), (41)
+The printed (41) has gamma/m_n |sigma|; the Lyapunov derivative (39)-(40) cancels the K_s^ term
+only with (33)'s gamma k_1/m_n |eps| (|sigma| is the ITSMC law (46)'s adaptation), so (33) is used.
+
+Implementation notes
+- v = de_p and a = dde_p come from the common `Differentiator` (bandwidth omega_d); the measured
+  force f is used where (43) has f_e.
+- chi_2 is computed without integrating the noisy eps: from eps = sigma_1' - phi and
+  sigma_1(0) = 0, chi_2 = sigma_1 + int (xi_1 sigma_1 + lambda_1 chi_1) dt; likewise
+  int xi_2 eps dt = xi_2 chi_2, so int (sigma_1 + xi_2 eps + lambda_2 chi_2) dt =
+  chi_1 + xi_2 chi_2 + lambda_2 int chi_2 dt. eps itself (it needs a) enters only sign(eps) and |eps|.
+- rho: (19)-(20) claim finite time for 1 < rho < 2; on the sliding manifold
+  k_1 z' + z + k_2 sig(z)^rho = 0 the time (20) is finite and positive only for 0 < rho < 1 and
+  for rho > 1 z decays only exponentially (rate 1/k_1) near zero. (43) contains sig(z)^rho but
+  not its derivative, so 0 < rho < 1 is implementable without singularity: admissible (0, 1).
+- Units: the Lyapunov functions (24), (30) add sigma_1^2 [m^2] and eps^2 [m^2/s^2], i.e. sigma_1
+  carries an implicit weight of 1 s^-2 in (31) and in the integrand of (43). With that weight
+  the gains have the units listed below.
+- Initial conditions (bumpless: at t = 0 the law starts on the sliding manifold):
+  sigma_1(0) = 0 (z(0) subtracted in (19)), chi_1 = chi_2 = int chi_2 = int K_s^ sign(eps) = 0,
+  e_l(0) = 0, K_s^(0) = K_s0, differentiator (x(0), v0, 0) with v0 = 0 unless `reset(v0=...)`.
+- Anti-windup: conditional integration of all integrators together (sigma, chi_1, chi_2,
+  int chi_2, int K_s^ sign(eps)) - see controller_fmu.common; the adaptation K_s^ is frozen
+  whenever the unsaturated u exceeds u_max.
+
+Notation
+| symbol        | code        | unit                 | meaning                                      |
+|---------------|-------------|----------------------|----------------------------------------------|
+| x, v, a       | x, v, a     | m, m/s, m/s^2        | measured position, estimated vel./accel.     |
+| f, f_ref      | f, f_ref    | N                    | measured force, force reference              |
+| e_p, e_f      | e_p, e_f    | m, N                 | position and force errors (3)                |
+| e_l           | e_l         | m/s                  | filtered force error (42)                    |
+| B_i = C_i     | B_i         | 1/s                  | filter pole, c_i/m_i (18)                    |
+| z             | z           | m/s                  | auxiliary variable (18)                      |
+| k_1           | k_1         | s                    | sliding function gain (19)                   |
+| k_2           | k_2         | (m/s)^(1-rho)        | sliding function gain (19)                   |
+| rho           | rho         | 1                    | sliding function exponent (19), in (0, 1)    |
+| sigma_1       | sigma_1     | m                    | integral terminal sliding function (19)      |
+| sigma_2       | sigma_2     | m/s                  | its derivative (22)                          |
+| chi_1, chi_2  | chi_1, chi_2| m s, m               | integral errors (23), (27)                   |
+| xi_1, xi_2    | xi_1, xi_2  | 1/s                  | backstepping gains (26), (43)                |
+| lambda_1, lambda_2 | lambda_1, lambda_2 | 1/s^2 | integral gains (24), (30)                  |
+| phi           | phi         | m/s                  | virtual control (26)                         |
+| eps           | eps         | m/s                  | backstepping error (27)                      |
+| K_s^          | K_s_hat     | N/s                  | adaptive bound of |f_t'| (33)                |
+| gamma         | gamma       | N kg/(m s^2)         | adaptation gain (33)                         |
+| eps_bar       | eps_bar     | m/s^2                | augmented impedance error (17)               |
+"""
+from __future__ import annotations
+
+from usmforce.interface import PARAMETER, ParameterError, Var, check_values
+
+from .common import (Differentiator, ImpedanceError, check_common, check_step, common_parameters,
+                     io_variables, project, saturate, sig, sign)
+
+NAME = "BCITSMC"
+
+_EST = "estimate: pre-tuning design value (docs/controllers.md)"
+
+PARAMETERS = common_parameters(
+    k_i=(0.0, "paper: k_i = 0 for BCITSMC (Table II, Remark 4); Table I also uses 3947.61"),
+) + (
+    Var("k_1", PARAMETER, "s", 0.01, "sliding function gain k_1 (19): time constant of z on the manifold",
+        _EST, lo=0.0, lo_open=True),
+    Var("k_2", PARAMETER, "(m/s)^(1-rho)", 0.05, "sliding function gain k_2 (19) of sig(z)^rho",
+        _EST, lo=0.0, lo_open=True),
+    Var("rho", PARAMETER, "1", 0.5,
+        "sliding function exponent rho (19); finite-time convergence (20) needs 0 < rho < 1",
+        "derived: (20) is finite only for 0 < rho < 1 (docs/controllers.md); the paper prints 1 < rho < 2",
+        lo=0.0, hi=1.0, lo_open=True, hi_open=True),
+    Var("xi_1", PARAMETER, "1/s", 100.0, "backstepping gain xi_1 (26)", _EST, lo=0.0, lo_open=True),
+    Var("xi_2", PARAMETER, "1/s", 100.0, "backstepping gain xi_2 (43)", _EST, lo=0.0, lo_open=True),
+    Var("lambda_1", PARAMETER, "1/s^2", 2500.0, "integral gain lambda_1 (24), (26)", _EST, lo=0.0, lo_open=True),
+    Var("lambda_2", PARAMETER, "1/s^2", 2500.0, "integral gain lambda_2 (30), (43)", _EST, lo=0.0, lo_open=True),
+    Var("gamma", PARAMETER, "N.kg/(m.s2)", 1000.0, "adaptation gain gamma (33); 0 keeps K_s^ = K_s0",
+        _EST, lo=0.0),
+    Var("K_s_min", PARAMETER, "N/s", 0.0, "lower projection bound of K_s^ (41)", _EST, lo=0.0),
+    Var("K_s_max", PARAMETER, "N/s", 20.0, "upper projection bound of K_s^ (41)",
+        "estimate: |f_t'| of friction reversing 0.3 N within ~15 ms", lo=0.0),
+    Var("K_s0", PARAMETER, "N/s", 0.5, "initial value of the adaptive gain K_s^ (33)", _EST, lo=0.0),
+)
+
+VARIABLES = io_variables() + PARAMETERS
+
+
+def validate(values: dict) -> dict:
+    """Full parameter dict (defaults filled in), range- and cross-checked; raises ParameterError."""
+    p = check_values(PARAMETERS, values)
+    check_common(p)
+    if p["K_s_min"] > p["K_s_max"]:
+        raise ParameterError(f"K_s_min = {p['K_s_min']!r} must not exceed K_s_max = {p['K_s_max']!r}")
+    if not (p["K_s_min"] <= p["K_s0"] <= p["K_s_max"]):
+        raise ParameterError(f"K_s0 = {p['K_s0']!r} must lie in [K_s_min, K_s_max] = "
+                             f"[{p['K_s_min']!r}, {p['K_s_max']!r}]")
+    return p
+
+
+class BCITSMC:
+    """BCITSMC core: `step(h, x, f, f_ref) -> u`; internal signals exposed as attributes."""
+
+    NAME = NAME
+
+    def __init__(self, params: dict):
+        p = validate(params)
+        self.p = p
+        self.imp = ImpedanceError(p)
+        self.diff = Differentiator(p["omega_d"])
+        self.B_i = self.imp.B_i
+        self.reset()
+
+    def reset(self, v0: float = 0.0) -> None:
+        """Forget all states; the next `step` initialises from its sample (velocity estimate v0)."""
+        self._v0 = float(v0)
+        self._first = True
+        self._h_prev = None
+        self.diff.initialised = False
+        self.imp.reset()
+        self.z0 = 0.0
+        self.I_s = 0.0      # int (z + k_2 sig(z)^rho) dt, part of (19)
+        self.chi_1 = 0.0    # (23)
+        self.J = 0.0        # int (xi_1 sigma_1 + lambda_1 chi_1) dt, gives chi_2
+        self.X_2 = 0.0      # int chi_2 dt
+        self.I_K = 0.0      # int K_s^ sign(eps) dt, (43)
+        self.K_s_hat = self.p["K_s0"]
+        self.z = self.sigma_1 = self.sigma_2 = self.phi = self.eps = self.chi_2 = 0.0
+        self.eps_bar = self.e_l = 0.0
+        self.u = self.u_unsat = 0.0
+        self.saturated = False
+
+    def step(self, h: float, x: float, f: float, f_ref: float) -> float:
+        check_step(h)
+        p = self.p
+        if self._first:
+            self.diff.reset(x, self._v0)
+        else:
+            self.diff.update(x, self._h_prev)
+        v = self.diff.v_hat
+        a = self.diff.a_hat
+        imp = self.imp
+        k_1, k_2, rho = p["k_1"], p["k_2"], p["rho"]
+        xi_1, xi_2, lambda_1, lambda_2 = p["xi_1"], p["xi_2"], p["lambda_1"], p["lambda_2"]
+        m_n, b = p["m_n"], p["b_n"]
+
+        e_p, e_f, de_l = imp.errors(x, f, f_ref)              # (3), (42)
+        e_l = imp.e_l
+        z = v + e_l                                            # (18)
+        if self._first:
+            self.z0 = z
+            self._first = False
+        sz = sig(z, rho)
+        sigma_1 = k_1 * (z - self.z0) + self.I_s               # (19)
+        sigma_2 = k_1 * (a + de_l) + z + k_2 * sz              # (21), (22)
+        phi = -xi_1 * sigma_1 - lambda_1 * self.chi_1          # (26)
+        eps = sigma_2 - phi                                    # (27)
+        chi_2 = sigma_1 + self.J                               # chi_2 = int eps dt
+        u_ff = (p["c_n"] * v + p["k_n"] * x + f) / b - m_n / b * de_l   # (43), first terms
+        g = m_n / (b * k_1)
+        u_un = u_ff - self.I_K / b - g * (z + k_2 * sz - phi + self.chi_1 + xi_2 * chi_2
+                                          + lambda_2 * self.X_2)          # (43)
+
+        # tentative integrator updates over [t_k, t_k + h)
+        I_s = self.I_s + h * (z + k_2 * sz)
+        chi_1 = self.chi_1 + h * sigma_1
+        J = self.J + h * (xi_1 * sigma_1 + lambda_1 * self.chi_1)
+        X_2 = self.X_2 + h * chi_2
+        I_K = self.I_K + h * self.K_s_hat * sign(eps)
+        u_max = p["u_max"]
+        saturated = abs(u_un) > u_max
+        accept = True
+        if saturated:
+            s1 = k_1 * (z - self.z0) + I_s
+            ph = -xi_1 * s1 - lambda_1 * chi_1
+            c2 = s1 + J
+            u_t = u_ff - I_K / b - g * (z + k_2 * sz - ph + chi_1 + xi_2 * c2 + lambda_2 * X_2)
+            accept = (u_t - u_un) * u_un <= 0.0   # conditional integration
+        else:
+            self.K_s_hat = project(self.K_s_hat + h * p["gamma"] * k_1 / m_n * abs(eps),
+                                   p["K_s_min"], p["K_s_max"])          # (33), (41)
+        if accept:
+            self.I_s, self.chi_1, self.J, self.X_2, self.I_K = I_s, chi_1, J, X_2, I_K
+        imp.advance(e_p, e_f, h)                                # (42)
+        self._h_prev = h
+
+        u = saturate(u_un, u_max)
+        self.z, self.sigma_1, self.sigma_2, self.phi, self.eps, self.chi_2 = z, sigma_1, sigma_2, phi, eps, chi_2
+        self.eps_bar = imp.eps_bar(e_p, v, a, e_f)              # (17)
+        self.e_l, self.e_f = e_l, e_f
+        self.u_unsat, self.u, self.saturated = u_un, u, saturated
+        return u

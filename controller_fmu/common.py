@@ -1,0 +1,284 @@
+"""Shared parts of the four force-tracking impedance controllers (pure Python, shipped in every
+controller FMU).
+
+Contents
+- `sig(x, p)` = |x|^p sign(x) and `sign(x)`, as in (19).
+- `saturate(u, u_max)`.
+- `Differentiator`: a third-order linear observer that estimates position, velocity and
+  acceleration from the sampled, quantised encoder position, with bandwidth `omega_d`.
+- `first_order_step`: the exact zero-order-hold update of y' = -a y + w, used for the filtered
+  force error (42) and the SMCC filter (45).
+- `ImpedanceError`: the impedance error pieces (3), (16)-(18), (42) for a constant desired
+  position `x_d`.
+- `project(K, lo, hi)`: the discrete projection operator (41).
+- `common_parameters(...)`: the COMMON parameter table (nominal model, impedance, actuator
+  limit, differentiator bandwidth); every law's table starts with it.
+- `check_common(p)`: cross-parameter checks shared by all laws.
+
+Conventions of every law (see docs/controllers.md)
+- e_p = x - x_d (position error, x_d constant, so de_p = v, dde_p = a), e_f = f - f_ref (force
+  error, measured force f), as in (3).
+- Impedance normalised by m_i: C_i = c_i/m_i [1/s], K_i = k_i/m_i [1/s^2], K_f = k_f/m_i
+  [m/(N s^2)] (17). With m_i in kg, c_i in N s/m, k_i in N/m, k_f is dimensionless (N/N).
+- Sampling: `step(h, x, f, f_ref)` is called at t_k with the samples at t_k and returns u_k,
+  held by the plant over [t_k, t_k + h). Internal integrators are advanced over that interval
+  with their integrands at t_k (forward Euler; a pure integral is stable for every h), linear
+  filters by their exact update; the differentiator incorporates the new sample at t_k with the
+  interval h of the previous call.
+- Anti-windup (conditional integration, all integrators of a law together): when the
+  unsaturated output exceeds u_max and advancing the integrator states would move the
+  unsaturated output further in the direction of saturation, the integrator (and adaptive-gain)
+  updates of that step are discarded. Filters and the differentiator always run.
+"""
+from __future__ import annotations
+
+import math
+
+from usmforce.interface import INPUT, OUTPUT, PARAMETER, ParameterError, Var
+
+
+# ---- elementary functions -----------------------------------------------------------------------
+def sign(x: float) -> float:
+    """sign(x) with sign(0) = 0."""
+    if x > 0.0:
+        return 1.0
+    if x < 0.0:
+        return -1.0
+    return 0.0
+
+
+def sig(x: float, p: float) -> float:
+    """sig(x)^p = |x|^p sign(x), as defined below (19)."""
+    if x > 0.0:
+        return x ** p
+    if x < 0.0:
+        return -((-x) ** p)
+    return 0.0
+
+
+def saturate(u: float, u_max: float) -> float:
+    """Clip u to [-u_max, u_max]."""
+    if u > u_max:
+        return u_max
+    if u < -u_max:
+        return -u_max
+    return u
+
+
+def project(k_hat: float, lo: float, hi: float) -> float:
+    """Discrete form of the projection operator (41): keep the estimate inside [lo, hi].
+
+    (41) sets the update to zero when the estimate is at a bound and the update points outwards;
+    for a forward-Euler step this is the same as clipping the updated estimate to the bounds
+    (an estimate starting inside stays inside, and one at a bound can leave it only inwards).
+    """
+    if k_hat > hi:
+        return hi
+    if k_hat < lo:
+        return lo
+    return k_hat
+
+
+def first_order_step(y: float, a: float, w: float, h: float) -> float:
+    """Exact update over h of y' = -a y + w with w held (zero-order hold), for a >= 0."""
+    if a <= 0.0:
+        return y + h * w
+    e = math.exp(-a * h)
+    return e * y + (1.0 - e) / a * w
+
+
+# ---- differentiator ----------------------------------------------------------------------------
+class Differentiator:
+    """Velocity and acceleration estimates from the sampled, quantised position.
+
+    A linear observer for a triple integrator (x''' = 0), with all three error poles at
+    -omega_d:
+
+        xh' = vh + 3 w   (x - xh)
+        vh' = ah + 3 w^2 (x - xh)
+        ah' =      w^3   (x - xh)                w = omega_d [rad/s]
+
+    Transfer functions from the position x:
+        xh/x = (3 w s^2 + 3 w^2 s + w^3) / (s + w)^3
+        vh/x = s (3 w^2 s + w^3) / (s + w)^3         -> s      for |s| << w
+        ah/x = s^2 w^3 / (s + w)^3                   -> s^2    for |s| << w
+    so vh and ah are the derivatives low-passed with bandwidth about w; ramps are followed
+    without error in xh and vh, parabolas without error in all three (type-3 observer).
+
+    Discretisation: between two samples the position is taken as the straight line joining them
+    (first-order hold). The response to a ramp of slope s is the particular solution
+    (x(t), s, 0), so the update is exact:
+        xi(t_k) = (x_k, s, 0) + Phi(h) [xi(t_{k-1}) - (x_{k-1}, s, 0)],   s = (x_k - x_{k-1})/h
+    with Phi(h) = exp(F h) = exp(-w h) (I + M h + M^2 h^2 / 2), M = F + w I nilpotent
+    (F has the triple eigenvalue -w). Stable for every h > 0 and every w > 0.
+
+    Initial condition: `reset(x0, v0)` sets (xh, vh, ah) = (x0, v0, 0); by default the first
+    sample with zero velocity and acceleration (the stage is assumed at rest at start).
+    """
+
+    def __init__(self, omega: float):
+        if not (omega > 0.0 and math.isfinite(omega)):
+            raise ParameterError(f"omega_d = {omega!r} rad/s must be positive and finite")
+        self.omega = float(omega)
+        self._h = None
+        self._phi = None
+        self.initialised = False
+        self.x_hat = self.v_hat = self.a_hat = 0.0
+        self._x_prev = 0.0
+
+    def reset(self, x0: float, v0: float = 0.0) -> None:
+        self.x_hat, self.v_hat, self.a_hat = float(x0), float(v0), 0.0
+        self._x_prev = float(x0)
+        self.initialised = True
+
+    def _transition(self, h: float):
+        if h == self._h:
+            return self._phi
+        w = self.omega
+        # M = F + w I, F = [[-3w, 1, 0], [-3w^2, 0, 1], [-w^3, 0, 0]]
+        M = ((-2.0 * w, 1.0, 0.0),
+             (-3.0 * w * w, w, 1.0),
+             (-w * w * w, 0.0, w))
+        M2 = tuple(tuple(sum(M[i][k] * M[k][j] for k in range(3)) for j in range(3)) for i in range(3))
+        e = math.exp(-w * h)
+        phi = tuple(tuple(e * ((1.0 if i == j else 0.0) + M[i][j] * h + 0.5 * M2[i][j] * h * h)
+                          for j in range(3)) for i in range(3))
+        self._h, self._phi = h, phi
+        return phi
+
+    def update(self, x: float, h: float) -> None:
+        """Incorporate the sample x taken h seconds after the previous one."""
+        if not self.initialised:
+            self.reset(x)
+            return
+        s = (x - self._x_prev) / h
+        d0 = self.x_hat - self._x_prev
+        d1 = self.v_hat - s
+        d2 = self.a_hat
+        p = self._transition(h)
+        self.x_hat = x + p[0][0] * d0 + p[0][1] * d1 + p[0][2] * d2
+        self.v_hat = s + p[1][0] * d0 + p[1][1] * d1 + p[1][2] * d2
+        self.a_hat = p[2][0] * d0 + p[2][1] * d1 + p[2][2] * d2
+        self._x_prev = x
+
+
+# ---- impedance error pieces -------------------------------------------------------------------
+class ImpedanceError:
+    """Impedance errors for a constant desired position x_d (so x_d' = x_d'' = 0).
+
+        e_p = x - x_d,  e_f = f - f_ref                                           (3)
+        eps     = m_i dde_p + c_i de_p + k_i e_p + k_f e_f        impedance error  (16), general (3)
+        eps_bar = dde_p + C_i de_p + K_i e_p + K_f e_f            augmented error  (17)
+        de_l    = K_f e_f + K_i e_p - B_i e_l                     filtered error   (42), with K_i e_p
+        z       = de_p + e_l                                                       (18)
+
+    With B_i = C_i, z' + C_i z = dde_p + C_i de_p + K_i e_p + K_f e_f = eps_bar exactly, which is
+    (18); with B_i != C_i the identity fails by (C_i - B_i) e_l. So B_i is not a free gain: it is
+    C_i = c_i / m_i. With k_i = 0 this is the paper's (15)-(18), (42).
+
+    Initial condition: e_l(0) = 0.
+    """
+
+    def __init__(self, p: dict):
+        self.x_d = p["x_d"]
+        self.C_i = p["c_i"] / p["m_i"]
+        self.K_i = p["k_i"] / p["m_i"]
+        self.K_f = p["k_f"] / p["m_i"]
+        self.B_i = self.C_i  # required by (18), see above
+        self.e_l = 0.0
+
+    def reset(self) -> None:
+        self.e_l = 0.0
+
+    def errors(self, x: float, f: float, f_ref: float):
+        """(e_p, e_f, de_l) at the current sample, with the current filter state e_l."""
+        e_p = x - self.x_d                                   # (3)
+        e_f = f - f_ref                                      # (3)
+        de_l = self.K_f * e_f + self.K_i * e_p - self.B_i * self.e_l  # (42)
+        return e_p, e_f, de_l
+
+    def eps_bar(self, e_p: float, de_p: float, dde_p: float, e_f: float) -> float:
+        return dde_p + self.C_i * de_p + self.K_i * e_p + self.K_f * e_f  # (17)
+
+    def advance(self, e_p: float, e_f: float, h: float) -> None:
+        """Exact ZOH update of e_l over [t_k, t_k + h) with e_p, e_f held."""
+        self.e_l = first_order_step(self.e_l, self.B_i, self.K_f * e_f + self.K_i * e_p, h)  # (42)
+
+
+# ---- the common parameter table -----------------------------------------------------------------
+_NOM = "estimate: nominal = the plant's values (parameters.md: m ~0.05 kg, c 5-8 N s/m, k 0-50 N/m, b ~0.2 N/V from the M-663 force-velocity curve)"
+
+
+def common_parameters(**starts) -> tuple:
+    """The common parameters of every controller; `starts` overrides start values and sources,
+    e.g. common_parameters(k_i=(3947.61, "paper: Table II, PIDC and SMCC"))."""
+    table = [
+        Var("m_n", PARAMETER, "kg", 0.05, "nominal moving mass m_n of model (2)", _NOM, lo=0.0, lo_open=True),
+        Var("c_n", PARAMETER, "N.s/m", 6.0, "nominal damping c_n of model (2)", _NOM, lo=0.0),
+        Var("k_n", PARAMETER, "N/m", 10.0, "nominal stiffness k_n of model (2)", _NOM, lo=0.0),
+        Var("b_n", PARAMETER, "N/V", 0.2, "nominal electromechanical ratio b of model (2)", _NOM,
+            lo=0.0, lo_open=True),
+        Var("m_i", PARAMETER, "kg", 1.0, "target impedance inertia m_i (3)",
+            "paper (implied): k_i = 3947.61 = (2 pi 10)^2 means a 10 Hz impedance with m_i = 1",
+            lo=0.0, lo_open=True),
+        Var("c_i", PARAMETER, "N.s/m", 90.0, "target impedance damping c_i (3); C_i = c_i/m_i = B_i",
+            "estimate: 2 zeta 2 pi 10 with zeta ~0.7 (parameters.md)", lo=0.0, lo_open=True),
+        Var("k_i", PARAMETER, "N/m", 0.0, "target impedance stiffness k_i (3); 0 gives zero static force error (14)",
+            "paper: k_i = 0 for BCITSMC and ITSMC (Table II, Remark 4)", lo=0.0),
+        Var("k_f", PARAMETER, "1", 16.0, "force-error weight k_f of the target impedance (3) [N/N]",
+            "estimate: K_f k_e~ = (2 pi 10)^2 with local membrane stiffness k_e~ ~250 N/m", lo=0.0, lo_open=True),
+        Var("x_d", PARAMETER, "m", 0.0, "desired position x_d of the target impedance (3), constant",
+            "estimate: the membrane surface x_e = 0 (only matters when k_i > 0)"),
+        Var("u_max", PARAMETER, "V", 10.0, "actuator limit: |u| <= u_max",
+            "datasheet: PI M-663 analog driver takes +/-10 V (parameters.md)", lo=0.0, lo_open=True),
+        Var("omega_d", PARAMETER, "rad/s", 1000.0,
+            "bandwidth of the differentiator (triple pole) estimating velocity and acceleration from x",
+            "estimate: ~160 Hz, well above the force loop, below Nyquist (3142 rad/s at 1 ms); "
+            "300 rad/s left a lag-induced limit cycle of BCITSMC on the nominal plant (docs/controllers.md)",
+            lo=0.0, lo_open=True),
+    ]
+    names = {v.name for v in table}
+    for name in starts:
+        if name not in names:
+            raise KeyError(name)
+    out = []
+    for v in table:
+        if v.name in starts:
+            start, source = starts[v.name]
+            v = Var(v.name, v.causality, v.unit, float(start), v.description, source,
+                    v.lo, v.hi, v.lo_open, v.hi_open, v.type)
+        out.append(v)
+    return tuple(out)
+
+
+def check_common(p: dict) -> None:
+    """Cross checks shared by all laws (single-parameter ranges are in the tables)."""
+    # c_i > 0, m_i > 0 are table ranges; B_i = C_i > 0 then keeps the filter (42) stable.
+    if p["c_i"] / p["m_i"] <= 0.0:
+        raise ParameterError(f"c_i/m_i = {p['c_i'] / p['m_i']!r} must be positive (B_i = C_i, filter (42))")
+
+
+def check_step(h: float) -> None:
+    if not (h > 0.0 and math.isfinite(h)):
+        raise ValueError(f"sample time h = {h!r} s must be positive and finite")
+
+
+def tuned(params: tuple, values: dict, source: str) -> tuple:
+    """Return a copy of a table with new start values and a common source for the given names."""
+    out = []
+    for v in params:
+        if v.name in values:
+            v = Var(v.name, v.causality, v.unit, float(values[v.name]), v.description, source,
+                    v.lo, v.hi, v.lo_open, v.hi_open, v.type)
+        out.append(v)
+    return tuple(out)
+
+
+def io_variables() -> tuple:
+    """Inputs and output shared by all four controllers (DESIGN: one interface for all)."""
+    return (
+        Var("x", INPUT, "m", 0.0, "measured position (encoder)"),
+        Var("f", INPUT, "N", 0.0, "measured contact force"),
+        Var("f_ref", INPUT, "N", 0.0, "force reference"),
+        Var("u", OUTPUT, "V", 0.0, "drive command, |u| <= u_max"),
+    )

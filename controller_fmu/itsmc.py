@@ -1,0 +1,151 @@
+"""ITSMC: integral terminal sliding mode impedance control, the paper's baseline (46) with the
+adaptive law (41).
+
+Impedance errors, auxiliary variable and filter as in BCITSMC (controller_fmu.common):
+    de_l = K_f e_f + K_i e_p - B_i e_l,  B_i = C_i = c_i/m_i,  z = de_p + e_l            (18), (42)
+    sigma = k_1 (z - z(0)) + int (z + k_2 sig(z)^rho) dt                                   (19)
+Control law (46), x_d'' = 0:
+    u = (1/b)[c_n v + k_n x + f - K_s^ sign(sigma)] + (m_n/b)(-Lambda de_p - de_l)
+        - m_n/(b k_1) [z + k_2 sig(z)^rho]                                                (46)
+Adaptive law (41) (it is the ITSMC reaching-law adaptation: with (46) on model (2),
+sigma' = -(k_1/m_n)(K_s^ sign(sigma) + f_t) - k_1 Lambda de_p, and V = sigma^2/2 + K~^2/(2 gamma)
+gives V' <= 0 for K_s > |f_t| (Lambda = 0) with the update below):
+    K_s^' = Proj_[K_s_min, K_s_max]( gamma k_1/m_n |sigma| )                               (41)
+The printed (41) reads gamma/m_n |sigma|; the factor k_1 is kept so that gamma has the same
+meaning (Lyapunov weight 1/(2 gamma)) as in BCITSMC's (33). Here K_s bounds |f_t| itself [N].
+
+The term Lambda de_p of (46) is not defined in the paper and does not follow from (19): on
+the manifold it acts as extra velocity damping (a disturbance of the reaching law of size
+m_n Lambda |de_p|). `Lambda` is kept as a parameter with default 0, which is the exact
+reaching law derived from (19).
+
+rho: admissible (0, 1) for the reason given in controller_fmu.bcitsmc and docs/controllers.md.
+
+Initial conditions: sigma(0) = 0 (z(0) subtracted), e_l(0) = 0, K_s^(0) = K_s0, differentiator
+(x(0), v0, 0). Anti-windup: conditional integration of the sigma integral; K_s^ frozen while
+the unsaturated u exceeds u_max.
+
+Notation
+| symbol    | code     | unit            | meaning                                   |
+|-----------|----------|-----------------|-------------------------------------------|
+| z         | z        | m/s             | auxiliary variable (18)                   |
+| sigma     | sigma    | m               | integral terminal sliding function (19)   |
+| k_1       | k_1      | s               | (19)                                      |
+| k_2       | k_2      | (m/s)^(1-rho)   | (19)                                      |
+| rho       | rho      | 1               | (19), in (0, 1)                           |
+| Lambda    | Lambda   | 1/s             | velocity term of (46)                     |
+| K_s^      | K_s_hat  | N               | adaptive switching gain (41)              |
+| gamma     | gamma    | N kg/(m s^2)    | adaptation gain (41)                      |
+"""
+from __future__ import annotations
+
+from usmforce.interface import PARAMETER, ParameterError, Var, check_values
+
+from .common import (Differentiator, ImpedanceError, check_common, check_step, common_parameters,
+                     io_variables, project, saturate, sig, sign)
+
+NAME = "ITSMC"
+
+_EST = "estimate: pre-tuning design value (docs/controllers.md)"
+
+PARAMETERS = common_parameters(
+    k_i=(0.0, "paper: k_i = 0 for ITSMC (Table II)"),
+) + (
+    Var("k_1", PARAMETER, "s", 0.01, "sliding function gain k_1 (19)", _EST, lo=0.0, lo_open=True),
+    Var("k_2", PARAMETER, "(m/s)^(1-rho)", 0.05, "sliding function gain k_2 (19)", _EST, lo=0.0, lo_open=True),
+    Var("rho", PARAMETER, "1", 0.5, "sliding function exponent rho (19); finite time needs 0 < rho < 1",
+        "derived: (20) is finite only for 0 < rho < 1 (docs/controllers.md)",
+        lo=0.0, hi=1.0, lo_open=True, hi_open=True),
+    Var("Lambda", PARAMETER, "1/s", 0.0, "velocity gain Lambda of (46); 0 = exact reaching law of (19)",
+        "estimate: not defined by the paper (docs/controllers.md)", lo=0.0),
+    Var("gamma", PARAMETER, "N.kg/(m.s2)", 100.0, "adaptation gain gamma (41); 0 keeps K_s^ = K_s0",
+        _EST, lo=0.0),
+    Var("K_s_min", PARAMETER, "N", 0.0, "lower projection bound of K_s^ (41)", _EST, lo=0.0),
+    Var("K_s_max", PARAMETER, "N", 0.3, "upper projection bound of K_s^ (41)",
+        "estimate: static friction 0.2 N + hysteresis 0.02 N + disturbance 0.01 N, with margin", lo=0.0),
+    Var("K_s0", PARAMETER, "N", 0.02, "initial value of K_s^ (41)", _EST, lo=0.0),
+)
+
+VARIABLES = io_variables() + PARAMETERS
+
+
+def validate(values: dict) -> dict:
+    p = check_values(PARAMETERS, values)
+    check_common(p)
+    if p["K_s_min"] > p["K_s_max"]:
+        raise ParameterError(f"K_s_min = {p['K_s_min']!r} must not exceed K_s_max = {p['K_s_max']!r}")
+    if not (p["K_s_min"] <= p["K_s0"] <= p["K_s_max"]):
+        raise ParameterError(f"K_s0 = {p['K_s0']!r} must lie in [K_s_min, K_s_max] = "
+                             f"[{p['K_s_min']!r}, {p['K_s_max']!r}]")
+    return p
+
+
+class ITSMC:
+    NAME = NAME
+
+    def __init__(self, params: dict):
+        p = validate(params)
+        self.p = p
+        self.imp = ImpedanceError(p)
+        self.diff = Differentiator(p["omega_d"])
+        self.B_i = self.imp.B_i
+        self.reset()
+
+    def reset(self, v0: float = 0.0) -> None:
+        self._v0 = float(v0)
+        self._first = True
+        self._h_prev = None
+        self.diff.initialised = False
+        self.imp.reset()
+        self.z0 = 0.0
+        self.I_s = 0.0
+        self.K_s_hat = self.p["K_s0"]
+        self.z = self.sigma = self.eps_bar = self.e_l = self.e_f = 0.0
+        self.u = self.u_unsat = 0.0
+        self.saturated = False
+
+    def step(self, h: float, x: float, f: float, f_ref: float) -> float:
+        check_step(h)
+        p = self.p
+        if self._first:
+            self.diff.reset(x, self._v0)
+        else:
+            self.diff.update(x, self._h_prev)
+        v = self.diff.v_hat
+        imp = self.imp
+        k_1, k_2, rho = p["k_1"], p["k_2"], p["rho"]
+        m_n, b = p["m_n"], p["b_n"]
+
+        e_p, e_f, de_l = imp.errors(x, f, f_ref)               # (3), (42)
+        e_l = imp.e_l
+        z = v + e_l                                             # (18)
+        if self._first:
+            self.z0 = z
+            self._first = False
+        sz = sig(z, rho)
+        sigma = k_1 * (z - self.z0) + self.I_s                  # (19)
+        s_sw = sign(sigma)
+        u_rest = ((p["c_n"] * v + p["k_n"] * x + f) / b + m_n / b * (-p["Lambda"] * v - de_l)
+                  - m_n / (b * k_1) * (z + k_2 * sz))            # (46) without the switching term
+        u_un = u_rest - self.K_s_hat * s_sw / b                  # (46)
+
+        I_s = self.I_s + h * (z + k_2 * sz)
+        u_max = p["u_max"]
+        saturated = abs(u_un) > u_max
+        if saturated:
+            s_t = sign(k_1 * (z - self.z0) + I_s)
+            u_t = u_rest - self.K_s_hat * s_t / b
+            if (u_t - u_un) * u_un <= 0.0:                      # conditional integration
+                self.I_s = I_s
+        else:
+            self.I_s = I_s
+            self.K_s_hat = project(self.K_s_hat + h * p["gamma"] * k_1 / m_n * abs(sigma),
+                                   p["K_s_min"], p["K_s_max"])   # (41)
+        imp.advance(e_p, e_f, h)                                 # (42)
+        self._h_prev = h
+
+        u = saturate(u_un, u_max)
+        self.z, self.sigma, self.e_l, self.e_f = z, sigma, e_l, e_f
+        self.eps_bar = imp.eps_bar(e_p, v, self.diff.a_hat, e_f)  # (17)
+        self.u_unsat, self.u, self.saturated = u_un, u, saturated
+        return u

@@ -1,0 +1,126 @@
+"""PIDC: position-based impedance control, the paper's baseline (44).
+
+The target impedance (3) generates a position reference x_r from the measured force error
+(e_p of (3) taken as x_r - x_d for the reference):
+    m_i x_r'' + c_i x_r' + k_i (x_r - x_d) = -k_f e_f,       e_f = f - f_ref              (3)
+and a PID tracks it, with e = x - x_r:
+    u = -K_P e - K_I int e dt - K_D e'                                                   (44)
+(44) prints K_p twice; the last gain is the derivative gain K_D. The gains are called K_P, K_I,
+K_D (not k_i, which is the impedance stiffness). e' = v - x_r' uses the differentiator's
+velocity estimate.
+
+Static balance: at rest with e = 0 (integral action), x = x_r and (3) gives
+k_i (x - x_d) = -k_f e_f: a force error unless k_i = 0 (Section III, (13)-(14)).
+
+Discretisation: the reference model is integrated by the trapezoidal rule (Tustin) with e_f
+held over the step: second order, A-stable, so every h > 0 gives a bounded reference. The PID
+integral is forward Euler.
+
+Initial conditions (bumpless): x_r(0) = x(0), x_r'(0) = 0, so e(0) = 0; the integral starts at
+int e = -(k_n x(0) + f(0)) / (b_n K_I) so that u(0) equals the nominal static holding voltage
+(k_n x + f)/b_n of model (2) (0 when K_I = 0).
+
+Anti-windup: conditional integration of the PID integral and the reference model together
+(the reference model integrates the force error when k_i = 0).
+
+Notation
+| symbol   | code      | unit      | meaning                               |
+|----------|-----------|-----------|---------------------------------------|
+| x_r, v_r | x_r, v_r  | m, m/s    | impedance position reference (3)      |
+| e        | e         | m         | x - x_r                               |
+| K_P      | K_P       | V/m       | proportional gain (44)                |
+| K_I      | K_I       | V/(m s)   | integral gain (44)                    |
+| K_D      | K_D       | V s/m     | derivative gain (44)                  |
+"""
+from __future__ import annotations
+
+from usmforce.interface import PARAMETER, Var, check_values
+
+from .common import (Differentiator, ImpedanceError, check_common, check_step, common_parameters,
+                     io_variables, saturate)
+
+NAME = "PIDC"
+
+_EST = "estimate: pre-tuning design value (docs/controllers.md)"
+
+PARAMETERS = common_parameters(
+    k_i=(3947.61, "paper: Table II, k_i = 3947.61 for PIDC and SMCC"),
+) + (
+    Var("K_P", PARAMETER, "V/m", 2.0e4, "proportional gain K_P (44)", _EST, lo=0.0),
+    Var("K_I", PARAMETER, "V/(m.s)", 2.0e5, "integral gain K_I (44)", _EST, lo=0.0),
+    Var("K_D", PARAMETER, "V.s/m", 50.0, "derivative gain K_D (44) (printed K_p)", _EST, lo=0.0),
+)
+
+VARIABLES = io_variables() + PARAMETERS
+
+
+def validate(values: dict) -> dict:
+    p = check_values(PARAMETERS, values)
+    check_common(p)
+    return p
+
+
+class PIDC:
+    NAME = NAME
+
+    def __init__(self, params: dict):
+        p = validate(params)
+        self.p = p
+        self.imp = ImpedanceError(p)
+        self.diff = Differentiator(p["omega_d"])
+        self.reset()
+
+    def reset(self, v0: float = 0.0) -> None:
+        self._v0 = float(v0)
+        self._first = True
+        self._h_prev = None
+        self.diff.initialised = False
+        self.x_r = self.v_r = self.I_e = 0.0
+        self.e = self.e_f = 0.0
+        self.u = self.u_unsat = 0.0
+        self.saturated = False
+
+    def _reference_step(self, x_r: float, v_r: float, e_f: float, h: float):
+        """Trapezoidal step of x_r' = v_r, v_r' = -K_i (x_r - x_d) - C_i v_r - K_f e_f."""
+        imp = self.imp
+        K_i, C_i = imp.K_i, imp.C_i
+        y = x_r - imp.x_d
+        w = -imp.K_f * e_f
+        r0 = y + 0.5 * h * v_r
+        r1 = -0.5 * h * K_i * y + (1.0 - 0.5 * h * C_i) * v_r + h * w
+        det = 1.0 + 0.5 * h * C_i + 0.25 * h * h * K_i
+        y1 = ((1.0 + 0.5 * h * C_i) * r0 + 0.5 * h * r1) / det
+        v1 = (r1 - 0.5 * h * K_i * r0) / det
+        return y1 + imp.x_d, v1                                   # (3)
+
+    def step(self, h: float, x: float, f: float, f_ref: float) -> float:
+        check_step(h)
+        p = self.p
+        if self._first:
+            self.diff.reset(x, self._v0)
+            self.x_r, self.v_r = x, 0.0
+            self.I_e = -(p["k_n"] * x + f) / (p["b_n"] * p["K_I"]) if p["K_I"] > 0.0 else 0.0
+            self._first = False
+        else:
+            self.diff.update(x, self._h_prev)
+        v = self.diff.v_hat
+        K_P, K_I, K_D = p["K_P"], p["K_I"], p["K_D"]
+        e_f = f - f_ref                                           # (3)
+        e = x - self.x_r
+        u_un = -K_P * e - K_I * self.I_e - K_D * (v - self.v_r)   # (44)
+
+        I_e = self.I_e + h * e
+        x_r, v_r = self._reference_step(self.x_r, self.v_r, e_f, h)
+        u_max = p["u_max"]
+        saturated = abs(u_un) > u_max
+        accept = True
+        if saturated:
+            u_t = -K_P * (x - x_r) - K_I * I_e - K_D * (v - v_r)
+            accept = (u_t - u_un) * u_un <= 0.0                   # conditional integration
+        if accept:
+            self.I_e, self.x_r, self.v_r = I_e, x_r, v_r
+        self._h_prev = h
+        u = saturate(u_un, u_max)
+        self.e, self.e_f = e, e_f
+        self.u_unsat, self.u, self.saturated = u_un, u, saturated
+        return u

@@ -1,0 +1,115 @@
+"""SMCC: sliding-mode impedance control after Liaw & Shirinzadeh [25], the paper's baseline (45).
+
+    u = (1/b)[c_n v + k_n x + f - k_s sigma - d sign(sigma)] + (m_n/b)(x_d'' - xi')       (45)
+    sigma = de_p + xi,   xi' = -alpha xi + k_p e_p + k_v de_p + K_f e_f                  (45)
+
+On model (2) this gives sigma' = -(k_s sigma + d sign(sigma) + f_t)/m_n, and on sigma = 0
+(de_p = -xi, dde_p = -xi'):
+    dde_p + (alpha + k_v) de_p + k_p e_p + K_f e_f = 0,
+i.e. the target impedance (3) divided by m_i. So the impedance fixes k_p and k_v:
+    k_p = K_i = k_i/m_i,   k_v = C_i - alpha = c_i/m_i - alpha,   (45)'s k_f = K_f = k_f/m_i,
+and they are derived (attributes `k_p`, `k_v`), not free gains: otherwise SMCC would track an
+impedance other than the one set by (m_i, c_i, k_i, k_f). The free gains are k_s, d, alpha.
+x_d is constant, so x_d'' = 0.
+
+Initial conditions: xi(0) = 0, differentiator (x(0), v0, 0). xi is updated by the exact ZOH
+solution of its linear ODE. Anti-windup: conditional update of xi (it integrates the force error
+when alpha is small).
+
+Notation
+| symbol | code   | unit         | meaning                                         |
+|--------|--------|--------------|-------------------------------------------------|
+| sigma  | sigma  | m/s          | sliding variable (45)                           |
+| xi     | xi     | m/s          | impedance filter state (45)                     |
+| alpha  | alpha  | 1/s          | filter pole (45)                                |
+| k_p    | k_p    | 1/s^2        | = k_i/m_i (derived)                             |
+| k_v    | k_v    | 1/s          | = c_i/m_i - alpha (derived)                     |
+| k_s    | k_s    | N s/m        | linear sliding gain (45)                        |
+| d      | d      | N            | switching gain (45), bound of |f_t|             |
+"""
+from __future__ import annotations
+
+from usmforce.interface import PARAMETER, Var, check_values
+
+from .common import (Differentiator, ImpedanceError, check_common, check_step, common_parameters,
+                     first_order_step, io_variables, saturate, sign)
+
+NAME = "SMCC"
+
+_EST = "estimate: pre-tuning design value (docs/controllers.md)"
+
+PARAMETERS = common_parameters(
+    k_i=(3947.61, "paper: Table II, k_i = 3947.61 for PIDC and SMCC"),
+) + (
+    Var("k_s", PARAMETER, "N.s/m", 5.0, "linear sliding gain k_s (45); sigma decays at k_s/m_n", _EST, lo=0.0),
+    Var("d", PARAMETER, "N", 0.02, "switching gain d (45)", _EST, lo=0.0),
+    Var("alpha", PARAMETER, "1/s", 10.0, "pole alpha of the impedance filter xi (45); k_v = c_i/m_i - alpha",
+        _EST, lo=0.0, lo_open=True),
+)
+
+VARIABLES = io_variables() + PARAMETERS
+
+
+def validate(values: dict) -> dict:
+    p = check_values(PARAMETERS, values)
+    check_common(p)
+    return p
+
+
+class SMCC:
+    NAME = NAME
+
+    def __init__(self, params: dict):
+        p = validate(params)
+        self.p = p
+        self.imp = ImpedanceError(p)
+        self.diff = Differentiator(p["omega_d"])
+        self.k_p = self.imp.K_i                     # derived, see module docstring
+        self.k_v = self.imp.C_i - p["alpha"]
+        self.reset()
+
+    def reset(self, v0: float = 0.0) -> None:
+        self._v0 = float(v0)
+        self._first = True
+        self._h_prev = None
+        self.diff.initialised = False
+        self.xi = 0.0
+        self.sigma = self.e_f = 0.0
+        self.u = self.u_unsat = 0.0
+        self.saturated = False
+
+    def step(self, h: float, x: float, f: float, f_ref: float) -> float:
+        check_step(h)
+        p = self.p
+        if self._first:
+            self.diff.reset(x, self._v0)
+            self._first = False
+        else:
+            self.diff.update(x, self._h_prev)
+        v = self.diff.v_hat
+        m_n, b = p["m_n"], p["b_n"]
+        alpha = p["alpha"]
+        e_p = x - p["x_d"]                                        # (3)
+        e_f = f - f_ref                                           # (3)
+        sigma = v + self.xi                                       # (45)
+        w = self.k_p * e_p + self.k_v * v + self.imp.K_f * e_f   # (45)
+        dxi = -alpha * self.xi + w                                # (45)
+        u_un = ((p["c_n"] * v + p["k_n"] * x + f - p["k_s"] * sigma - p["d"] * sign(sigma)) / b
+                - m_n / b * dxi)                                  # (45)
+        xi = first_order_step(self.xi, alpha, w, h)
+        u_max = p["u_max"]
+        saturated = abs(u_un) > u_max
+        if saturated:
+            # same signals, advanced state: sigma and xi' both change with xi
+            s_t = v + xi
+            u_t = ((p["c_n"] * v + p["k_n"] * x + f - p["k_s"] * s_t - p["d"] * sign(s_t)) / b
+                   - m_n / b * (-alpha * xi + w))
+            if (u_t - u_un) * u_un <= 0.0:                        # conditional integration
+                self.xi = xi
+        else:
+            self.xi = xi
+        self._h_prev = h
+        u = saturate(u_un, u_max)
+        self.sigma, self.e_f = sigma, e_f
+        self.u_unsat, self.u, self.saturated = u_un, u, saturated
+        return u
