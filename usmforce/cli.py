@@ -37,6 +37,14 @@ def _cmd_info(args) -> int:
     return 0
 
 
+def _cmd_check_controller(args) -> int:
+    from .check import STANDARD, check_controller
+    from .scenario import resolve
+    rep = check_controller(Path(args.fmu), resolve(args.scenario) if args.scenario else STANDARD)
+    print(rep.text())
+    return 0 if rep.ok else 1
+
+
 def _cmd_run(args) -> int:
     from .run import RESULTS, run_scenario
     from .scenario import load, resolve
@@ -77,6 +85,10 @@ def main(argv=None) -> int:
     p = sub.add_parser("info", help="list an FMU's interface: variables, units, causality, defaults")
     p.add_argument("fmu")
     p.set_defaults(func=_cmd_info)
+    p = sub.add_parser("check-controller", help="check any FMU against the controller interface and in closed loop")
+    p.add_argument("fmu")
+    p.add_argument("--scenario", help="closed-loop scenario (default: scenarios/check/standard.toml)")
+    p.set_defaults(func=_cmd_check_controller)
     p = sub.add_parser("run", help="run one scenario (TOML); writes CSV, metrics.json and plots")
     p.add_argument("scenario", help="scenario file, or a name under scenarios/")
     p.add_argument("--out", help="results folder (default: results/)")

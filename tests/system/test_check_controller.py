@@ -1,0 +1,74 @@
+"""`usmforce check-controller` on controller FMUs built outside the project (plain pythonfmu)."""
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+TEMPLATE = '''
+from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real
+
+
+class {name}(Fmi2Slave):
+    """A plain force PI controller written without usmforce."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.x = self.f = self.f_ref = self.{out} = 0.0
+        self.Kp, self.Ki, self.integral = {kp}, {ki}, 0.0
+        for name in ("x", "f", "f_ref"):
+            self.register_variable(Real(name, causality=Fmi2Causality.input))
+        self.register_variable(Real("{out}", causality=Fmi2Causality.output, initial=Fmi2Initial.exact))
+        for name in ("Kp", "Ki"):
+            self.register_variable(Real(name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed))
+
+    def do_step(self, t, h):
+        e = self.f_ref - self.f
+        self.integral += e * h
+        self.{out} = max(-10.0, min(10.0, self.Kp * e + self.Ki * self.integral))
+        return True
+'''
+
+
+def build_foreign(tmp_path: Path, name: str, kp: float, ki: float, out: str = "u") -> Path:
+    src = tmp_path / f"{name}.py"
+    src.write_text(TEMPLATE.format(name=name, kp=kp, ki=ki, out=out))
+    subprocess.run([sys.executable, "-m", "pythonfmu", "build", "-f", str(src), "-d", str(tmp_path)],
+                   check=True, capture_output=True, cwd=tmp_path)
+    return tmp_path / f"{name}.fmu"
+
+
+def check(fmu: Path):
+    return subprocess.run([sys.executable, "-m", "usmforce.cli", "check-controller", str(fmu)],
+                          capture_output=True, text=True, cwd=ROOT)
+
+
+def test_foreign_pi_controller_passes(tmp_path):
+    p = check(build_foreign(tmp_path, "ForeignPIgood", 20.0, 2000.0))
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert "[ok] interface" in p.stdout and "[ok] stable" in p.stdout and p.stdout.rstrip().endswith("verdict: PASS")
+
+
+def test_wrong_interface_fails_with_the_reason(tmp_path):
+    p = check(build_foreign(tmp_path, "ForeignPIwrong", 20.0, 2000.0, out="voltage"))
+    assert p.returncode == 1
+    assert "[FAIL] interface:" in p.stdout and "missing output 'u' [V]" in p.stdout
+    assert "verdict: FAIL (interface)" in p.stdout
+
+
+def test_detuned_controller_fails_the_stability_check(tmp_path):
+    # integral action far too weak: the force lags the S-curve by tens of mN
+    p = check(build_foreign(tmp_path, "ForeignPIweak", 0.5, 5.0))
+    assert p.returncode == 1
+    assert "[FAIL] stable" in p.stdout
+
+
+def test_not_an_fmu(tmp_path):
+    bad = tmp_path / "Bad.fmu"
+    bad.write_text("not a zip")
+    p = check(bad)
+    assert p.returncode == 1 and "[FAIL] file: missing or not a zip archive" in p.stdout
