@@ -66,6 +66,31 @@ def _cmd_suite(args) -> int:
     return 0
 
 
+def _cmd_batch(args) -> int:
+    from .batch import BatchError, run_batch
+    from .run import RunError
+    try:
+        s = run_batch(args.sweep, args.out, workers=args.workers, scheduler=args.scheduler, engine=args.engine)
+    except BatchError as exc:
+        print(f"usmforce batch: error: {exc}", file=sys.stderr)
+        return 2
+    if s.failed:
+        raise RunError(f"{s.failed} of {s.total} runs failed (see {s.out / 'batch.md'} and each run's error.json)")
+    return 0
+
+
+def _cmd_tune(args) -> int:
+    from .batch import BatchError
+    from .tune import tune
+    try:
+        tune(args.controller, args.scenario, args.budget, args.out, workers=args.workers, scheduler=args.scheduler,
+             seed=args.seed)
+    except BatchError as exc:
+        print(f"usmforce tune: error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
 def _progress(stop):
     def report(k, n):
         print(f"\r  {100 * k // max(n, 1):3d} %", end="", flush=True)
@@ -98,6 +123,22 @@ def main(argv=None) -> int:
     p.add_argument("suite", help="suite name (table1, table2, table3, fig7, paper) or file")
     p.add_argument("--out", help="results folder (default: results/)")
     p.set_defaults(func=_cmd_suite)
+    p = sub.add_parser("batch", help="run a sweep (TOML: base scenario x axes) in parallel; resumable")
+    p.add_argument("sweep", help="sweep file (scenarios/sweeps/*.toml)")
+    p.add_argument("--out", help="results folder (default: results/batch/<sweep name>/)")
+    p.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
+    p.add_argument("--scheduler", help="address of a dask.distributed scheduler, e.g. tcp://host:8786")
+    p.add_argument("--engine", choices=["fmu", "cores"], help="override the sweep's engine (default fmu)")
+    p.set_defaults(func=_cmd_batch)
+    p = sub.add_parser("tune", help="tune a controller's gains (differential evolution, fixed budget) -> .ssv")
+    p.add_argument("controller", help="BCITSMC, ITSMC, SMCC or PIDC")
+    p.add_argument("--scenario", required=True, help="training scenario (file, or name under scenarios/)")
+    p.add_argument("--budget", type=int, required=True, help="number of closed-loop simulations (>= 10)")
+    p.add_argument("--out", help="tuned parameter set (default: results/tuned/CONTROLLER.ssv)")
+    p.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
+    p.add_argument("--scheduler", help="address of a dask.distributed scheduler")
+    p.add_argument("--seed", type=int, default=1, help="optimiser seed (default 1)")
+    p.set_defaults(func=_cmd_tune)
     args = parser.parse_args(argv)
     try:
         return args.func(args)

@@ -1,0 +1,329 @@
+"""Fair auto-tuning: every controller's gains searched with one optimiser and the same budget.
+
+`usmforce tune CONTROLLER --scenario S --budget N [--out F.ssv]` minimises the measured-force
+e_rms over the scenario's metrics window (the paper's Table II metric) over the law's gains,
+with scipy.optimize.differential_evolution, and writes the best gains as an SSP parameter set
+(`F.ssv`, applied after the SSD's `<LAW>_gains.ssv`, e.g. with a scenario's
+`parameter_sets.controller = ["F.ssv"]`).
+
+Fairness: the same optimiser, settings and number of closed-loop simulations for every law.
+- Population P = clip(N // 5, 5, 20) members for every law (not scipy's popsize x dimension,
+  which would give a 9-gain law three times the evaluations of a 3-gain law), generations
+  G = N // P - 1, so every law gets exactly P (G + 1) <= N simulations; tol = atol = 0 (no early
+  stop), polish off (L-BFGS-B on a noisy e_rms would spend unbudgeted simulations), strategy
+  best1bin, mutation (0.5, 1), recombination 0.7, seed fixed (`--seed`, default 1).
+- Initial population: the starting gains (those the scenario would use: the law's table via the
+  SSD's gains .ssv, then the scenario's overrides; clipped into the bounds) plus P - 1 Latin
+  hypercube samples, so the result is never worse than the start.
+- Gains spanning decades are searched on log10 scale (marked "log" below).
+- Failed runs (a gain combination the law rejects, a diverged loop, non-finite metrics) score
+  PENALTY = 1.0 N, ten times the paper's S-curve amplitude: worse than any run that tracks.
+- Only the law-specific gains are tuned; the common parameters (nominal model, target
+  impedance m_i, c_i, k_i, k_f, u_max, differentiator omega_d) stay as the scenario sets them,
+  the same for all laws, so that the comparison is of the laws, not of the impedance targets.
+
+Evaluation: on the in-process cores (usmforce.inprocess.simulate_cores), not the FMUs. The
+master is tested bit for bit against that loop (tests/system/test_master.py), so the objective
+is the same number, at ~5x the speed (no FMI calls, no CSV, no plots; measured with
+`usmforce tune ... --budget 50`, see docs/tuning.md). The candidates of each generation run in
+parallel through the batch engine (usmforce.batch: local worker processes, or `--scheduler`
+for a dask cluster). The best gains are then re-run once as a co-simulation of the FMUs from
+the written .ssv (`<F>.check/`): its e_rms must equal the in-process objective; a difference
+means the built FMUs are older than the controller sources (rebuild), and is reported.
+
+Every evaluation is appended to `<F>.evals.jsonl` as it finishes (keyed by the scenario's
+parameters and the gains): an interrupted tuning run, restarted with the same command, replays
+the evaluations it already has (same seed, same candidates) instead of recomputing them.
+`<F>.tune.json` holds the summary (bounds, budget, start and best gains and objective).
+
+Search bounds (SI units). Where the law's table gives a finite bound (rho in (0, 1)) it is
+used, kept off the open ends; elsewhere the bounds are one decade either side of the design
+values of controller_fmu (the "pre-tuning design values"), narrowed where physics limits:
+
+| law     | gain     | lo     | hi     | scale | reasoning                                                |
+|---------|----------|--------|--------|-------|----------------------------------------------------------|
+| BCITSMC | k_1      | 1e-3   | 0.1    | log   | s; manifold time constant: >= 1 sample, <= S-curve rise  |
+| BCITSMC | k_2      | 1e-3   | 1      | log   | design 0.05, about +-1.5 decades                         |
+| BCITSMC | rho      | 0.1    | 0.9    | lin   | table: (0, 1) open; kept off the ends                    |
+| BCITSMC | xi_1     | 10     | 1000   | log   | 1/s; design 100 +- decade; 1000 1/s = sampling rate      |
+| BCITSMC | xi_2     | 10     | 1000   | log   | as xi_1                                                  |
+| BCITSMC | lambda_1 | 250    | 25000  | log   | 1/s^2; design 2500 = (xi/2)^2 +- decade                   |
+| BCITSMC | lambda_2 | 250    | 25000  | log   | as lambda_1                                              |
+| BCITSMC | gamma    | 10     | 1e5    | log   | adaptation speed: design 1000 +- 2 decades (poorly known) |
+| BCITSMC | K_s_max  | 1      | 100    | log   | N/s; design 20; >= K_s0 = 0.5                            |
+| ITSMC   | k_1      | 1e-3   | 0.1    | log   | as BCITSMC                                               |
+| ITSMC   | k_2      | 1e-3   | 1      | log   | as BCITSMC                                               |
+| ITSMC   | rho      | 0.1    | 0.9    | lin   | as BCITSMC                                               |
+| ITSMC   | Lambda   | 0      | 200    | lin   | 1/s; design 0 (exact reaching law); up to 1/(5 ms)       |
+| ITSMC   | gamma    | 1      | 1e4    | log   | design 100 +- 2 decades                                  |
+| ITSMC   | K_s_max  | 0.03   | 1      | log   | N; design 0.3 (friction + hysteresis + disturbance); >= K_s0 = 0.02, <= 10x the S-curve amplitude |
+| SMCC    | k_s      | 0.5    | 50     | log   | N s/m; design 5 +- decade (sigma decays at 10..1000 1/s)  |
+| SMCC    | d        | 1e-3   | 0.2    | log   | N; design 0.02; up to twice the S-curve amplitude        |
+| SMCC    | alpha    | 1      | 80     | log   | 1/s; design 10; below c_i/m_i = 90 so k_v = c_i/m_i - alpha > 0 |
+| PIDC    | K_P      | 2e3    | 2e5    | log   | V/m; design 2e4 +- decade                                 |
+| PIDC    | K_I      | 2e4    | 2e6    | log   | V/(m s); design 2e5 +- decade                             |
+| PIDC    | K_D      | 5      | 500    | log   | V s/m; design 50 +- decade                                |
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .batch import canonical, core_spec, executor, simulate_spec
+from .scenario import ROOT, ScenarioError
+
+PENALTY = 1.0  # N, objective of a failed or diverged run (10x the S-curve amplitude)
+TUNED = ROOT / "results" / "tuned"
+
+BOUNDS = {
+    "BCITSMC": (("k_1", 1e-3, 0.1, "log"), ("k_2", 1e-3, 1.0, "log"), ("rho", 0.1, 0.9, "lin"),
+                ("xi_1", 10.0, 1000.0, "log"), ("xi_2", 10.0, 1000.0, "log"),
+                ("lambda_1", 250.0, 25000.0, "log"), ("lambda_2", 250.0, 25000.0, "log"),
+                ("gamma", 10.0, 1e5, "log"), ("K_s_max", 1.0, 100.0, "log")),
+    "ITSMC": (("k_1", 1e-3, 0.1, "log"), ("k_2", 1e-3, 1.0, "log"), ("rho", 0.1, 0.9, "lin"),
+              ("Lambda", 0.0, 200.0, "lin"), ("gamma", 1.0, 1e4, "log"), ("K_s_max", 0.03, 1.0, "log")),
+    "SMCC": (("k_s", 0.5, 50.0, "log"), ("d", 1e-3, 0.2, "log"), ("alpha", 1.0, 80.0, "log")),
+    "PIDC": (("K_P", 2e3, 2e5, "log"), ("K_I", 2e4, 2e6, "log"), ("K_D", 5.0, 500.0, "log")),
+}
+
+
+def law_table(law: str):
+    import importlib
+    from controller_fmu import LAWS
+    if law not in LAWS:
+        raise ScenarioError(f"unknown controller {law!r}; registered: {', '.join(LAWS)}")
+    return importlib.import_module(LAWS[law].__module__).PARAMETERS
+
+
+def check_bounds(law: str) -> None:
+    """Each bound must be admissible for the law's table (raises ScenarioError)."""
+    table = {v.name: v for v in law_table(law)}
+    if law not in BOUNDS:
+        raise ScenarioError(f"controller {law!r} has no search bounds in usmforce.tune.BOUNDS")
+    for name, lo, hi, scale in BOUNDS[law]:
+        if name not in table:
+            raise ScenarioError(f"usmforce.tune.BOUNDS[{law!r}]: {law} has no parameter {name!r}")
+        for b in (lo, hi):
+            msg = table[name].check(b)
+            if msg:
+                raise ScenarioError(f"usmforce.tune.BOUNDS[{law!r}] {name}: bound {b!r} not admissible: {msg}")
+        if not lo < hi or (scale == "log" and lo <= 0):
+            raise ScenarioError(f"usmforce.tune.BOUNDS[{law!r}] {name}: need 0 < lo < hi for log scale, lo < hi")
+
+
+def population(budget: int) -> tuple:
+    """(P, G): members and generations for a budget of N simulations: P (G + 1) <= N."""
+    if isinstance(budget, bool) or not isinstance(budget, int) or budget < 10:
+        raise ScenarioError(f"--budget {budget!r}: need a whole number of simulations >= 10")
+    p = max(5, min(20, budget // 5))
+    return p, budget // p - 1
+
+
+# -- the objective, in the workers -----------------------------------------------------------------
+def task_objective(payload, key: str, spec: dict, gains: dict) -> dict:
+    t0 = time.perf_counter()
+    try:
+        _, m = simulate_spec(spec, gains)
+        e = m["measured"]["e_rms"]
+        return {"objective": e, "e_rms": e, "e_max": m["measured"]["e_max"], "error": None,
+                "wall_s": time.perf_counter() - t0}
+    except Exception as exc:  # rejected gains, divergence, non-finite metrics: penalised
+        return {"objective": PENALTY, "e_rms": None, "e_max": None, "error": f"{type(exc).__name__}: {exc}",
+                "wall_s": time.perf_counter() - t0}
+
+
+class Evaluator:
+    """Maps search vectors to gains, evaluates populations in parallel, caches every result."""
+
+    def __init__(self, law, spec, ex, cache: Path, echo=print):
+        self.law, self.spec, self.ex, self.cache, self.echo = law, spec, ex, cache, echo
+        self.bounds = BOUNDS[law]
+        self.names = [b[0] for b in self.bounds]
+        self.spec_digest = hashlib.sha256(canonical(spec).encode()).hexdigest()
+        self.known = {}
+        if cache.is_file():
+            for line in cache.read_text().splitlines():
+                try:
+                    rec = json.loads(line)
+                except json.JSONDecodeError:  # a line cut by a kill
+                    continue
+                self.known[rec["key"]] = rec
+        self.log = []          # every evaluation the optimiser asked for, in order
+        self.reused = 0
+        self.anchor = None     # (search vector, gains) of the starting point
+        self.t0 = time.perf_counter()
+
+    def search_bounds(self):
+        return [(math.log10(lo), math.log10(hi)) if s == "log" else (lo, hi) for _, lo, hi, s in self.bounds]
+
+    def to_gains(self, x) -> dict:
+        if self.anchor is not None and np.allclose(np.asarray(x, float), self.anchor[0], rtol=0.0, atol=1e-12):
+            return dict(self.anchor[1])  # the starting gains exactly (no log/exp round trip)
+        out = {}
+        for (name, lo, hi, s), v in zip(self.bounds, x):
+            g = 10.0 ** float(v) if s == "log" else float(v)
+            out[name] = min(max(g, lo), hi)
+        return out
+
+    def to_x(self, gains: dict) -> np.ndarray:
+        return np.array([math.log10(gains[n]) if s == "log" else gains[n] for n, _, _, s in self.bounds])
+
+    def _key(self, gains):
+        return hashlib.sha256(f"{self.spec_digest}:{canonical(gains)}".encode()).hexdigest()[:20]
+
+    def evaluate(self, gain_sets: list) -> list:
+        keys = [self._key(g) for g in gain_sets]
+        todo = {}
+        for k, g in zip(keys, gain_sets):
+            if k not in self.known and k not in todo:
+                todo[k] = g
+        self.reused += sum(1 for k in keys if k in self.known)
+        if todo:
+            with open(self.cache, "a") as fh:
+                for k, res, err in self.ex.imap(task_objective, [(k, (k, self.spec, g)) for k, g in todo.items()]):
+                    if err is not None:
+                        res = {"objective": PENALTY, "e_rms": None, "e_max": None, "error": err}
+                    rec = {"key": k, "gains": todo[k], **res}
+                    self.known[k] = rec
+                    fh.write(json.dumps(rec) + "\n")
+                    fh.flush()
+        out = []
+        for k in keys:
+            rec = self.known[k]
+            self.log.append(rec)
+            out.append(rec["objective"])
+        return out
+
+    def map(self, func, xs):
+        """The map-like scipy's differential_evolution calls for a population (func unused:
+        the population is evaluated by the batch engine, with the same objective)."""
+        values = self.evaluate([self.to_gains(x) for x in xs])
+        best = min(r["objective"] for r in self.log)
+        el = time.perf_counter() - self.t0
+        self.echo(f"  {len(self.log)} simulations, best e_rms {best:.6f} N, {len(self.log) / el:.1f} sim/s"
+                  + (f" ({self.reused} from the cache)" if self.reused else ""))
+        return values
+
+    def __call__(self, x):  # pragma: no cover - only used without workers
+        return self.evaluate([self.to_gains(x)])[0]
+
+
+@dataclass
+class TuneResult:
+    law: str
+    ssv: Path
+    start_gains: dict
+    start_objective: float
+    best_gains: dict
+    best_objective: float
+    evaluations: int
+    fmu_e_rms: float | None
+    summary: dict
+
+
+def _write_ssv(law: str, gains: dict, path: Path) -> None:
+    from lxml import etree
+    from .ssp import ssv_tree
+    tree = ssv_tree(f"{law}_tuned", law_table(law), only=gains)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_bytes(etree.tostring(tree, pretty_print=True, xml_declaration=True, encoding="UTF-8"))
+    tmp.replace(path)
+
+
+def tune(law: str, scenario: str, budget: int, out=None, workers=None, scheduler=None, seed: int = 1,
+         check_fmu: bool = True, echo=print) -> TuneResult:
+    from scipy.optimize import differential_evolution
+    from scipy.stats import qmc
+    from .scenario import load, resolve
+    check_bounds(law)
+    p, g = population(budget)
+    sc_path = resolve(scenario)
+    sc = load(sc_path)
+    if sc.controller_fmu is not None:
+        raise ScenarioError(f"{sc_path}: tuning runs the registered laws; drop 'controller_fmu'")
+    sc.variant = law
+    spec = core_spec(sc)
+    out = Path(out) if out else TUNED / f"{law}.ssv"
+    if out.suffix != ".ssv":
+        raise ScenarioError(f"--out {out}: the tuned parameter set is written as an .ssv file")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    stem = out.with_suffix("")
+    table = {v.name: v.start for v in law_table(law)}
+    start = {n: float(spec["law"].get(n, table[n])) for n, *_ in BOUNDS[law]}
+    clipped = {n: start[n] for n, lo, hi, _ in BOUNDS[law] if not lo <= start[n] <= hi}
+    start_in = {n: min(max(start[n], lo), hi) for n, lo, hi, _ in BOUNDS[law]}
+    echo(f"tune {law} on {sc_path.name}: {len(start)} gains, budget {budget} simulations = population {p} x "
+         f"{g + 1} generations ({p * (g + 1)} simulations), seed {seed}")
+    if clipped:
+        echo(f"  starting gains outside the search bounds, clipped: {clipped}")
+    ex = executor(workers, scheduler)
+    echo(f"  on {ex.description}; objective: measured e_rms over {spec['window']} s (in-process cores)")
+    t0 = time.perf_counter()
+    try:
+        ev = Evaluator(law, spec, ex, Path(f"{stem}.evals.jsonl"), echo)
+        lo_hi = ev.search_bounds()
+        unit = qmc.LatinHypercube(d=len(lo_hi), seed=seed).random(p)
+        init = np.array([lo for lo, _ in lo_hi]) + unit * np.array([hi - lo for lo, hi in lo_hi])
+        init[0] = ev.to_x(start_in)
+        ev.anchor = (init[0].copy(), start_in)
+        res = differential_evolution(ev, lo_hi, init=init, maxiter=g, tol=0.0, atol=0.0, polish=False,
+                                     updating="deferred", workers=ev.map, seed=seed, strategy="best1bin",
+                                     mutation=(0.5, 1.0), recombination=0.7)
+    finally:
+        ex.close()
+    wall = time.perf_counter() - t0
+    start_obj = ev.log[0]["objective"]  # member 0 of the initial population: the starting gains
+    if ev.log[0]["gains"] != start_in:  # pragma: no cover - scipy changed its evaluation order
+        raise RuntimeError("differential_evolution did not evaluate the starting gains first")
+    best_rec = min(ev.log, key=lambda r: r["objective"])
+    best = best_rec["gains"]
+    if ev.to_gains(res.x) != best and res.fun < best_rec["objective"]:  # pragma: no cover - defensive
+        best = ev.to_gains(res.x)
+    _write_ssv(law, best, out)
+    summary = {
+        "law": law, "scenario": str(sc_path), "objective": "measured e_rms [N] over the metrics window",
+        "window": spec["window"], "engine": "in-process cores (usmforce.inprocess)", "optimiser":
+            "scipy.optimize.differential_evolution best1bin, mutation (0.5, 1), recombination 0.7, tol 0, no polish",
+        "budget": budget, "population": p, "generations": g + 1, "simulations": len(ev.log),
+        "reused_from_cache": ev.reused, "seed": seed, "penalty": PENALTY,
+        "failed_simulations": sum(1 for r in ev.log if r["error"]),
+        "bounds": {n: {"lo": lo, "hi": hi, "scale": s} for n, lo, hi, s in BOUNDS[law]},
+        "start_gains": start, "start_objective": start_obj, "best_gains": best,
+        "best_objective": best_rec["objective"], "best_e_max": best_rec["e_max"], "wall_s": wall,
+        "ssv": str(out),
+    }
+    fmu_e = None
+    if check_fmu:
+        fmu_e = _check_with_fmus(sc, out, stem, echo)
+        summary["fmu_check"] = {"e_rms": fmu_e, "equal": fmu_e == best_rec["objective"],
+                                "folder": f"{stem}.check"}
+        if fmu_e is not None and fmu_e != best_rec["objective"]:
+            echo(f"  WARNING: the FMU co-simulation gives e_rms {fmu_e!r} N, the in-process loop "
+                 f"{best_rec['objective']!r} N: the built FMUs differ from the controller sources (rebuild)")
+    Path(f"{stem}.tune.json").write_text(json.dumps(summary, indent=2) + "\n")
+    echo(f"{law}: e_rms {start_obj:.6f} N with the starting gains -> {best_rec['objective']:.6f} N tuned "
+         f"({len(ev.log)} simulations, {wall:.0f} s); wrote {out}")
+    return TuneResult(law, out, start, start_obj, best, best_rec["objective"], len(ev.log), fmu_e, summary)
+
+
+def _check_with_fmus(sc, ssv: Path, stem: Path, echo):
+    """Re-run the tuned gains as a co-simulation of the FMUs, from the written .ssv."""
+    from .run import RunError, run_scenario
+    check = Path(f"{stem}.check")
+    sc.parameter_sets = {**sc.parameter_sets, "controller": list(sc.parameter_sets.get("controller", [])) + [str(ssv)]}
+    sc.name = "tuned"
+    try:
+        o = run_scenario(sc, check)
+    except RunError as exc:
+        echo(f"  FMU check failed: {exc}")
+        return None
+    e = o.metrics["measured"]["e_rms"]
+    echo(f"  FMU co-simulation of the tuned gains: e_rms {e:.6f} N ({check / 'tuned'})")
+    return e
