@@ -40,9 +40,9 @@ Implementation notes
 - Initial conditions (bumpless: at t = 0 the law starts on the sliding manifold):
   sigma_1(0) = 0 (z(0) subtracted in (19)), chi_1 = chi_2 = int chi_2 = int K_s^ sign(eps) = 0,
   e_l(0) = 0, K_s^(0) = K_s0, differentiator (x(0), v0, 0) with v0 = 0 unless `reset(v0=...)`.
-- Anti-windup: conditional integration of all integrators together (sigma, chi_1, chi_2,
-  int chi_2, int K_s^ sign(eps)) - see controller_fmu.common; the adaptation K_s^ is frozen
-  whenever the unsaturated u exceeds u_max.
+- Anti-windup: conditional integration of each integrator (sigma, chi_1, chi_2, int chi_2,
+  int K_s^ sign(eps)), see controller_fmu.common; the adaptation K_s^ is frozen whenever the
+  unsaturated u exceeds u_max.
 
 Notation
 | symbol        | code        | unit                 | meaning                                      |
@@ -187,18 +187,26 @@ class BCITSMC:
         I_K = self.I_K + h * self.K_s_hat * sign(eps)
         u_max = p["u_max"]
         saturated = abs(u_un) > u_max
-        accept = True
         if saturated:
-            s1 = k_1 * (z - self.z0) + I_s
-            ph = -xi_1 * s1 - lambda_1 * chi_1
-            c2 = s1 + J
-            u_t = u_ff - I_K / b - g * (z + k_2 * sz - ph + chi_1 + xi_2 * c2 + lambda_2 * X_2)
-            accept = (u_t - u_un) * u_un <= 0.0   # conditional integration
+            # conditional integration, per integrator: du/d(state) is negative for every one of
+            # them (du/dI_K = -1/b, du/dI_s = -g (xi_1 + xi_2), du/dchi_1 = -g (lambda_1 + 1),
+            # du/dJ = -g xi_2, du/dX_2 = -g lambda_2), so an update is kept only if it does not
+            # decrease the state when u is above +u_max (or increase it below -u_max)
+            ok = lambda new, old: (new - old) * u_un >= 0.0
+            if ok(I_s, self.I_s):
+                self.I_s = I_s
+            if ok(chi_1, self.chi_1):
+                self.chi_1 = chi_1
+            if ok(J, self.J):
+                self.J = J
+            if ok(X_2, self.X_2):
+                self.X_2 = X_2
+            if ok(I_K, self.I_K):
+                self.I_K = I_K
         else:
+            self.I_s, self.chi_1, self.J, self.X_2, self.I_K = I_s, chi_1, J, X_2, I_K
             self.K_s_hat = project(self.K_s_hat + h * p["gamma"] * k_1 / m_n * abs(eps),
                                    p["K_s_min"], p["K_s_max"])          # (33), (41)
-        if accept:
-            self.I_s, self.chi_1, self.J, self.X_2, self.I_K = I_s, chi_1, J, X_2, I_K
         imp.advance(e_p, e_f, h)                                # (42)
         self._h_prev = h
 

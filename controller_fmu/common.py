@@ -25,10 +25,11 @@ Conventions of every law (see docs/controllers.md)
   with their integrands at t_k (forward Euler; a pure integral is stable for every h), linear
   filters by their exact update; the differentiator incorporates the new sample at t_k with the
   interval h of the previous call.
-- Anti-windup (conditional integration, all integrators of a law together): when the
-  unsaturated output exceeds u_max and advancing the integrator states would move the
-  unsaturated output further in the direction of saturation, the integrator (and adaptive-gain)
-  updates of that step are discarded. Filters and the differentiator always run.
+- Anti-windup (conditional integration, per integrator): when the unsaturated output exceeds
+  u_max, the update of an integrator state over the step is discarded if its own effect on u
+  (partial derivative of u times the increment) points further into saturation; adaptive gains
+  are frozen. Testing each state separately (not the whole vector at once) avoids a deadlock in
+  which one state's push holds all the others frozen. Filters and the differentiator always run.
 """
 from __future__ import annotations
 
@@ -261,17 +262,6 @@ def check_common(p: dict) -> None:
 def check_step(h: float) -> None:
     if not (h > 0.0 and math.isfinite(h)):
         raise ValueError(f"sample time h = {h!r} s must be positive and finite")
-
-
-def tuned(params: tuple, values: dict, source: str) -> tuple:
-    """Return a copy of a table with new start values and a common source for the given names."""
-    out = []
-    for v in params:
-        if v.name in values:
-            v = Var(v.name, v.causality, v.unit, float(values[v.name]), v.description, source,
-                    v.lo, v.hi, v.lo_open, v.hi_open, v.type)
-        out.append(v)
-    return tuple(out)
 
 
 def io_variables() -> tuple:

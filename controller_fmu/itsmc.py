@@ -133,9 +133,10 @@ class ITSMC:
         u_max = p["u_max"]
         saturated = abs(u_un) > u_max
         if saturated:
-            s_t = sign(k_1 * (z - self.z0) + I_s)
-            u_t = u_rest - self.K_s_hat * s_t / b
-            if (u_t - u_un) * u_un <= 0.0:                      # conditional integration
+            # conditional integration: sigma enters u only through -K_s^ sign(sigma)/b, so an
+            # increase of sigma pushes u down; integrate only if that does not deepen saturation
+            # (testing u itself would let sigma wind up while its sign is fixed)
+            if -(I_s - self.I_s) * u_un <= 0.0:
                 self.I_s = I_s
         else:
             self.I_s = I_s

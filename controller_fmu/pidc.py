@@ -20,8 +20,9 @@ Initial conditions (bumpless): x_r(0) = x(0), x_r'(0) = 0, so e(0) = 0; the inte
 int e = -(k_n x(0) + f(0)) / (b_n K_I) so that u(0) equals the nominal static holding voltage
 (k_n x + f)/b_n of model (2) (0 when K_I = 0).
 
-Anti-windup: conditional integration of the PID integral and the reference model together
-(the reference model integrates the force error when k_i = 0).
+Anti-windup: conditional integration of the PID integral and of each reference-model state
+(the reference model integrates the force error when k_i = 0): while |u| > u_max a state's
+update is discarded if its own effect on u points further into saturation.
 
 Notation
 | symbol   | code      | unit      | meaning                               |
@@ -113,11 +114,15 @@ class PIDC:
         x_r, v_r = self._reference_step(self.x_r, self.v_r, e_f, h)
         u_max = p["u_max"]
         saturated = abs(u_un) > u_max
-        accept = True
         if saturated:
-            u_t = -K_P * (x - x_r) - K_I * I_e - K_D * (v - v_r)
-            accept = (u_t - u_un) * u_un <= 0.0                   # conditional integration
-        if accept:
+            # conditional integration per state: du/dI_e = -K_I, du/dx_r = K_P, du/dv_r = K_D
+            if -K_I * (I_e - self.I_e) * u_un <= 0.0:
+                self.I_e = I_e
+            if K_P * (x_r - self.x_r) * u_un <= 0.0:
+                self.x_r = x_r
+            if K_D * (v_r - self.v_r) * u_un <= 0.0:
+                self.v_r = v_r
+        else:
             self.I_e, self.x_r, self.v_r = I_e, x_r, v_r
         self._h_prev = h
         u = saturate(u_un, u_max)

@@ -100,11 +100,13 @@ class SMCC:
         u_max = p["u_max"]
         saturated = abs(u_un) > u_max
         if saturated:
-            # same signals, advanced state: sigma and xi' both change with xi
-            s_t = v + xi
-            u_t = ((p["c_n"] * v + p["k_n"] * x + f - p["k_s"] * s_t - p["d"] * sign(s_t)) / b
-                   - m_n / b * (-alpha * xi + w))
-            if (u_t - u_un) * u_un <= 0.0:                        # conditional integration
+            # conditional integration: the change of xi moves u through the linear terms
+            # (-k_s + m_n alpha) dxi / b and, in direction, through -d sign(sigma); update xi only
+            # if neither deepens the saturation
+            dxi_ = xi - self.xi
+            du_lin = (-p["k_s"] + m_n * alpha) * dxi_ / b
+            du_sw = -p["d"] * dxi_
+            if du_lin * u_un <= 0.0 and du_sw * u_un <= 0.0:
                 self.xi = xi
         else:
             self.xi = xi
