@@ -20,7 +20,8 @@ def excitation(t: float) -> float:
 
 
 def trajectory(h_max: float, stop: float = 2.0, H: float = 1e-3):
-    st = USMStage({"h_max": h_max, "f_noise": 0.0, "x_resolution": 0.0})
+    # the retraction goes beyond the stage's 19 mm travel: widened, the integrator is what is measured
+    st = USMStage({"h_max": h_max, "f_noise": 0.0, "x_resolution": 0.0, "x_min": -0.1, "x_max": 0.1})
     xs, fs = [], []
     for k in range(int(round(stop / H))):
         st.step(k * H, H, excitation(k * H))

@@ -49,6 +49,10 @@ With friction and hysteresis off this is plain RK4. Measured against h_max = 1 u
 (`python -m plant_fmu.accuracy`, all effects on, stick-slip, contact and free motion at up to
 0.3 m/s): the default h_max = 0.2 ms keeps |x error| <= 9e-8 m (below the 0.3 um encoder step)
 and |f_e error| <= 2e-5 N (below the 0.45 mN force-converter step); see docs/plant.md.
+
+Divergence: after every communication step the true position must lie within the stage travel
+[x_min, x_max] and the true contact force within the sensor range f_range; otherwise `step`
+raises `DivergenceError` ("diverged: ..."): the run has left the modelled, physical regime.
 """
 from __future__ import annotations
 
@@ -149,6 +153,11 @@ PARAMETERS = (
     # numerics
     Var("h_max", PARAMETER, "s", 2.0e-4, "largest inner integration step",
         "measured: python -m plant_fmu.accuracy (docs/plant.md)", lo=0.0, lo_open=True, hi=1e-3),
+    # stage travel: a position outside it means the simulation diverged
+    Var("x_min", PARAMETER, "m", -9.5e-3, "lower end of the stage travel",
+        "datasheet: PI M-663 travel range 19 mm; choice: centred on the membrane surface x_e = 0"),
+    Var("x_max", PARAMETER, "m", 9.5e-3, "upper end of the stage travel",
+        "datasheet: PI M-663 travel range 19 mm; choice: centred on the membrane surface x_e = 0"),
 )
 
 INPUTS = (
@@ -174,7 +183,15 @@ def validate(values: dict) -> dict:
         raise ParameterError(f"F_c = {p['F_c']!r} N: with static friction F_s > 0 the Coulomb level F_c must be > 0")
     if friction and p["F_s"] < p["F_c"]:
         raise ParameterError(f"F_s = {p['F_s']!r} N must be >= F_c = {p['F_c']!r} N (static friction at least Coulomb)")
+    if not p["x_min"] < p["x_max"]:
+        raise ParameterError(f"stage travel: x_min = {p['x_min']!r} m must be < x_max = {p['x_max']!r} m")
+    if not p["x_min"] <= p["x0"] <= p["x_max"]:
+        raise ParameterError(f"x0 = {p['x0']!r} m is outside the stage travel [{p['x_min']!r}, {p['x_max']!r}] m")
     return p
+
+
+class DivergenceError(ArithmeticError):
+    """The simulated stage left its travel or the contact force left the sensor range."""
 
 
 class USMStage:
@@ -277,6 +294,12 @@ class USMStage:
         self.x, self.v, self.z, self.w = x, v, z, w
         self.f_dist = f_dist
         self.sample(t + H)
+        if not p["x_min"] <= x <= p["x_max"]:
+            raise DivergenceError(f"diverged: position x = {x!r} m at t = {t + H:.6g} s beyond the stage travel "
+                                  f"[{p['x_min']!r}, {p['x_max']!r}] m")
+        if not self.f_true <= p["f_range"]:
+            raise DivergenceError(f"diverged: contact force f = {self.f_true!r} N at t = {t + H:.6g} s beyond the "
+                                  f"sensor range +/- {p['f_range']!r} N")
 
     def sample(self, t: float) -> None:
         """Sensor models at a communication point."""

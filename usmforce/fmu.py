@@ -59,6 +59,12 @@ class FmuInstance:
             if self.md.coSimulation is None:
                 raise FmuError(f"{self.path}: not a co-simulation FMU")
             self.variables = {v.name: v for v in self.md.modelVariables}
+            from fmpy import platform, sharedLibraryExtension
+            binary = Path("binaries", platform, self.md.coSimulation.modelIdentifier + sharedLibraryExtension)
+            if not (self._tmp / binary).is_file():
+                have = sorted(p.name for p in (self._tmp / "binaries").iterdir()) if (self._tmp / "binaries").is_dir() else []
+                raise FmuError(f"{self.path}: has no binary for this platform ({binary.as_posix()} missing; "
+                               f"binaries for: {', '.join(have) or 'none'})")
             try:
                 self._fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=str(self._tmp),
                                       modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
@@ -92,8 +98,9 @@ class FmuInstance:
     def _explain(self, call: str, t: float | None) -> str:
         when = "" if t is None else f" at t = {t:.6g} s"
         # pythonfmu adds its own "Fatal py exception encountered: [call] ..." after the FMU's reason
-        last = [" ".join(m.split()) for s, m in self.messages
-                if s in ("error", "fatal", "warning") and "Fatal py exception encountered" not in m][-3:]
+        bad = [" ".join(m.split()) for s, m in self.messages if s in ("error", "fatal", "warning")]
+        # ... which is the only reason given by a pythonfmu FMU that raised without logging one
+        last = ([m for m in bad if "Fatal py exception encountered" not in m] or bad)[-3:]
         why = ("; FMU says: " + " | ".join(last)) if last else ""
         return f"FMU {self.name!r} ({self.path.name}): {call} failed{when}{why}"
 

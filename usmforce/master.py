@@ -230,16 +230,19 @@ def _read(u: _Unit, t: float) -> None:
             raise u.inst.step_failed(status, t, "fmi2GetReal")
         if not math.isfinite(sum(u.out)):
             bad = [n for n, v in zip(u.out_names, u.out) if not math.isfinite(v)]
-            raise _Fault(f"FMU {u.spec.name!r} produced a non-finite {', '.join(bad)} at t = {t:.6g} s")
+            raise _Fault(f"FMU {u.spec.name!r} ({Path(u.spec.fmu).name}) produced a non-finite "
+                         f"{', '.join(f'{n} = {v!r}' for n, v in zip(u.out_names, u.out) if n in bad)} at t = {t:.6g} s")
 
 
-def _step_read(u: _Unit, t: float, h: float) -> None:
+def _step_read(u: _Unit, t: float, h: float, t_out: float | None = None) -> None:
+    """Step over [t, t + h) and read the outputs; t_out is the time they are recorded at (default t + h)."""
     status = u.do_step(u.c, t, h, 1)
     if status > 1:
         raise u.inst.step_failed(status, t)
-    _read(u, t + h)
+    _read(u, t + h if t_out is None else t_out)
 
 
 def _exchange_step(u: _Unit, t: float, h: float) -> None:
     _set_inputs(u, t)
-    _step_read(u, t, h)
+    # Gauss-Seidel: a feedthrough unit's output (the controller's u_k) belongs to row k, t_k
+    _step_read(u, t, h, t if u.feedthrough else t + h)

@@ -56,17 +56,24 @@ def read_csv(path: Path):
     return names, data
 
 
-def _overrides(sc: Scenario, folder: SspFolder) -> dict:
-    """Parameter sets (in order), then the scenario's own overrides, per component."""
+def _overrides(sc: Scenario, folder: SspFolder, origins: dict | None = None) -> dict:
+    """Parameter sets (in order), then the scenario's own overrides, per component.
+
+    origins, if given, is filled with component -> {parameter: .ssv file} for error messages."""
     out = {}
+    origins = {} if origins is None else origins
     for comp, names in sc.parameter_sets.items():
         for name in names:
             path = Path(name) if name.endswith(".ssv") else folder.root / "resources" / f"{name}.ssv"
             if not path.is_file():
                 raise ScenarioError(f"{sc.path}: parameter set {name!r} for {comp!r}: no such .ssv ({path})")
-            out.setdefault(comp, {}).update(read_ssv(path))
+            values = read_ssv(path)
+            out.setdefault(comp, {}).update(values)
+            origins.setdefault(comp, {}).update(dict.fromkeys(values, path))
     for comp, values in sc.overrides.items():
         out.setdefault(comp, {}).update(values)
+        for name in values:
+            origins.get(comp, {}).pop(name, None)
     return out
 
 
@@ -74,7 +81,11 @@ def simulate_scenario(sc: Scenario, progress=None):
     """Run a scenario; returns the master's Result (raises SimulationError with partial rows)."""
     with SspFolder(sc.system) as folder:
         desc = folder.ssd(sc.variant if sc.controller_fmu is None else None)
-        specs = component_specs(desc, _overrides(sc, folder), controller_fmu=sc.controller_fmu)
+        # a controller_fmu from elsewhere gets its own defaults, not the SSD variant's gain set
+        origins = {}
+        overrides = _overrides(sc, folder, origins)
+        specs = component_specs(desc, overrides, controller_fmu=sc.controller_fmu,
+                                keep_bindings=sc.controller_fmu is None, origins=origins)
         return simulate(specs, sc.stop_time, sc.step_size, mode=sc.mode, record=sc.record, progress=progress)
 
 
@@ -92,7 +103,7 @@ def run_scenario(sc: Scenario, out_dir: Path, progress=None) -> Outcome:
         except SimulationError as exc:
             write_csv(tmp / "timeseries.csv", exc.result.names, exc.result.data)
             kept = f" ({len(exc.result.data)} rows kept in {failed})" if len(exc.result.data) else ""
-            raise RunError(f"scenario {sc.name!r}: {exc}{kept}") from None
+            raise RunError(f"scenario {sc.name!r} ({sc.path}): {exc}{kept}") from None
         except (FmuError, SspError, ScenarioError, ValueError) as exc:
             raise RunError(f"scenario {sc.name!r} ({sc.path}): {exc}") from None
         wall = time.perf_counter() - t0

@@ -108,11 +108,16 @@ def ssd_tree(variant: str, law_table, plant_table, ref_table):
         ue = etree.SubElement(units, _q("ssc", "Unit"), name=u)
         etree.SubElement(ue, _q("ssc", "BaseUnit"), {k: str(e) for k, e in BASE_UNITS[u].items()})
     de = etree.SubElement(root, _q("ssd", "DefaultExperiment"), startTime="0.0", stopTime=repr(STOP))
-    # libcosim's fixed-step algorithm (its ssp_parser reads it from the default experiment)
+    # libcosim's fixed-step algorithm (its ssp_parser reads it from the default experiment). The
+    # osp namespace is declared on the Annotation: libcosim (boost property_tree) takes every
+    # attribute of osp:Algorithm, xmlns:osp too, for an algorithm element ("Unknown algorithm").
     ann = etree.SubElement(etree.SubElement(de, _q("ssd", "Annotations")), _q("ssc", "Annotation"),
-                           type="com.opensimulationplatform")
-    algo = etree.SubElement(ann, _q("osp", "Algorithm"), nsmap={"osp": NS["osp"]})
-    etree.SubElement(algo, _q("osp", "FixedStepAlgorithm"), baseStepSize=repr(STEP))
+                           type="com.opensimulationplatform", nsmap={"osp": NS["osp"]})
+    algo = etree.SubElement(ann, _q("osp", "Algorithm"))
+    # numWorkerThreads 0: libcosim steps the FMUs in its own thread. pythonfmu FMUs share one
+    # interpreter (no gain from threads), and libcosim 0.11 aborts the process (std::terminate)
+    # when an FMU fails in a worker thread during initialisation, e.g. on an invalid parameter.
+    etree.SubElement(algo, _q("osp", "FixedStepAlgorithm"), baseStepSize=repr(STEP), numWorkerThreads="0")
     return root
 
 
@@ -188,6 +193,7 @@ class Component:
     source: Path
     parameters: dict = field(default_factory=dict)   # name -> value, from the bindings, in order
     connectors: dict = field(default_factory=dict)   # name -> (kind, unit)
+    origins: dict = field(default_factory=dict)      # parameter name -> the file that set it
 
 
 @dataclass
@@ -256,9 +262,13 @@ def read_ssd(path: Path) -> SystemDescription:
             comp.connectors[conn.get("name")] = (conn.get("kind"), None if real is None else real.get("unit"))
         for b in c.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
             if b.get("source"):
-                comp.parameters.update(read_ssv(base / b.get("source")))
+                values = read_ssv(base / b.get("source"))
+                comp.parameters.update(values)
+                comp.origins.update(dict.fromkeys(values, base / b.get("source")))
             for inline in b.findall("ssd:ParameterValues/ssv:ParameterSet", NS):
-                comp.parameters.update(_parameters(inline, path))
+                values = _parameters(inline, path)
+                comp.parameters.update(values)
+                comp.origins.update(dict.fromkeys(values, path))
         comps[name] = comp
     connections = []
     for e in system.findall("ssd:Connections/ssd:Connection", NS):

@@ -6,6 +6,7 @@ scenario that sets a variable the FMU does not have is an error that names both.
 """
 from __future__ import annotations
 
+import zipfile
 from pathlib import Path
 
 from fmpy import read_model_description
@@ -19,6 +20,10 @@ CONTROLLER_INTERFACE = {"x": ("input", "m"), "f": ("input", "N"), "f_ref": ("inp
 
 
 def model_variables(fmu: Path) -> dict:
+    if not Path(fmu).is_file():
+        raise FmuError(f"{fmu}: no such FMU file")
+    if not zipfile.is_zipfile(fmu):
+        raise FmuError(f"{fmu}: not a zip archive (an FMU must be a zip file)")
     try:
         md = read_model_description(str(fmu))
     except Exception as exc:
@@ -45,9 +50,14 @@ def check_controller_interface(fmu: Path) -> None:
 
 
 def component_specs(desc: SystemDescription, overrides: dict | None = None,
-                    controller_fmu: Path | None = None, keep_bindings: bool = True) -> list[ComponentSpec]:
-    """ComponentSpecs in SSD order; `controller_fmu` replaces the controller component's FMU."""
+                    controller_fmu: Path | None = None, keep_bindings: bool = True,
+                    origins: dict | None = None) -> list[ComponentSpec]:
+    """ComponentSpecs in SSD order; `controller_fmu` replaces the controller component's FMU.
+
+    origins: component -> {parameter: file} for overrides that came from a .ssv (named in errors).
+    """
     overrides = overrides or {}
+    origins = origins or {}
     for comp in overrides:
         if comp not in desc.components:
             raise SspError(f"overrides name the unknown component {comp!r}; components: {', '.join(desc.components)}")
@@ -68,12 +78,14 @@ def component_specs(desc: SystemDescription, overrides: dict | None = None,
         variables = model_variables(fmu)
         for pname, value in params.items():
             if pname not in variables:
-                raise SspError(f"{desc.path}: a parameter binding of component {name!r} sets {pname!r}, "
-                               f"which {fmu.name} does not have")
+                raise SspError(f"{desc.path}: a parameter binding of component {name!r} "
+                               f"({comp.origins.get(pname, desc.path)}) sets {pname!r}, which {fmu.name} does not have")
         for pname, value in overrides.get(name, {}).items():
             v = variables.get(pname)
             if v is None or v.causality != "parameter":
-                raise SspError(f"override {name}.{pname}: {fmu.name} has no parameter {pname!r}")
+                origin = origins.get(name, {}).get(pname)
+                where = f" (set by {origin})" if origin else ""
+                raise SspError(f"override {name}.{pname}{where}: {fmu.name} has no parameter {pname!r}")
             params[pname] = value
         outputs = [c for c, (kind, _) in comp.connectors.items() if kind == "output"]
         for c in outputs + [i[0] for i in inputs[name]]:

@@ -130,7 +130,8 @@ def test_libpython_loaded_rtld_local_does_not_help(host, plant, libpython):
 # Nominal plant with every effect on (friction, hysteresis, disturbance, noise, quantisation), a
 # few parameters changed so that start values are seen to pass through, and a scripted drive
 # that presses into the membrane, oscillates and retracts.
-PARAMS = {"seed": 11, "f_noise": 2e-3, "c": 5.5, "x0": stage.X0_PRELOAD + 1e-5, "adc_bits": 14}
+PARAMS = {"seed": 11, "f_noise": 2e-3, "c": 5.5, "x0": stage.X0_PRELOAD + 1e-5, "adc_bits": 14,
+          "x_min": -0.1, "x_max": 0.1}  # the retraction goes beyond the 19 mm travel, on purpose
 STEPS = 1500
 
 

@@ -14,7 +14,8 @@ from plant_fmu.reference import smoothstep
 from usmforce.fmu import FmuError, FmuInstance
 
 IDEAL = {"F_c": 0.0, "F_s": 0.0, "f_h_max": 0.0, "f_d_max": 0.0, "f_noise": 0.0,
-         "x_resolution": 0.0, "adc_bits": 0}
+         "x_resolution": 0.0, "adc_bits": 0,
+         "x_min": -1.0, "x_max": 1.0}  # strokes longer than the M-663's 19 mm travel, on purpose
 P = stage.validate({})  # nominal values
 
 
