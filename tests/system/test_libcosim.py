@@ -1,0 +1,146 @@
+"""libcosim (Open Simulation Platform, via libcosimpy) runs the project's SSP; compared with the
+project's master in Jacobi mode (libcosim's fixed-step algorithm is Jacobi) bit for bit.
+
+At h = 1 ms the two masters pass different times to fmi2DoStep: the master t_k = k*h (double
+product) and the constant h; libcosim t_k = (k * 10^6 ns) / 10^9 (correctly rounded k/1000) and
+h_k = t_(k+1) - t_k (its to_double_duration), which differ from the master's in the last bit for
+some k (first at k = 8: h_8 = 0.0009999999999999992). The 1 ms test shows that this is the whole
+difference: each run equals, bit for bit, the Jacobi loop of the pure cores on its own time grid.
+At h = 2^-9 s = 1 953 125 ns both grids are exact, and the two masters agree bit for bit.
+
+libcosimpy runs in this process, next to FMPy (the project's master): the FMUs' Python modules
+go into the same interpreter; the build's unique package prefixes make that work (tested here by
+doing it, in both orders, many times).
+"""
+from __future__ import annotations
+
+import itertools
+import os
+
+import numpy as np
+import pytest
+
+from controller_fmu import LAWS
+from plant_fmu.reference import ForceReference
+from plant_fmu.stage import USMStage
+from usmforce.libcosim import annotated_algorithm, simulate_libcosim
+from usmforce.master import SimulationError, simulate
+from usmforce.run import _overrides, load_suite
+from usmforce.ssp import ARCHIVE, SSP_DIR, SspFolder
+from usmforce.system import component_specs
+
+H_NS = 1_000_000          # 1 ms, the paper's sampling time, in libcosim's nanoseconds
+H2 = 2.0 ** -9            # 1.953125 ms = 1 953 125 ns: t_k and h exact in binary and in ns
+CONTROLLERS = ("BCITSMC", "ITSMC", "SMCC", "PIDC")
+
+
+def _table2(run_id: str):
+    for _, _, runs in load_suite("table2"):
+        for rid, _, sc in runs:
+            if rid == run_id:
+                with SspFolder(sc.system) as folder:
+                    return sc, _overrides(sc, folder)
+    raise KeyError(run_id)
+
+
+def _master(overrides, stop, step, variant=None, system=SSP_DIR, **kw):
+    with SspFolder(system) as folder:
+        specs = component_specs(folder.ssd(variant), overrides, **kw)
+    return simulate(specs, stop, step, mode="jacobi"), {s.name: s.parameters for s in specs}
+
+
+def _jacobi_cores(law, params, t, h):
+    """The Jacobi loop of the pure cores, FMU semantics, on times t[k] with step sizes h[k]."""
+    ref, plant, ctrl = ForceReference(params["reference"]), USMStage(params["plant"]), LAWS[law](params["controller"])
+    n = len(t) - 1
+    rows = np.empty((n + 1, 8))
+    r, u_prev = ref.value(t[0]), 0.0            # the reference publishes value(start); u starts at 0 V
+    for k in range(n + 1):
+        u = u_prev                              # Jacobi: the plant gets the command of the last exchange
+        rows[k] = (t[k], r, u, plant.x_meas, plant.f_meas, plant.x_true, plant.v_true, plant.f_true)
+        if k == n:
+            break
+        u_prev = ctrl.step(h[k], plant.x_meas, plant.f_meas, r)
+        plant.step(t[k], h[k], u)
+        r = ref.value(t[k] + h[k])              # ForceReference.step: value(current time + step size)
+    return rows
+
+
+def test_table2_run_in_libcosim_equals_the_jacobi_master_up_to_the_time_grid():
+    sc, ov = _table2("table2_ITSMC_1Hz")
+    stop, n = 3.0, 3000
+    lc = simulate_libcosim(SSP_DIR, variant=sc.variant, stop=stop, step=sc.step_size, overrides=ov)
+    ma, params = _master(ov, stop, sc.step_size, sc.variant)
+    assert lc.names == ma.names and lc.data.shape == ma.data.shape == (n + 1, 8)
+    assert np.array_equal(lc.time, ma.time)
+    # the two grids, as each master hands them to fmi2DoStep
+    t_lc = (np.arange(n + 1) * H_NS) / 1e9
+    h_lc = np.diff(t_lc)
+    t_ma = np.arange(n + 1) * sc.step_size
+    h_ma = np.full(n, sc.step_size)
+    first = int(np.argmax((t_lc[:-1] != t_ma[:-1]) | (h_lc != h_ma)))
+    assert first == 8
+    # identical rows as long as the grids are identical (row k + 1 comes from the step at t_k) ...
+    assert np.array_equal(lc.data[:first + 1], ma.data[:first + 1])
+    # ... and each run is exactly the Jacobi loop on its own grid: nothing else differs
+    assert np.array_equal(lc.data[:, 1:], _jacobi_cores(sc.variant, params, t_lc, h_lc)[:, 1:])
+    assert np.array_equal(ma.data, _jacobi_cores(sc.variant, params, t_ma, h_ma))
+
+
+@pytest.mark.parametrize("law", CONTROLLERS)
+def test_each_variant_of_the_archive_agrees_bit_for_bit(law):
+    _, ov = _table2(f"table2_{law}_1Hz")
+    lc = simulate_libcosim(SSP_DIR / ARCHIVE, variant=law, stop=1.0, step=H2, overrides=ov)
+    ma, _ = _master(ov, 1.0, H2, law)
+    assert lc.names == ma.names
+    assert np.array_equal(lc.data, ma.data)
+
+
+def test_changing_the_controller_source_swaps_the_controller_in_libcosim():
+    u = {}
+    for law in CONTROLLERS:
+        _, ov = _table2(f"table2_{law}_1Hz")
+        fmu = SSP_DIR / "resources" / f"{law}.fmu"
+        # SystemStructure.ssd is the BCITSMC variant; its controller's source becomes `fmu`
+        lc = simulate_libcosim(SSP_DIR, controller_fmu=fmu, keep_bindings=False, stop=1.5, step=H2, overrides=ov)
+        ma, _ = _master(ov, 1.5, H2, controller_fmu=fmu, keep_bindings=False)
+        assert np.array_equal(lc.data, ma.data), law
+        u[law] = lc.column("controller.u")
+    for a, b in itertools.combinations(CONTROLLERS, 2):  # four different controllers really ran
+        assert not np.array_equal(u[a], u[b]), (a, b)
+
+
+def test_the_archive_runs_unchanged_with_libcosims_own_step_and_bindings():
+    archive = SSP_DIR / ARCHIVE
+    with SspFolder(archive) as folder:
+        assert annotated_algorithm(folder.root / "SystemStructure.ssd") == (1e-3, 0)
+        params = {s.name: s.parameters for s in component_specs(folder.ssd())}
+    # step=None: libcosim takes the step from the annotation (the library checks the samples'
+    # times against it); apply_parameters=False: only libcosim's loader applies the bindings
+    lc = simulate_libcosim(archive, step=None, stop=1.0, apply_parameters=False)
+    assert lc.meta["ssd"] == str(archive) and lc.meta["step"] == 1e-3
+    t = (np.arange(1001) * H_NS) / 1e9
+    assert np.array_equal(lc.data[:, 1:], _jacobi_cores("BCITSMC", params, t, np.diff(t))[:, 1:])
+
+
+def test_libcosim_applies_only_the_first_parameter_binding_and_the_library_applies_all(tmp_path):
+    ssd = (SSP_DIR / "SystemStructure.ssd").read_text()
+    assert ssd.count("resources/membrane_1layer.ssv") == 1  # the plant's second binding
+    (tmp_path / "SystemStructure.ssd").write_text(ssd.replace("membrane_1layer.ssv", "membrane_3layer.ssv"))
+    os.symlink(SSP_DIR / "resources", tmp_path / "resources")
+    three, _ = _master(None, 0.5, H2, system=tmp_path)
+    one, _ = _master(None, 0.5, H2)
+    assert not np.array_equal(three.data, one.data)
+    assert np.array_equal(simulate_libcosim(tmp_path, stop=0.5, step=H2).data, three.data)
+    # libcosim by itself ignores the second binding (it treats it as an alternative set)
+    assert np.array_equal(simulate_libcosim(tmp_path, stop=0.5, step=H2, apply_parameters=False).data, one.data)
+
+
+def test_an_invalid_parameter_is_an_error_with_the_fmus_reason_and_the_process_lives_on():
+    with pytest.raises(SimulationError) as err:
+        simulate_libcosim(SSP_DIR, stop=0.01, overrides={"plant": {"m": -1.0}})
+    assert "m = -1.0 kg is outside its admissible range" in str(err.value)
+    assert len(err.value.result.data) == 0          # it failed in the initialisation
+    ok = simulate_libcosim(SSP_DIR, stop=0.01)      # libcosim and the FMUs still work afterwards
+    ma, _ = _master(None, 0.01, 1e-3)
+    assert np.array_equal(ok.data[:9], ma.data[:9])  # identical grids up to k = 8 (see above)
