@@ -244,7 +244,12 @@ def tune(law: str, scenario: str, budget: int, out=None, workers=None, scheduler
     from .scenario import load, resolve
     check_bounds(law)
     p, g = population(budget)
-    sc_path = resolve(scenario)
+    try:
+        sc_path = resolve(scenario)
+    except ScenarioError:
+        if str(scenario).endswith(".toml"):
+            raise
+        sc_path = resolve(f"{scenario}.toml")  # with_suffix would cut names like scurve_0.75Hz
     sc = load(sc_path)
     if sc.controller_fmu is not None:
         raise ScenarioError(f"{sc_path}: tuning runs the registered laws; drop 'controller_fmu'")

@@ -1,0 +1,191 @@
+"""Batches (usmforce.batch) and tuning (usmforce.tune) on short scenarios (1-1.5 s)."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from usmforce.batch import load_sweep, run_batch
+from usmforce.cli import main
+from usmforce.run import read_csv, run_scenario
+from usmforce.scenario import ScenarioError
+from usmforce.ssp import read_ssv
+
+ROOT = Path(__file__).resolve().parents[2]
+PAPER_BASE = ROOT / "scenarios" / "paper" / "base.toml"
+
+
+@pytest.fixture(autouse=True)
+def _built():
+    if not (ROOT / "ssp" / "resources" / "USMPlant.fmu").is_file():
+        pytest.fail("ssp/resources/*.fmu missing: run `usmforce build`")
+
+
+def _short_base(tmp_path: Path, stop=1.0) -> Path:
+    p = tmp_path / "short.toml"
+    p.write_text(f'base = "{PAPER_BASE}"\nstop_time = {stop}\nmetrics_window = [0.5, {stop}]\n')
+    return p
+
+
+def _sweep(tmp_path: Path, axes: str, name="sweep") -> Path:
+    _short_base(tmp_path)
+    p = tmp_path / f"{name}.toml"
+    p.write_text(f'base = "short.toml"\n[axes]\n{axes}\n')
+    return p
+
+
+def _metrics(out: Path) -> dict:
+    return {d.name: json.loads((d / "metrics.json").read_text())
+            for d in (out / "runs").iterdir() if (d / "metrics.json").is_file()}
+
+
+def test_local_and_localcluster_give_the_same_metrics(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    sweep = _sweep(tmp_path, 'variant = ["BCITSMC", "PIDC"]\n"reference.frequency" = [0.5, 1.0]')
+    local = run_batch(sweep, tmp_path / "local", workers=2, echo=lambda s: None, plots=False)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=None,
+                                  processes=True) as cluster:
+        dask = run_batch(sweep, tmp_path / "dask", scheduler=cluster.scheduler_address, echo=lambda s: None,
+                         plots=False)
+    assert (local.done, dask.done, local.failed, dask.failed) == (4, 4, 0, 0)
+    a, b = _metrics(tmp_path / "local"), _metrics(tmp_path / "dask")
+    assert sorted(a) == sorted(b) and len(a) == 4
+    for rid in a:
+        for section in ("measured", "true", "effort"):
+            assert a[rid][section] == b[rid][section], (rid, section)
+    # second path: the plain single-run runner in this process, without bundle or workers
+    s = load_sweep(sweep)
+    run = s.runs[0]
+    direct = run_scenario(run.scenario, tmp_path / "direct")
+    assert direct.metrics["measured"] == a[run.id]["measured"]
+    # the axis value reached the simulation: f_ref recorded = the reference core at that frequency
+    from plant_fmu.reference import ForceReference
+    for run in s.runs:
+        names, data = read_csv(tmp_path / "local" / "runs" / run.id / "timeseries.csv")
+        ref = ForceReference(run.scenario.overrides["reference"])
+        h = run.scenario.step_size  # the reference publishes value(t_k + h) after its step from t_k
+        expected = [ref.value(0.0)] + [ref.value((k - 1) * h + h) for k in range(1, len(data))]
+        np.testing.assert_array_equal(data[:, names.index("reference.f_ref")], expected)
+        table = (tmp_path / "local" / "batch.csv").read_text()
+        assert run.id in table
+
+
+def test_killed_batch_resumes_without_recomputing_or_losing_runs(tmp_path):
+    sweep = _sweep(tmp_path, 'variant = ["BCITSMC", "PIDC"]\n"reference.frequency" = [0.25, 0.5, 1.0]')
+    out = tmp_path / "out"
+    log = open(tmp_path / "log.txt", "w")
+    proc = subprocess.Popen([sys.executable, "-m", "usmforce.cli", "batch", str(sweep), "--out", str(out),
+                             "--workers", "1"], stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    deadline = time.time() + 90
+    try:
+        while time.time() < deadline and len(list(out.glob("runs/*/metrics.json"))) < 2:
+            assert proc.poll() is None, (tmp_path / "log.txt").read_text()
+            time.sleep(0.05)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)  # the batch's own process group (client and worker)
+        proc.wait()
+    killed_at = time.time_ns()
+    finished = {d.name: d for d in (out / "runs").iterdir() if not d.name.startswith(".")}
+    assert 2 <= len(finished) < 6, "the batch should be killed midway"
+    before = {}
+    for name, d in finished.items():
+        assert (d / "metrics.json").is_file() and (d / "run.json").is_file()   # every folder is whole
+        before[name] = ((d / "metrics.json").stat().st_ino, (d / "metrics.json").stat().st_mtime_ns,
+                        json.loads((d / "run.json").read_text())["computed"])
+    s = run_batch(sweep, out, workers=2, echo=lambda m: None, plots=False)
+    assert (s.total, s.skipped, s.ran, s.done, s.failed, s.missing) == (6, len(finished), 6 - len(finished), 6, 0, 0)
+    for name, (ino, mtime, computed) in before.items():
+        d = out / "runs" / name
+        assert ((d / "metrics.json").stat().st_ino, (d / "metrics.json").stat().st_mtime_ns) == (ino, mtime)
+        assert json.loads((d / "run.json").read_text())["computed"] == computed
+    all_runs = [d for d in (out / "runs").iterdir() if not d.name.startswith(".")]
+    assert sorted(d.name for d in all_runs) == sorted(r.id for r in load_sweep(sweep).runs)
+    for d in all_runs:
+        if d.name not in before:  # computed once, by the second invocation
+            assert json.loads((d / "run.json").read_text())["computed"]["time_ns"] > killed_at
+    assert not list((out / "runs").glob(".*"))  # no partial folders left
+    assert run_batch(sweep, out, echo=lambda m: None, plots=False).ran == 0
+
+
+def test_a_failing_run_is_recorded_and_the_others_finish(tmp_path, capsys):
+    # rho must lie in (0, 1) (controller_fmu.bcitsmc): the FMU rejects 1.5 at instantiation
+    sweep = _sweep(tmp_path, '"controller.rho" = [0.5, 1.5, 0.7]')
+    out = tmp_path / "out"
+    assert main(["batch", str(sweep), "--out", str(out), "--workers", "2"]) == 2
+    err = capsys.readouterr().err
+    assert "1 of 3 runs failed" in err and len(err.strip().splitlines()) == 1
+    runs = {r.params["controller.rho"]: r.id for r in load_sweep(sweep).runs}
+    bad = out / "runs" / f"{runs[1.5]}.failed" / "error.json"
+    assert "rho" in json.loads(bad.read_text())["error"]
+    assert not (out / "runs" / runs[1.5]).exists()
+    for rho in (0.5, 0.7):
+        assert (out / "runs" / runs[rho] / "metrics.json").is_file()
+    rows = {line.split(",")[0]: line for line in (out / "batch.csv").read_text().splitlines()[1:]}
+    assert ",failed," in rows[runs[1.5]] and "rho" in rows[runs[1.5]]
+    assert ",done," in rows[runs[0.5]] and ",done," in rows[runs[0.7]]
+    again = run_batch(sweep, out, workers=1, echo=lambda m: None, plots=False)
+    assert (again.skipped, again.ran, again.failed) == (2, 1, 1)  # only the failed run is retried
+
+
+def test_tuning_improves_on_the_starting_gains_and_the_fmus_agree(tmp_path):
+    from usmforce.tune import BOUNDS, tune
+    base = _short_base(tmp_path, stop=1.5)
+    train = tmp_path / "train.toml"
+    train.write_text(f'base = "{base}"\n[reference]\nfrequency = 0.75\namplitude = 0.08\n[plant]\nseed = 1\n')
+    quiet = lambda m: None  # noqa: E731
+    r = tune("PIDC", str(train), 20, out=tmp_path / "PIDC.ssv", workers=2, echo=quiet)
+    assert r.evaluations == 20
+    assert r.best_objective < r.start_objective
+    gains = read_ssv(tmp_path / "PIDC.ssv")
+    assert gains == r.best_gains
+    for name, lo, hi, _ in BOUNDS["PIDC"]:
+        assert lo <= gains[name] <= hi
+    # the FMU co-simulation from the written .ssv gives the in-process objective bit for bit
+    assert r.fmu_e_rms == r.best_objective
+    # rerun: every evaluation comes from the cache, same result
+    again = tune("PIDC", str(train), 20, out=tmp_path / "PIDC.ssv", workers=1, check_fmu=False, echo=quiet)
+    assert again.summary["reused_from_cache"] == 20 and again.best_gains == r.best_gains
+
+
+def test_axis_expansion_and_stable_ids(tmp_path):
+    a = _sweep(tmp_path, '"plant.k_e" = {start = 1000.0, stop = 8000.0, num = 4, scale = "log"}\n'
+                         '"reference.frequency" = {start = 0.25, stop = 1.0, num = 4}\n'
+                         '"plant.seed" = {random = "uniform", low = 0.0, high = 10.0, n = 3, seed = 5}', "a")
+    b = _sweep(tmp_path, '"plant.seed" = {random = "uniform", low = 0.0, high = 10.0, n = 3, seed = 5}\n'
+                         '"reference.frequency" = {start = 0.25, stop = 1.0, num = 4}\n'
+                         '"plant.k_e" = {start = 1000.0, stop = 8000.0, num = 4, scale = "log"}', "b")
+    sa, sb = load_sweep(a), load_sweep(b)
+    assert len(sa.runs) == 48
+    assert {r.id for r in sa.runs} == {r.id for r in sb.runs}  # ids do not depend on the axes' order
+    ax = {x.key: x.values for x in sa.axes}
+    np.testing.assert_allclose(ax["plant.k_e"], [1000.0, 2000.0, 4000.0, 8000.0])
+    assert ax["reference.frequency"] == [0.25, 0.5, 0.75, 1.0]
+    assert ax["plant.seed"] == list(np.random.default_rng(5).uniform(0.0, 10.0, 3))
+    r = sa.runs[5]
+    assert r.scenario.overrides["plant"]["k_e"] == r.params["plant.k_e"]
+    assert r.scenario.stop_time == 1.0  # from the base
+
+
+@pytest.mark.parametrize("axes, needle", [
+    ('"plant.k_e" = []', "'plant.k_e': empty list"),
+    ('"plant" = [1, 2]', "'plant' is a table"),
+    ('"stop_tim" = [1.0]', "'stop_tim' is not a scenario key"),
+    ('"reference.frequency" = {start = 0.1, stop = 1.0}', "missing 'num'"),
+    ('"reference.frequency" = {start = 0.1, stop = 1.0, num = 0}', "'num' must be a whole number"),
+    ('"plant.seed" = {random = "normal", low = 0, high = 1, n = 2, seed = 1}', "use 'uniform' or 'loguniform'"),
+    ('"reference.frequency" = ["fast"]', "key 'reference.frequency': expected a number"),
+    ('"reference.frequency" = [0.5, 0.5]', "repeated value"),
+    ('setup = [{variant = "PIDC"}]', "needs an 'id'"),
+])
+def test_bad_sweep_files_name_the_file_and_the_key(tmp_path, axes, needle):
+    sweep = _sweep(tmp_path, axes)
+    with pytest.raises(ScenarioError) as exc:
+        load_sweep(sweep)
+    assert str(sweep) in str(exc.value) and needle in str(exc.value), str(exc.value)
