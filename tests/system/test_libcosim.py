@@ -66,8 +66,11 @@ def _jacobi_cores(law, params, t, h):
     return rows
 
 
-def test_table2_run_in_libcosim_equals_the_jacobi_master_up_to_the_time_grid():
-    sc, ov = _table2("table2_ITSMC_1Hz")
+@pytest.mark.parametrize("run_id", ["table2_ITSMC_1Hz", "table2_BCITSMC_1Hz"])
+def test_table2_run_in_libcosim_equals_the_jacobi_master_up_to_the_time_grid(run_id):
+    # BCITSMC amplifies the last-bit differences of the grids to millinewtons within seconds
+    # (docs/other-tools.md); the comparison with each run's own grid stays exact all the same
+    sc, ov = _table2(run_id)
     stop, n = 3.0, 3000
     lc = simulate_libcosim(SSP_DIR, variant=sc.variant, stop=stop, step=sc.step_size, overrides=ov)
     ma, params = _master(ov, stop, sc.step_size, sc.variant)
