@@ -49,7 +49,8 @@ PARAMETERS = common_parameters(
 ) + (
     Var("K_P", PARAMETER, "V/m", 2.0e4, "proportional gain K_P (44)", _EST, lo=0.0),
     Var("K_I", PARAMETER, "V/(m.s)", 2.0e5, "integral gain K_I (44)", _EST, lo=0.0),
-    Var("K_D", PARAMETER, "V.s/m", 50.0, "derivative gain K_D (44) (printed K_p)", _EST, lo=0.0),
+    Var("K_D", PARAMETER, "V.s/m", 150.0, "derivative gain K_D (44) (printed K_p)",
+        "estimate: 50 V s/m left the stiff default impedance oscillating on the nominal plant; 150 settles", lo=0.0),
 )
 
 VARIABLES = io_variables() + PARAMETERS
