@@ -24,8 +24,9 @@ Fairness: the same optimiser, settings and number of closed-loop simulations for
 
 Evaluation: on the in-process cores (usmforce.inprocess.simulate_cores), not the FMUs. The
 master is tested bit for bit against that loop (tests/system/test_master.py), so the objective
-is the same number, at ~5x the speed (no FMI calls, no CSV, no plots; measured with
-`usmforce tune ... --budget 50`, see docs/tuning.md). The candidates of each generation run in
+is the same number, 2.5-4.5x faster (6 s training run on this 2-core machine under load:
+BCITSMC 1.61 s co-simulated vs 0.63 s in process, PIDC 0.98 s vs 0.22 s, metrics equal; see
+docs/tuning.md), and no CSV or plot is written per candidate. The candidates of each generation run in
 parallel through the batch engine (usmforce.batch: local worker processes, or `--scheduler`
 for a dask cluster). The best gains are then re-run once as a co-simulation of the FMUs from
 the written .ssv (`<F>.check/`): its e_rms must equal the in-process objective; a difference
