@@ -16,6 +16,9 @@ What is libcosim's and what is ours:
   extracted first). A `controller_fmu` is swapped in by changing the controller component's
   `source` in a temporary copy of the SSD (an absolute `file:` URI; the other files are reached
   through symbolic links to the SSP folder's entries, so their relative paths still resolve).
+  libcosim always gets its step from the SSD's osp:FixedStepAlgorithm annotation, with
+  numWorkerThreads="0" (libcosimpy's step_size argument would mean worker threads, in which an FMU
+  failing during initialisation aborts the process); a different step also means such a copy.
 - Parameters (`apply_parameters=True`, the default): every value the project's own reader finds
   (all parameter bindings of a component in document order, then `overrides`; checked against
   the FMU's modelDescription by `usmforce.system.component_specs`) is also set as a libcosim
