@@ -6,6 +6,11 @@ preallocated ctypes arrays for the per-step calls (`fmi2SetReal`, `fmi2DoStep`, 
 called directly, without FMPy's per-call array building). Every failure raises `FmuError`
 naming the FMU instance, the call, the time and the FMU's own last messages. `free()` always
 releases the instance and removes the temporary folder; use it as a context manager.
+
+After a call returned fmi2Fatal, FMI 2.0 (section 2.1.3) allows no further call on the instance,
+not even fmi2FreeInstance: `free()` then only removes the folder and leaves the library loaded
+(pythonfmu 0.7.0 has already torn its instance down when it answers fatal, and releases its
+Python objects a second time if fmi2FreeInstance follows, which crashes the host later).
 """
 from __future__ import annotations
 
@@ -20,6 +25,10 @@ from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, 
 from fmpy.fmi1 import calloc, free as c_free
 
 _STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
+
+
+#: instances that answered fmi2Fatal, kept (with their callbacks) for the life of the process
+_AFTER_FATAL: list = []
 
 
 class FmuError(RuntimeError):
@@ -48,6 +57,7 @@ class FmuInstance:
         self.path = Path(path)
         self.name = name
         self.messages: list[tuple[str, str]] = []
+        self.fatal = False  # a call returned fmi2Fatal: no further FMI call is allowed
         self._tmp = Path(tempfile.mkdtemp(prefix=f"usmforce_{name}_"))
         self._fmu = None
         try:
@@ -106,6 +116,7 @@ class FmuInstance:
 
     def _check(self, status: int, call: str, t: float | None = None) -> None:
         if status > 1:
+            self.fatal |= status == 4
             raise FmuError(self._explain(f"{call} (status {_STATUS[status] if status < 6 else status})", t))
 
     # -- set-up -----------------------------------------------------------------------------------
@@ -131,7 +142,8 @@ class FmuInstance:
                     raise FmuError(f"FMU {self.name!r}: {name} has type {v.type}; only Real and Integer can be set")
             except FmuError:
                 raise
-            except Exception:
+            except Exception as exc:
+                self.fatal |= getattr(exc, "status", None) == 4
                 raise FmuError(self._explain(f"setting {name} = {value!r}", None)) from None
             self._check(status, f"setting {name} = {value!r}")
 
@@ -142,7 +154,8 @@ class FmuInstance:
                 {"fmi2SetupExperiment": self._fmu.setupExperiment,
                  "fmi2EnterInitializationMode": self._fmu.enterInitializationMode,
                  "fmi2ExitInitializationMode": self._fmu.exitInitializationMode}[call](**args)
-            except Exception:
+            except Exception as exc:
+                self.fatal |= getattr(exc, "status", None) == 4
                 raise FmuError(self._explain(call, t0)) from None
 
     def get(self, names) -> list:
@@ -183,12 +196,15 @@ class FmuInstance:
         return self._c, self._do_step, self._set_real, self._get_real
 
     def step_failed(self, status: int, t: float, call: str = "fmi2DoStep") -> FmuError:
+        self.fatal |= status == 4
         return FmuError(self._explain(f"{call} (status {_STATUS[status] if 0 <= status < 6 else status})", t))
 
     # -- tear-down --------------------------------------------------------------------------------
     def free(self) -> None:
         fmu, self._fmu = self._fmu, None
-        if fmu is not None:
+        if fmu is not None and self.fatal:
+            _AFTER_FATAL.append((fmu, self._callbacks))  # no FMI call after fmi2Fatal; stays loaded (see above)
+        elif fmu is not None:
             try:
                 fmu.fmi2Terminate(fmu.component)
             except Exception:
