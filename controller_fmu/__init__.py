@@ -1,14 +1,29 @@
-"""Force-tracking impedance controllers of the paper (pure Python cores, one module per law).
+"""Force controllers (pure Python cores, one module per law) and their registry.
 
-`LAWS` maps each controller name (the FMU's model name) to its core class; each law module
-also exposes `NAME`, `PARAMETERS`, `VARIABLES` (inputs x, f, f_ref; output u; parameters) and
-`validate(params)`. See docs/controllers.md.
+A law is registered by naming convention: every module of this package (other than `common`
+and `slaves`) that defines `NAME` and a class of that name is a law. The class has
+`step(h, x, f, f_ref) -> u`; the module has `PARAMETERS`, `VARIABLES` (inputs x, f, f_ref;
+output u; parameters) and `validate(params)`. `usmforce new-controller NAME` writes such a
+module from the template. `LAWS` (name -> class) drives the build (one FMU per law), the SSP
+variants (one .ssd per law) and every suite run with `variant = "*"`; adding a module is all it
+takes. See docs/controllers.md and docs/own-controller.md.
 """
-from .bcitsmc import BCITSMC
-from .itsmc import ITSMC
-from .pidc import PIDC
-from .smcc import SMCC
+import importlib
+import pkgutil
 
-LAWS = {"BCITSMC": BCITSMC, "ITSMC": ITSMC, "SMCC": SMCC, "PIDC": PIDC}
+_NOT_LAWS = {"common", "slaves"}
 
-__all__ = ["LAWS", "BCITSMC", "ITSMC", "SMCC", "PIDC"]
+
+def _discover() -> dict:
+    laws = {}
+    for info in sorted(pkgutil.iter_modules(__path__), key=lambda i: i.name):
+        if info.name in _NOT_LAWS or info.name.startswith("_"):
+            continue
+        module = importlib.import_module(f"{__name__}.{info.name}")
+        name = getattr(module, "NAME", None)
+        if name is not None:
+            laws[name] = getattr(module, name)
+    return laws
+
+
+LAWS = _discover()

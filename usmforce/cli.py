@@ -13,7 +13,8 @@ from .ssp import SspError
 
 def _user_errors():
     from .run import RunError
-    return (FmuError, ParameterError, ScenarioError, SspError, RunError, FileNotFoundError)
+    from .newcontroller import TemplateError
+    return (FmuError, ParameterError, ScenarioError, SspError, RunError, TemplateError, FileNotFoundError)
 
 
 def _cmd_build(args) -> int:
@@ -43,6 +44,14 @@ def _cmd_check_controller(args) -> int:
     rep = check_controller(Path(args.fmu), resolve(args.scenario) if args.scenario else STANDARD)
     print(rep.text())
     return 0 if rep.ok else 1
+
+
+def _cmd_new_controller(args) -> int:
+    from .newcontroller import new_controller
+    for path in new_controller(args.name):
+        print(f"wrote {path}")
+    print(f"next: edit the law, then `usmforce build` and `usmforce check-controller fmus/{args.name}.fmu`")
+    return 0
 
 
 def _cmd_run(args) -> int:
@@ -114,6 +123,9 @@ def main(argv=None) -> int:
     p.add_argument("fmu")
     p.add_argument("--scenario", help="closed-loop scenario (default: scenarios/check/standard.toml)")
     p.set_defaults(func=_cmd_check_controller)
+    p = sub.add_parser("new-controller", help="write a new controller law and its test from the template")
+    p.add_argument("name", help="model name of the new controller FMU, e.g. MYPI")
+    p.set_defaults(func=_cmd_new_controller)
     p = sub.add_parser("run", help="run one scenario (TOML); writes CSV, metrics.json and plots")
     p.add_argument("scenario", help="scenario file, or a name under scenarios/")
     p.add_argument("--out", help="results folder (default: results/)")

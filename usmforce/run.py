@@ -7,7 +7,9 @@ renamed when complete, so a folder that exists is whole. A run that fails writes
 `RunError`; `<name>/` keeps the last successful result, and other runs' folders are never touched.
 
 A suite (scenarios/suites/*.toml) is a list of runs, each a scenario overlay on the suite's base,
-optionally tied to a row of one of the paper's tables; `includes` pulls in other suites. It
+optionally tied to a row of one of the paper's tables; `includes` pulls in other suites. A run
+with `variant = "*"` stands for one run per registered controller (`{variant}` in its id and
+row is replaced), so a controller added to controller_fmu/ joins every such suite. It
 writes every run, then `table.md` (the project's numbers beside the paper's) and `summary.json`.
 """
 from __future__ import annotations
@@ -141,6 +143,22 @@ _SUITE_KEYS = {"title", "base", "paper_table", "runs", "includes", "description"
 _RUN_KEYS = {"id", "row"}
 
 
+def _expand_variants(run: dict, where: str) -> list:
+    """`variant = "*"`: one run per registered controller, `{variant}` filled in id and row."""
+    if run.get("variant") != "*":
+        return [run]
+    from controller_fmu import LAWS
+    if "{variant}" not in run["id"]:
+        raise ScenarioError(f"{where}: a run with variant = \"*\" needs '{{variant}}' in its id")
+    out = []
+    for name in LAWS:
+        r = dict(run, variant=name, id=run["id"].format(variant=name))
+        if "row" in run:
+            r["row"] = run["row"].format(variant=name)
+        out.append(r)
+    return out
+
+
 def load_suite(name_or_path: str) -> list:
     """[(suite title, paper table, [(run id, row, Scenario)])] for the suite and its includes."""
     path = resolve(name_or_path, "suites").resolve()
@@ -159,10 +177,11 @@ def load_suite(name_or_path: str) -> list:
         where = f"{path}: runs[{i}]"
         if not isinstance(run, dict) or "id" not in run:
             raise ScenarioError(f"{where}: each run needs an 'id'")
-        body = {k: v for k, v in run.items() if k not in _RUN_KEYS}
-        merged = _merge(base, body)
-        merged["name"] = run["id"]
-        runs.append((run["id"], run.get("row"), from_dict(merged, f"{where} (id {run['id']!r})")))
+        for run in _expand_variants(run, where):
+            body = {k: v for k, v in run.items() if k not in _RUN_KEYS}
+            merged = _merge(base, body)
+            merged["name"] = run["id"]
+            runs.append((run["id"], run.get("row"), from_dict(merged, f"{where} (id {run['id']!r})")))
     out.append((raw.get("title", path.stem), raw.get("paper_table"), runs))
     return out
 

@@ -1,0 +1,44 @@
+"""Tests of the FPI controller (from the usmforce template; adapt them to your law)."""
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from controller_fmu import LAWS
+from controller_fmu.fpi import FPI
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_registered():
+    assert LAWS["FPI"] is FPI
+
+
+def test_open_loop_pi_response_matches_the_closed_form():
+    # a constant error e: u_k = K_P e + K_I e k h (forward-Euler integral), below saturation
+    law, e, h = FPI({}), 0.001, 1e-3
+    K_P, K_I = law.p["K_P"], law.p["K_I"]
+    for k in range(200):
+        assert law.step(h, 0.0, 0.1 - e, 0.1) == pytest.approx(K_P * e + K_I * e * k * h, rel=1e-12)
+
+
+def test_output_saturates_and_the_integral_does_not_wind_up():
+    law = FPI({})
+    for _ in range(5000):
+        u = law.step(1e-3, 0.0, 0.0, 1.0)  # an unreachable 1 N error
+        assert abs(u) <= law.p["u_max"]
+    frozen = law.I
+    law.step(1e-3, 0.0, 0.0, 1.0)
+    assert law.I == frozen
+
+
+def test_fmu_passes_check_controller():
+    fmu = ROOT / "fmus" / "FPI.fmu"
+    if not fmu.is_file():
+        pytest.fail(f"{fmu} missing: run `usmforce build`")
+    p = subprocess.run([sys.executable, "-m", "usmforce.cli", "check-controller", str(fmu)],
+                       capture_output=True, text=True, cwd=ROOT)
+    assert p.returncode == 0, p.stdout + p.stderr
