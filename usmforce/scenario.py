@@ -97,6 +97,9 @@ def load_raw(path: Path, _seen=()) -> dict:
     if path in _seen:
         raise ScenarioError(f"{path}: `base` chain loops back to this file")
     raw = _load_toml(path)
+    unknown = sorted(k for k in raw if k not in _KEYS)
+    if unknown:  # checked per file, so that the message names the file of a `base` chain that has it
+        raise ScenarioError(f"{path}: unknown key {unknown[0]!r}; allowed keys: {', '.join(sorted(_KEYS))}")
     _absolutize(raw, path)
     if "base" in raw:
         if not isinstance(raw["base"], str):
