@@ -12,6 +12,8 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 from controller_fmu import LAWS
+
+PAPER_LAWS = ["BCITSMC", "ITSMC", "SMCC", "PIDC"]  # impedance laws (registry may hold more)
 from controller_fmu.bcitsmc import BCITSMC
 from controller_fmu.itsmc import ITSMC
 
@@ -177,7 +179,7 @@ def static_error_exact(k_i, k_f, f_ref, x_d=0.0):
     return x, K_E * x ** N_HC - f_ref
 
 
-@pytest.mark.parametrize("name", list(LAWS))
+@pytest.mark.parametrize("name", PAPER_LAWS)
 def test_static_force_error_of_impedance_with_k_i(name):
     """The switching terms are off (they only add a chattering residual); the static balance is a
     property of the target impedance (3) that every law realises at rest."""
@@ -199,7 +201,7 @@ def test_static_force_error_of_impedance_with_k_i(name):
     assert abs(e_exact - e_14) > 0.01 * abs(e_exact)       # (14) is only an approximation here
 
 
-@pytest.mark.parametrize("name", list(LAWS))
+@pytest.mark.parametrize("name", PAPER_LAWS)
 def test_k_i_zero_removes_static_force_error(name):
     ctrl = LAWS[name]({**IMP10, "k_i": 0.0, **NO_SWITCHING[name]})
     rec = simulate(ctrl, 3.0, lambda t: 0.1)
@@ -220,7 +222,7 @@ INTEGRATORS = {"BCITSMC": ("I_s", "chi_1", "J", "X_2", "I_K", "K_s_hat"), "ITSMC
                "SMCC": ("xi",), "PIDC": ("I_e", "x_r", "v_r")}
 
 
-@pytest.mark.parametrize("name", list(LAWS))
+@pytest.mark.parametrize("name", PAPER_LAWS)
 def test_anti_windup_holds_integrators(name):
     """Held inputs with a force error the actuator cannot remove (f_ref = 5 N, f = 0): after the
     filters settle the unsaturated output must not grow and no integrator grows in magnitude."""
@@ -239,7 +241,7 @@ def test_anti_windup_holds_integrators(name):
         assert abs(b) <= abs(a) * (1 + 1e-9) + 1e-12       # frozen or unwinding, never growing
 
 
-@pytest.mark.parametrize("name", list(LAWS))
+@pytest.mark.parametrize("name", PAPER_LAWS)
 def test_recovery_after_unreachable_reference(name):
     """Closed loop, u_max = 0.7 V: 0.3 N (needs ~1.55 V) for 2 s, then the reachable 0.1 N (0.53 V).
     Without anti-windup the integrators charged over 2 s would need about as long to discharge;

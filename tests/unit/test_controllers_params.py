@@ -1,4 +1,6 @@
-"""Parameter tables, validation and the per-step contract of the four laws."""
+"""Parameter tables, validation and the per-step contract of the paper's four laws (and the
+contract every registered law, e.g. the FPI baseline, must meet)."""
+import importlib
 import math
 
 import pytest
@@ -13,6 +15,18 @@ COMMON = ("m_n", "c_n", "k_n", "b_n", "m_i", "c_i", "k_i", "k_f", "x_d", "u_max"
 
 
 @pytest.mark.parametrize("name", list(LAWS))
+def test_every_registered_law_has_the_interface_and_documented_parameters(name):
+    mod = importlib.import_module(LAWS[name].__module__)
+    assert mod.NAME == name and LAWS[name] is getattr(mod, name)
+    for v in mod.PARAMETERS:
+        assert v.causality == PARAMETER and v.unit and v.description and v.source, v.name
+        assert v.check(v.start) is None, v.name
+    io = {v.name: (v.causality, v.unit) for v in mod.VARIABLES if v.causality != PARAMETER}
+    assert io == {"x": (INPUT, "m"), "f": (INPUT, "N"), "f_ref": (INPUT, "N"), "u": (OUTPUT, "V")}
+    assert "u_max" in [v.name for v in mod.PARAMETERS]
+
+
+@pytest.mark.parametrize("name", list(MODULES))
 def test_tables_have_units_sources_and_common_names(name):
     mod = MODULES[name]
     assert mod.NAME == name and LAWS[name] is getattr(mod, name)
@@ -55,7 +69,7 @@ def test_bad_step_rejected(name, h):
         LAWS[name]({}).step(h, 0.0, 0.0, 0.0)
 
 
-@pytest.mark.parametrize("name", list(LAWS))
+@pytest.mark.parametrize("name", list(MODULES))
 def test_derived_gains(name):
     c = LAWS[name]({"c_i": 120.0, "m_i": 2.0, "k_i": 100.0})
     if name in ("BCITSMC", "ITSMC"):
