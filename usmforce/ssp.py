@@ -11,8 +11,10 @@ Layout written by `usmforce build` (SSP 1.0):
 Each SSD wires reference -> controller -> plant: reference.f_ref -> controller.f_ref,
 plant.x -> controller.x, plant.f -> controller.f, controller.u -> plant.u. Every FMU input and
 output is a connector with its ssc:Real unit; the noise-free plant outputs are connectors too
-(unconnected), so that a master records them. The plant binds plant_nominal.ssv and
-membrane_1layer.ssv, the controller its <LAW>_gains.ssv. A libcosim fixed-step annotation
+(unconnected), so that a master records them. Each component has one parameter binding (libcosim
+applies only the first binding of a component): the plant binds plant_nominal.ssv (every plant
+parameter, one membrane layer), the controller its <LAW>_gains.ssv; the membrane_<n>layer.ssv
+sets are overlays for scenarios (`parameter_sets`). A libcosim fixed-step annotation
 (1 ms) sits in the default experiment; other tools ignore it.
 """
 from __future__ import annotations
@@ -92,7 +94,7 @@ def ssd_tree(variant: str, law_table, plant_table, ref_table):
     for name, fmu, table, bindings in (
             ("reference", "ForceReference", ref_table, ()),
             ("controller", variant, law_table, (f"{variant}_gains.ssv",)),
-            ("plant", "USMPlant", plant_table, ("plant_nominal.ssv", "membrane_1layer.ssv"))):
+            ("plant", "USMPlant", plant_table, ("plant_nominal.ssv",))):
         comp = etree.SubElement(elements, _q("ssd", "Component"), name=name,
                                 type="application/x-fmu-sharedlibrary", source=f"resources/{fmu}.fmu")
         _connectors(comp, table)
@@ -154,9 +156,7 @@ def write_sources(dest: Path = SSP_DIR) -> list[Path]:
         path = dest / "resources" / f"{variant}_gains.ssv"
         _write(ssv_tree(f"{variant}_gains", table), path)
         out.append(path)
-    membrane_names = set(stage.membrane(1)) | {"x0"}
-    nominal = {v.name: v.start for v in plant if v.causality == PARAMETER and v.name not in membrane_names}
-    _write(ssv_tree("plant_nominal", plant, nominal), dest / "resources" / "plant_nominal.ssv")
+    _write(ssv_tree("plant_nominal", plant), dest / "resources" / "plant_nominal.ssv")
     out.append(dest / "resources" / "plant_nominal.ssv")
     for layers in (1, 2, 3):
         env = stage.membrane(layers)

@@ -128,8 +128,10 @@ def test_the_archive_runs_unchanged_with_libcosims_own_step_and_bindings():
 
 def test_libcosim_applies_only_the_first_parameter_binding_and_the_library_applies_all(tmp_path):
     ssd = (SSP_DIR / "SystemStructure.ssd").read_text()
-    assert ssd.count("resources/membrane_1layer.ssv") == 1  # the plant's second binding
-    (tmp_path / "SystemStructure.ssd").write_text(ssd.replace("membrane_1layer.ssv", "membrane_3layer.ssv"))
+    binding = '<ssd:ParameterBinding source="resources/plant_nominal.ssv"/>'
+    assert ssd.count(binding) == 1 and ssd.count("<ssd:ParameterBinding ") == 2  # one per component
+    second = '<ssd:ParameterBinding source="resources/membrane_3layer.ssv"/>'
+    (tmp_path / "SystemStructure.ssd").write_text(ssd.replace(binding, binding + second))
     os.symlink(SSP_DIR / "resources", tmp_path / "resources")
     three, _ = _master(None, 0.5, H2, system=tmp_path)
     one, _ = _master(None, 0.5, H2)
