@@ -5,7 +5,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test build validate clean
+.PHONY: run test build validate bench clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -28,3 +28,6 @@ run: build
 
 clean:
 	rm -rf fmus build results
+
+bench: build
+	$(VENV)/bin/usmforce bench

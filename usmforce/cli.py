@@ -54,6 +54,12 @@ def _cmd_new_controller(args) -> int:
     return 0
 
 
+def _cmd_bench(args) -> int:
+    from .bench import run
+    run(repeat=args.repeat, out=Path(args.out))
+    return 0
+
+
 def _cmd_run(args) -> int:
     from .run import RESULTS, run_scenario
     from .scenario import load, resolve
@@ -126,6 +132,10 @@ def main(argv=None) -> int:
     p = sub.add_parser("new-controller", help="write a new controller law and its test from the template")
     p.add_argument("name", help="model name of the new controller FMU, e.g. MYPI")
     p.set_defaults(func=_cmd_new_controller)
+    p = sub.add_parser("bench", help="measure real-time factor, FMI overhead, libcosim ratio, batch scaling, memory")
+    p.add_argument("--repeat", type=int, default=3, help="timings are the best of this many runs")
+    p.add_argument("--out", default=str(Path(__file__).resolve().parent.parent / "results" / "bench.json"))
+    p.set_defaults(func=_cmd_bench)
     p = sub.add_parser("run", help="run one scenario (TOML); writes CSV, metrics.json and plots")
     p.add_argument("scenario", help="scenario file, or a name under scenarios/")
     p.add_argument("--out", help="results folder (default: results/)")

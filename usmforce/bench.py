@@ -1,0 +1,232 @@
+"""`usmforce bench`: how fast the project does its job, measured side by side in one run.
+
+Scenario: Table II, BCITSMC, 0.5 Hz S-curve, 10 s of simulated time (scenarios/paper/base.toml).
+Ratios within one run are the numbers to trust on a shared, noisy machine; each timing is the
+best of `repeat` runs. Measured:
+
+- loop_fmu: the three FMUs through the project's master (Gauss-Seidel and Jacobi): wall time and
+  real-time factor (simulated time / wall time);
+- loop_cores: the same loop on the pure cores in-process (usmforce.inprocess): the FMI overhead
+  ratio fmu / cores;
+- libcosim: the same SSP in libcosim (Jacobi): ratio to the project's Jacobi master;
+- plant: the plant FMU alone (one 1 ms communication step through FMI) and its core (one step,
+  and one inner integration step);
+- batch: throughput (runs per second) of a 12-run sweep (5 s each) on 1 and 2 worker processes,
+  timed as the whole `usmforce batch`-equivalent call in a child process, and the scaling ratio;
+- memory: peak resident memory of a single run and of a batch (child processes, ru_maxrss);
+- growth: wall time and result-array size for 5 s and 10 s, and for 3 vs all recorded columns.
+
+Goals (not asserted anywhere): loop at least 50x real time, FMI overhead at most 25 %, the
+master at least as fast as libcosim, 2 workers at least 1.8x one worker.
+"""
+from __future__ import annotations
+
+import json
+import os
+import platform
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from .scenario import ROOT, SCENARIO_DIR, load
+
+SCENARIO = SCENARIO_DIR / "paper" / "base.toml"
+STOP = 10.0
+
+
+def _best(fn, repeat: int) -> float:
+    best = float("inf")
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def _specs(sc):
+    from .run import _overrides
+    from .ssp import SspFolder
+    from .system import component_specs
+    with SspFolder(sc.system) as folder:
+        return component_specs(folder.ssd(sc.variant), _overrides(sc, folder))
+
+
+def loop_timings(repeat: int) -> dict:
+    from .inprocess import simulate_cores
+    from .master import simulate
+    sc = load(SCENARIO)
+    specs = _specs(sc)
+    params = {s.name: s.parameters for s in specs}
+    out = {}
+    out["fmu_gauss_seidel_s"] = _best(lambda: simulate(specs, STOP), repeat)
+    out["fmu_jacobi_s"] = _best(lambda: simulate(specs, STOP, mode="jacobi"), repeat)
+    out["cores_s"] = _best(lambda: simulate_cores(sc.variant, params["plant"], params["controller"],
+                                                  params["reference"], stop=STOP), repeat)
+    out["real_time_factor"] = STOP / out["fmu_gauss_seidel_s"]
+    out["fmi_overhead_ratio"] = out["fmu_gauss_seidel_s"] / out["cores_s"]
+    try:
+        from .libcosim import simulate_libcosim
+        from .ssp import SSP_DIR
+        out["libcosim_s"] = _best(lambda: simulate_libcosim(SSP_DIR, stop=STOP), repeat)
+        out["libcosim_over_master_jacobi"] = out["libcosim_s"] / out["fmu_jacobi_s"]
+    except ImportError as exc:  # libcosimpy is a test extra
+        out["libcosim_s"] = None
+        out["libcosim_note"] = f"not measured: {exc}"
+    return out
+
+
+def plant_timings(repeat: int) -> dict:
+    from plant_fmu.stage import USMStage
+    from .fmu import FmuInstance
+    from .build import FMU_DIR
+    n = 5000
+    core = USMStage({})
+
+    def run_core():
+        for k in range(n):
+            core.step(k * 1e-3, 1e-3, 0.8)
+    t_core = _best(run_core, repeat) / n
+    substeps = max(1, round(1e-3 / core.h_max))
+    with FmuInstance(FMU_DIR / "USMPlant.fmu", "bench_plant") as fmu:
+        fmu.initialize(0.0)
+        fmu.set_inputs(["u"], [0.8])
+        c, do_step, _, _ = fmu.step_functions()
+
+        def run_fmu():
+            for k in range(n):
+                do_step(c, k * 1e-3, 1e-3, 1)
+        t_fmu = _best(run_fmu, repeat) / n
+    return {"core_step_us": t_core * 1e6, "inner_steps_per_ms": substeps, "inner_step_us": t_core * 1e6 / substeps,
+            "fmu_step_us": t_fmu * 1e6, "fmu_over_core": t_fmu / t_core}
+
+
+def _child(code: str) -> tuple:
+    """Run python code in a child; (wall s, child peak RSS MiB)."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    t0 = time.perf_counter()
+    p = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
+    if p.returncode:
+        raise RuntimeError(f"benchmark child failed: {code}\n{p.stderr[-2000:]}")
+    wall = time.perf_counter() - t0
+    peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    return wall, max(peak, before) / 1024.0
+
+
+def memory() -> dict:
+    single = ("from usmforce.scenario import load; from usmforce.run import simulate_scenario;"
+              f"simulate_scenario(load({str(SCENARIO)!r}))")
+    _, rss_single = _child(single)
+    return {"single_run_peak_rss_mib": rss_single}
+
+
+BATCH_RUNS = 12
+SHORT = """base = "{base}"
+stop_time = 5.0
+metrics_window = [2.0, 5.0]
+"""
+SWEEP = """base = "short.toml"
+[axes]
+"plant.seed" = {seeds}
+"""
+
+
+def batch_timings() -> dict:
+    out = {}
+    with tempfile.TemporaryDirectory(prefix="usmforce_bench_") as tmp:
+        (Path(tmp) / "short.toml").write_text(SHORT.format(base=SCENARIO))
+        sweep = Path(tmp) / "bench_sweep.toml"
+        sweep.write_text(SWEEP.format(seeds=list(range(BATCH_RUNS))))
+        for workers in (1, 2):
+            res = Path(tmp) / f"out{workers}"
+            code = ("from usmforce.batch import run_batch;"
+                    f"run_batch({str(sweep)!r}, out={str(res)!r}, workers={workers}, echo=lambda *a: None, plots=False)")
+            wall, rss = _child(code)
+            out[f"workers_{workers}_s"] = wall
+            out[f"workers_{workers}_runs_per_s"] = BATCH_RUNS / wall
+            out[f"workers_{workers}_peak_rss_mib"] = rss
+    out["scaling_2_over_1"] = out["workers_1_s"] / out["workers_2_s"]
+    return out
+
+
+def growth(repeat: int) -> dict:
+    from .master import simulate
+    sc = load(SCENARIO)
+    specs = _specs(sc)
+    out = {}
+    for stop in (5.0, 10.0):
+        res = None
+
+        def run():
+            nonlocal res
+            res = simulate(specs, stop)
+        out[f"wall_{stop:g}s"] = _best(run, repeat)
+        out[f"result_bytes_{stop:g}s"] = res.data.nbytes
+    few = ["reference.f_ref", "plant.f", "controller.u"]
+    res = simulate(specs, 10.0, record=few)
+    out["result_bytes_10s_3cols"] = res.data.nbytes
+    out["wall_ratio_10_over_5"] = out["wall_10s"] / out["wall_5s"]
+    out["bytes_ratio_10_over_5"] = out["result_bytes_10s"] / out["result_bytes_5s"]
+    return out
+
+
+def machine() -> dict:
+    return {"python": platform.python_version(), "platform": platform.platform(), "cpus": os.cpu_count(),
+            "processor": platform.processor() or platform.machine(),
+            "date": time.strftime("%Y-%m-%d %H:%M:%S %Z")}
+
+
+def run(repeat: int = 3, out: Path | None = None, echo=print) -> dict:
+    data = {"scenario": "Table II, BCITSMC, 0.5 Hz, 10 s simulated", "machine": machine()}
+    echo("loop ...")
+    data["loop"] = loop_timings(repeat)
+    echo("plant ...")
+    data["plant"] = plant_timings(repeat)
+    echo("growth ...")
+    data["growth"] = growth(repeat)
+    echo("memory ...")
+    data["memory"] = memory()
+    echo("batch ...")
+    data["batch"] = batch_timings()
+    data["memory"]["batch_peak_rss_mib"] = data["batch"]["workers_2_peak_rss_mib"]
+    table = render(data)
+    echo(table)
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(data, indent=2) + "\n")
+        out.with_suffix(".md").write_text(table)
+    return data
+
+
+def render(d: dict) -> str:
+    lp, pl, gr, mem, b = d["loop"], d["plant"], d["growth"], d["memory"], d["batch"]
+    lc = "not measured" if lp.get("libcosim_s") is None else f"{lp['libcosim_s']:.3f} s"
+    lc_ratio = "-" if lp.get("libcosim_s") is None else f"{lp['libcosim_over_master_jacobi']:.2f}"
+    m = d["machine"]
+    rows = [
+        ("three-FMU loop, Gauss-Seidel (10 s simulated)", f"{lp['fmu_gauss_seidel_s']:.3f} s",
+         f"real-time factor {lp['real_time_factor']:.1f} (goal >= 50)"),
+        ("three-FMU loop, Jacobi", f"{lp['fmu_jacobi_s']:.3f} s", ""),
+        ("same loop, pure cores in-process", f"{lp['cores_s']:.3f} s",
+         f"FMI overhead {100 * (lp['fmi_overhead_ratio'] - 1):.0f} % (goal <= 25 %)"),
+        ("same SSP in libcosim (Jacobi)", lc, f"libcosim / master (Jacobi) = {lc_ratio} (goal >= 1)"),
+        ("plant FMU, one 1 ms step", f"{pl['fmu_step_us']:.1f} us", f"{pl['fmu_over_core']:.2f}x its core"),
+        ("plant core, one 1 ms step", f"{pl['core_step_us']:.1f} us",
+         f"{pl['inner_steps_per_ms']} inner steps of {pl['inner_step_us']:.2f} us"),
+        (f"batch, {BATCH_RUNS} runs of 5 s, 1 worker", f"{b['workers_1_s']:.2f} s",
+         f"{b['workers_1_runs_per_s']:.2f} runs/s (whole command, process start included)"),
+        (f"batch, {BATCH_RUNS} runs of 5 s, 2 workers", f"{b['workers_2_s']:.2f} s",
+         f"{b['workers_2_runs_per_s']:.2f} runs/s, scaling {b['scaling_2_over_1']:.2f}x (goal >= 1.8)"),
+        ("peak memory, single run (process)", f"{mem['single_run_peak_rss_mib']:.0f} MiB", ""),
+        ("peak memory, batch with 2 workers", f"{mem['batch_peak_rss_mib']:.0f} MiB", "largest process"),
+        ("growth 5 s -> 10 s", f"time x{gr['wall_ratio_10_over_5']:.2f}",
+         f"result x{gr['bytes_ratio_10_over_5']:.2f} ({gr['result_bytes_10s'] / 2**20:.2f} MiB at 10 s; "
+         f"{gr['result_bytes_10s_3cols'] / 2**20:.2f} MiB with 3 columns)"),
+    ]
+    lines = [f"Benchmark ({d['scenario']}); {m['cpus']} CPUs, {m['processor']}, Python {m['python']}, "
+             f"{m['platform']}, {m['date']}. Command: `usmforce bench`.", "",
+             "| measurement | value | note |", "|---|---|---|"]
+    lines += [f"| {a} | {b_} | {c} |" for a, b_, c in rows]
+    return "\n".join(lines) + "\n"
