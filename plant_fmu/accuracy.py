@@ -16,7 +16,7 @@ from .stage import USMStage
 def excitation(t: float) -> float:
     """Drive [V]: slow swing through the dead zone, a fast dither, and a retraction out of contact."""
     u = 0.8 + 0.9 * math.sin(2 * math.pi * 0.5 * t) + 0.4 * math.sin(2 * math.pi * 13.0 * t)
-    return -3.0 if 1.2 < t < 1.4 else u
+    return -3.0 if 1.2 < t < 1.3 else u
 
 
 def trajectory(h_max: float, stop: float = 2.0, H: float = 1e-3):

@@ -236,61 +236,115 @@ class USMStage:
         return f if f > 0.0 else 0.0
 
     def step(self, t: float, H: float, u: float) -> None:
+        """Advance [t, t+H) with u held. The hot loop is written out (no calls per stage): each RK4
+        stage evaluates (1) with the contact force (4) and the LuGre force at that stage's (x, v).
+        Where (v/v_s)^2 >= 40 the Stribeck term dF exp(-(v/v_s)^2) is below half an ulp of F_c and
+        is skipped: the same double either way."""
         n_sub = max(1, math.ceil(H / self.h_max - 1e-9))
         h = H / n_sub
         half = 0.5 * h
         m, c, k, bu = self.m, self.c, self.k, self.b * u
-        fe_of = self.contact_force
+        k_e, c_e, n_hc, x_e = self.k_e, self.c_e, self.n, self.x_e
         p = self.p
         x, v, z, w = self.x, self.v, self.z, self.w
         friction, hysteresis, dist = self.friction, self.hysteresis, self._dist
         sigma_0, sigma_1 = p["sigma_0"], p["sigma_1"]
         F_c, dF, v_s = p["F_c"], p["F_s"] - p["F_c"], p["v_s"]
         f_h_max, x_h = p["f_h_max"], p["x_h"]
-        exp = math.exp
+        exp, sin = math.exp, math.sin
         f_dist = 0.0
-
-        def relax(z, w, v, dt):
-            """Exact flow of the bristle and hysteresis states over dt with v frozen."""
-            if friction:
-                a = sigma_0 * (v if v >= 0.0 else -v) / (F_c + dF * exp(-(v / v_s) ** 2))
-                if a * dt > 1e-12:
-                    zss = v / a
-                    z = zss + (z - zss) * exp(-a * dt)
-                else:
-                    z = z + v * dt
-            if hysteresis and v != 0.0:
-                s = 1.0 if v > 0.0 else -1.0
-                w = s + (w - s) * exp(-(v if v >= 0.0 else -v) * dt / x_h)
-            return z, w
-
-        def accel(x, v):
-            """x'' from (1) with z, w, f_d held: LuGre f_c = sigma_0 z + sigma_1 z' at this v."""
-            f = bu - c * v - k * x - fe_of(x, v) - f_dist - f_h_max * w
-            if friction:
-                av = v if v >= 0.0 else -v
-                zdot = v - sigma_0 * av * z / (F_c + dF * exp(-(v / v_s) ** 2))
-                f -= sigma_0 * z + sigma_1 * zdot
-            return f / m  # (1)
-
         for i in range(n_sub):
-            # Strang splitting: half flow of (z, w), RK4 of (x, v), half flow of (z, w)
-            z, w = relax(z, w, v, half)
+            # Strang splitting: half flow of (z, w) (exact for v frozen), RK4 of (x, v), half flow
+            if friction:
+                q = (v / v_s) ** 2
+                a = sigma_0 * (v if v >= 0.0 else -v) / (F_c + dF * exp(-q) if q < 40.0 else F_c)
+                if a * half > 1e-12:
+                    zss = v / a
+                    z = zss + (z - zss) * exp(-a * half)
+                else:
+                    z = z + v * half
+            if hysteresis and v != 0.0:
+                sv = 1.0 if v > 0.0 else -1.0
+                w = sv + (w - sv) * exp(-(v if v >= 0.0 else -v) * half / x_h)
             if dist:
                 f_dist = 0.0
                 tm = t + (i + 0.5) * h
                 for a_i, om, phi in dist:
-                    f_dist += a_i * math.sin(om * tm + phi)
-            a1 = accel(x, v)
+                    f_dist += a_i * sin(om * tm + phi)
+            fhw = f_h_max * w
+            sz = sigma_0 * z
+            xs, vs = x, v
+            d = xs - x_e
+            fe = 0.0
+            if d > 0.0:
+                dn = d ** n_hc
+                fe = k_e * dn + c_e * dn * vs  # (4)
+                if fe < 0.0:
+                    fe = 0.0
+            f = bu - c * vs - k * xs - fe - f_dist - fhw
+            if friction:
+                q = (vs / v_s) ** 2
+                g = F_c + dF * exp(-q) if q < 40.0 else F_c
+                f -= sz + sigma_1 * (vs - sigma_0 * (vs if vs >= 0.0 else -vs) * z / g)
+            a1 = f / m  # (1)
             v2 = v + half * a1
-            a2 = accel(x + half * v, v2)
+            xs, vs = x + half * v, v2
+            d = xs - x_e
+            fe = 0.0
+            if d > 0.0:
+                dn = d ** n_hc
+                fe = k_e * dn + c_e * dn * vs  # (4)
+                if fe < 0.0:
+                    fe = 0.0
+            f = bu - c * vs - k * xs - fe - f_dist - fhw
+            if friction:
+                q = (vs / v_s) ** 2
+                g = F_c + dF * exp(-q) if q < 40.0 else F_c
+                f -= sz + sigma_1 * (vs - sigma_0 * (vs if vs >= 0.0 else -vs) * z / g)
+            a2 = f / m  # (1)
             v3 = v + half * a2
-            a3 = accel(x + half * v2, v3)
+            xs, vs = x + half * v2, v3
+            d = xs - x_e
+            fe = 0.0
+            if d > 0.0:
+                dn = d ** n_hc
+                fe = k_e * dn + c_e * dn * vs  # (4)
+                if fe < 0.0:
+                    fe = 0.0
+            f = bu - c * vs - k * xs - fe - f_dist - fhw
+            if friction:
+                q = (vs / v_s) ** 2
+                g = F_c + dF * exp(-q) if q < 40.0 else F_c
+                f -= sz + sigma_1 * (vs - sigma_0 * (vs if vs >= 0.0 else -vs) * z / g)
+            a3 = f / m  # (1)
             v4 = v + h * a3
-            a4 = accel(x + h * v3, v4)
+            xs, vs = x + h * v3, v4
+            d = xs - x_e
+            fe = 0.0
+            if d > 0.0:
+                dn = d ** n_hc
+                fe = k_e * dn + c_e * dn * vs  # (4)
+                if fe < 0.0:
+                    fe = 0.0
+            f = bu - c * vs - k * xs - fe - f_dist - fhw
+            if friction:
+                q = (vs / v_s) ** 2
+                g = F_c + dF * exp(-q) if q < 40.0 else F_c
+                f -= sz + sigma_1 * (vs - sigma_0 * (vs if vs >= 0.0 else -vs) * z / g)
+            a4 = f / m  # (1)
             x += h * (v + 2.0 * v2 + 2.0 * v3 + v4) / 6.0
             v += h * (a1 + 2.0 * a2 + 2.0 * a3 + a4) / 6.0
-            z, w = relax(z, w, v, half)
+            if friction:
+                q = (v / v_s) ** 2
+                a = sigma_0 * (v if v >= 0.0 else -v) / (F_c + dF * exp(-q) if q < 40.0 else F_c)
+                if a * half > 1e-12:
+                    zss = v / a
+                    z = zss + (z - zss) * exp(-a * half)
+                else:
+                    z = z + v * half
+            if hysteresis and v != 0.0:
+                sv = 1.0 if v > 0.0 else -1.0
+                w = sv + (w - sv) * exp(-(v if v >= 0.0 else -v) * half / x_h)
         self.x, self.v, self.z, self.w = x, v, z, w
         self.f_dist = f_dist
         self.sample(t + H)
