@@ -45,8 +45,13 @@ class TableSlave(Fmi2Slave):
         self.core = None
         self._value = {v.name: (int(v.start) if v.type == INTEGER else float(v.start)) for v in self.VARIABLES}
         self._inputs = [v.name for v in self.VARIABLES if v.causality == INPUT]
+        self._real_names, self._real_setters = [], []
         for var in self.VARIABLES:
-            self.register_variable(self._make_variable(var))
+            sv = self._make_variable(var)
+            self.register_variable(sv)
+            real = var.type != INTEGER
+            self._real_names.append(var.name if real else None)
+            self._real_setters.append(sv.setter if real else None)
 
     # -- registration ---------------------------------------------------------------------------
     def _make_variable(self, var: Var):
@@ -123,8 +128,29 @@ class TableSlave(Fmi2Slave):
             self.fail("doStep called before initialisation")
         if not step_size > 0.0:
             self.fail(f"communication step size {step_size!r} s must be > 0")
-        self._guarded(f"step at t = {current_time:.6g} s", self.step, current_time, step_size)
+        try:
+            self.step(current_time, step_size)
+        except SlaveFault:
+            raise
+        except Exception as exc:  # a bug or a divergence in a core: report it through the FMI logger
+            self.fail(f"step at t = {current_time:.6g} s: {type(exc).__name__}: {exc}")
         return True
+
+    # -- fast value access (pythonfmu's generic versions check every variable's type per call) --
+    def get_real(self, vrs):
+        value, names = self._value, self._real_names
+        try:
+            return [value[names[vr]] for vr in vrs]
+        except (KeyError, IndexError, TypeError):
+            return super().get_real(vrs)  # not a Real: pythonfmu raises its error
+
+    def set_real(self, vrs, values):
+        setters = self._real_setters
+        try:
+            for vr, val in zip(vrs, values):
+                setters[vr](val)
+        except (IndexError, TypeError):
+            super().set_real(vrs, values)
 
     def make_core(self, params: dict):  # pragma: no cover - abstract
         raise NotImplementedError

@@ -163,26 +163,56 @@ def simulate(components: list, stop: float, step: float = 1e-3, start: float = 0
         rest = [u for u in units if u not in first]
         col_src = [(u.out, j) for u, j in cols]
         report_every = max(1, n_steps // 100)
+        isfinite = math.isfinite
+
+        def plan(u):
+            # everything the loop touches, bound once: no attribute lookups per step
+            return (u, u.c, u.do_step, u.set_real, u.get_real, u.in_vr, u.n_in, u.inp,
+                    [(i, s.out, j) for i, s, j in u.copies], u.out_vr, u.n_out, u.out, u.feedthrough)
+
+        def set_inputs(p, t):
+            u, c, _, set_real, _, in_vr, n_in, inp, copies = p[:9]
+            if n_in:
+                for i, src, j in copies:
+                    inp[i] = src[j]
+                status = set_real(c, in_vr, n_in, inp)
+                if status > 1:
+                    raise u.inst.step_failed(status, t, "fmi2SetReal")
+
+        def advance(p, t, t_out):
+            u, c, do_step, _, get_real, _, _, _, _, out_vr, n_out, out, _ = p
+            status = do_step(c, t, step, 1)
+            if status > 1:
+                raise u.inst.step_failed(status, t)
+            if n_out:
+                status = get_real(c, out_vr, n_out, out)
+                if status > 1:
+                    raise u.inst.step_failed(status, t_out, "fmi2GetReal")
+                if not isfinite(sum(out)):
+                    _read(u, t_out)  # raises the message naming the variable
+
+        first_p, rest_p, all_p = [plan(u) for u in first], [plan(u) for u in rest], [plan(u) for u in units]
         for k in range(n_steps + 1):
             t = start + k * step
+            t_next = start + (k + 1) * step
             if mode == GAUSS_SEIDEL:
-                for u in first:
-                    _exchange_step(u, t, step)
+                # a feedthrough unit's output (the controller's u_k) belongs to row k, t_k
+                for p in first_p:
+                    set_inputs(p, t)
+                    advance(p, t, t)
             else:
-                for u in units:
-                    _set_inputs(u, t)
+                for p in all_p:
+                    set_inputs(p, t)
             row = data[k]
             row[0] = t
             for c, (buf, j) in enumerate(col_src, 1):
                 row[c] = buf[j]
             if k == n_steps:
                 break
-            if mode == GAUSS_SEIDEL:
-                for u in rest:
-                    _exchange_step(u, t, step)
-            else:
-                for u in units:
-                    _step_read(u, t, step)
+            for p in (rest_p if mode == GAUSS_SEIDEL else all_p):
+                if mode == GAUSS_SEIDEL:
+                    set_inputs(p, t)
+                advance(p, t, t if (p[12] and mode == GAUSS_SEIDEL) else t_next)
             if progress is not None and k % report_every == 0:
                 progress(k, n_steps)
         return Result(names, data, {"mode": mode, "step": step, "start": start, "stop": stop})
@@ -213,16 +243,6 @@ def _feedthrough_order(units):
     return order
 
 
-def _set_inputs(u: _Unit, t: float) -> None:
-    if u.n_in:
-        inp = u.inp
-        for i, s, j in u.copies:
-            inp[i] = s.out[j]
-        status = u.set_real(u.c, u.in_vr, u.n_in, inp)
-        if status > 1:
-            raise u.inst.step_failed(status, t, "fmi2SetReal")
-
-
 def _read(u: _Unit, t: float) -> None:
     if u.n_out:
         status = u.get_real(u.c, u.out_vr, u.n_out, u.out)
@@ -234,15 +254,3 @@ def _read(u: _Unit, t: float) -> None:
                          f"{', '.join(f'{n} = {v!r}' for n, v in zip(u.out_names, u.out) if n in bad)} at t = {t:.6g} s")
 
 
-def _step_read(u: _Unit, t: float, h: float, t_out: float | None = None) -> None:
-    """Step over [t, t + h) and read the outputs; t_out is the time they are recorded at (default t + h)."""
-    status = u.do_step(u.c, t, h, 1)
-    if status > 1:
-        raise u.inst.step_failed(status, t)
-    _read(u, t + h if t_out is None else t_out)
-
-
-def _exchange_step(u: _Unit, t: float, h: float) -> None:
-    _set_inputs(u, t)
-    # Gauss-Seidel: a feedthrough unit's output (the controller's u_k) belongs to row k, t_k
-    _step_read(u, t, h, t if u.feedthrough else t + h)
