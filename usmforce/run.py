@@ -26,7 +26,7 @@ from . import metrics as metrics_mod
 from . import paper
 from .fmu import FmuError
 from .master import SimulationError, simulate
-from .scenario import ROOT, Scenario, ScenarioError, _load_toml, _merge, from_dict, load_raw, resolve
+from .scenario import ROOT, Scenario, ScenarioError, _absolutize, _load_toml, _merge, from_dict, load_raw, resolve
 from .ssp import SspError, SspFolder, read_ssv
 from .system import component_specs
 
@@ -179,8 +179,10 @@ def load_suite(name_or_path: str) -> list:
             raise ScenarioError(f"{where}: each run needs an 'id'")
         for run in _expand_variants(run, where):
             body = {k: v for k, v in run.items() if k not in _RUN_KEYS}
+            _absolutize(body, path)  # paths in a run are relative to the suite file
             merged = _merge(base, body)
             merged["name"] = run["id"]
+            merged["_file"] = str(path)  # errors and results name the suite, not its base
             runs.append((run["id"], run.get("row"), from_dict(merged, f"{where} (id {run['id']!r})")))
     out.append((raw.get("title", path.stem), raw.get("paper_table"), runs))
     return out
