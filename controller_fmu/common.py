@@ -207,7 +207,7 @@ class ImpedanceError:
 
 
 # ---- the common parameter table -----------------------------------------------------------------
-_NOM = "estimate: nominal = the plant's values (parameters.md: m ~0.05 kg, c 5-8 N s/m, k 0-50 N/m, b ~0.2 N/V from the M-663 force-velocity curve)"
+_NOM = "estimate: nominal = the plant's values (docs/parameter-sources.md: m ~0.05 kg, c 5-8 N s/m, k 0-50 N/m, b ~0.2 N/V from the M-663 force-velocity curve)"
 
 
 def common_parameters(**starts) -> tuple:
@@ -234,7 +234,7 @@ def common_parameters(**starts) -> tuple:
         Var("x_d", PARAMETER, "m", 0.0, "desired position x_d of the target impedance (3), constant",
             "estimate: the membrane surface x_e = 0 (only matters when k_i > 0)"),
         Var("u_max", PARAMETER, "V", 10.0, "actuator limit: |u| <= u_max",
-            "datasheet: PI M-663 analog driver takes +/-10 V (parameters.md)", lo=0.0, lo_open=True),
+            "datasheet: PI M-663 analog driver takes +/-10 V (docs/parameter-sources.md)", lo=0.0, lo_open=True),
         Var("omega_d", PARAMETER, "rad/s", 1000.0,
             "bandwidth of the differentiator (triple pole) estimating velocity and acceleration from x",
             "estimate: ~160 Hz, well above the force loop, below Nyquist (3142 rad/s at 1 ms); "

@@ -1,7 +1,7 @@
 """Force reference generator (pure core): constant, step, ramp, periodic S-curve.
 
 The paper (section V) tracks "periodic S-curves" of 0.1 N amplitude at 0.25, 0.5 and 1 Hz but
-gives no formula. Estimate (parameters.md): period T = 1/frequency, from t_start:
+gives no formula. Estimate (docs/parameter-sources.md): period T = 1/frequency, from t_start:
 
     phase tau = ((t - t_start) mod T) / T
     [0, 1/4)   rise   preload + amplitude s(4 tau)          s(q) = 10 q^3 - 15 q^4 + 6 q^5
@@ -38,7 +38,7 @@ PARAMETERS = (
     Var("amplitude", PARAMETER, "N", 0.1, "height above the preload",
         "paper section V: 0.1 N"),
     Var("preload", PARAMETER, "N", PRELOAD, "base force",
-        "estimate (parameters.md): about 0.05 N keeps the tool in contact"),
+        "estimate (docs/parameter-sources.md): about 0.05 N keeps the tool in contact"),
     Var("t_start", PARAMETER, "s", 0.0, "start of the shape", "choice", lo=0.0),
 )
 

@@ -62,12 +62,12 @@ import random
 from usmforce.interface import INPUT, INTEGER, OUTPUT, PARAMETER, ParameterError, Var, check_values
 
 # ---- nominal values, each with its provenance ----------------------------------------------------
-PRELOAD = 0.05          # N, estimate (parameters.md): keeps the tool in contact under a 0.1 N S-curve
-N_HC = 1.5              # 1, estimate (parameters.md): plausible 1.2-2.5 for thin polymer films
-K_E_LAYER = 7.0e3       # N/m^1.5 per layer, estimate (parameters.md): 0.1 N at ~0.6 mm for one layer
-ALPHA_HC = 0.5          # s/m, estimate: c_e = 1.5 alpha k_e with alpha in 0.2-10 s/m (parameters.md)
-M_STAGE = 0.05          # kg, estimate (parameters.md): moving mass of the M-663 carriage + tool
-SIGMA_0 = 1.0e5         # N/m, estimate (parameters.md): pre-sliding of F_c/sigma_0 = 1.5 um
+PRELOAD = 0.05          # N, estimate (docs/parameter-sources.md): keeps the tool in contact under a 0.1 N S-curve
+N_HC = 1.5              # 1, estimate (docs/parameter-sources.md): plausible 1.2-2.5 for thin polymer films
+K_E_LAYER = 7.0e3       # N/m^1.5 per layer, estimate (docs/parameter-sources.md): 0.1 N at ~0.6 mm for one layer
+ALPHA_HC = 0.5          # s/m, estimate: c_e = 1.5 alpha k_e with alpha in 0.2-10 s/m (docs/parameter-sources.md)
+M_STAGE = 0.05          # kg, estimate (docs/parameter-sources.md): moving mass of the M-663 carriage + tool
+SIGMA_0 = 1.0e5         # N/m, estimate (docs/parameter-sources.md): pre-sliding of F_c/sigma_0 = 1.5 um
 
 
 def static_position(force: float, k_e: float, n: float, x_e: float = 0.0) -> float:
@@ -78,7 +78,7 @@ def static_position(force: float, k_e: float, n: float, x_e: float = 0.0) -> flo
 def membrane(layers: int) -> dict:
     """Hunt-Crossley parameters of 1, 2 or 3 stacked membrane layers.
 
-    Estimate (parameters.md): stiffness scales with the number of layers (k_e = 7e3, 1.4e4,
+    Estimate (docs/parameter-sources.md): stiffness scales with the number of layers (k_e = 7e3, 1.4e4,
     2.1e4 N/m^1.5); the same damping ratio alpha, so c_e = 1.5 alpha k_e; the same n.
     """
     if layers not in (1, 2, 3):
@@ -93,45 +93,45 @@ X0_PRELOAD = static_position(PRELOAD, _ONE["k_e"], N_HC)
 PARAMETERS = (
     # stage, eq. (1)
     Var("m", PARAMETER, "kg", M_STAGE, "effective moving mass",
-        "estimate (parameters.md): M-663 carriage plus tool, range 0.03-0.1 kg", lo=0.0, lo_open=True),
+        "estimate (docs/parameter-sources.md): M-663 carriage plus tool, range 0.03-0.1 kg", lo=0.0, lo_open=True),
     Var("c", PARAMETER, "N.s/m", 6.0, "effective viscous damping",
-        "estimate (parameters.md): linear force-velocity curve, ~2 N stall / ~0.25 m/s at 10 V gives 5-8 N s/m",
+        "estimate (docs/parameter-sources.md): linear force-velocity curve, ~2 N stall / ~0.25 m/s at 10 V gives 5-8 N s/m",
         lo=0.0),
     Var("k", PARAMETER, "N/m", 10.0, "effective stiffness",
-        "estimate (parameters.md): 0-50 N/m, no real spring in the stage", lo=0.0),
+        "estimate (docs/parameter-sources.md): 0-50 N/m, no real spring in the stage", lo=0.0),
     Var("b", PARAMETER, "N/V", 0.2, "electromechanical ratio",
-        "estimate (parameters.md): ~2 N stall force at 10 V", lo=0.0, lo_open=True),
+        "estimate (docs/parameter-sources.md): ~2 N stall force at 10 V", lo=0.0, lo_open=True),
     # friction (LuGre)
     Var("F_c", PARAMETER, "N", 0.15, "Coulomb friction level (0 with F_s = 0: friction off)",
-        "estimate (parameters.md): 0.1-0.2 N", lo=0.0),
+        "estimate (docs/parameter-sources.md): 0.1-0.2 N", lo=0.0),
     Var("F_s", PARAMETER, "N", 0.2, "static (breakaway) friction level",
-        "estimate (parameters.md): about 1.3 F_c", lo=0.0),
+        "estimate (docs/parameter-sources.md): about 1.3 F_c", lo=0.0),
     Var("v_s", PARAMETER, "m/s", 1.0e-3, "Stribeck velocity",
-        "estimate (parameters.md): about 1 mm/s", lo=0.0, lo_open=True),
+        "estimate (docs/parameter-sources.md): about 1 mm/s", lo=0.0, lo_open=True),
     Var("sigma_0", PARAMETER, "N/m", SIGMA_0, "LuGre bristle stiffness",
-        "estimate (parameters.md): pre-sliding of a few um", lo=0.0, lo_open=True),
+        "estimate (docs/parameter-sources.md): pre-sliding of a few um", lo=0.0, lo_open=True),
     Var("sigma_1", PARAMETER, "N.s/m", 2.0 * math.sqrt(SIGMA_0 * M_STAGE), "LuGre bristle damping",
-        "estimate (parameters.md): 2 sqrt(sigma_0 m), critically damped bristles", lo=0.0),
+        "estimate (docs/parameter-sources.md): 2 sqrt(sigma_0 m), critically damped bristles", lo=0.0),
     Var("sigma_2", PARAMETER, "N.s/m", 0.0, "LuGre viscous friction",
         "estimate: 0, the viscous part is already in c", lo=0.0),
     # hysteresis (Bouc-Wen, n = 1, gamma = 0)
     Var("f_h_max", PARAMETER, "N", 0.02, "hysteresis force bound (0: hysteresis off)",
-        "estimate (parameters.md): at most about 0.02 N for a friction-driven USM", lo=0.0),
+        "estimate (docs/parameter-sources.md): at most about 0.02 N for a friction-driven USM", lo=0.0),
     Var("x_h", PARAMETER, "m", 1.0e-5, "hysteresis characteristic displacement",
         "estimate: of the order of the pre-sliding range, 10 um", lo=0.0, lo_open=True),
     # disturbance
     Var("f_d_max", PARAMETER, "N", 0.01, "disturbance bound (0: disturbance off)",
-        "estimate (parameters.md): bounded, about 0.01-0.02 N", lo=0.0),
+        "estimate (docs/parameter-sources.md): bounded, about 0.01-0.02 N", lo=0.0),
     Var("f_d_fmax", PARAMETER, "Hz", 1.0, "highest frequency in the disturbance",
         "estimate: 'slowly varying' (heat, cable drag), below the 0.25-1 Hz references' harmonics",
         lo=0.0, lo_open=True),
     # environment, eq. (4)
     Var("k_e", PARAMETER, "N/m^n", _ONE["k_e"], "Hunt-Crossley stiffness (one membrane layer)",
-        "estimate (parameters.md): 0.1 N at about 0.6 mm for one layer", lo=0.0, lo_open=True),
+        "estimate (docs/parameter-sources.md): 0.1 N at about 0.6 mm for one layer", lo=0.0, lo_open=True),
     Var("c_e", PARAMETER, "N.s/m^(n+1)", _ONE["c_e"], "Hunt-Crossley damping",
-        "estimate (parameters.md): 1.5 alpha k_e with alpha = 0.5 s/m", lo=0.0),
+        "estimate (docs/parameter-sources.md): 1.5 alpha k_e with alpha = 0.5 s/m", lo=0.0),
     Var("n", PARAMETER, "1", N_HC, "Hunt-Crossley exponent",
-        "estimate (parameters.md): about 1.5", lo=1.0),
+        "estimate (docs/parameter-sources.md): about 1.5", lo=1.0),
     Var("x_e", PARAMETER, "m", 0.0, "membrane rest position (contact when x > x_e)",
         "choice: stage coordinate origin at the membrane surface"),
     # sensors
@@ -143,7 +143,7 @@ PARAMETERS = (
     Var("f_range", PARAMETER, "N", 14.7, "force converter span +/- f_range",
         "datasheet: FS1500NS 0-1500 g = 14.7 N", lo=0.0, lo_open=True),
     Var("adc_bits", PARAMETER, "1", 16, "force converter resolution in bits (0: not quantised)",
-        "datasheet: dSPACE DS1104 16-bit ADC (assumed, parameters.md)", lo=0, hi=32, type=INTEGER),
+        "datasheet: dSPACE DS1104 16-bit ADC (assumed, docs/parameter-sources.md)", lo=0, hi=32, type=INTEGER),
     Var("seed", PARAMETER, "1", 0, "seed of the noise and disturbance generators",
         "choice", lo=0, hi=2**31 - 1, type=INTEGER),
     # initial state

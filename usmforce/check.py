@@ -29,7 +29,7 @@ from .fmu import FmuError
 from .scenario import SCENARIO_DIR, load
 
 STANDARD = SCENARIO_DIR / "check" / "standard.toml"
-U_LIMIT = 10.0          # V, PI M-663 analog driver command range (+/-10 V, parameters.md)
+U_LIMIT = 10.0          # V, PI M-663 analog driver command range (+/-10 V, docs/parameter-sources.md)
 E_MAX_STABLE = 0.05     # N, half the S-curve amplitude: beyond it the loop is not tracking
 F_CEILING = 1.0         # N, ten times the reference peak: a force beyond it is a runaway
 
