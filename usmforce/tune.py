@@ -29,10 +29,10 @@ BCITSMC 1.61 s co-simulated vs 0.63 s in process, PIDC 0.98 s vs 0.22 s, metrics
 docs/tuning.md), and no CSV or plot is written per candidate. The candidates of each generation run in
 parallel through the batch engine (usmforce.batch: local worker processes, or `--scheduler`
 for a dask cluster). The best gains are then re-run once as a co-simulation of the FMUs from
-the written .ssv (`<F>.check/`): its e_rms must equal the in-process objective; a difference
+the written .ssv (`results/tuned/<F stem>.check/`): its e_rms must equal the in-process objective; a difference
 means the built FMUs are older than the controller sources (rebuild), and is reported.
 
-Every evaluation is appended to `<F>.evals.jsonl` as it finishes (keyed by the scenario's
+Every evaluation is appended to `results/tuned/<F stem>.evals.jsonl` as it finishes (keyed by the scenario's
 parameters and the gains): an interrupted tuning run, restarted with the same command, replays
 the evaluations it already has (same seed, same candidates) instead of recomputing them.
 `<F>.tune.json` holds the summary (bounds, budget, start and best gains and objective).
@@ -239,7 +239,9 @@ def _write_ssv(law: str, gains: dict, path: Path) -> None:
 
 
 def tune(law: str, scenario: str, budget: int, out=None, workers=None, scheduler=None, seed: int = 1,
-         check_fmu: bool = True, echo=print) -> TuneResult:
+         check_fmu: bool = True, echo=print, work_dir=None) -> TuneResult:
+    """Tune `law` on `scenario`; writes `out` (.ssv) and `<out stem>.tune.json` beside it, the
+    evaluation cache and the FMU check run into `work_dir` (default results/tuned/)."""
     from scipy.optimize import differential_evolution
     from scipy.stats import qmc
     from .scenario import load, resolve
@@ -260,7 +262,9 @@ def tune(law: str, scenario: str, budget: int, out=None, workers=None, scheduler
     if out.suffix != ".ssv":
         raise ScenarioError(f"--out {out}: the tuned parameter set is written as an .ssv file")
     out.parent.mkdir(parents=True, exist_ok=True)
-    stem = out.with_suffix("")
+    work = Path(work_dir) if work_dir else TUNED
+    work.mkdir(parents=True, exist_ok=True)
+    stem, work_stem = out.with_suffix(""), work / out.stem
     table = {v.name: v.start for v in law_table(law)}
     start = {n: float(spec["law"].get(n, table[n])) for n, *_ in BOUNDS[law]}
     clipped = {n: start[n] for n, lo, hi, _ in BOUNDS[law] if not lo <= start[n] <= hi}
@@ -273,7 +277,7 @@ def tune(law: str, scenario: str, budget: int, out=None, workers=None, scheduler
     echo(f"  on {ex.description}; objective: measured e_rms over {spec['window']} s (in-process cores)")
     t0 = time.perf_counter()
     try:
-        ev = Evaluator(law, spec, ex, Path(f"{stem}.evals.jsonl"), echo)
+        ev = Evaluator(law, spec, ex, Path(f"{work_stem}.evals.jsonl"), echo)
         lo_hi = ev.search_bounds()
         unit = qmc.LatinHypercube(d=len(lo_hi), seed=seed).random(p)
         init = np.array([lo for lo, _ in lo_hi]) + unit * np.array([hi - lo for lo, hi in lo_hi])
@@ -307,9 +311,9 @@ def tune(law: str, scenario: str, budget: int, out=None, workers=None, scheduler
     }
     fmu_e = None
     if check_fmu:
-        fmu_e = _check_with_fmus(sc, out, stem, echo)
+        fmu_e = _check_with_fmus(sc, out, work_stem, echo)
         summary["fmu_check"] = {"e_rms": fmu_e, "equal": fmu_e == best_rec["objective"],
-                                "folder": f"{stem}.check"}
+                                "folder": f"{work_stem}.check"}
         if fmu_e is not None and fmu_e != best_rec["objective"]:
             echo(f"  WARNING: the FMU co-simulation gives e_rms {fmu_e!r} N, the in-process loop "
                  f"{best_rec['objective']!r} N: the built FMUs differ from the controller sources (rebuild)")

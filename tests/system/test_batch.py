@@ -140,7 +140,7 @@ def test_tuning_improves_on_the_starting_gains_and_the_fmus_agree(tmp_path):
     train = tmp_path / "train.toml"
     train.write_text(f'base = "{base}"\n[reference]\nfrequency = 0.75\namplitude = 0.08\n[plant]\nseed = 1\n')
     quiet = lambda m: None  # noqa: E731
-    r = tune("PIDC", str(train), 20, out=tmp_path / "PIDC.ssv", workers=2, echo=quiet)
+    r = tune("PIDC", str(train), 20, out=tmp_path / "PIDC.ssv", workers=2, echo=quiet, work_dir=tmp_path)
     assert r.evaluations == 20
     assert r.best_objective < r.start_objective
     gains = read_ssv(tmp_path / "PIDC.ssv")
@@ -150,7 +150,8 @@ def test_tuning_improves_on_the_starting_gains_and_the_fmus_agree(tmp_path):
     # the FMU co-simulation from the written .ssv gives the in-process objective bit for bit
     assert r.fmu_e_rms == r.best_objective
     # rerun: every evaluation comes from the cache, same result
-    again = tune("PIDC", str(train), 20, out=tmp_path / "PIDC.ssv", workers=1, check_fmu=False, echo=quiet)
+    again = tune("PIDC", str(train), 20, out=tmp_path / "PIDC.ssv", workers=1, check_fmu=False, echo=quiet,
+                 work_dir=tmp_path)
     assert again.summary["reused_from_cache"] == 20 and again.best_gains == r.best_gains
 
 
