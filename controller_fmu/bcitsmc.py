@@ -71,7 +71,7 @@ from __future__ import annotations
 
 from usmforce.interface import PARAMETER, ParameterError, Var, check_values
 
-from .common import (Differentiator, ImpedanceError, check_common, check_step, common_parameters,
+from .common import (tuned, Differentiator, ImpedanceError, check_common, check_step, common_parameters,
                      io_variables, project, saturate, sig, sign)
 
 NAME = "BCITSMC"
@@ -100,6 +100,13 @@ PARAMETERS = common_parameters(
         "estimate: |f_t'| of friction reversing 0.3 N within ~15 ms", lo=0.0),
     Var("K_s0", PARAMETER, "N/s", 0.5, "initial value of the adaptive gain K_s^ (33)", _EST, lo=0.0),
 )
+
+# the design values (kept for the analytic unit tests), then the gains tuned with the same
+# optimiser and budget as every law (docs/tuning.md)
+DESIGN_PARAMETERS = PARAMETERS
+PARAMETERS = tuned(PARAMETERS, {"k_1": 0.0893187578082722, "k_2": 0.09335764492545885, "rho": 0.896085290599682, "xi_1": 726.0450674297346, "xi_2": 277.32703486866023, "lambda_1": 293.42021544328696, "lambda_2": 596.6441809237863, "gamma": 2539.3181677213493, "K_s_max": 5.1209222060322475},
+                   "usmforce tune BCITSMC --scenario training/scurve_0.75Hz --budget 1000",
+                   0.002621459904627441, 0.001221849509853283)
 
 VARIABLES = io_variables() + PARAMETERS
 

@@ -255,6 +255,23 @@ def common_parameters(**starts) -> tuple:
     return tuple(out)
 
 
+def tuned(table: tuple, values: dict, command: str, before: float, after: float) -> tuple:
+    """The table with tuned start values. Each tuned Var's source names the tuning command and the
+    training objective before and after, and keeps the design value it replaced (docs/tuning.md)."""
+    from dataclasses import replace
+    unknown = set(values) - {v.name for v in table}
+    if unknown:
+        raise KeyError(f"tuned values for unknown parameters {sorted(unknown)}")
+    out = []
+    for v in table:
+        if v.name in values:
+            v = replace(v, start=float(values[v.name]),
+                        source=f"tuned: `{command}` (training e_rms {before * 1e3:.2f} -> {after * 1e3:.2f} mN); "
+                               f"design value {v.start:g} ({v.source})")
+        out.append(v)
+    return tuple(out)
+
+
 def check_common(p: dict) -> None:
     """Cross checks shared by all laws (single-parameter ranges are in the tables)."""
     # c_i > 0, m_i > 0 are table ranges; B_i = C_i > 0 then keeps the filter (42) stable.

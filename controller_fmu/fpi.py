@@ -23,7 +23,7 @@ from __future__ import annotations
 
 from usmforce.interface import PARAMETER, Var, check_values
 
-from .common import check_step, io_variables, saturate
+from .common import tuned, check_step, io_variables, saturate
 
 NAME = "FPI"
 
@@ -38,7 +38,17 @@ PARAMETERS = (
         "datasheet: PI M-663 analog driver takes +/-10 V", lo=0.0, lo_open=True),
 )
 
+# the design values (kept for the analytic unit tests), then the gains tuned with the same
+# optimiser and budget as every law (docs/tuning.md)
+DESIGN_PARAMETERS = PARAMETERS
+PARAMETERS = tuned(PARAMETERS, {"K_P": 298.69837981332336, "K_I": 20623.084496139043},
+                   "usmforce tune FPI --scenario training/scurve_0.75Hz --budget 1000",
+                   0.0032886812020490423, 0.001188488028913326)
+
 VARIABLES = io_variables() + PARAMETERS
+
+# search bounds for `usmforce tune FPI` (name, lo, hi, scale): a decade either side of the design values
+TUNE_BOUNDS = (("K_P", 3.0, 300.0, "log"), ("K_I", 400.0, 40000.0, "log"))
 
 
 def validate(values: dict) -> dict:

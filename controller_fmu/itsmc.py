@@ -41,7 +41,7 @@ from __future__ import annotations
 
 from usmforce.interface import PARAMETER, ParameterError, Var, check_values
 
-from .common import (Differentiator, ImpedanceError, check_common, check_step, common_parameters,
+from .common import (tuned, Differentiator, ImpedanceError, check_common, check_step, common_parameters,
                      io_variables, project, saturate, sig, sign)
 
 NAME = "ITSMC"
@@ -65,6 +65,13 @@ PARAMETERS = common_parameters(
         "estimate: static friction 0.2 N + hysteresis 0.02 N + disturbance 0.01 N, with margin", lo=0.0),
     Var("K_s0", PARAMETER, "N", 0.02, "initial value of K_s^ (41)", _EST, lo=0.0),
 )
+
+# the design values (kept for the analytic unit tests), then the gains tuned with the same
+# optimiser and budget as every law (docs/tuning.md)
+DESIGN_PARAMETERS = PARAMETERS
+PARAMETERS = tuned(PARAMETERS, {"k_1": 0.020716894908765278, "k_2": 0.08725632185930819, "rho": 0.5472448662230365, "Lambda": 132.4244747916567, "gamma": 6264.348914216833, "K_s_max": 0.19057452729690513},
+                   "usmforce tune ITSMC --scenario training/scurve_0.75Hz --budget 1000",
+                   0.002262784202289799, 0.0012534522625818312)
 
 VARIABLES = io_variables() + PARAMETERS
 

@@ -37,7 +37,7 @@ from __future__ import annotations
 
 from usmforce.interface import PARAMETER, Var, check_values
 
-from .common import (Differentiator, ImpedanceError, check_common, check_step, common_parameters,
+from .common import (tuned, Differentiator, ImpedanceError, check_common, check_step, common_parameters,
                      io_variables, saturate)
 
 NAME = "PIDC"
@@ -52,6 +52,13 @@ PARAMETERS = common_parameters(
     Var("K_D", PARAMETER, "V.s/m", 150.0, "derivative gain K_D (44) (printed K_p)",
         "estimate: 50 V s/m left the stiff default impedance oscillating on the nominal plant; 150 settles", lo=0.0),
 )
+
+# the design values (kept for the analytic unit tests), then the gains tuned with the same
+# optimiser and budget as every law (docs/tuning.md)
+DESIGN_PARAMETERS = PARAMETERS
+PARAMETERS = tuned(PARAMETERS, {"K_P": 3934.8842805740196, "K_I": 188942.67256319002, "K_D": 436.18013776000026},
+                   "usmforce tune PIDC --scenario training/scurve_0.75Hz --budget 1000",
+                   0.002502563594782299, 0.002471338342310326)
 
 VARIABLES = io_variables() + PARAMETERS
 

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 from usmforce.interface import PARAMETER, Var, check_values
 
-from .common import (Differentiator, ImpedanceError, check_common, check_step, common_parameters,
+from .common import (tuned, Differentiator, ImpedanceError, check_common, check_step, common_parameters,
                      first_order_step, io_variables, saturate, sign)
 
 NAME = "SMCC"
@@ -46,6 +46,13 @@ PARAMETERS = common_parameters(
     Var("alpha", PARAMETER, "1/s", 10.0, "pole alpha of the impedance filter xi (45); k_v = c_i/m_i - alpha",
         _EST, lo=0.0, lo_open=True),
 )
+
+# the design values (kept for the analytic unit tests), then the gains tuned with the same
+# optimiser and budget as every law (docs/tuning.md)
+DESIGN_PARAMETERS = PARAMETERS
+PARAMETERS = tuned(PARAMETERS, {"k_s": 5.92547010851407, "d": 0.009957801188224485, "alpha": 1.0613009243195384},
+                   "usmforce tune SMCC --scenario training/scurve_0.75Hz --budget 1000",
+                   0.0025295244774624906, 0.002483043396629508)
 
 VARIABLES = io_variables() + PARAMETERS
 

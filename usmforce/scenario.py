@@ -212,7 +212,8 @@ def load(path: Path) -> Scenario:
 def resolve(name_or_path: str, folder: str = "") -> Path:
     """A scenario/suite path: as given, or found under scenarios/ (with or without .toml)."""
     p = Path(name_or_path)
-    candidates = [p, p.with_suffix(".toml"), SCENARIO_DIR / folder / p, SCENARIO_DIR / folder / p.with_suffix(".toml")]
+    toml = Path(f"{name_or_path}.toml")  # not with_suffix: "scurve_0.75Hz" has a dot of its own
+    candidates = [p, toml, SCENARIO_DIR / folder / p, SCENARIO_DIR / folder / toml]
     for c in candidates:
         if c.is_file():
             return c

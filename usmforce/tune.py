@@ -94,20 +94,34 @@ BOUNDS = {
 }
 
 
-def law_table(law: str):
+def _law_module(law: str):
     import importlib
     from controller_fmu import LAWS
     if law not in LAWS:
         raise ScenarioError(f"unknown controller {law!r}; registered: {', '.join(LAWS)}")
-    return importlib.import_module(LAWS[law].__module__).PARAMETERS
+    return importlib.import_module(LAWS[law].__module__)
+
+
+def law_table(law: str):
+    return _law_module(law).PARAMETERS
+
+
+def bounds_for(law: str) -> tuple:
+    """The search bounds: the table above for the paper's laws; any other law (e.g. one written
+    with `usmforce new-controller`) declares `TUNE_BOUNDS` in its module, same format."""
+    if law in BOUNDS:
+        return BOUNDS[law]
+    found = getattr(_law_module(law), "TUNE_BOUNDS", None)
+    if not found:
+        raise ScenarioError(f"controller {law!r} has no search bounds: add TUNE_BOUNDS = ((name, lo, hi, "
+                            f"'log'|'lin'), ...) to its module (see usmforce.tune)")
+    return tuple(found)
 
 
 def check_bounds(law: str) -> None:
     """Each bound must be admissible for the law's table (raises ScenarioError)."""
     table = {v.name: v for v in law_table(law)}
-    if law not in BOUNDS:
-        raise ScenarioError(f"controller {law!r} has no search bounds in usmforce.tune.BOUNDS")
-    for name, lo, hi, scale in BOUNDS[law]:
+    for name, lo, hi, scale in bounds_for(law):
         if name not in table:
             raise ScenarioError(f"usmforce.tune.BOUNDS[{law!r}]: {law} has no parameter {name!r}")
         for b in (lo, hi):
@@ -144,7 +158,7 @@ class Evaluator:
 
     def __init__(self, law, spec, ex, cache: Path, echo=print):
         self.law, self.spec, self.ex, self.cache, self.echo = law, spec, ex, cache, echo
-        self.bounds = BOUNDS[law]
+        self.bounds = bounds_for(law)
         self.names = [b[0] for b in self.bounds]
         self.spec_digest = hashlib.sha256(canonical(spec).encode()).hexdigest()
         self.known = {}
@@ -266,9 +280,9 @@ def tune(law: str, scenario: str, budget: int, out=None, workers=None, scheduler
     work.mkdir(parents=True, exist_ok=True)
     stem, work_stem = out.with_suffix(""), work / out.stem
     table = {v.name: v.start for v in law_table(law)}
-    start = {n: float(spec["law"].get(n, table[n])) for n, *_ in BOUNDS[law]}
-    clipped = {n: start[n] for n, lo, hi, _ in BOUNDS[law] if not lo <= start[n] <= hi}
-    start_in = {n: min(max(start[n], lo), hi) for n, lo, hi, _ in BOUNDS[law]}
+    start = {n: float(spec["law"].get(n, table[n])) for n, *_ in bounds_for(law)}
+    clipped = {n: start[n] for n, lo, hi, _ in bounds_for(law) if not lo <= start[n] <= hi}
+    start_in = {n: min(max(start[n], lo), hi) for n, lo, hi, _ in bounds_for(law)}
     echo(f"tune {law} on {sc_path.name}: {len(start)} gains, budget {budget} simulations = population {p} x "
          f"{g + 1} generations ({p * (g + 1)} simulations), seed {seed}")
     if clipped:
@@ -304,7 +318,7 @@ def tune(law: str, scenario: str, budget: int, out=None, workers=None, scheduler
         "budget": budget, "population": p, "generations": g + 1, "simulations": len(ev.log),
         "reused_from_cache": ev.reused, "seed": seed, "penalty": PENALTY,
         "failed_simulations": sum(1 for r in ev.log if r["error"]),
-        "bounds": {n: {"lo": lo, "hi": hi, "scale": s} for n, lo, hi, s in BOUNDS[law]},
+        "bounds": {n: {"lo": lo, "hi": hi, "scale": s} for n, lo, hi, s in bounds_for(law)},
         "start_gains": start, "start_objective": start_obj, "best_gains": best,
         "best_objective": best_rec["objective"], "best_e_max": best_rec["e_max"], "wall_s": wall,
         "ssv": str(out),
@@ -327,7 +341,13 @@ def _check_with_fmus(sc, ssv: Path, stem: Path, echo):
     """Re-run the tuned gains as a co-simulation of the FMUs, from the written .ssv."""
     from .run import RunError, run_scenario
     check = Path(f"{stem}.check")
+    from .ssp import read_ssv
     sc.parameter_sets = {**sc.parameter_sets, "controller": list(sc.parameter_sets.get("controller", [])) + [str(ssv)]}
+    # the scenario's own overrides apply after parameter sets: drop those of the tuned gains (the
+    # starting values), or they would replace the gains under test
+    tuned_names = set(read_ssv(ssv))
+    sc.overrides = {**sc.overrides,
+                    "controller": {k: v for k, v in sc.overrides.get("controller", {}).items() if k not in tuned_names}}
     sc.name = "tuned"
     try:
         o = run_scenario(sc, check)

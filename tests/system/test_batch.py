@@ -138,7 +138,9 @@ def test_tuning_improves_on_the_starting_gains_and_the_fmus_agree(tmp_path):
     from usmforce.tune import BOUNDS, tune
     base = _short_base(tmp_path, stop=1.5)
     train = tmp_path / "train.toml"
-    train.write_text(f'base = "{base}"\n[reference]\nfrequency = 0.75\namplitude = 0.08\n[plant]\nseed = 1\n')
+    # start from PIDC's design values (its table holds tuned values; tuning must improve on a start)
+    train.write_text(f'base = "{base}"\n[reference]\nfrequency = 0.75\namplitude = 0.08\n[plant]\nseed = 1\n'
+                     '[controller]\nK_P = 2.0e4\nK_I = 2.0e5\nK_D = 150.0\n')
     quiet = lambda m: None  # noqa: E731
     r = tune("PIDC", str(train), 20, out=tmp_path / "PIDC.ssv", workers=2, echo=quiet, work_dir=tmp_path)
     assert r.evaluations == 20

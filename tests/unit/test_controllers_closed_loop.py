@@ -14,6 +14,13 @@ from scipy.optimize import brentq
 from controller_fmu import LAWS
 
 PAPER_LAWS = ["BCITSMC", "ITSMC", "SMCC", "PIDC"]  # impedance laws (registry may hold more)
+
+
+def design(name: str) -> dict:
+    """The design (pre-tuning) gains the analytic set-ups below were worked out with; the laws'
+    tables hold the tuned gains (docs/tuning.md)."""
+    import importlib
+    return {v.name: v.start for v in importlib.import_module(LAWS[name].__module__).DESIGN_PARAMETERS}
 from controller_fmu.bcitsmc import BCITSMC
 from controller_fmu.itsmc import ITSMC
 
@@ -88,7 +95,7 @@ def test_bcitsmc_realises_target_impedance_15():
     x'' + C_i x' + K_f (f_e(x, x') - f_ref) = 0, integrated here independently."""
     devs = []
     for H, omega_d in ((1e-3, 1000.0), (2e-4, 5000.0)):
-        ctrl = BCITSMC({"omega_d": omega_d, **IMP10})
+        ctrl = BCITSMC({**design("BCITSMC"), "omega_d": omega_d, **IMP10})
         C_i, K_f = ctrl.p["c_i"] / ctrl.p["m_i"], ctrl.p["k_f"] / ctrl.p["m_i"]
         rec = simulate(ctrl, 0.3, lambda t: 0.1, H=H)
         x0 = x_static(0.05)
@@ -102,7 +109,7 @@ def test_bcitsmc_realises_target_impedance_15():
 
 
 def manifold_run(H, omega_d, T=0.1, v0=2e-3, **params):
-    ctrl = BCITSMC({"omega_d": omega_d, **IMP10, **params})
+    ctrl = BCITSMC({**design("BCITSMC"), "omega_d": omega_d, **IMP10, **params})
     ctrl.reset(v0=v0)                                     # z(0) = v0 != 0
     rec = simulate(ctrl, T, lambda t: 0.05, H=H, v0=v0, probe=("z", "sigma_1", "e_l"))
     p = ctrl.p
@@ -184,7 +191,7 @@ def test_static_force_error_of_impedance_with_k_i(name):
     """The switching terms are off (they only add a chattering residual); the static balance is a
     property of the target impedance (3) that every law realises at rest."""
     k_i, k_f, f_ref = 3947.61, 16.0, 0.1
-    ctrl = LAWS[name]({**IMP10, "k_i": k_i, "k_f": k_f, **NO_SWITCHING[name]})
+    ctrl = LAWS[name]({**design(name), **IMP10, "k_i": k_i, "k_f": k_f, **NO_SWITCHING[name]})
     rec = simulate(ctrl, 3.0, lambda t: f_ref)
     x_ss, e_exact = static_error_exact(k_i, k_f, f_ref)
     assert_at_rest(rec, f_ref + e_exact, x_ss)
@@ -203,7 +210,7 @@ def test_static_force_error_of_impedance_with_k_i(name):
 
 @pytest.mark.parametrize("name", PAPER_LAWS)
 def test_k_i_zero_removes_static_force_error(name):
-    ctrl = LAWS[name]({**IMP10, "k_i": 0.0, **NO_SWITCHING[name]})
+    ctrl = LAWS[name]({**design(name), **IMP10, "k_i": 0.0, **NO_SWITCHING[name]})
     rec = simulate(ctrl, 3.0, lambda t: 0.1)
     assert_at_rest(rec, 0.1, x_static(0.1))
 
@@ -212,7 +219,7 @@ def test_k_i_zero_removes_static_force_error(name):
 @pytest.mark.parametrize("name", list(LAWS))
 def test_output_within_limit_in_closed_loop(name):
     # holding the 0.05 N preload needs (k x + f)/b ~ 0.27 V, so a 0.1 V limit must be reached
-    ctrl = LAWS[name]({"u_max": 0.1})
+    ctrl = LAWS[name]({**design(name), "u_max": 0.1})
     rec = simulate(ctrl, 1.0, s_curve(1.0))
     assert np.all(np.abs(rec["u"]) <= 0.1)
     assert np.abs(rec["u"]).max() == 0.1
@@ -227,7 +234,7 @@ def test_anti_windup_holds_integrators(name):
     """Held inputs with a force error the actuator cannot remove (f_ref = 5 N, f = 0): after the
     filters settle the unsaturated output must not grow and no integrator grows in magnitude."""
     h, x = 1e-3, x_static(0.05)
-    ctrl = LAWS[name]({"u_max": 3.0})
+    ctrl = LAWS[name]({**design(name), "u_max": 3.0})
     for _ in range(500):
         ctrl.step(h, x, 0.0, 5.0)
     assert ctrl.saturated
@@ -246,7 +253,7 @@ def test_recovery_after_unreachable_reference(name):
     """Closed loop, u_max = 0.7 V: 0.3 N (needs ~1.55 V) for 2 s, then the reachable 0.1 N (0.53 V).
     Without anti-windup the integrators charged over 2 s would need about as long to discharge;
     with it the force error is below 5 mN within 0.3 s of the switch."""
-    ctrl = LAWS[name]({"u_max": 0.7, "k_i": 0.0})
+    ctrl = LAWS[name]({**design(name), "u_max": 0.7, "k_i": 0.0})
     rec = simulate(ctrl, 3.0, lambda t: 0.3 if t < 2.0 else 0.1)
     assert np.mean(np.abs(rec["u"][1000:2000]) == 0.7) > 0.9   # precondition: saturated (windup would occur)
     t, e = rec["t"], rec["f"] - 0.1
