@@ -25,6 +25,7 @@ test: build
 
 run: build
 	$(VENV)/bin/usmforce suite paper
+	$(PY) -m usmforce.plots results/paper results/paper/table2_0.5Hz.png
 
 clean:
 	rm -rf fmus build results

@@ -62,3 +62,39 @@ def suite_overview(suite_dir: Path, runs, path: Path) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
+
+
+def table2_figure(suite_dir: Path, path: Path, frequency: str = "0.5Hz", t0: float = 6.0, t1: float = 10.0) -> None:
+    """The README's picture: every controller's Table II run at one frequency, force and error."""
+    from controller_fmu import LAWS
+    from .run import read_csv
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 6), sharex=True, gridspec_kw={"height_ratios": [1.3, 1]})
+    ref_done = False
+    for i, name in enumerate(LAWS):
+        csv = Path(suite_dir) / f"table2_{name}_{frequency}" / "timeseries.csv"
+        if not csv.is_file():
+            continue
+        names, data = read_csv(csv)
+        t = data[:, 0]
+        w = (t >= t0) & (t <= t1)
+        f_ref, f, f_true = (data[w, names.index(c)] for c in ("reference.f_ref", "plant.f", "plant.f_true"))
+        if not ref_done:
+            a1.plot(t[w], f_ref, "k--", lw=1.2, label="f_ref")
+            ref_done = True
+        a1.plot(t[w], f_true, lw=0.9, color=f"C{i}", label=name)
+        a2.plot(t[w], (f_true - f_ref) * 1e3, lw=0.8, color=f"C{i}", label=name)
+    a1.set_ylabel("true contact force [N]")
+    a1.set_title(f"Table II scenario, {frequency} S-curve, one membrane layer (usmforce suite table2)")
+    a1.legend(loc="upper right", fontsize=8, ncol=3)
+    a2.set_ylabel("f_true - f_ref [mN]")
+    a2.set_xlabel("time [s]")
+    for a in (a1, a2):
+        a.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+if __name__ == "__main__":  # python -m usmforce.plots RESULTS_SUITE_DIR OUT.png
+    import sys
+    table2_figure(Path(sys.argv[1]), Path(sys.argv[2]))

@@ -5,6 +5,7 @@ Layout written by `usmforce build` (SSP 1.0):
     ssp/SystemStructure.ssd      default variant: BCITSMC
     ssp/<LAW>.ssd                one variant per other registered controller
     ssp/resources/*.ssv          parameter sets: plant_nominal, membrane_<n>layer, <LAW>_gains
+                                 (the tables' values: tuned gains), <LAW>_design (pre-tuning)
     ssp/resources/*.fmu          copies of fmus/*.fmu (not committed)
     ssp/usmforce.ssp             the archive of all of the above
 
@@ -65,6 +66,12 @@ def _tables():
     from plant_fmu import reference, stage
     laws = {name: importlib.import_module(cls.__module__).VARIABLES for name, cls in LAWS.items()}
     return stage.VARIABLES, reference.VARIABLES, laws
+
+
+def _design_table(variant: str):
+    import importlib
+    from controller_fmu import LAWS
+    return getattr(importlib.import_module(LAWS[variant].__module__), "DESIGN_PARAMETERS", None)
 
 
 def variant_file(variant: str) -> str:
@@ -156,6 +163,11 @@ def write_sources(dest: Path = SSP_DIR) -> list[Path]:
         path = dest / "resources" / f"{variant}_gains.ssv"
         _write(ssv_tree(f"{variant}_gains", table), path)
         out.append(path)
+        design = _design_table(variant)
+        if design is not None:  # the pre-tuning design values, a scenario overlay (docs/tuning.md)
+            path = dest / "resources" / f"{variant}_design.ssv"
+            _write(ssv_tree(f"{variant}_design", design), path)
+            out.append(path)
     _write(ssv_tree("plant_nominal", plant), dest / "resources" / "plant_nominal.ssv")
     out.append(dest / "resources" / "plant_nominal.ssv")
     for layers in (1, 2, 3):
