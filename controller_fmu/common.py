@@ -279,6 +279,15 @@ def check_common(p: dict) -> None:
         raise ParameterError(f"c_i/m_i = {p['c_i'] / p['m_i']!r} must be positive (B_i = C_i, filter (42))")
 
 
+def check_adaptive_bounds(p: dict) -> None:
+    """The projection bounds of the adaptive gain (41): K_s_min <= K_s0 <= K_s_max."""
+    if p["K_s_min"] > p["K_s_max"]:
+        raise ParameterError(f"K_s_min = {p['K_s_min']!r} must not exceed K_s_max = {p['K_s_max']!r}")
+    if not (p["K_s_min"] <= p["K_s0"] <= p["K_s_max"]):
+        raise ParameterError(f"K_s0 = {p['K_s0']!r} must lie in [K_s_min, K_s_max] = "
+                             f"[{p['K_s_min']!r}, {p['K_s_max']!r}]")
+
+
 def check_step(h: float) -> None:
     if not (h > 0.0 and math.isfinite(h)):
         raise ValueError(f"sample time h = {h!r} s must be positive and finite")

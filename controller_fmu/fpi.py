@@ -23,7 +23,7 @@ from __future__ import annotations
 
 from usmforce.interface import PARAMETER, Var, check_values
 
-from .common import tuned, check_step, io_variables, saturate
+from .common import check_step, io_variables, saturate, tuned
 
 NAME = "FPI"
 

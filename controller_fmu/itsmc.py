@@ -39,10 +39,11 @@ Notation
 """
 from __future__ import annotations
 
-from usmforce.interface import PARAMETER, ParameterError, Var, check_values
+from usmforce.interface import PARAMETER, Var, check_values
 
-from .common import (tuned, Differentiator, ImpedanceError, check_common, check_step, common_parameters,
-                     io_variables, project, saturate, sig, sign)
+from .common import (Differentiator, ImpedanceError, check_adaptive_bounds, check_common,
+                     check_step, common_parameters, io_variables, project, saturate, sig, sign,
+                     tuned)
 
 NAME = "ITSMC"
 
@@ -79,11 +80,7 @@ VARIABLES = io_variables() + PARAMETERS
 def validate(values: dict) -> dict:
     p = check_values(PARAMETERS, values)
     check_common(p)
-    if p["K_s_min"] > p["K_s_max"]:
-        raise ParameterError(f"K_s_min = {p['K_s_min']!r} must not exceed K_s_max = {p['K_s_max']!r}")
-    if not (p["K_s_min"] <= p["K_s0"] <= p["K_s_max"]):
-        raise ParameterError(f"K_s0 = {p['K_s0']!r} must lie in [K_s_min, K_s_max] = "
-                             f"[{p['K_s_min']!r}, {p['K_s_max']!r}]")
+    check_adaptive_bounds(p)
     return p
 
 

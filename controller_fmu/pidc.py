@@ -37,8 +37,8 @@ from __future__ import annotations
 
 from usmforce.interface import PARAMETER, Var, check_values
 
-from .common import (tuned, Differentiator, ImpedanceError, check_common, check_step, common_parameters,
-                     io_variables, saturate)
+from .common import (Differentiator, ImpedanceError, check_common, check_step, common_parameters,
+                     io_variables, saturate, tuned)
 
 NAME = "PIDC"
 

@@ -31,8 +31,8 @@ from __future__ import annotations
 
 from usmforce.interface import PARAMETER, Var, check_values
 
-from .common import (tuned, Differentiator, ImpedanceError, check_common, check_step, common_parameters,
-                     first_order_step, io_variables, saturate, sign)
+from .common import (Differentiator, ImpedanceError, check_common, check_step, common_parameters,
+                     first_order_step, io_variables, saturate, sign, tuned)
 
 NAME = "SMCC"
 

@@ -68,7 +68,6 @@ import os
 import re
 import shutil
 import socket
-import sys
 import tempfile
 import threading
 import time
@@ -404,12 +403,9 @@ def _bundle_root(payload) -> Path | None:
     if root is None:
         import atexit
         root = Path(tempfile.mkdtemp(prefix="usmforce_batch_"))
+        from .fmu import extract_zip  # the same rules as every archive: no entry may leave the folder
         with zipfile.ZipFile(io.BytesIO(data)) as zf:
-            from .fmu import safe_extract  # noqa: F401 (same rules: no entry may leave the folder)
-            for n in zf.namelist():
-                if n.startswith("/") or ".." in n.split("/"):
-                    raise BatchError(f"bundle entry {n!r} would leave the extraction folder")
-            zf.extractall(root)
+            extract_zip(zf, root, "FMU bundle")
         atexit.register(shutil.rmtree, root, True)
         _WORKER["bundles"][digest] = root
     return root

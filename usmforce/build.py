@@ -9,7 +9,6 @@ to that prefix. The sources themselves use only the `from X import Y` form for p
 from __future__ import annotations
 
 import re
-import shutil
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path

@@ -42,13 +42,18 @@ def safe_extract(archive: Path, dest: Path) -> Path:
         raise FmuError(f"{archive}: no such file")
     if not zipfile.is_zipfile(archive):
         raise FmuError(f"{archive}: not a zip archive (an FMU/SSP must be a zip file)")
-    dest = Path(dest).resolve()
     with zipfile.ZipFile(archive) as zf:
-        for name in zf.namelist():
-            p = PurePosixPath(name.replace("\\", "/"))
-            if p.is_absolute() or ".." in p.parts or ":" in name:
-                raise FmuError(f"{archive}: entry {name!r} would be written outside the extraction folder; refused")
-        zf.extractall(dest)
+        return extract_zip(zf, dest, str(archive))
+
+
+def extract_zip(zf: zipfile.ZipFile, dest: Path, label: str) -> Path:
+    """Extract an open zip into `dest` after checking that no entry would be written outside it."""
+    dest = Path(dest).resolve()
+    for name in zf.namelist():
+        p = PurePosixPath(name.replace("\\", "/"))
+        if p.is_absolute() or ".." in p.parts or ":" in name:
+            raise FmuError(f"{label}: entry {name!r} would be written outside the extraction folder; refused")
+    zf.extractall(dest)
     return dest
 
 
