@@ -58,3 +58,27 @@ def test_parameter_sets_and_overrides_reach_the_fmus():
             assert inst.get(names) == pytest.approx([expect[spec.name][n] for n in names], rel=1e-15)
             if spec.name == "plant":
                 assert inst.get(["seed"]) == [7]  # an Integer parameter
+
+
+@pytest.mark.parametrize("variant", sorted(__import__("controller_fmu").LAWS))
+def test_every_controller_fmu_tracks_the_paper_s_curve_stably_within_its_limit(variant):
+    """Issue 3: each controller FMU with the plant and reference FMUs at 1 ms, 0.5 Hz S-curve of
+    0.1 N, one layer: bounded tracking error after the start transient, |u| <= u_max, no
+    sustained saturation."""
+    res = simulate(_specs(variant), 4.0)
+    t, u = res.time, res.column("controller.u")
+    e = res.column("plant.f_true") - res.column("reference.f_ref")
+    w = t >= 2.0
+    assert np.all(np.isfinite(res.data))
+    assert np.max(np.abs(e[w])) < 0.2 * 0.1          # within 20 % of the S-curve amplitude
+    assert np.max(np.abs(u)) <= 10.0                  # u_max of every law's table
+    assert np.mean(np.abs(u[w]) >= 10.0 - 1e-9) < 0.01  # not riding the limit (no limit cycle)
+
+
+def test_fmpy_reads_the_built_ssp_against_the_schema():
+    from fmpy.ssp.ssd import read_ssd
+    ssd = read_ssd(str(SSP_DIR / "usmforce.ssp"), validate=True)  # fmpy validates against SSP 1.0
+    names = [c.name for c in ssd.system.elements]
+    assert names == ["reference", "controller", "plant"]
+    conns = {(c.startElement, c.startConnector, c.endElement, c.endConnector) for c in ssd.system.connections}
+    assert ("controller", "u", "plant", "u") in conns and ("plant", "f", "controller", "f") in conns
