@@ -20,10 +20,17 @@ class TemplateError(ValueError):
     pass
 
 
+# FMU and SSD names the build already uses (usmforce.build.specs, usmforce.ssp.variant_file)
+_RESERVED = {"usmplant", "forcereference", "systemstructure"}
+
+
 def new_controller(name: str, root: Path = ROOT) -> list[Path]:
     if not re.fullmatch(r"[A-Z][A-Za-z0-9]*", name) or keyword.iskeyword(name):
         raise TemplateError(f"controller name {name!r}: use a capitalised identifier such as 'MYPI' "
                             "(it becomes the FMU's model name and the law's class name)")
+    if name.casefold() in _RESERVED:
+        raise TemplateError(f"controller name {name!r} is taken: fmus/{name}.fmu or ssp/{name}.ssd would overwrite "
+                            "the plant, the reference or the default system structure")
     module = name.lower()
     if module in ("common", "slaves"):
         raise TemplateError(f"controller name {name!r} clashes with controller_fmu/{module}.py")
