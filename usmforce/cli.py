@@ -56,6 +56,9 @@ def _cmd_new_controller(args) -> int:
 
 def _cmd_bench(args) -> int:
     from .bench import run
+    if args.repeat < 1:
+        print(f"usmforce bench: error: --repeat {args.repeat}: need at least 1 run per timing", file=sys.stderr)
+        return 2
     run(repeat=args.repeat, out=Path(args.out))
     return 0
 

@@ -91,3 +91,11 @@ def test_failed_run_keeps_earlier_results(tmp_path):
     assert (out / "same" / "metrics.json").read_bytes() == before      # the earlier result survives
     assert (out / "other" / "metrics.json").is_file()
     assert "F_s = 0.01 N" in json.loads((out / "same.failed" / "error.json").read_text())["error"]
+
+
+@pytest.mark.parametrize("repeat", ["0", "-2"])
+def test_bench_refuses_a_repeat_below_one_before_measuring(tmp_path, repeat):
+    out = tmp_path / "bench.json"
+    p = cli("bench", "--repeat", repeat, "--out", out)
+    assert p.returncode == 2 and f"--repeat {repeat}" in p.stderr
+    assert "Traceback" not in p.stderr and p.stderr.count("\n") == 1 and not out.exists()
