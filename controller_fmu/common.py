@@ -220,7 +220,7 @@ def common_parameters(**starts) -> tuple:
         Var("b_n", PARAMETER, "N/V", 0.2, "nominal electromechanical ratio b of model (2)", _NOM,
             lo=0.0, lo_open=True),
         Var("m_i", PARAMETER, "kg", 1.0, "target impedance inertia m_i (3)",
-            "paper (implied): k_i = 3947.61 = (2 pi 10)^2 means a 10 Hz impedance with m_i = 1",
+            "assumption: the paper gives no m_i; k_i = 3947.61 ~ (2 pi 10)^2 = 3947.84 reads as a ~10 Hz impedance if m_i = 1 kg",
             lo=0.0, lo_open=True),
         Var("c_i", PARAMETER, "N.s/m", 700.0, "target impedance damping c_i (3); C_i = c_i/m_i = B_i",
             "estimate: zeta ~0.7 for s^2 + C_i s + K_i + K_f k~_e in contact, "

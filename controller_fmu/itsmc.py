@@ -16,7 +16,7 @@ meaning (Lyapunov weight 1/(2 gamma)) as in BCITSMC's (33). Here K_s bounds |f_t
 
 The term Lambda de_p of (46) is not defined in the paper and does not follow from (19): on
 the manifold it acts as extra velocity damping (a disturbance of the reaching law of size
-m_n Lambda |de_p|). `Lambda` is kept as a parameter with default 0, which is the exact
+m_n Lambda |de_p|). `Lambda` is kept as a parameter with design value 0 (the tuned default is 132 1/s), 0 being the exact
 reaching law derived from (19).
 
 rho: admissible (0, 1) for the reason given in controller_fmu.bcitsmc and docs/controllers.md.

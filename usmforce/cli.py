@@ -11,6 +11,16 @@ from .scenario import ScenarioError
 from .ssp import SspError
 
 
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} must be at least 1")
+    return value
+
+
 def _user_errors():
     from .run import RunError
     from .newcontroller import TemplateError
@@ -151,16 +161,16 @@ def main(argv=None) -> int:
     p = sub.add_parser("batch", help="run a sweep (TOML: base scenario x axes) in parallel; resumable")
     p.add_argument("sweep", help="sweep file (scenarios/sweeps/*.toml)")
     p.add_argument("--out", help="results folder (default: results/batch/<sweep name>/)")
-    p.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
+    p.add_argument("--workers", type=_positive_int, help="local worker processes (default: one per core)")
     p.add_argument("--scheduler", help="address of a dask.distributed scheduler, e.g. tcp://host:8786")
     p.add_argument("--engine", choices=["fmu", "cores"], help="override the sweep's engine (default fmu)")
     p.set_defaults(func=_cmd_batch)
     p = sub.add_parser("tune", help="tune a controller's gains (differential evolution, fixed budget) -> .ssv")
-    p.add_argument("controller", help="BCITSMC, ITSMC, SMCC or PIDC")
+    p.add_argument("controller", help="a registered controller (controller_fmu.LAWS), e.g. BCITSMC")
     p.add_argument("--scenario", required=True, help="training scenario (file, or name under scenarios/)")
     p.add_argument("--budget", type=int, required=True, help="number of closed-loop simulations (>= 10)")
     p.add_argument("--out", help="tuned parameter set (default: results/tuned/CONTROLLER.ssv)")
-    p.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
+    p.add_argument("--workers", type=_positive_int, help="local worker processes (default: one per core)")
     p.add_argument("--scheduler", help="address of a dask.distributed scheduler")
     p.add_argument("--seed", type=int, default=1, help="optimiser seed (default 1)")
     p.set_defaults(func=_cmd_tune)

@@ -13,16 +13,15 @@ def problems(fmu: Path) -> list[str]:
 
 
 def validate_all(fmus: list[Path] | None = None) -> int:
+    from .fmu import FmuError
     fmus = fmus or sorted(FMU_DIR.glob("*.fmu"))
     if not fmus:
-        print(f"no FMUs found in {FMU_DIR}; run `usmforce build` first")
-        return 1
+        raise FmuError(f"no FMUs found in {FMU_DIR}; run `usmforce build` first")
+    missing = [str(f) for f in fmus if not f.is_file()]
+    if missing:
+        raise FmuError(f"no such FMU file: {', '.join(missing)}")
     bad = 0
     for fmu in fmus:
-        if not fmu.is_file():
-            print(f"{fmu}: no such file")
-            bad += 1
-            continue
         found = problems(fmu)
         print(f"{fmu.name}: {'OK' if not found else f'{len(found)} problem(s)'}")
         for msg in found:

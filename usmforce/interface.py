@@ -23,7 +23,6 @@ INTEGER = "Integer"
 BASE_UNITS = {
     "m": {"m": 1},
     "m/s": {"m": 1, "s": -1},
-    "m/s2": {"m": 1, "s": -2},
     "s": {"s": 1},
     "Hz": {"s": -1},
     "rad/s": {"rad": 1, "s": -1},
@@ -31,13 +30,21 @@ BASE_UNITS = {
     "1/s2": {"s": -2},
     "kg": {"kg": 1},
     "N": {"kg": 1, "m": 1, "s": -2},
+    "N/s": {"kg": 1, "m": 1, "s": -3},
     "N.s/m": {"kg": 1, "s": -1},
     "N/m": {"kg": 1, "s": -2},
-    "N/(m/s)": {"kg": 1, "s": -1},
+    "N.kg/(m.s2)": {"kg": 2, "s": -4},
     "V": {"kg": 1, "m": 2, "s": -3, "A": -1},
+    "V/N": {"m": 1, "s": -1, "A": -1},
+    "V/m": {"kg": 1, "m": 1, "s": -3, "A": -1},
+    "V.s/m": {"kg": 1, "m": 1, "s": -2, "A": -1},
+    "V/(m.s)": {"kg": 1, "m": 1, "s": -4, "A": -1},
+    "V/(N.s)": {"m": 1, "s": -2, "A": -1},
     "N/V": {"s": 1, "A": 1, "m": -1},
     "1": {},
 }
+# Units whose exponent depends on a parameter (the Hunt-Crossley N/m^n, N.s/m^(n+1); k_2's
+# (m/s)^(1-rho)) have no base-unit form and are written as plain unit names.
 
 
 @dataclass(frozen=True)
