@@ -105,9 +105,9 @@ PARAMETERS = common_parameters(
 # the design values (kept for the analytic unit tests), then the gains tuned with the same
 # optimiser and budget as every law (docs/tuning.md)
 DESIGN_PARAMETERS = PARAMETERS
-PARAMETERS = tuned(PARAMETERS, {"k_1": 0.0893187578082722, "k_2": 0.09335764492545885, "rho": 0.896085290599682, "xi_1": 726.0450674297346, "xi_2": 277.32703486866023, "lambda_1": 293.42021544328696, "lambda_2": 596.6441809237863, "gamma": 2539.3181677213493, "K_s_max": 5.1209222060322475},
-                   "usmforce tune BCITSMC --scenario training/scurve_0.75Hz --budget 1000",
-                   0.002621459904627441, 0.001221849509853283)
+PARAMETERS = tuned(PARAMETERS, {"k_1": 0.29222706808625465, "k_2": 0.01936164346617426, "rho": 0.5496624413117887, "xi_1": 702.6203164653366, "xi_2": 23.293004452963228, "lambda_1": 51.660199002572874, "lambda_2": 140.6169919227688, "gamma": 13826.806553572425, "K_s_max": 12.739623623198408},
+                   "usmforce tune BCITSMC --scenario training/scurve_0.75Hz --budget 1000 --start BCITSMC_design",
+                   0.002621459904627441, 0.001192090062780607)
 
 VARIABLES = io_variables() + PARAMETERS
 

@@ -41,14 +41,15 @@ PARAMETERS = (
 # the design values (kept for the analytic unit tests), then the gains tuned with the same
 # optimiser and budget as every law (docs/tuning.md)
 DESIGN_PARAMETERS = PARAMETERS
-PARAMETERS = tuned(PARAMETERS, {"K_P": 298.69837981332336, "K_I": 20623.084496139043},
-                   "usmforce tune FPI --scenario training/scurve_0.75Hz --budget 1000",
-                   0.0032886812020490423, 0.001188488028913326)
+PARAMETERS = tuned(PARAMETERS, {"K_P": 456.80640588394107, "K_I": 27859.979622932187},
+                   "usmforce tune FPI --scenario training/scurve_0.75Hz --budget 1000 --start FPI_design",
+                   0.0032886812020490423, 0.0011484492175087486)
 
 VARIABLES = io_variables() + PARAMETERS
 
-# search bounds for `usmforce tune FPI` (name, lo, hi, scale): a decade either side of the design values
-TUNE_BOUNDS = (("K_P", 3.0, 300.0, "log"), ("K_I", 400.0, 40000.0, "log"))
+# search bounds for `usmforce tune FPI` (name, lo, hi, scale): a decade either side of the design values,
+# K_P's upper bound widened by a decade after a first run ended there
+TUNE_BOUNDS = (("K_P", 3.0, 3000.0, "log"), ("K_I", 400.0, 40000.0, "log"))  # K_P hi was 300: reached
 
 
 def validate(values: dict) -> dict:

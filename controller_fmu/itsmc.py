@@ -16,7 +16,7 @@ meaning (Lyapunov weight 1/(2 gamma)) as in BCITSMC's (33). Here K_s bounds |f_t
 
 The term Lambda de_p of (46) is not defined in the paper and does not follow from (19): on
 the manifold it acts as extra velocity damping (a disturbance of the reaching law of size
-m_n Lambda |de_p|). `Lambda` is kept as a parameter with design value 0 (the tuned default is 132 1/s), 0 being the exact
+m_n Lambda |de_p|). `Lambda` is kept as a parameter with design value 0 (the tuned default is 93 1/s), 0 being the exact
 reaching law derived from (19).
 
 rho: admissible (0, 1) for the reason given in controller_fmu.bcitsmc and docs/controllers.md.
@@ -70,9 +70,9 @@ PARAMETERS = common_parameters(
 # the design values (kept for the analytic unit tests), then the gains tuned with the same
 # optimiser and budget as every law (docs/tuning.md)
 DESIGN_PARAMETERS = PARAMETERS
-PARAMETERS = tuned(PARAMETERS, {"k_1": 0.020716894908765278, "k_2": 0.08725632185930819, "rho": 0.5472448662230365, "Lambda": 132.4244747916567, "gamma": 6264.348914216833, "K_s_max": 0.19057452729690513},
-                   "usmforce tune ITSMC --scenario training/scurve_0.75Hz --budget 1000",
-                   0.002262784202289799, 0.0012534522625818312)
+PARAMETERS = tuned(PARAMETERS, {"k_1": 0.006768915977730389, "k_2": 0.007390043067451823, "rho": 0.5790841027300536, "Lambda": 92.73590626289176, "gamma": 1803.3972960491224, "K_s_max": 0.18832129285870083},
+                   "usmforce tune ITSMC --scenario training/scurve_0.75Hz --budget 1000 --start ITSMC_design",
+                   0.002262784202289799, 0.0012501330315497353)
 
 VARIABLES = io_variables() + PARAMETERS
 

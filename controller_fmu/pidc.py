@@ -56,9 +56,9 @@ PARAMETERS = common_parameters(
 # the design values (kept for the analytic unit tests), then the gains tuned with the same
 # optimiser and budget as every law (docs/tuning.md)
 DESIGN_PARAMETERS = PARAMETERS
-PARAMETERS = tuned(PARAMETERS, {"K_P": 3934.8842805740196, "K_I": 188942.67256319002, "K_D": 436.18013776000026},
-                   "usmforce tune PIDC --scenario training/scurve_0.75Hz --budget 1000",
-                   0.002502563594782299, 0.002471338342310326)
+PARAMETERS = tuned(PARAMETERS, {"K_P": 3713.132140780813, "K_I": 181409.8623218715, "K_D": 426.45460861030483},
+                   "usmforce tune PIDC --scenario training/scurve_0.75Hz --budget 1000 --start PIDC_design",
+                   0.002502563594782299, 0.002470622966831403)
 
 VARIABLES = io_variables() + PARAMETERS
 

@@ -50,9 +50,9 @@ PARAMETERS = common_parameters(
 # the design values (kept for the analytic unit tests), then the gains tuned with the same
 # optimiser and budget as every law (docs/tuning.md)
 DESIGN_PARAMETERS = PARAMETERS
-PARAMETERS = tuned(PARAMETERS, {"k_s": 5.92547010851407, "d": 0.009957801188224485, "alpha": 1.0613009243195384},
-                   "usmforce tune SMCC --scenario training/scurve_0.75Hz --budget 1000",
-                   0.0025295244774624906, 0.002483043396629508)
+PARAMETERS = tuned(PARAMETERS, {"k_s": 6.282880028352861, "d": 0.007532544158759745, "alpha": 0.12751688318087698},
+                   "usmforce tune SMCC --scenario training/scurve_0.75Hz --budget 1000 --start SMCC_design",
+                   0.0025295244774624906, 0.0024795185459872597)
 
 VARIABLES = io_variables() + PARAMETERS
 

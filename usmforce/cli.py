@@ -112,7 +112,7 @@ def _cmd_tune(args) -> int:
     from .tune import tune
     try:
         tune(args.controller, args.scenario, args.budget, args.out, workers=args.workers, scheduler=args.scheduler,
-             seed=args.seed)
+             seed=args.seed, start_set=args.start)
     except BatchError as exc:
         print(f"usmforce tune: error: {exc}", file=sys.stderr)
         return 2
@@ -173,6 +173,8 @@ def main(argv=None) -> int:
     p.add_argument("--workers", type=_positive_int, help="local worker processes (default: one per core)")
     p.add_argument("--scheduler", help="address of a dask.distributed scheduler")
     p.add_argument("--seed", type=int, default=1, help="optimiser seed (default 1)")
+    p.add_argument("--start", help="controller parameter set with the starting gains (e.g. BCITSMC_design; "
+                                    "default: the law's table)")
     p.set_defaults(func=_cmd_tune)
     args = parser.parse_args(argv)
     try:

@@ -39,31 +39,33 @@ the evaluations it already has (same seed, same candidates) instead of recomputi
 
 Search bounds (SI units). Where the law's table gives a finite bound (rho in (0, 1)) it is
 used, kept off the open ends; elsewhere the bounds are one decade either side of the design
-values of controller_fmu (the "pre-tuning design values"), narrowed where physics limits:
+values of controller_fmu (the "pre-tuning design values"), narrowed where physics limits. Where
+a first tuning run ended at a bound, that bound was widened and every law was tuned again from
+its design values (`--start <LAW>_design`) with the same budget (docs/tuning.md):
 
 | law     | gain     | lo     | hi     | scale | reasoning                                                |
 |---------|----------|--------|--------|-------|----------------------------------------------------------|
-| BCITSMC | k_1      | 1e-3   | 0.1    | log   | s; manifold time constant: >= 1 sample, <= S-curve rise  |
+| BCITSMC | k_1      | 1e-3   | 0.3    | log   | s; manifold time constant: >= 1 sample, <= the 1 Hz S-curve's 0.25 s rise (was 0.1: reached) |
 | BCITSMC | k_2      | 1e-3   | 1      | log   | design 0.05, about +-1.5 decades                         |
-| BCITSMC | rho      | 0.1    | 0.9    | lin   | table: (0, 1) open; kept off the ends                    |
+| BCITSMC | rho      | 0.1    | 0.98   | lin   | table: (0, 1) open; kept off the ends (hi was 0.9: reached) |
 | BCITSMC | xi_1     | 10     | 1000   | log   | 1/s; design 100 +- decade; 1000 1/s = sampling rate      |
 | BCITSMC | xi_2     | 10     | 1000   | log   | as xi_1                                                  |
-| BCITSMC | lambda_1 | 250    | 25000  | log   | 1/s^2; design 2500 = (xi/2)^2 +- decade                   |
-| BCITSMC | lambda_2 | 250    | 25000  | log   | as lambda_1                                              |
+| BCITSMC | lambda_1 | 25     | 25000  | log   | 1/s^2; design 2500 = (xi/2)^2, -2/+1 decades (lo was 250: reached) |
+| BCITSMC | lambda_2 | 25     | 25000  | log   | as lambda_1                                              |
 | BCITSMC | gamma    | 10     | 1e5    | log   | adaptation speed: design 1000 +- 2 decades (poorly known) |
 | BCITSMC | K_s_max  | 1      | 100    | log   | N/s; design 20; >= K_s0 = 0.5                            |
-| ITSMC   | k_1      | 1e-3   | 0.1    | log   | as BCITSMC                                               |
+| ITSMC   | k_1      | 1e-3   | 0.1    | log   | s; >= 1 sample, <= 0.1 s (not reached: tuned 0.02)        |
 | ITSMC   | k_2      | 1e-3   | 1      | log   | as BCITSMC                                               |
-| ITSMC   | rho      | 0.1    | 0.9    | lin   | as BCITSMC                                               |
+| ITSMC   | rho      | 0.1    | 0.98   | lin   | as BCITSMC                                               |
 | ITSMC   | Lambda   | 0      | 200    | lin   | 1/s; design 0 (exact reaching law); up to 1/(5 ms)       |
 | ITSMC   | gamma    | 1      | 1e4    | log   | design 100 +- 2 decades                                  |
 | ITSMC   | K_s_max  | 0.03   | 1      | log   | N; design 0.3 (friction + hysteresis + disturbance); >= K_s0 = 0.02, <= 10x the S-curve amplitude |
 | SMCC    | k_s      | 0.5    | 50     | log   | N s/m; design 5 +- decade (sigma decays at 10..1000 1/s)  |
 | SMCC    | d        | 1e-3   | 0.2    | log   | N; design 0.02; up to twice the S-curve amplitude        |
-| SMCC    | alpha    | 1      | 80     | log   | 1/s; design 10; below c_i/m_i = 90 so k_v = c_i/m_i - alpha > 0 |
+| SMCC    | alpha    | 0.1    | 80     | log   | 1/s; design 10, -2 decades (lo was 1: reached); below c_i/m_i so k_v = c_i/m_i - alpha > 0 |
 | PIDC    | K_P      | 2e3    | 2e5    | log   | V/m; design 2e4 +- decade                                 |
 | PIDC    | K_I      | 2e4    | 2e6    | log   | V/(m s); design 2e5 +- decade                             |
-| PIDC    | K_D      | 5      | 500    | log   | V s/m; design 50 +- decade                                |
+| PIDC    | K_D      | 5      | 1500   | log   | V s/m; design 150, -1.5/+1 decades (hi was 500: nearly reached) |
 """
 from __future__ import annotations
 
@@ -83,14 +85,14 @@ PENALTY = 1.0  # N, objective of a failed or diverged run (10x the S-curve ampli
 TUNED = ROOT / "results" / "tuned"
 
 BOUNDS = {
-    "BCITSMC": (("k_1", 1e-3, 0.1, "log"), ("k_2", 1e-3, 1.0, "log"), ("rho", 0.1, 0.9, "lin"),
+    "BCITSMC": (("k_1", 1e-3, 0.3, "log"), ("k_2", 1e-3, 1.0, "log"), ("rho", 0.1, 0.98, "lin"),
                 ("xi_1", 10.0, 1000.0, "log"), ("xi_2", 10.0, 1000.0, "log"),
-                ("lambda_1", 250.0, 25000.0, "log"), ("lambda_2", 250.0, 25000.0, "log"),
+                ("lambda_1", 25.0, 25000.0, "log"), ("lambda_2", 25.0, 25000.0, "log"),
                 ("gamma", 10.0, 1e5, "log"), ("K_s_max", 1.0, 100.0, "log")),
-    "ITSMC": (("k_1", 1e-3, 0.1, "log"), ("k_2", 1e-3, 1.0, "log"), ("rho", 0.1, 0.9, "lin"),
+    "ITSMC": (("k_1", 1e-3, 0.1, "log"), ("k_2", 1e-3, 1.0, "log"), ("rho", 0.1, 0.98, "lin"),
               ("Lambda", 0.0, 200.0, "lin"), ("gamma", 1.0, 1e4, "log"), ("K_s_max", 0.03, 1.0, "log")),
-    "SMCC": (("k_s", 0.5, 50.0, "log"), ("d", 1e-3, 0.2, "log"), ("alpha", 1.0, 80.0, "log")),
-    "PIDC": (("K_P", 2e3, 2e5, "log"), ("K_I", 2e4, 2e6, "log"), ("K_D", 5.0, 500.0, "log")),
+    "SMCC": (("k_s", 0.5, 50.0, "log"), ("d", 1e-3, 0.2, "log"), ("alpha", 0.1, 80.0, "log")),
+    "PIDC": (("K_P", 2e3, 2e5, "log"), ("K_I", 2e4, 2e6, "log"), ("K_D", 5.0, 1500.0, "log")),
 }
 
 
@@ -253,9 +255,11 @@ def _write_ssv(law: str, gains: dict, path: Path) -> None:
 
 
 def tune(law: str, scenario: str, budget: int, out=None, workers=None, scheduler=None, seed: int = 1,
-         check_fmu: bool = True, echo=print, work_dir=None) -> TuneResult:
+         check_fmu: bool = True, echo=print, work_dir=None, start_set: str | None = None) -> TuneResult:
     """Tune `law` on `scenario`; writes `out` (.ssv) and `<out stem>.tune.json` beside it, the
-    evaluation cache and the FMU check run into `work_dir` (default results/tuned/)."""
+    evaluation cache and the FMU check run into `work_dir` (default results/tuned/).
+    start_set: a controller parameter set (a name in the system's resources, e.g. "BCITSMC_design",
+    or an .ssv path) applied before the scenario's own overrides: the starting gains."""
     from scipy.optimize import differential_evolution
     from scipy.stats import qmc
     from .scenario import load, resolve
@@ -271,6 +275,9 @@ def tune(law: str, scenario: str, budget: int, out=None, workers=None, scheduler
     if sc.controller_fmu is not None:
         raise ScenarioError(f"{sc_path}: tuning runs the registered laws; drop 'controller_fmu'")
     sc.variant = law
+    if start_set is not None:
+        sc.parameter_sets = {**sc.parameter_sets,
+                             "controller": list(sc.parameter_sets.get("controller", [])) + [start_set]}
     spec = core_spec(sc)
     out = Path(out) if out else TUNED / f"{law}.ssv"
     if out.suffix != ".ssv":
