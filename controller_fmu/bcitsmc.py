@@ -71,9 +71,8 @@ from __future__ import annotations
 
 from usmforce.interface import PARAMETER, Var, check_values
 
-from .common import (Differentiator, ImpedanceError, check_adaptive_bounds, check_common,
-                     check_step, common_parameters, io_variables, project, saturate, sig, sign,
-                     tuned)
+from .common import (LawBase, check_adaptive_bounds, check_common, check_step, common_parameters,
+                     io_variables, project, saturate, sig, sign, tuned)
 
 NAME = "BCITSMC"
 
@@ -120,26 +119,16 @@ def validate(values: dict) -> dict:
     return p
 
 
-class BCITSMC:
+class BCITSMC(LawBase):
     """BCITSMC core: `step(h, x, f, f_ref) -> u`; internal signals exposed as attributes."""
 
     NAME = NAME
+    validate = staticmethod(validate)
 
-    def __init__(self, params: dict):
-        p = validate(params)
-        self.p = p
-        self.imp = ImpedanceError(p)
-        self.diff = Differentiator(p["omega_d"])
+    def setup(self) -> None:
         self.B_i = self.imp.B_i
-        self.reset()
 
-    def reset(self, v0: float = 0.0) -> None:
-        """Forget all states; the next `step` initialises from its sample (velocity estimate v0)."""
-        self._v0 = float(v0)
-        self._first = True
-        self._h_prev = None
-        self.diff.initialised = False
-        self.imp.reset()
+    def reset_states(self) -> None:
         self.z0 = 0.0
         self.I_s = 0.0      # int (z + k_2 sig(z)^rho) dt, part of (19)
         self.chi_1 = 0.0    # (23)
@@ -149,17 +138,11 @@ class BCITSMC:
         self.K_s_hat = self.p["K_s0"]
         self.z = self.sigma_1 = self.sigma_2 = self.phi = self.eps = self.chi_2 = 0.0
         self.eps_bar = self.e_l = 0.0
-        self.u = self.u_unsat = 0.0
-        self.saturated = False
 
     def step(self, h: float, x: float, f: float, f_ref: float) -> float:
         check_step(h)
         p = self.p
-        if self._first:
-            self.diff.reset(x, self._v0)
-        else:
-            self.diff.update(x, self._h_prev)
-        v = self.diff.v_hat
+        v = self.sample(x)
         a = self.diff.a_hat
         imp = self.imp
         k_1, k_2, rho = p["k_1"], p["k_2"], p["rho"]

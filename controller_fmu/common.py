@@ -206,6 +206,51 @@ class ImpedanceError:
         self.e_l = first_order_step(self.e_l, self.B_i, self.K_f * e_f + self.K_i * e_p, h)  # (42)
 
 
+class LawBase:
+    """The set-up every impedance law shares: validated parameters, the impedance-error pieces
+    (3), (16)-(18), (42), the differentiator and its start from the first sample.
+
+    A law sets `validate` (its module's function) and implements `reset_states()` and `step()`;
+    `setup()` computes what derives once from the parameters. In `step` it reads the velocity
+    estimate from `sample(x)`, clears `_first` when its own first-step initialisation is done,
+    and sets `_h_prev = h` at the end (the differentiator incorporates the next sample over it).
+    """
+
+    validate = None
+
+    def __init__(self, params: dict):
+        self.p = type(self).validate(params)
+        self.imp = ImpedanceError(self.p)
+        self.diff = Differentiator(self.p["omega_d"])
+        self.setup()
+        self.reset()
+
+    def setup(self) -> None:
+        """Quantities derived once from the parameters (a law overrides it if it has any)."""
+
+    def reset(self, v0: float = 0.0) -> None:
+        """Forget all states; the next `step` initialises from its sample (velocity estimate v0)."""
+        self._v0 = float(v0)
+        self._first = True
+        self._h_prev = None
+        self.diff.initialised = False
+        self.imp.reset()
+        self.u = self.u_unsat = 0.0
+        self.saturated = False
+        self.reset_states()
+
+    def reset_states(self) -> None:  # pragma: no cover - every law overrides it
+        raise NotImplementedError
+
+    def sample(self, x: float) -> float:
+        """Feed x(t_k) to the differentiator (its start at the first step); returns the velocity estimate."""
+        if self._first:
+            self.diff.reset(x, self._v0)
+        else:
+            self.diff.update(x, self._h_prev)
+        return self.diff.v_hat
+
+
 # ---- the common parameter table -----------------------------------------------------------------
 _NOM = "estimate: nominal = the plant's values (docs/parameter-sources.md: m ~0.05 kg, c 5-8 N s/m, k 0-50 N/m, b ~0.2 N/V from the M-663 force-velocity curve)"
 

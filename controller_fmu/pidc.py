@@ -37,8 +37,8 @@ from __future__ import annotations
 
 from usmforce.interface import PARAMETER, Var, check_values
 
-from .common import (Differentiator, ImpedanceError, check_common, check_step, common_parameters,
-                     io_variables, saturate, tuned)
+from .common import (LawBase, check_common, check_step, common_parameters, io_variables, saturate,
+                     tuned)
 
 NAME = "PIDC"
 
@@ -69,25 +69,13 @@ def validate(values: dict) -> dict:
     return p
 
 
-class PIDC:
+class PIDC(LawBase):
     NAME = NAME
+    validate = staticmethod(validate)
 
-    def __init__(self, params: dict):
-        p = validate(params)
-        self.p = p
-        self.imp = ImpedanceError(p)
-        self.diff = Differentiator(p["omega_d"])
-        self.reset()
-
-    def reset(self, v0: float = 0.0) -> None:
-        self._v0 = float(v0)
-        self._first = True
-        self._h_prev = None
-        self.diff.initialised = False
+    def reset_states(self) -> None:
         self.x_r = self.v_r = self.I_e = 0.0
         self.e = self.e_f = 0.0
-        self.u = self.u_unsat = 0.0
-        self.saturated = False
 
     def _reference_step(self, x_r: float, v_r: float, e_f: float, h: float):
         """Trapezoidal step of x_r' = v_r, v_r' = -K_i (x_r - x_d) - C_i v_r - K_f e_f."""
@@ -105,14 +93,11 @@ class PIDC:
     def step(self, h: float, x: float, f: float, f_ref: float) -> float:
         check_step(h)
         p = self.p
+        v = self.sample(x)
         if self._first:
-            self.diff.reset(x, self._v0)
             self.x_r, self.v_r = x, 0.0
             self.I_e = -(p["k_n"] * x + f) / (p["b_n"] * p["K_I"]) if p["K_I"] > 0.0 else 0.0
             self._first = False
-        else:
-            self.diff.update(x, self._h_prev)
-        v = self.diff.v_hat
         K_P, K_I, K_D = p["K_P"], p["K_I"], p["K_D"]
         e_f = f - f_ref                                           # (3)
         e = x - self.x_r

@@ -31,8 +31,8 @@ from __future__ import annotations
 
 from usmforce.interface import PARAMETER, Var, check_values
 
-from .common import (Differentiator, ImpedanceError, check_common, check_step, common_parameters,
-                     first_order_step, io_variables, saturate, sign, tuned)
+from .common import (LawBase, check_common, check_step, common_parameters, first_order_step,
+                     io_variables, saturate, sign, tuned)
 
 NAME = "SMCC"
 
@@ -63,37 +63,23 @@ def validate(values: dict) -> dict:
     return p
 
 
-class SMCC:
+class SMCC(LawBase):
     NAME = NAME
+    validate = staticmethod(validate)
 
-    def __init__(self, params: dict):
-        p = validate(params)
-        self.p = p
-        self.imp = ImpedanceError(p)
-        self.diff = Differentiator(p["omega_d"])
+    def setup(self) -> None:
         self.k_p = self.imp.K_i                     # derived, see module docstring
-        self.k_v = self.imp.C_i - p["alpha"]
-        self.reset()
+        self.k_v = self.imp.C_i - self.p["alpha"]
 
-    def reset(self, v0: float = 0.0) -> None:
-        self._v0 = float(v0)
-        self._first = True
-        self._h_prev = None
-        self.diff.initialised = False
+    def reset_states(self) -> None:
         self.xi = 0.0
         self.sigma = self.e_f = 0.0
-        self.u = self.u_unsat = 0.0
-        self.saturated = False
 
     def step(self, h: float, x: float, f: float, f_ref: float) -> float:
         check_step(h)
         p = self.p
-        if self._first:
-            self.diff.reset(x, self._v0)
-            self._first = False
-        else:
-            self.diff.update(x, self._h_prev)
-        v = self.diff.v_hat
+        v = self.sample(x)
+        self._first = False
         m_n, b = p["m_n"], p["b_n"]
         alpha = p["alpha"]
         e_p = x - p["x_d"]                                        # (3)
