@@ -7,7 +7,8 @@ called directly, without FMPy's per-call array building). Every failure raises `
 naming the FMU instance, the call, the time and the FMU's own last messages. `free()` always
 releases the instance and removes the temporary folder; use it as a context manager.
 
-After a call returned fmi2Fatal, FMI 2.0 (section 2.1.3) allows no further call on the instance,
+After a call returned fmi2Error, FMI 2.0 (section 2.1.3) allows only fmi2FreeInstance or fmi2Reset:
+`free()` then skips fmi2Terminate. After fmi2Fatal it allows no further call on the instance,
 not even fmi2FreeInstance: `free()` then only removes the folder and leaves the library loaded
 (pythonfmu 0.7.0 has already torn its instance down when it answers fatal, and releases its
 Python objects a second time if fmi2FreeInstance follows, which crashes the host later).
@@ -63,6 +64,7 @@ class FmuInstance:
         self.name = name
         self.messages: list[tuple[str, str]] = []
         self.fatal = False  # a call returned fmi2Fatal: no further FMI call is allowed
+        self.error = False  # a call returned fmi2Error: only fmi2FreeInstance (or fmi2Reset) is allowed
         self._tmp = Path(tempfile.mkdtemp(prefix=f"usmforce_{name}_"))
         self._fmu = None
         try:
@@ -122,6 +124,7 @@ class FmuInstance:
     def _check(self, status: int, call: str, t: float | None = None) -> None:
         if status > 1:
             self.fatal |= status == 4
+            self.error |= status == 3
             raise FmuError(self._explain(f"{call} (status {_STATUS[status] if status < 6 else status})", t))
 
     # -- set-up -----------------------------------------------------------------------------------
@@ -149,6 +152,7 @@ class FmuInstance:
                 raise
             except Exception as exc:
                 self.fatal |= getattr(exc, "status", None) == 4
+                self.error |= getattr(exc, "status", None) == 3
                 raise FmuError(self._explain(f"setting {name} = {value!r}", None)) from None
             self._check(status, f"setting {name} = {value!r}")
 
@@ -161,6 +165,7 @@ class FmuInstance:
                  "fmi2ExitInitializationMode": self._fmu.exitInitializationMode}[call](**args)
             except Exception as exc:
                 self.fatal |= getattr(exc, "status", None) == 4
+                self.error |= getattr(exc, "status", None) == 3
                 raise FmuError(self._explain(call, t0)) from None
 
     def get(self, names) -> list:
@@ -202,6 +207,7 @@ class FmuInstance:
 
     def step_failed(self, status: int, t: float, call: str = "fmi2DoStep") -> FmuError:
         self.fatal |= status == 4
+        self.error |= status == 3
         return FmuError(self._explain(f"{call} (status {_STATUS[status] if 0 <= status < 6 else status})", t))
 
     # -- tear-down --------------------------------------------------------------------------------
@@ -210,10 +216,11 @@ class FmuInstance:
         if fmu is not None and self.fatal:
             _AFTER_FATAL.append((fmu, self._callbacks))  # no FMI call after fmi2Fatal; stays loaded (see above)
         elif fmu is not None:
-            try:
-                fmu.fmi2Terminate(fmu.component)
-            except Exception:
-                pass
+            if not self.error:  # after fmi2Error: straight to fmi2FreeInstance (FMI 2.0 2.1.3)
+                try:
+                    fmu.fmi2Terminate(fmu.component)
+                except Exception:
+                    pass
             try:
                 fmu.fmi2FreeInstance(fmu.component)
             finally:

@@ -187,7 +187,7 @@ def simulate(components: list, stop: float, step: float = 1e-3, start: float = 0
             if n_out:
                 status = get_real(c, out_vr, n_out, out)
                 if status > 1:
-                    raise u.inst.step_failed(status, t_out, "fmi2GetReal")
+                    raise u.inst.step_failed(status, t_out, f"fmi2GetReal({', '.join(u.out_names)})")
                 if not isfinite(sum(out)):
                     _read(u, t_out)  # raises the message naming the variable
 
@@ -247,7 +247,7 @@ def _read(u: _Unit, t: float) -> None:
     if u.n_out:
         status = u.get_real(u.c, u.out_vr, u.n_out, u.out)
         if status > 1:
-            raise u.inst.step_failed(status, t, "fmi2GetReal")
+            raise u.inst.step_failed(status, t, f"fmi2GetReal({', '.join(u.out_names)})")
         if not math.isfinite(sum(u.out)):
             bad = [n for n, v in zip(u.out_names, u.out) if not math.isfinite(v)]
             raise _Fault(f"FMU {u.spec.name!r} ({Path(u.spec.fmu).name}) produced a non-finite "
