@@ -47,7 +47,7 @@ import numpy as np
 from lxml import etree
 
 from .fmu import FmuError
-from .master import JACOBI, Result, SimulationError
+from .master import JACOBI, Result, SimulationError, step_count
 from .ssp import NS, SspError, SspFolder
 from .system import component_specs
 
@@ -184,9 +184,7 @@ def simulate_libcosim(ssp_path, variant: str | None = None, controller_fmu=None,
         specs = component_specs(desc, overrides, controller_fmu=controller_fmu, keep_bindings=keep_bindings)
         start = desc.start
         stop = desc.stop if stop is None else stop
-        n_steps = round((stop - start) / step)
-        if n_steps < 1 or abs(n_steps * step - (stop - start)) > 1e-9 * max(1.0, abs(stop)):
-            raise ValueError(f"stop - start = {stop - start!r} s is not a positive whole number of steps of {step!r} s")
+        n_steps = step_count(start, stop, step, minimum=1)
         # libcosim takes the step from the annotation: given a step_size instead, it would step the
         # FMUs in worker threads (see usmforce/ssp.py), so a differing step means a copy
         unchanged = (controller_fmu is None and threads == 0 and annotated_step is not None

@@ -109,6 +109,16 @@ def _has_feedthrough(inst: FmuInstance) -> bool:
     return False
 
 
+def step_count(start: float, stop: float, step: float, minimum: int = 0) -> int:
+    """The number N of communication steps from start to stop (t_k = start + k step, k = 0 .. N);
+    ValueError unless stop - start is a whole number (>= minimum) of steps."""
+    n = round((stop - start) / step)
+    if n < minimum or abs(n * step - (stop - start)) > 1e-9 * max(1.0, abs(stop)):
+        kind = "positive" if minimum > 0 else "non-negative"
+        raise ValueError(f"stop - start = {stop - start!r} s is not a {kind} whole number of steps of {step!r} s")
+    return n
+
+
 def simulate(components: list, stop: float, step: float = 1e-3, start: float = 0.0, mode: str = GAUSS_SEIDEL,
              record: list | None = None, progress=None) -> Result:
     """Run the system from `start` to `stop` with communication step `step`.
@@ -120,9 +130,7 @@ def simulate(components: list, stop: float, step: float = 1e-3, start: float = 0
         raise ValueError(f"mode = {mode!r}: use {GAUSS_SEIDEL!r} or {JACOBI!r}")
     if not (step > 0 and math.isfinite(step)):
         raise ValueError(f"step = {step!r} s must be a positive finite number")
-    n_steps = round((stop - start) / step)
-    if n_steps < 0 or abs(n_steps * step - (stop - start)) > 1e-9 * max(1.0, abs(stop)):
-        raise ValueError(f"stop - start = {stop - start!r} s is not a non-negative whole number of steps of {step!r} s")
+    n_steps = step_count(start, stop, step)
     units: list[_Unit] = []
     names, data, k = ["time"], np.empty((0, 1)), 0
     try:
