@@ -16,7 +16,6 @@ Verdict PASS if every check passes, else FAIL with the reasons.
 """
 from __future__ import annotations
 
-import platform
 import shutil
 import tempfile
 import zipfile
@@ -57,11 +56,6 @@ class Report:
         return "\n".join(lines)
 
 
-def _platform_dir() -> str:
-    system = {"Linux": "linux", "Windows": "win", "Darwin": "darwin"}.get(platform.system(), platform.system().lower())
-    return system + ("64" if platform.machine().endswith("64") else "32")
-
-
 def static_checks(fmu: Path, rep: Report) -> bool:
     from fmpy import read_model_description
     from .fmutools import problems
@@ -78,8 +72,8 @@ def static_checks(fmu: Path, rep: Report) -> bool:
                    f"fmiVersion {md.fmiVersion}, co-simulation {'yes' if md.coSimulation else 'no'}"):
         return False
     ident = md.coSimulation.modelIdentifier
-    ext = {"linux": ".so", "win": ".dll", "darwin": ".dylib"}[_platform_dir()[:-2]]
-    binary = f"binaries/{_platform_dir()}/{ident}{ext}"
+    from fmpy import platform, sharedLibraryExtension  # the platform folder FMPy loads from
+    binary = f"binaries/{platform}/{ident}{sharedLibraryExtension}"
     with zipfile.ZipFile(fmu) as zf:
         has_binary = binary in zf.namelist()
     if not rep.add("binary", has_binary, binary + (" present" if has_binary else " missing: cannot run on this platform")):
