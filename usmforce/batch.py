@@ -76,8 +76,8 @@ import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .scenario import (COMPONENT_TABLES, ROOT, ScenarioError, _KEYS, _absolutize, _load_toml, _merge, from_dict,
-                       load_raw)
+from .scenario import (COMPONENT_TABLES, ROOT, ScenarioError, _KEYS, _absolutize, _load_toml, _merge, dropout_steps,
+                       from_dict, load_raw)
 
 SWEEP_KEYS = {"base", "description", "engine", "axes"}
 ENGINES = ("fmu", "cores")
@@ -485,6 +485,8 @@ def core_spec(sc) -> dict:
         params = {c: {**desc.components[c].parameters, **over.get(c, {})} for c in ("plant", "controller", "reference")}
     return {"variant": sc.variant, "plant": params["plant"], "law": params["controller"],
             "reference": params["reference"], "stop": sc.stop_time, "step": sc.step_size, "mode": sc.mode,
+            "command_delay": sc.command_delay, "zero_start": sc.zero_start,
+            "dropout_steps": dropout_steps(sc),
             "window": list(sc.metrics_window), "settle_band": sc.settle_band}
 
 
@@ -495,7 +497,8 @@ def simulate_spec(spec: dict, law_overrides: dict | None = None):
     from .master import Result
     law = dict(spec["law"], **(law_overrides or {}))
     names, data = simulate_cores(spec["variant"], spec["plant"], law, spec["reference"], spec["stop"], spec["step"],
-                                 mode=spec["mode"])
+                                 mode=spec["mode"], command_delay=spec.get("command_delay", 0),
+                                 zero_start=spec.get("zero_start", False), dropout_steps=spec.get("dropout_steps", ()))
     result = Result(list(names), data)
     return result, metrics_mod.compute(result, spec["window"], spec["settle_band"])
 

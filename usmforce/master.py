@@ -20,10 +20,24 @@ are preallocated, the fmi2SetReal/fmi2DoStep/fmi2GetReal functions are called di
 input wiring is a precomputed list of index copies, and rows go into a preallocated array.
 Every FMU instance is freed, also on error; on error the rows computed so far are kept in the
 raised `SimulationError`.
+
+Timing options (what other hosts do, reproducible here; docs/robustness.md):
+- `delays = {"plant.u": d}`: the input receives its source's value d communication steps late
+  (a FIFO on the connection). The FIFO starts full of the source's value after initialisation
+  (the controller's initial output, 0 V), as the Jacobi exchange does for its one step, so
+  Gauss-Seidel with d = 1 is exactly Jacobi, and Jacobi with d = 1 is Gauss-Seidel with d = 2.
+- `zero_start = True`: at the first communication point every input whose source has not yet
+  stepped reads 0 instead of the source's output (a host that starts every connection at 0
+  before the first exchange). In Gauss-Seidel that is the controller's x, f, f_ref (the plant
+  gets the u the controller computed from them); in Jacobi every input.
+- `zero_inputs = {k: ["controller.x", "controller.f"]}`: at communication point k those inputs
+  read 0 for one step (a lost sensor sample read as zero).
+A zeroed value enters a delayed connection's FIFO like any exchanged value.
 """
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -120,17 +134,27 @@ def step_count(start: float, stop: float, step: float, minimum: int = 0) -> int:
 
 
 def simulate(components: list, stop: float, step: float = 1e-3, start: float = 0.0, mode: str = GAUSS_SEIDEL,
-             record: list | None = None, progress=None) -> Result:
+             record: list | None = None, progress=None, delays: dict | None = None, zero_start: bool = False,
+             zero_inputs: dict | None = None) -> Result:
     """Run the system from `start` to `stop` with communication step `step`.
 
     components: list of ComponentSpec; record: "<component>.<output>" names (default: every output
     read by the master). Returns a Result with rows at t_k = start + k step, k = 0 .. N.
+    delays ("<component>.<input>" -> whole steps >= 0), zero_start and zero_inputs (step index
+    k -> "<component>.<input>" names): see the module docstring.
     """
     if mode not in (GAUSS_SEIDEL, JACOBI):
         raise ValueError(f"mode = {mode!r}: use {GAUSS_SEIDEL!r} or {JACOBI!r}")
     if not (step > 0 and math.isfinite(step)):
         raise ValueError(f"step = {step!r} s must be a positive finite number")
     n_steps = step_count(start, stop, step)
+    delays, zero_inputs = dict(delays or {}), dict(zero_inputs or {})
+    for name, d in delays.items():
+        if isinstance(d, bool) or not isinstance(d, int) or d < 0:
+            raise ValueError(f"delay of {name!r}: {d!r} must be a whole number of steps >= 0")
+    for k in zero_inputs:
+        if isinstance(k, bool) or not isinstance(k, int) or not 0 <= k <= n_steps:
+            raise ValueError(f"zero_inputs: step {k!r} is not a communication point 0 .. {n_steps}")
     units: list[_Unit] = []
     names, data, k = ["time"], np.empty((0, 1)), 0
     try:
@@ -152,6 +176,15 @@ def simulate(components: list, stop: float, step: float = 1e-3, start: float = 0
                 if out not in s.out_names:
                     raise FmuError(f"{u.spec.name}.{inp} is wired to {src}.{out}, which is not an output read by the master")
                 u.copies.append((i, s, s.out_names.index(out)))
+        inputs_of = {f"{u.spec.name}.{inp}": (u, i) for u in units for i, inp in enumerate(u.in_names)}
+        for name in list(delays) + [n for names_k in zero_inputs.values() for n in names_k]:
+            if name not in inputs_of:
+                raise FmuError(f"no wired input {name!r}; wired inputs: {', '.join(inputs_of) or 'none'}")
+        zero_at = {}   # k -> {unit: [input indices]}
+        for k, names_k in zero_inputs.items():
+            for name in names_k:
+                u, i = inputs_of[name]
+                zero_at.setdefault(k, {}).setdefault(u, []).append(i)
         # record columns: (unit, output index)
         cols = []
         wanted = record or [f"{u.spec.name}.{n}" for u in units for n in u.out_names]
@@ -167,6 +200,12 @@ def simulate(components: list, stop: float, step: float = 1e-3, start: float = 0
             u.inst.initialize(start, stop)
         for u in units:
             _read(u, start)
+        fifos = {}     # unit -> [(input index, FIFO)], the FIFO full of the source's initial value
+        for name, d in delays.items():
+            u, i = inputs_of[name]
+            if d:
+                _, s, j = u.copies[i]
+                fifos.setdefault(u, []).append((i, deque([s.out[j]] * d)))
         first = _feedthrough_order(units) if mode == GAUSS_SEIDEL else []
         rest = [u for u in units if u not in first]
         col_src = [(u.out, j) for u, j in cols]
@@ -178,11 +217,26 @@ def simulate(components: list, stop: float, step: float = 1e-3, start: float = 0
             return (u, u.c, u.do_step, u.set_real, u.get_real, u.in_vr, u.n_in, u.inp,
                     [(i, s.out, j) for i, s, j in u.copies], u.out_vr, u.n_out, u.out, u.feedthrough)
 
-        def set_inputs(p, t):
+        stepped = set()   # units that have stepped at the current point (zero_start, first point only)
+
+        def set_inputs(p, t, k):
             u, c, _, set_real, _, in_vr, n_in, inp, copies = p[:9]
             if n_in:
                 for i, src, j in copies:
                     inp[i] = src[j]
+                if k == 0 and zero_start:
+                    for i, s, _ in u.copies:
+                        if s not in stepped:
+                            inp[i] = 0.0
+                zero = zero_at.get(k)
+                if zero is not None and u in zero:
+                    for i in zero[u]:
+                        inp[i] = 0.0
+                fifo = fifos.get(u)
+                if fifo is not None:
+                    for i, q in fifo:
+                        q.append(inp[i])
+                        inp[i] = q.popleft()
                 status = set_real(c, in_vr, n_in, inp)
                 if status > 1:
                     raise u.inst.step_failed(status, t, "fmi2SetReal")
@@ -206,11 +260,13 @@ def simulate(components: list, stop: float, step: float = 1e-3, start: float = 0
             if mode == GAUSS_SEIDEL:
                 # a feedthrough unit's output (the controller's u_k) belongs to row k, t_k
                 for p in first_p:
-                    set_inputs(p, t)
+                    set_inputs(p, t, k)
                     advance(p, t, t)
+                    if k == 0:
+                        stepped.add(p[0])
             else:
                 for p in all_p:
-                    set_inputs(p, t)
+                    set_inputs(p, t, k)
             row = data[k]
             row[0] = t
             for c, (buf, j) in enumerate(col_src, 1):
@@ -219,11 +275,14 @@ def simulate(components: list, stop: float, step: float = 1e-3, start: float = 0
                 break
             for p in (rest_p if mode == GAUSS_SEIDEL else all_p):
                 if mode == GAUSS_SEIDEL:
-                    set_inputs(p, t)
+                    set_inputs(p, t, k)
                 advance(p, t, t if (p[12] and mode == GAUSS_SEIDEL) else t_next)
             if progress is not None and k % report_every == 0:
                 progress(k, n_steps)
-        return Result(names, data, {"mode": mode, "step": step, "start": start, "stop": stop})
+        meta = {"mode": mode, "step": step, "start": start, "stop": stop}
+        if delays or zero_start or zero_inputs:
+            meta.update(delays=delays, zero_start=zero_start, zero_inputs={k: list(v) for k, v in zero_inputs.items()})
+        return Result(names, data, meta)
     except (FmuError, _Fault) as exc:
         rows = data[:k] if len(data) else data
         raise SimulationError(str(exc), Result(names, rows, {"mode": mode, "step": step, "failed_at_row": k})) from None

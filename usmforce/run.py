@@ -26,7 +26,8 @@ from . import metrics as metrics_mod
 from . import paper
 from .fmu import FmuError
 from .master import SimulationError, simulate
-from .scenario import ROOT, Scenario, ScenarioError, _absolutize, _load_toml, _merge, from_dict, load_raw, resolve
+from .scenario import (ROOT, Scenario, ScenarioError, _absolutize, _load_toml, _merge, dropout_steps, from_dict,
+                       load_raw, resolve)
 from .ssp import SspError, SspFolder, read_ssv
 from .system import component_specs
 
@@ -88,7 +89,19 @@ def simulate_scenario(sc: Scenario, progress=None):
         overrides = _overrides(sc, folder, origins)
         specs = component_specs(desc, overrides, controller_fmu=sc.controller_fmu,
                                 keep_bindings=sc.controller_fmu is None, origins=origins)
-        return simulate(specs, sc.stop_time, sc.step_size, mode=sc.mode, record=sc.record, progress=progress)
+        return simulate(specs, sc.stop_time, sc.step_size, mode=sc.mode, record=sc.record, progress=progress,
+                        **timing_options(sc, specs))
+
+
+def timing_options(sc: Scenario, specs) -> dict:
+    """The master's timing options of a scenario: `command_delay` on every input wired to the
+    controller's output u, `dropout` on every controller input wired to the plant (x, f)."""
+    wired = [(s.name, inp, src, out) for s in specs for inp, src, out in s.inputs]
+    delays = {f"{c}.{i}": sc.command_delay for c, i, src, out in wired
+              if src == "controller" and out == "u"} if sc.command_delay else {}
+    sensors = [f"{c}.{i}" for c, i, src, _ in wired if c == "controller" and src == "plant"]
+    zero = {k: sensors for k in dropout_steps(sc)}
+    return {"delays": delays, "zero_start": sc.zero_start, "zero_inputs": zero}
 
 
 def run_scenario(sc: Scenario, out_dir: Path, progress=None) -> Outcome:
@@ -112,7 +125,9 @@ def run_scenario(sc: Scenario, out_dir: Path, progress=None) -> Outcome:
         write_csv(tmp / "timeseries.csv", result.names, result.data)
         m = metrics_mod.compute(result, sc.metrics_window, sc.settle_band)
         m.update({"scenario": sc.name, "variant": sc.variant if sc.controller_fmu is None else str(sc.controller_fmu),
-                  "stop_time": sc.stop_time, "step_size": sc.step_size, "mode": sc.mode, "wall_time_s": wall,
+                  "stop_time": sc.stop_time, "step_size": sc.step_size, "mode": sc.mode,
+                  "command_delay": sc.command_delay, "zero_start": sc.zero_start, "dropout": list(sc.dropout),
+                  "wall_time_s": wall,
                   "real_time_factor": sc.stop_time / wall if wall > 0 else None})
         (tmp / "metrics.json").write_text(json.dumps(m, indent=2) + "\n")
         from .plots import force_plot

@@ -20,6 +20,9 @@ file and the key. Keys:
 | stop_time        | number > 0 [s]                | 10.0                                     |
 | step_size        | number > 0 [s], divides stop  | 0.001                                    |
 | mode             | "gauss-seidel" or "jacobi"    | "gauss-seidel"                           |
+| command_delay    | whole number >= 0 [samples]: extra delay on u (FIFO) | 0                 |
+| zero_start       | true/false: inputs read 0 at the first exchange (see master) | false     |
+| dropout          | list of times [s] on the step grid: the controller reads x = f = 0 there | [] |
 | metrics_window   | [t0, t1] [s], 0 <= t0 < t1 <= stop_time | [2.0, stop_time]               |
 | settle_band      | number > 0 [N]: also report contact overshoot and settling time         |
 | record           | list of "component.output"    | every connector output                   |
@@ -60,13 +63,16 @@ class Scenario:
     stop_time: float = 10.0
     step_size: float = 1e-3
     mode: str = "gauss-seidel"
+    command_delay: int = 0
+    zero_start: bool = False
+    dropout: tuple = ()
     metrics_window: tuple = (2.0, 10.0)
     settle_band: float | None = None
     record: list | None = None
 
 
 _KEYS = {"name", "description", "base", "system", "variant", "controller_fmu", "parameter_sets",
-         "stop_time", "step_size", "mode", "metrics_window", "settle_band", "record", *COMPONENT_TABLES}
+         "stop_time", "step_size", "mode", "command_delay", "zero_start", "dropout", "metrics_window", "settle_band", "record", *COMPONENT_TABLES}
 
 
 def _load_toml(path: Path) -> dict:
@@ -186,6 +192,26 @@ def from_dict(raw: dict, where: str, name: str | None = None) -> Scenario:
     sc.mode = _string(where, "mode", raw.get("mode", "gauss-seidel"))
     if sc.mode not in ("gauss-seidel", "jacobi"):
         raise ScenarioError(f"{where}: key 'mode': {sc.mode!r}; use 'gauss-seidel' or 'jacobi'")
+    delay = raw.get("command_delay", 0)
+    if isinstance(delay, bool) or not isinstance(delay, int) or delay < 0:
+        raise ScenarioError(f"{where}: key 'command_delay': expected a whole number of samples >= 0, got {delay!r}")
+    sc.command_delay = delay
+    zs = raw.get("zero_start", False)
+    if not isinstance(zs, bool):
+        raise ScenarioError(f"{where}: key 'zero_start': expected true or false, got {zs!r}")
+    sc.zero_start = zs
+    drops = raw.get("dropout", [])
+    if not isinstance(drops, list):
+        raise ScenarioError(f"{where}: key 'dropout': expected a list of times in seconds, got {drops!r}")
+    steps = []
+    for d in drops:
+        t = _number(where, "dropout", d, lo=0.0)
+        k = round(t / sc.step_size)
+        if abs(k * sc.step_size - t) > 1e-9 * max(1.0, t) or t > sc.stop_time + 1e-12:
+            raise ScenarioError(f"{where}: key 'dropout': {t!r} s is not a communication point "
+                                f"(a multiple of step_size = {sc.step_size!r} s within 0 .. stop_time = {sc.stop_time!r} s)")
+        steps.append(t)
+    sc.dropout = tuple(steps)
     window = raw.get("metrics_window", [min(2.0, sc.stop_time / 2), sc.stop_time])
     if not (isinstance(window, list) and len(window) == 2):
         raise ScenarioError(f"{where}: key 'metrics_window': expected [t0, t1] in seconds, got {window!r}")
@@ -201,6 +227,11 @@ def from_dict(raw: dict, where: str, name: str | None = None) -> Scenario:
             raise ScenarioError(f"{where}: key 'record': expected a list of 'component.output' strings, got {rec!r}")
         sc.record = list(rec)
     return sc
+
+
+def dropout_steps(sc: Scenario) -> list:
+    """The communication-point indices k of the scenario's dropout times."""
+    return [round(t / sc.step_size) for t in sc.dropout]
 
 
 def load(path: Path) -> Scenario:
