@@ -11,6 +11,7 @@ No physics or control logic lives here. Shipped inside every FMU (see `usmforce.
 from __future__ import annotations
 
 import ctypes
+import datetime
 import math
 from xml.etree.ElementTree import Element, SubElement
 
@@ -43,6 +44,8 @@ class TableSlave(Fmi2Slave):
         super().__init__(**kwargs)
         self.description = self.DESCRIPTION
         self.core = None
+        self._init_mode = False   # between fmi2EnterInitializationMode and fmi2ExitInitializationMode
+        self._previewed = False   # the outputs hold the values of the current parameters at t0
         self._value = {v.name: (int(v.start) if v.type == INTEGER else float(v.start)) for v in self.VARIABLES}
         self._inputs = [v.name for v in self.VARIABLES if v.causality == INPUT]
         self._real_names, self._real_setters = [], []
@@ -68,7 +71,9 @@ class TableSlave(Fmi2Slave):
             causality, variability, initial = Fmi2Causality.input, Fmi2Variability.continuous, None
             setter = self._input_setter(var)
         else:
-            causality, variability, initial = Fmi2Causality.output, Fmi2Variability.continuous, Fmi2Initial.exact
+            # calculated, not exact: the value at t0 is computed from the parameters (sensor models,
+            # preload, ...) in Initialization Mode, so a start value would be a false promise
+            causality, variability, initial = Fmi2Causality.output, Fmi2Variability.continuous, Fmi2Initial.calculated
             setter = None
         cls = Integer if var.type == INTEGER else Real
         return cls(name, causality=causality, variability=variability, initial=initial,
@@ -80,6 +85,7 @@ class TableSlave(Fmi2Slave):
             if msg:
                 self.fail(f"invalid parameter: {msg}")
             self._value[var.name] = int(v) if var.type == INTEGER else float(v)
+            self._previewed = False  # outputs read in Initialization Mode are computed again
         return setter
 
     def _input_setter(self, var: Var):
@@ -114,13 +120,35 @@ class TableSlave(Fmi2Slave):
     def parameters(self) -> dict:
         return {v.name: self._value[v.name] for v in self.VARIABLES if v.causality == PARAMETER}
 
-    def exit_initialization_mode(self):
+    def _initial_core(self):
         try:
-            self.core = self.make_core(self.parameters())
+            return self.make_core(self.parameters())
         except ParameterError as exc:
             self.fail(f"invalid parameters: {exc}")
         except Exception as exc:
             self.fail(f"initialisation: {type(exc).__name__}: {exc}")
+
+    def enter_initialization_mode(self):
+        self._init_mode = True
+
+    def _preview(self):
+        """Outputs read in Initialization Mode: the values the FMU will have at t0 after it.
+
+        Building a core is deterministic in the parameters (its noise generators are seeded), so
+        a core built here and the one exit_initialization_mode builds give the same outputs; the
+        preview core is dropped, so the run after initialisation is exactly as without it.
+        """
+        core = self._initial_core()
+        self.core = core
+        try:
+            self._guarded("initialisation", self.publish)
+        finally:
+            self.core = None
+        self._previewed = True
+
+    def exit_initialization_mode(self):
+        self._init_mode = False
+        self.core = self._initial_core()
         self._guarded("initialisation", self.publish)
 
     def do_step(self, current_time: float, step_size: float) -> bool:
@@ -138,11 +166,18 @@ class TableSlave(Fmi2Slave):
 
     # -- fast value access (pythonfmu's generic versions check every variable's type per call) --
     def get_real(self, vrs):
+        if self._init_mode and not self._previewed:
+            self._preview()
         value, names = self._value, self._real_names
         try:
             return [value[names[vr]] for vr in vrs]
         except (KeyError, IndexError, TypeError):
             return super().get_real(vrs)  # not a Real: pythonfmu raises its error
+
+    def get_integer(self, vrs):
+        if self._init_mode and not self._previewed:
+            self._preview()
+        return super().get_integer(vrs)
 
     def set_real(self, vrs, values):
         setters = self._real_setters
@@ -165,6 +200,9 @@ class TableSlave(Fmi2Slave):
     # -- model description ----------------------------------------------------------------------
     def to_xml(self, model_options=dict()) -> Element:
         root = super().to_xml(model_options)
+        # FMI 2.0 (section 2.2.1) asks for YYYY-MM-DDThh:mm:ssZ; pythonfmu writes ...+00:00
+        now = datetime.datetime.now(datetime.timezone.utc)
+        root.set("generationDateAndTime", now.strftime("%Y-%m-%dT%H:%M:%SZ"))
         reals = {}
         for sv in root.iter("ScalarVariable"):
             reals[sv.get("name")] = sv
@@ -197,4 +235,9 @@ class TableSlave(Fmi2Slave):
                 if deps:
                     attrs["dependenciesKind"] = " ".join("dependent" for _ in self._inputs)
                 SubElement(node, "Unknown", attrs)
+            # outputs are initial="calculated": FMI 2.0 lists them as InitialUnknowns; no
+            # dependencies attribute = they may depend on every known (here: the parameters)
+            init = SubElement(structure, "InitialUnknowns")
+            for v in outputs:
+                SubElement(init, "Unknown", {"index": str(index[v.name])})
         return root

@@ -55,7 +55,10 @@ def test_plant_info_matches_the_plant_variable_table():
         assert row["type"] == ("Integer" if v.type == INTEGER else "Real"), v.name
         # FMI 2.0 has no unit attribute on Integer variables: info shows '-' there
         assert row["unit"] == ("-" if v.type == INTEGER else v.unit), v.name
-        assert float(row["start"]) == v.start, v.name  # exact: the XML start round-trips the table's float
+        if v.causality == "output":  # initial="calculated": computed at initialisation, no start value
+            assert row["start"] == "-", v.name
+        else:
+            assert float(row["start"]) == v.start, v.name  # exact: the XML start round-trips the table's float
         assert row["description"] == v.description, v.name
     outputs = [v.name for v in stage.OUTPUTS]
     # the plant has no direct feedthrough (its outputs at t_k do not depend on u_k)
