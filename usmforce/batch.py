@@ -499,7 +499,11 @@ def simulate_spec(spec: dict, law_overrides: dict | None = None):
     names, data = simulate_cores(spec["variant"], spec["plant"], law, spec["reference"], spec["stop"], spec["step"],
                                  mode=spec["mode"], command_delay=spec.get("command_delay", 0),
                                  zero_start=spec.get("zero_start", False), dropout_steps=spec.get("dropout_steps", ()))
-    result = Result(list(names), data)
+    import importlib
+    from controller_fmu import LAWS
+    from .metrics import U_LIMIT
+    resolved = importlib.import_module(LAWS[spec["variant"]].__module__).validate(law)
+    result = Result(list(names), data, {"u_limit": resolved.get("u_max", U_LIMIT)})
     return result, metrics_mod.compute(result, spec["window"], spec["settle_band"])
 
 
@@ -797,7 +801,11 @@ def run_batch(sweep_path, out=None, workers=None, scheduler=None, engine=None, e
         if engine not in ENGINES:
             raise ScenarioError(f"engine {engine!r}: use {' or '.join(ENGINES)}")
         sweep.engine = engine
-    out = Path(out) if out else BATCH_RESULTS / sweep.name
+    return run_sweep(sweep, Path(out) if out else BATCH_RESULTS / sweep.name, workers, scheduler, echo, plots)
+
+
+def run_sweep(sweep: Sweep, out: Path, workers=None, scheduler=None, echo=print, plots=True) -> BatchSummary:
+    """Run the sweep's runs that are not done into `out` (see the module docstring)."""
     runs_dir = out / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
     for stale in runs_dir.glob(".*.partial"):

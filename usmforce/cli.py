@@ -119,6 +119,20 @@ def _cmd_tune(args) -> int:
     return 0
 
 
+def _cmd_robust(args) -> int:
+    from .batch import BatchError
+    from .robust import CASES, run_robust
+    try:
+        r = run_robust(args.controllers or None, args.cases or CASES, args.only, args.engine, args.workers,
+                       args.scheduler, args.out)
+    except BatchError as exc:
+        print(f"usmforce robust: error: {exc}", file=sys.stderr)
+        return 2
+    print((r.out / "robust.md").read_text())
+    print(f"results in {r.out} (robust.md, robust.json, robust.png)")
+    return 0
+
+
 def _progress(stop):
     def report(k, n):
         print(f"\r  {100 * k // max(n, 1):3d} %", end="", flush=True)
@@ -176,6 +190,17 @@ def main(argv=None) -> int:
     p.add_argument("--start", help="controller parameter set with the starting gains (e.g. BCITSMC_design; "
                                     "default: the law's table)")
     p.set_defaults(func=_cmd_tune)
+    p = sub.add_parser("robust", help="every controller over the perturbation set, both master orders: verdict table, "
+                                      "heat-map, JSON")
+    p.add_argument("controllers", nargs="*", help="registered laws or controller FMU files (default: every law)")
+    p.add_argument("--cases", help="perturbation set (default: scenarios/robust/cases.toml)")
+    p.add_argument("--only", nargs="+", metavar="CASE", help="run only these case ids")
+    p.add_argument("--engine", choices=["fmu", "cores"], default="fmu",
+                   help="fmu: the FMUs in the project's master (default); cores: the bit-identical in-process loop")
+    p.add_argument("--workers", type=_positive_int, help="local worker processes (default: one per core)")
+    p.add_argument("--scheduler", help="address of a dask.distributed scheduler")
+    p.add_argument("--out", help="results folder (default: results/robust/<engine>/)")
+    p.set_defaults(func=_cmd_robust)
     args = parser.parse_args(argv)
     try:
         return args.func(args)

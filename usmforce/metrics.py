@@ -5,7 +5,10 @@ transient), e_rms = sqrt(mean(e^2)) and e_max = max |e|, on the measured force f
 experiment does) and on the true contact force f_true. Control effort: rms and max |u| and the
 mean absolute rate |du/dt| over the window. Contact (when a settle band is given): first contact
 time (f_true > 0), overshoot of f_true above the final reference value, and settling time: the
-first time after which |f_true - f_ref| stays within the band.
+first time after which |f_true - f_ref| stays within the band. Limits: the fraction of samples
+at the actuator limit (|u| >= u_limit, the controller's u_max; 10 V unless the run says) over
+the window and over the last TAIL seconds of the run (a limit cycle keeps it high there), and
+the peak true force of the whole run.
 """
 from __future__ import annotations
 
@@ -45,6 +48,19 @@ def contact(t: np.ndarray, f_true: np.ndarray, f_ref: np.ndarray, band: float) -
             "target": target, "band": band}
 
 
+TAIL = 2.0          # s, the end of a run in which persisting saturation marks a limit cycle
+U_LIMIT = 10.0      # V, PI M-663 analog driver command range (docs/parameter-sources.md)
+
+
+def limits(t: np.ndarray, u: np.ndarray, f_true: np.ndarray, window, u_limit: float = U_LIMIT) -> dict:
+    at_limit = np.abs(u) >= u_limit * (1.0 - 1e-9)
+    mask = (t >= window[0] - 1e-12) & (t <= window[1] + 1e-12)
+    tail = t >= t[-1] - TAIL - 1e-12
+    return {"u_limit": float(u_limit), "sat_fraction": float(np.mean(at_limit[mask])),
+            "sat_fraction_tail": float(np.mean(at_limit[tail])), "tail_s": TAIL,
+            "f_true_peak": float(np.max(f_true))}
+
+
 def compute(result, window, settle_band=None) -> dict:
     t = result.time
     f_ref = result.column("reference.f_ref")
@@ -52,9 +68,11 @@ def compute(result, window, settle_band=None) -> dict:
     out["measured"] = tracking(t, result.column("plant.f"), f_ref, window)
     out["true"] = tracking(t, result.column("plant.f_true"), f_ref, window)
     out["effort"] = effort(t, result.column("controller.u"), window)
+    out["limits"] = limits(t, result.column("controller.u"), result.column("plant.f_true"), window,
+                           result.meta.get("u_limit", U_LIMIT))
     if settle_band is not None:
         out["contact"] = contact(t, result.column("plant.f_true"), f_ref, settle_band)
-    for section in ("measured", "true", "effort"):
+    for section in ("measured", "true", "effort", "limits"):
         for k, v in out[section].items():
             if not math.isfinite(v):
                 raise ValueError(f"metric {section}.{k} is not finite")

@@ -89,8 +89,24 @@ def simulate_scenario(sc: Scenario, progress=None):
         overrides = _overrides(sc, folder, origins)
         specs = component_specs(desc, overrides, controller_fmu=sc.controller_fmu,
                                 keep_bindings=sc.controller_fmu is None, origins=origins)
-        return simulate(specs, sc.stop_time, sc.step_size, mode=sc.mode, record=sc.record, progress=progress,
-                        **timing_options(sc, specs))
+        result = simulate(specs, sc.stop_time, sc.step_size, mode=sc.mode, record=sc.record, progress=progress,
+                          **timing_options(sc, specs))
+        result.meta["u_limit"] = u_limit(specs)
+        return result
+
+
+def u_limit(specs) -> float:
+    """The controller's actuator limit u_max [V]: as set, else its FMU's start value, else 10 V."""
+    from .metrics import U_LIMIT
+    from .system import model_variables
+    for s in specs:
+        if s.name == "controller":
+            if "u_max" in s.parameters:
+                return float(s.parameters["u_max"])
+            v = model_variables(s.fmu).get("u_max")
+            if v is not None and v.start is not None:
+                return float(v.start)
+    return U_LIMIT
 
 
 def timing_options(sc: Scenario, specs) -> dict:

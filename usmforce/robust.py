@@ -1,0 +1,418 @@
+"""`usmforce robust`: every controller over a set of perturbations, in both master orders.
+
+The perturbation set is a TOML file (default scenarios/robust/cases.toml, documented in
+docs/robustness.md): a base scenario, the master orders to run every case in, and the cases,
+each a scenario overlay with an `id` plus `scale` (multiply the value the base would use),
+`start = "static"` (plant.x0 = the static contact position (7) for the preload on the case's
+membrane, so that a stiffness case measures stiffness, not a start kick) and `scenario` (the
+case's own base scenario, e.g. the Fig. 7 approach).
+
+The runs (controller x case x order) go through the batch machinery (usmforce.batch: parallel,
+resumable, each finished run written at once). A finished run is reused only if its inputs are
+unchanged: the scenario table and a digest of the FMUs and of the model sources; stale runs are
+recomputed. Each run gets a verdict:
+
+| verdict     | when                                                                                 |
+|-------------|--------------------------------------------------------------------------------------|
+| FMU error   | the run failed for another reason than a divergence (an FMU status, a rejected value) |
+| diverged    | the plant left its travel or sensor range, a value became non-finite, or the true    |
+|             | force exceeded F_RUNAWAY = 1 N (ten times the reference peak)                        |
+| limit cycle | more than SAT_TAIL = 5 % of the samples of the last 2 s at the actuator limit        |
+| degraded    | bounded, but the true-force e_rms exceeds DEGRADED = 3x the controller's nominal     |
+|             | (the Gauss-Seidel nominal case), or a contact case that never settles into its band  |
+| stable      | otherwise                                                                            |
+
+The true-force e_rms (not the measured one) is compared, so that a case that scales the sensor
+noise is judged by what the controller does, not by the noise it is shown; both are reported.
+Outputs in the results folder: `robust.md` (tables), `robust.json` (every cell), `robust.png`
+(the heat-map: controllers and orders x cases, coloured by verdict, true e_rms in mN written in
+each cell), beside the batch's `batch.csv`/`batch.md` and `runs/`.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import re
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .batch import Axis, BatchError, Run, Sweep, run_sweep, status, table_rows
+from .scenario import (ROOT, SCENARIO_DIR, ScenarioError, _absolutize, _KEYS, _load_toml, _merge, from_dict,
+                       load_raw)
+
+CASES = SCENARIO_DIR / "robust" / "cases.toml"
+RESULTS = ROOT / "results" / "robust"
+VERDICTS = ("stable", "degraded", "limit cycle", "diverged", "FMU error")
+DEGRADED = 3.0      # x the controller's nominal true-force e_rms
+SAT_TAIL = 0.05     # fraction of the last 2 s at the actuator limit that marks a limit cycle
+F_RUNAWAY = 1.0     # N, ten times the S-curve peak: a bounded force beyond it is a runaway
+ORDERS = ("gauss-seidel", "jacobi")
+_SUITE_KEYS = {"base", "orders", "screen", "case"}
+_CASE_EXTRA = {"id", "description", "scale", "start", "scenario"}
+
+
+@dataclass
+class Case:
+    id: str
+    description: str = ""
+    overlay: dict = field(default_factory=dict)
+    scale: dict = field(default_factory=dict)
+    start: str | None = None
+    scenario: Path | None = None
+
+
+@dataclass
+class CaseSet:
+    path: Path
+    base: Path
+    orders: tuple
+    screen: tuple
+    cases: list
+
+    def pick(self, ids) -> list:
+        known = {c.id: c for c in self.cases}
+        bad = [i for i in ids if i not in known]
+        if bad:
+            raise ScenarioError(f"{self.path}: no case {bad[0]!r}; cases: {', '.join(known)}")
+        return [known[i] for i in ids]
+
+
+def load_cases(path=CASES) -> CaseSet:
+    path = Path(path).resolve()
+    raw = _load_toml(path)
+    unknown = sorted(set(raw) - _SUITE_KEYS)
+    if unknown:
+        raise ScenarioError(f"{path}: unknown key {unknown[0]!r}; allowed keys: {', '.join(sorted(_SUITE_KEYS))}")
+    if not isinstance(raw.get("base"), str):
+        raise ScenarioError(f"{path}: key 'base': needs the path of a base scenario (a string)")
+    orders = raw.get("orders", list(ORDERS))
+    if not isinstance(orders, list) or not orders or any(o not in ORDERS for o in orders):
+        raise ScenarioError(f"{path}: key 'orders': a non-empty list of {', '.join(map(repr, ORDERS))}, got {orders!r}")
+    cases, seen = [], set()
+    for i, c in enumerate(raw.get("case", [])):
+        where = f"{path}: case[{i}]"
+        if not isinstance(c, dict) or not isinstance(c.get("id"), str) or not c["id"]:
+            raise ScenarioError(f"{where}: each case needs an 'id' string")
+        where = f"{path}: case {c['id']!r}"
+        if c["id"] in seen:
+            raise ScenarioError(f"{where}: repeated id")
+        seen.add(c["id"])
+        bad = sorted(k for k in c if k not in _CASE_EXTRA and (k not in _KEYS or k in ("base", "name", "mode")))
+        if bad:
+            raise ScenarioError(f"{where}: {bad[0]!r} is not a case key (scenario keys except base, name, mode; "
+                                f"or {', '.join(sorted(_CASE_EXTRA))})")
+        scale = c.get("scale", {})
+        if not isinstance(scale, dict):
+            raise ScenarioError(f"{where}: key 'scale': expected a table \"component.parameter\" = factor")
+        for key, factor in scale.items():
+            comp, dot, name = key.partition(".")
+            if not dot or comp not in ("plant", "controller", "reference") or not name:
+                raise ScenarioError(f"{where}: scale key {key!r}: write it as 'plant.<parameter>' "
+                                    f"(or controller./reference.)")
+            if isinstance(factor, bool) or not isinstance(factor, (int, float)) or not (math.isfinite(factor)
+                                                                                        and factor > 0):
+                raise ScenarioError(f"{where}: scale {key!r}: the factor must be a positive number, got {factor!r}")
+        if c.get("start") not in (None, "static"):
+            raise ScenarioError(f"{where}: key 'start': only \"static\" (the static contact position (7)), "
+                                f"got {c['start']!r}")
+        body = {k: v for k, v in c.items() if k not in _CASE_EXTRA}
+        _absolutize(body, path)
+        scen = None
+        if "scenario" in c:
+            if not isinstance(c["scenario"], str):
+                raise ScenarioError(f"{where}: key 'scenario': expected the path of a scenario")
+            scen = (path.parent / c["scenario"]).resolve()
+        cases.append(Case(c["id"], str(c.get("description", "")), body, dict(scale), c.get("start"), scen))
+    if not cases:
+        raise ScenarioError(f"{path}: no [[case]] tables")
+    screen = raw.get("screen", [])
+    out = CaseSet(path, (path.parent / raw["base"]).resolve(), tuple(orders), tuple(screen), cases)
+    out.pick(screen)
+    return out
+
+
+def controller_overlay(spec: str) -> tuple:
+    """(label, scenario overlay) of a registered law name or a controller FMU path."""
+    from controller_fmu import LAWS
+    if spec in LAWS:
+        return spec, {"variant": spec}
+    p = Path(spec)
+    if p.suffix == ".fmu":
+        if not p.is_file():
+            raise ScenarioError(f"controller FMU {p}: no such file")
+        return p.stem, {"controller_fmu": str(p.resolve())}
+    raise ScenarioError(f"controller {spec!r}: neither a registered law ({', '.join(LAWS)}) nor an .fmu file")
+
+
+def _resolved(sc, comp: str, name: str) -> float:
+    """The value a scenario would give a parameter: overrides, parameter sets, SSD, FMU default."""
+    from .run import _overrides
+    from .ssp import SspFolder
+    from .system import model_variables
+    with SspFolder(sc.system) as folder:
+        desc = folder.ssd(sc.variant if sc.controller_fmu is None else None)
+        over = _overrides(sc, folder).get(comp, {})
+        if name in over:
+            return float(over[name])
+        c = desc.components[comp]
+        if name in c.parameters:
+            return float(c.parameters[name])
+        fmu = sc.controller_fmu if comp == "controller" and sc.controller_fmu is not None else c.source
+        v = model_variables(Path(fmu)).get(name)
+    if v is None or v.start is None:
+        raise ScenarioError(f"{sc.path}: cannot scale {comp}.{name}: the system has no such parameter")
+    return float(v.start)
+
+
+def _apply_case(raw: dict, case: Case, where: str) -> dict:
+    """The run's scenario table: scaled values and the static start written as overrides."""
+    raw = json.loads(json.dumps(raw))
+    if not case.scale and case.start is None:
+        return raw
+    sc = from_dict(raw, where)
+    for key, factor in case.scale.items():
+        comp, _, name = key.partition(".")
+        raw.setdefault(comp, {})[name] = _resolved(sc, comp, name) * float(factor)
+    if case.start == "static":
+        from plant_fmu.stage import static_position
+        sc = from_dict(raw, where)
+        k_e, n, x_e = (_resolved(sc, "plant", p) for p in ("k_e", "n", "x_e"))
+        preload = _resolved(sc, "reference", "preload")
+        raw.setdefault("plant", {})["x0"] = static_position(preload, k_e, n, x_e)  # (7)
+    return raw
+
+
+def code_digest(system: Path) -> str:
+    """sha256 over the system's FMUs and the model sources: what a run's result depends on
+    beyond its scenario table."""
+    h = hashlib.sha256()
+    files = []
+    system = Path(system)
+    if system.is_dir():
+        files += sorted((system / "resources").glob("*.fmu"))
+    elif system.is_file():
+        files.append(system)
+    for pkg in ("plant_fmu", "controller_fmu"):
+        files += sorted((ROOT / pkg).glob("*.py"))
+    for f in files:
+        h.update(f.name.encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def _rid(*parts) -> str:
+    return re.sub(r"[^A-Za-z0-9._+=-]+", "-", "-".join(parts))
+
+
+def build_sweep(cases: CaseSet, controllers: list, picked=None, base: Path | None = None, engine: str = "fmu",
+                stop_time: float | None = None) -> Sweep:
+    """The runs controller x case x order as a batch Sweep (axes controller, case, mode).
+
+    controllers: [(label, overlay)]; picked: the cases (default all); base: another base
+    scenario for cases without their own; stop_time: shorten every run (the window follows)."""
+    picked = cases.cases if picked is None else picked
+    base_raw = load_raw(base or cases.base)
+    base_raw.pop("name", None)
+    runs = []
+    digests = {}
+    for label, over in controllers:
+        for case in picked:
+            raw0 = load_raw(case.scenario) if case.scenario else base_raw
+            raw0 = dict(raw0)
+            raw0.pop("name", None)
+            for order in cases.orders:
+                rid = _rid(label, case.id, "gs" if order == "gauss-seidel" else "jacobi")
+                where = f"{cases.path}: case {case.id!r}, controller {label}, {order}"
+                table = _merge(raw0, {**over, **case.overlay, "mode": order})
+                if stop_time is not None:
+                    w = table.get("metrics_window", [2.0, table.get("stop_time", 10.0)])
+                    table["stop_time"] = stop_time
+                    table["metrics_window"] = [min(w[0], stop_time / 2), stop_time]
+                table = _apply_case(table, case, where)
+                table["name"] = rid
+                system = str(table.get("system", from_dict(table, where).system))
+                if system not in digests:
+                    digests[system] = code_digest(Path(system))
+                table["_code"] = digests[system]
+                sc = from_dict(table, where)
+                runs.append(Run(rid, {"controller": label, "case": case.id, "mode": order}, table, sc))
+    axes = [Axis("controller", [], [c[0] for c in controllers]), Axis("case", [], [c.id for c in picked]),
+            Axis("mode", [], list(cases.orders))]
+    return Sweep(cases.path, "robust", f"robustness suite ({len(picked)} cases x {len(cases.orders)} orders)",
+                 engine, axes, runs)
+
+
+def _drop_stale(sweep: Sweep, out: Path, echo) -> None:
+    """Delete finished runs computed from other inputs (edited cases, rebuilt FMUs): recomputed."""
+    runs_dir = out / "runs"
+    for run in sweep.runs:
+        try:
+            status(Sweep(sweep.path, sweep.name, "", sweep.engine, sweep.axes, [run]), out)
+        except BatchError:
+            echo(f"  {run.id}: inputs changed since it was computed, recomputing")
+            shutil.rmtree(runs_dir / run.id, ignore_errors=True)
+
+
+# -- verdicts ---------------------------------------------------------------------------------------
+def verdict(metrics: dict | None, error: str | None, nominal_true: float | None) -> str:
+    if metrics is None:
+        text = error or ""
+        return "diverged" if ("diverged" in text or "non-finite" in text) else "FMU error"
+    lim = metrics["limits"]
+    if lim["f_true_peak"] > F_RUNAWAY:
+        return "diverged"
+    if lim["sat_fraction_tail"] > SAT_TAIL:
+        return "limit cycle"
+    if nominal_true is not None and metrics["true"]["e_rms"] > DEGRADED * nominal_true:
+        return "degraded"
+    if metrics.get("contact") and metrics["contact"].get("settling_time") is None:
+        return "degraded"
+    return "stable"
+
+
+def cells(sweep: Sweep, out: Path) -> list:
+    """One dict per run: controller, case, mode, verdict and the numbers it rests on."""
+    rows = {r["id"]: r for r in table_rows(sweep, out)}
+    metrics = {}
+    for run in sweep.runs:
+        mpath = out / "runs" / run.id / "metrics.json"
+        metrics[run.id] = json.loads(mpath.read_text()) if mpath.is_file() else None
+    nominal = {}
+    for run in sweep.runs:
+        m = metrics[run.id]
+        if run.params["case"] == "nominal" and run.params["mode"] == "gauss-seidel" and m is not None:
+            nominal[run.params["controller"]] = m["true"]["e_rms"]
+    out_cells = []
+    for run in sweep.runs:
+        m, row = metrics[run.id], rows[run.id]
+        if row["status"] == "missing":
+            continue
+        cell = {"id": run.id, **run.params, "verdict": verdict(m, row.get("error") or None,
+                                                               nominal.get(run.params["controller"])),
+                "error": row.get("error") or None}
+        if m is not None:
+            cell.update(e_rms=m["measured"]["e_rms"], e_max=m["measured"]["e_max"], e_rms_true=m["true"]["e_rms"],
+                        sat_fraction=m["limits"]["sat_fraction"], sat_fraction_tail=m["limits"]["sat_fraction_tail"],
+                        f_true_peak=m["limits"]["f_true_peak"])
+            if m.get("contact"):
+                cell.update(overshoot=m["contact"].get("overshoot"), settling_time=m["contact"].get("settling_time"))
+        out_cells.append(cell)
+    return out_cells
+
+
+def _mn(v):
+    return "-" if v is None else f"{v * 1e3:.3g}"
+
+
+def markdown(cells_: list, controllers: list, cases: list, orders, title: str) -> str:
+    by = {(c["controller"], c["case"], c["mode"]): c for c in cells_}
+    short = {"stable": "", "degraded": " D", "limit cycle": " LC", "diverged": " DIV", "FMU error": " ERR"}
+    lines = [f"# {title}", "",
+             f"Verdicts: stable; D degraded (true-force e_rms > {DEGRADED:g}x the controller's Gauss-Seidel "
+             f"nominal, or a contact that never settles); LC limit cycle (> {SAT_TAIL:.0%} of the last 2 s at "
+             f"the actuator limit); DIV diverged; ERR FMU error. Numbers: true-force e_rms [mN].", "",
+             "## Summary", "", "| controller | order | " + " | ".join(VERDICTS) + " | not stable |",
+             "|---|---|" + "---|" * (len(VERDICTS) + 1)]
+    for label in controllers:
+        for order in orders:
+            mine = [c for c in cells_ if c["controller"] == label and c["mode"] == order]
+            counts = [sum(c["verdict"] == v for c in mine) for v in VERDICTS]
+            bad = ", ".join(c["case"] for c in mine if c["verdict"] != "stable") or "-"
+            lines.append(f"| {label} | {order} | " + " | ".join(map(str, counts)) + f" | {bad} |")
+    cols = [(label, order) for label in controllers for order in orders]
+    lines += ["", "## Every case", "",
+              "| case | " + " | ".join(f"{lab} {'GS' if o == 'gauss-seidel' else 'J'}" for lab, o in cols) + " |",
+              "|---|" + "---|" * len(cols)]
+    for case in cases:
+        cells_row = []
+        for lab, o in cols:
+            c = by.get((lab, case, o))
+            cells_row.append("" if c is None else (_mn(c.get("e_rms_true")) + short[c["verdict"]]).strip())
+        lines.append(f"| {case} | " + " | ".join(cells_row) + " |")
+    contact = [c for c in cells_ if c.get("overshoot") is not None or c.get("settling_time") is not None]
+    if contact:
+        lines += ["", "## Contact cases", "", "| controller | order | case | overshoot [mN] | settled at [s] |",
+                  "|---|---|---|---|---|"]
+        for c in contact:
+            st = "never" if c.get("settling_time") is None else f"{c['settling_time']:.3f}"
+            lines.append(f"| {c['controller']} | {c['mode']} | {c['case']} | {_mn(c.get('overshoot'))} | {st} |")
+    return "\n".join(lines) + "\n"
+
+
+def heatmap(cells_: list, controllers: list, cases: list, orders, path: Path, title: str) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+    from matplotlib.colors import ListedColormap
+    from matplotlib.patches import Patch
+    colours = ["#4daf4a", "#ffd92f", "#ff7f00", "#e41a1c", "#7f7f7f"]
+    rows = [(lab, o) for lab in controllers for o in orders]
+    grid = np.full((len(rows), len(cases)), np.nan)
+    by = {(c["controller"], c["case"], c["mode"]): c for c in cells_}
+    fig, ax = plt.subplots(figsize=(max(8.0, 0.55 * len(cases) + 2.5), 0.42 * len(rows) + 2.6))
+    for i, (lab, o) in enumerate(rows):
+        for j, case in enumerate(cases):
+            c = by.get((lab, case, o))
+            if c is None:
+                continue
+            grid[i, j] = VERDICTS.index(c["verdict"])
+            v = c.get("e_rms_true")
+            ax.text(j, i, "" if v is None else (f"{v * 1e3:.0f}" if v >= 0.0995 else f"{v * 1e3:.2g}"), ha="center", va="center", fontsize=7,
+                    color="white" if c["verdict"] in ("diverged", "FMU error") else "black")
+    ax.imshow(np.ma.masked_invalid(grid), cmap=ListedColormap(colours), vmin=-0.5, vmax=len(VERDICTS) - 0.5,
+              aspect="auto")
+    ax.set_xticks(range(len(cases)), cases, rotation=55, ha="right", fontsize=8)
+    ax.set_yticks(range(len(rows)), [f"{lab} ({'GS' if o == 'gauss-seidel' else 'Jacobi'})" for lab, o in rows],
+                  fontsize=8)
+    ax.set_xticks(np.arange(-0.5, len(cases)), minor=True)
+    ax.set_yticks(np.arange(-0.5, len(rows)), minor=True)
+    ax.grid(which="minor", color="white", lw=1.5)
+    ax.tick_params(which="minor", length=0)
+    for i in range(len(orders), len(rows), len(orders)):
+        ax.axhline(i - 0.5, color="black", lw=1.2)
+    ax.set_xlabel("case (numbers: true-force e_rms [mN])")
+    ax.set_title(title, fontsize=10)
+    ax.legend(handles=[Patch(color=c, label=v) for c, v in zip(colours, VERDICTS)], loc="upper center",
+              bbox_to_anchor=(0.5, -0.2 if len(rows) > 4 else -0.45), ncol=len(VERDICTS), fontsize=8, frameon=False)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+@dataclass
+class RobustResult:
+    out: Path
+    cells: list
+    summary: object
+
+
+def run_robust(controllers=None, cases_file=CASES, only=None, engine: str = "fmu", workers=None, scheduler=None,
+               out=None, echo=print, base=None, stop_time=None, plots=True, title=None) -> RobustResult:
+    from controller_fmu import LAWS
+    cases = load_cases(cases_file)
+    picked = cases.pick(only) if only else cases.cases
+    ctrl = [controller_overlay(c) for c in (controllers or list(LAWS))]
+    labels = [c[0] for c in ctrl]
+    if len(set(labels)) != len(labels):
+        raise ScenarioError(f"controllers with the same name: {labels}")
+    sweep = build_sweep(cases, ctrl, picked, base, engine, stop_time)
+    out = Path(out) if out else RESULTS / engine
+    (out / "runs").mkdir(parents=True, exist_ok=True)
+    _drop_stale(sweep, out, echo)
+    summary = run_sweep(sweep, out, workers, scheduler, echo, plots=False)
+    found = cells(sweep, out)
+    case_ids = [c.id for c in picked]
+    title = title or f"Robustness: {len(labels)} controllers x {len(case_ids)} cases x {len(cases.orders)} orders"
+    md = markdown(found, labels, case_ids, cases.orders, title)
+    (out / "robust.md").write_text(md)
+    (out / "robust.json").write_text(json.dumps({"cases_file": str(cases.path), "engine": engine,
+                                                 "thresholds": {"degraded_x_nominal": DEGRADED,
+                                                                "sat_tail_fraction": SAT_TAIL,
+                                                                "f_runaway_N": F_RUNAWAY},
+                                                 "cells": found}, indent=2) + "\n")
+    if plots:
+        heatmap(found, labels, case_ids, cases.orders, out / "robust.png", title)
+    return RobustResult(out, found, summary)
