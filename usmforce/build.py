@@ -9,7 +9,9 @@ to that prefix. The sources themselves use only the `from X import Y` form for p
 from __future__ import annotations
 
 import re
+import struct
 import tempfile
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -33,6 +35,74 @@ import ctypes
 ctypes.pythonapi.Py_IncRef(ctypes.py_object(globals()))  # works around PythonFMU#228, see usmforce.build
 from {prefix}.{package}.{module} import {model}  # noqa: E402,F401
 '''
+
+
+# pythonfmu 0.7.0's Linux binary tears itself down twice at process exit (issue 13, see
+# docs/other-tools.md, "Process exit"). Its interpreter state lives in a namespace-scope
+# std::shared_ptr<PyState> `pyState`. At exit, glibc first runs the C++ static destructors
+# (__cxa_atexit handlers): ~shared_ptr destroys the PyState (Py_Finalize in a host without Python)
+# and frees its 128-byte block. Then _dl_fini runs the library's __attribute__((destructor))
+# onLibraryUnload, which calls finalizePythonInterpreter(): `pyState = nullptr` on the destroyed
+# shared_ptr, which still holds the freed block, so it decrements a count inside freed memory
+# (valgrind: "Invalid read ... finalizePythonInterpreter ... inside a block of size 128 free'd"),
+# and if that word reads 1, calls a destructor through it. Every pythonfmu FMU library in a
+# process does this once; with heap reuse it ends in glibc's "free(): corrupted unsorted chunks".
+# The library is never unloaded before exit (it has STB_GNU_UNIQUE symbols, so dlclose keeps it),
+# so on Linux finalizePythonInterpreter only ever runs on the destroyed object. The build makes it
+# return at once: the PyState is still destroyed, once, by the static destructor.
+TEARDOWN_SYMBOL = b"finalizePythonInterpreter"
+_ENDBR64 = bytes.fromhex("f30f1efa")
+_PUSH_RBP, _RET = 0x55, 0xC3
+
+
+def teardown_offset(elf: bytes) -> int:
+    """File offset of finalizePythonInterpreter in a 64-bit little-endian ELF (its symbol table)."""
+    if elf[:4] != b"\x7fELF" or elf[4] != 2 or elf[5] != 1:
+        raise RuntimeError("not a 64-bit little-endian ELF file")
+    shoff, = struct.unpack_from("<Q", elf, 0x28)
+    shentsize, shnum, _ = struct.unpack_from("<HHH", elf, 0x3A)
+    sections = [struct.unpack_from("<IIQQQQIIQQ", elf, shoff + i * shentsize) for i in range(shnum)]
+    for kind in (2, 11):  # SHT_SYMTAB, then SHT_DYNSYM
+        for _, sh_type, _, _, off, size, link, _, _, entsize in sections:
+            if sh_type != kind:
+                continue
+            stroff = sections[link][4]
+            for k in range(size // entsize):
+                st_name, _, _, st_shndx, st_value, _ = struct.unpack_from("<IBBHQQ", elf, off + k * entsize)
+                end = elf.index(b"\0", stroff + st_name)
+                if elf[stroff + st_name:end] == TEARDOWN_SYMBOL and st_shndx:
+                    sec = sections[st_shndx]
+                    return st_value - sec[3] + sec[4]  # vaddr - sh_addr + sh_offset
+    raise RuntimeError(f"no symbol {TEARDOWN_SYMBOL.decode()}")
+
+
+def fix_teardown(elf: bytes, label: str) -> bytes:
+    """pythonfmu's Linux binary with finalizePythonInterpreter reduced to `endbr64; ret`."""
+    try:
+        off = teardown_offset(elf)
+    except (RuntimeError, struct.error, ValueError, IndexError) as exc:
+        raise RuntimeError(f"{label}: cannot find pythonfmu's teardown function to fix: {exc}") from None
+    head = elf[off:off + 5]
+    if head == _ENDBR64 + bytes([_RET]):
+        return elf  # already fixed
+    if head != _ENDBR64 + bytes([_PUSH_RBP]):
+        raise RuntimeError(f"{label}: {TEARDOWN_SYMBOL.decode()} starts with {head.hex()}, not the pythonfmu 0.7.0 "
+                           "code the build knows how to fix (see usmforce/build.py)")
+    return elf[:off + 4] + bytes([_RET]) + elf[off + 5:]
+
+
+def _fix_fmu_binaries(fmu: Path, model: str) -> None:
+    """Rewrite the FMU archive with its linux64 binary fixed (entries, order and compression kept)."""
+    name = f"binaries/linux64/{model}.so"
+    with zipfile.ZipFile(fmu) as zf:
+        items = [(info, zf.read(info)) for info in zf.infolist()]
+    if name not in {info.filename for info, _ in items}:
+        raise RuntimeError(f"{fmu}: no {name} in the FMU pythonfmu built")
+    tmp = fmu.with_suffix(".fmu.tmp")
+    with zipfile.ZipFile(tmp, "w") as out:
+        for info, data in items:
+            out.writestr(info, fix_teardown(data, f"{fmu.name}:{name}") if info.filename == name else data)
+    tmp.replace(fmu)
 
 
 @dataclass(frozen=True)
@@ -89,5 +159,6 @@ def build(dest: Path = FMU_DIR, only: list[str] | None = None) -> list[Path]:
             script = stage(spec, where)
             fmu = FmuBuilder.build_FMU(script, dest=dest / f"{spec.model}.fmu",
                                        project_files=[where / f"_usmf_{spec.model}"])
+        _fix_fmu_binaries(Path(fmu), spec.model)
         built.append(Path(fmu))
     return built

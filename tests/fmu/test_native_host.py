@@ -208,3 +208,96 @@ def test_shipped_code_imports_only_stdlib_and_its_own_modules(fmu):
     foreign = sorted(needed - shipped - set(sys.stdlib_module_names))
     assert not foreign, f"{fmu}.fmu imports modules that are neither shipped nor standard library: {foreign}"
     assert {"pythonfmu", f"_usmf_{fmu}"} <= shipped
+
+
+# ---- several different FMUs in one native host: the whole loop, and a clean process exit ----------
+# pythonfmu 0.7.0's Linux binary used freed memory at process exit (finalizePythonInterpreter, run
+# by the library's ELF destructor after the C++ static destructor had freed its PyState); each
+# loaded pythonfmu library did it once, and two different FMUs could end the host in glibc's
+# "free(): corrupted unsorted chunks". The build reduces that function to a return (usmforce.build).
+ORIGINAL_BINARY = Path(__import__("pythonfmu").__file__).parent / "resources" / "binaries" / "linux64" / "libpythonfmu-export.so"
+SYSTEM_STEPS = 300
+TABLE2 = {"reference": {"frequency": 1.0}, "controller": {"k_i": 0.0}}
+ORDER = ("controller", "reference", "plant")  # the master's Gauss-Seidel order in a plain sequential loop
+
+
+@pytest.fixture(scope="module")
+def system(tmp_path_factory):
+    """The BCITSMC system of the SSP (its bindings + Table II overrides) as native-host arguments."""
+    from usmforce.ssp import SspFolder
+    from usmforce.system import component_specs
+    with SspFolder(Path(__file__).resolve().parents[2] / "ssp") as folder:
+        specs = {s.name: s for s in component_specs(folder.ssd("BCITSMC"), TABLE2)}
+        assert set(specs) == set(ORDER)
+        args, columns = [], []
+        index = {name: j for j, name in enumerate(ORDER)}
+        for name in ORDER:
+            spec = specs[name]
+            where = safe_extract(spec.fmu, tmp_path_factory.mktemp(f"{name}_unzipped"))
+            md = read_model_description(str(where / "modelDescription.xml"))
+            vr = {v.name: v for v in md.modelVariables}
+            args += ["--so", str(where / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"),
+                     "--resources", (where / "resources").as_uri(), "--guid", md.guid, "--instance", name]
+            for pname, value in spec.parameters.items():
+                v = vr[pname]
+                args += (["--int", f"{v.valueReference}={int(value)}"] if v.type == "Integer"
+                         else ["--real", f"{v.valueReference}={float(value)!r}"])
+            for inp, src, out in spec.inputs:
+                args += ["--input", f"{vr[inp].valueReference}<{index[src]}.{out}"]
+            args += ["--out", ",".join(f"{o}={vr[o].valueReference}" for o in spec.outputs)]
+            columns += [f"{name}.{o}" for o in spec.outputs]
+        yield list(specs.values()), args, columns
+
+
+def test_binary_teardown_fix_is_one_byte_ret(tmp_path):
+    """Every FMU's linux64 binary is pythonfmu's own but for one byte: finalizePythonInterpreter
+    returns at once (read back with binutils' objdump, not with the build's ELF reader)."""
+    objdump = shutil.which("objdump")
+    if objdump is None:
+        pytest.skip("objdump (binutils) not found")
+    original = ORIGINAL_BINARY.read_bytes()
+    for fmu in sorted(FMU_DIR.glob("*.fmu")) or [fmu_path("USMPlant")]:
+        with zipfile.ZipFile(fmu) as zf:
+            so = zf.read(f"binaries/linux64/{fmu.stem}.so")
+        diff = [i for i, (a, b) in enumerate(zip(so, original)) if a != b]
+        assert len(so) == len(original) and len(diff) == 1 and so[diff[0]] == 0xC3, fmu.name
+        (tmp_path / "x.so").write_bytes(so)
+        dis = subprocess.run([objdump, "-d", "--disassemble=finalizePythonInterpreter", str(tmp_path / "x.so")],
+                             capture_output=True, text=True, check=True).stdout
+        body = dis.split("<finalizePythonInterpreter>:", 1)[1].strip().splitlines()
+        assert "endbr64" in body[0] and body[1].split("\t")[-1].strip() == "ret", fmu.name
+
+
+def test_three_different_fmus_in_a_native_host_equal_the_master_and_exit_cleanly(host, libpython, system):
+    """Controller, reference and plant (three different pythonfmu FMUs, one interpreter) in the C
+    host: exit status 0 after the results, nothing on stderr, and the loop equals the project's
+    Gauss-Seidel master (FMPy) bit for bit."""
+    from usmforce.master import simulate
+    specs, args, columns = system
+    proc = run_host([str(host), "--steps", str(SYSTEM_STEPS), "--h", repr(H), *args],
+                    env={"PYTHONHOME": python_home(), "LD_PRELOAD": str(libpython)})
+    assert proc.returncode == 0, f"native host exit {proc.returncode}:\n{proc.stderr[-2000:]}"
+    assert proc.stderr == ""
+    header, data = parse_csv(proc.stdout)
+    assert data.shape == (SYSTEM_STEPS + 1, 1 + len(columns))
+    ref = simulate(specs, SYSTEM_STEPS * H, H)
+    for j, col in enumerate(columns, start=1):
+        mine, theirs = data[:, j], ref.column(col)
+        if col == "controller.u":  # the host prints u_k after step k (row k+1); the master stamps it t_k
+            mine, theirs = mine[1:], theirs[:-1]
+        assert np.array_equal(mine, theirs), col
+    assert np.ptp(ref.column("plant.f")) > 0.05  # the loop tracks the 1 Hz S-curve, not a constant
+
+
+def test_different_fmus_in_a_native_host_leave_no_memory_error_at_exit(host, libpython, system):
+    """Under valgrind's memcheck: no invalid access anywhere, including the exit handlers (before the
+    build's fix: 'Invalid read of size 4 at finalizePythonInterpreter ... inside a block of size 128
+    free'd', once per pythonfmu library)."""
+    valgrind = shutil.which("valgrind")
+    if valgrind is None:
+        pytest.skip("valgrind not found (Debian: apt-get install valgrind)")
+    _, args, _ = system
+    proc = run_host([valgrind, "--error-exitcode=99", str(host), "--steps", "3", "--h", repr(H), *args],
+                    env={"PYTHONHOME": python_home(), "LD_PRELOAD": str(libpython)})
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    assert "ERROR SUMMARY: 0 errors" in proc.stderr and "finalizePythonInterpreter" not in proc.stderr
