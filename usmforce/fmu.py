@@ -15,6 +15,7 @@ Python objects a second time if fmi2FreeInstance follows, which crashes the host
 """
 from __future__ import annotations
 
+import re
 import shutil
 import tempfile
 import zipfile
@@ -34,6 +35,28 @@ _AFTER_FATAL: list = []
 
 class FmuError(RuntimeError):
     """An FMU could not be loaded, or one of its FMI calls failed."""
+
+
+#: characters FMPy leaves unencoded in the resource URI (Path.as_uri), plus the space: pythonfmu
+#: 0.7.0's fmi2Instantiate decodes nothing but %20, so any other %XX it gets (from '+', '%', '#',
+#: non-ASCII, ...) stays in the path and its class lookup finds nothing (a NULL it does not check:
+#: the host process crashes)
+_URI_SAFE = re.compile(r"[A-Za-z0-9_.~/ -]*")
+
+
+def folder_label(name: str) -> str:
+    """A component name as it may appear in a folder name: other characters become '_'."""
+    return re.sub(r"[^A-Za-z0-9_-]", "_", name)[:40] or "_"
+
+
+def check_unzip_folder(folder: Path, label: str) -> None:
+    """Refuse an extraction folder whose path pythonfmu cannot read back from its file: URI."""
+    text = str(Path(folder).resolve())
+    if not _URI_SAFE.fullmatch(text):
+        bad = sorted({c for c in text if not _URI_SAFE.fullmatch(c)})
+        raise FmuError(f"{label}: the temporary folder {text!r} contains {', '.join(map(repr, bad))}, which a "
+                       "pythonfmu FMU cannot read back from its resource URI (it decodes only %20); set TMPDIR to "
+                       "a folder whose path has only letters, digits, spaces and _ . ~ / -")
 
 
 def safe_extract(archive: Path, dest: Path) -> Path:
@@ -65,7 +88,8 @@ class FmuInstance:
         self.messages: list[tuple[str, str]] = []
         self.fatal = False  # a call returned fmi2Fatal: no further FMI call is allowed
         self.error = False  # a call returned fmi2Error: only fmi2FreeInstance (or fmi2Reset) is allowed
-        self._tmp = Path(tempfile.mkdtemp(prefix=f"usmforce_{name}_"))
+        # the instance name is only a label here: '+', '%', spaces ... must not reach the folder name
+        self._tmp = Path(tempfile.mkdtemp(prefix=f"usmforce_{folder_label(name)}_"))
         self._fmu = None
         try:
             safe_extract(self.path, self._tmp)
@@ -73,6 +97,8 @@ class FmuInstance:
                 self.md = read_model_description(str(self._tmp / "modelDescription.xml"))
             except Exception as exc:
                 raise FmuError(f"{self.path}: unreadable modelDescription.xml: {exc}") from None
+            if (self.md.generationTool or "").startswith("PythonFMU"):
+                check_unzip_folder(self._tmp, f"FMU {name!r} ({self.path.name})")
             if self.md.coSimulation is None:
                 raise FmuError(f"{self.path}: not a co-simulation FMU")
             self.variables = {v.name: v for v in self.md.modelVariables}
