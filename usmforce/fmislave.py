@@ -209,6 +209,10 @@ class TableSlave(Fmi2Slave):
         units = []
         for var in self.VARIABLES:
             child = reals[var.name][0]
+            if var.type != INTEGER and child.get("start") is not None:
+                # pythonfmu writes %.16g, which does not round-trip every double (a tuned gain
+                # 0.29222706808625465 became 0.2922270680862546); repr does
+                child.set("start", repr(float(var.start)))
             if var.type != INTEGER and var.unit:
                 child.set("unit", var.unit)
                 if var.unit not in units:

@@ -56,6 +56,25 @@ def test_outputs_are_calculated_initial_unknowns_without_start(model):
     assert init is not None and sorted(u.get("index") for u in init) == sorted(outputs)
 
 
+def _table(model: str):
+    from controller_fmu import slaves as controller_slaves
+    from plant_fmu import slaves as plant_slaves
+    return getattr(plant_slaves, model, None) or getattr(controller_slaves, model)
+
+
+@pytest.mark.parametrize("model", ALL)
+def test_start_values_in_the_model_description_are_the_tables_values_exactly(model):
+    """A host that sets every start value from the XML must not change a parameter in its last bit."""
+    table = {v.name: v for v in _table(model).VARIABLES}
+    seen = 0
+    for sv in _root(model).find("ModelVariables"):
+        start = sv[0].get("start")
+        if start is not None:
+            assert float(start) == table[sv.get("name")].start, sv.get("name")
+            seen += 1
+    assert seen == sum(v.causality != "output" for v in table.values())
+
+
 # ---- outputs in Initialization Mode and right after it -----------------------------------------
 class Raw:
     """One FMU through FMPy's FMU2Slave, state by state (no helper that hides the FMI calls)."""
