@@ -211,8 +211,10 @@ class TableSlave(Fmi2Slave):
             child = reals[var.name][0]
             if var.type != INTEGER and child.get("start") is not None:
                 # pythonfmu writes %.16g, which does not round-trip every double (a tuned gain
-                # 0.29222706808625465 became 0.2922270680862546); repr does
-                child.set("start", repr(float(var.start)))
+                # 0.29222706808625465 became 0.2922270680862546): then repr, which does
+                start = float(var.start)
+                if float(child.get("start")) != start:
+                    child.set("start", repr(start))
             if var.type != INTEGER and var.unit:
                 child.set("unit", var.unit)
                 if var.unit not in units:
