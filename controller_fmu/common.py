@@ -280,10 +280,12 @@ def common_parameters(**starts) -> tuple:
             "estimate: the membrane surface x_e = 0 (only matters when k_i > 0)"),
         Var("u_max", PARAMETER, "V", 10.0, "actuator limit: |u| <= u_max",
             "datasheet: PI M-663 analog driver takes +/-10 V (docs/parameter-sources.md)", lo=0.0, lo_open=True),
-        Var("omega_d", PARAMETER, "rad/s", 1000.0,
+        Var("omega_d", PARAMETER, "rad/s", 2500.0,
             "bandwidth of the differentiator (triple pole) estimating velocity and acceleration from x",
-            "estimate: ~160 Hz, well above the force loop, below Nyquist (3142 rad/s at 1 ms); "
-            "300 rad/s left a lag-induced limit cycle of BCITSMC on the nominal plant (docs/controllers.md)",
+            "measured: at the ~100 Hz of the saturated limit cycles the velocity estimate lags by 33 deg "
+            "(acceleration 95 deg) with 1000 rad/s, by 5 deg (42 deg) with 2500 rad/s; one 1 ms sample is 36 deg. "
+            "2500 rad/s (0.8 x Nyquist at 1 ms) removed the Jacobi/kick limit cycles of BCITSMC and SMCC at no "
+            "nominal cost (docs/robustness.md); 300 rad/s left a lag-induced limit cycle of BCITSMC",
             lo=0.0, lo_open=True),
     ]
     names = {v.name for v in table}

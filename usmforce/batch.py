@@ -21,7 +21,7 @@ them), ... Its values are one of
   (`"loguniform"` too; numpy's default_rng(seed), so the same file gives the same samples);
 - a list of tables, each a scenario overlay with an `id` (the axis value in ids, tables and
   plots), for settings that go together: `setup = [{id = "PIDC_tuned", variant = "PIDC",
-  parameter_sets = {controller = ["../tuned/PIDC.ssv"]}}, ...]`; the axis key is then a label.
+  parameter_sets = {controller = ["../tuned/nominal/PIDC.ssv"]}}, ...]`; the axis key is then a label.
 Paths in axis values (.ssv files, system, controller_fmu) are relative to the sweep file.
 
 Every run's scenario is the base merged with the run's axis values, checked by

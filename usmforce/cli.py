@@ -112,7 +112,7 @@ def _cmd_tune(args) -> int:
     from .tune import tune
     try:
         tune(args.controller, args.scenario, args.budget, args.out, workers=args.workers, scheduler=args.scheduler,
-             seed=args.seed, start_set=args.start)
+             seed=args.seed, start_set=args.start, cases=args.cases)
     except BatchError as exc:
         print(f"usmforce tune: error: {exc}", file=sys.stderr)
         return 2
@@ -181,14 +181,19 @@ def main(argv=None) -> int:
     p.set_defaults(func=_cmd_batch)
     p = sub.add_parser("tune", help="tune a controller's gains (differential evolution, fixed budget) -> .ssv")
     p.add_argument("controller", help="a registered controller (controller_fmu.LAWS), e.g. BCITSMC")
-    p.add_argument("--scenario", required=True, help="training scenario (file, or name under scenarios/)")
-    p.add_argument("--budget", type=int, required=True, help="number of closed-loop simulations (>= 10)")
+    p.add_argument("--cases", help="robust objective: training perturbation set (default: "
+                                    "scenarios/training/robust.toml)")
+    p.add_argument("--scenario", help="nominal objective instead: one training scenario (file, or name under "
+                                       "scenarios/)")
+    p.add_argument("--budget", type=int, required=True, help="number of evaluations (>= 10); robust: each is "
+                                                             "one simulation per training run")
     p.add_argument("--out", help="tuned parameter set (default: results/tuned/CONTROLLER.ssv)")
     p.add_argument("--workers", type=_positive_int, help="local worker processes (default: one per core)")
     p.add_argument("--scheduler", help="address of a dask.distributed scheduler")
     p.add_argument("--seed", type=int, default=1, help="optimiser seed (default 1)")
-    p.add_argument("--start", help="controller parameter set with the starting gains (e.g. BCITSMC_design; "
-                                    "default: the law's table)")
+    p.add_argument("--start", nargs="+", help="controller parameter set(s) with the starting gains (e.g. "
+                                               "BCITSMC_design; default: the law's table); more than one: the "
+                                               "others seed further members of the initial population")
     p.set_defaults(func=_cmd_tune)
     p = sub.add_parser("robust", help="every controller over the perturbation set, both master orders: verdict table, "
                                       "heat-map, JSON")

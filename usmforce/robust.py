@@ -2,7 +2,7 @@
 
 The perturbation set is a TOML file (default scenarios/robust/cases.toml, documented in
 docs/robustness.md): a base scenario, the master orders to run every case in, and the cases,
-each a scenario overlay with an `id` plus `scale` (multiply the value the base would use),
+each a scenario overlay with an `id` (a case that sets `mode` runs in that order only) plus `scale` (multiply the value the base would use),
 `start = "static"` (plant.x0 = the static contact position (7) for the preload on the case's
 membrane, so that a stiffness case measures stiffness, not a start kick) and `scenario` (the
 case's own base scenario, e.g. the Fig. 7 approach).
@@ -99,10 +99,12 @@ def load_cases(path=CASES) -> CaseSet:
         if c["id"] in seen:
             raise ScenarioError(f"{where}: repeated id")
         seen.add(c["id"])
-        bad = sorted(k for k in c if k not in _CASE_EXTRA and (k not in _KEYS or k in ("base", "name", "mode")))
+        bad = sorted(k for k in c if k not in _CASE_EXTRA and (k not in _KEYS or k in ("base", "name")))
         if bad:
-            raise ScenarioError(f"{where}: {bad[0]!r} is not a case key (scenario keys except base, name, mode; "
+            raise ScenarioError(f"{where}: {bad[0]!r} is not a case key (scenario keys except base, name; "
                                 f"or {', '.join(sorted(_CASE_EXTRA))})")
+        if "mode" in c and c["mode"] not in ORDERS:
+            raise ScenarioError(f"{where}: key 'mode': {c['mode']!r}; use {' or '.join(map(repr, ORDERS))}")
         scale = c.get("scale", {})
         if not isinstance(scale, dict):
             raise ScenarioError(f"{where}: key 'scale': expected a table \"component.parameter\" = factor")
@@ -222,7 +224,7 @@ def build_sweep(cases: CaseSet, controllers: list, picked=None, base: Path | Non
             raw0 = load_raw(case.scenario) if case.scenario else base_raw
             raw0 = dict(raw0)
             raw0.pop("name", None)
-            for order in cases.orders:
+            for order in ([case.overlay["mode"]] if "mode" in case.overlay else cases.orders):
                 rid = _rid(label, case.id, "gs" if order == "gauss-seidel" else "jacobi")
                 where = f"{cases.path}: case {case.id!r}, controller {label}, {order}"
                 table = _merge(raw0, {**over, **case.overlay, "mode": order})

@@ -1,10 +1,24 @@
 """Fair auto-tuning: every controller's gains searched with one optimiser and the same budget.
 
-`usmforce tune CONTROLLER --scenario S --budget N [--out F.ssv]` minimises the measured-force
-e_rms over the scenario's metrics window (the paper's Table II metric) over the law's gains,
-with scipy.optimize.differential_evolution, and writes the best gains as an SSP parameter set
-(`F.ssv`, applied after the SSD's `<LAW>_gains.ssv`, e.g. with a scenario's
-`parameter_sets.controller = ["F.ssv"]`).
+`usmforce tune CONTROLLER --budget N [--cases F.toml | --scenario S] [--out F.ssv]` searches the
+law's gains with scipy.optimize.differential_evolution and writes the best as an SSP parameter
+set (`F.ssv`, applied after the SSD's `<LAW>_gains.ssv`, e.g. with a scenario's
+`parameter_sets.controller = ["F.ssv"]`). Two objectives:
+
+- robust (the default; `--cases`, default scenarios/training/robust.toml): the worst case over a
+  training set of perturbations (timing, kicks, plant variation, an approach from free space; a
+  case set in the format of usmforce.robust, distinct from the evaluation suite
+  scenarios/robust/cases.toml). Each run scores its measured-force e_rms over its metrics
+  window, unless it fails: an FMU/law error, a divergence, a limit cycle (more than
+  robust.SAT_TAIL of its last 2 s at the actuator limit), a true force beyond robust.F_RUNAWAY,
+  or a contact overshoot above OVERSHOOT_CAP. The objective is FAIL_STEP = 0.1 N per failing
+  run plus the largest e_rms of the others: fewer failures always win, and among gain sets
+  without failures the worst case decides, so the optimiser buys nominal accuracy only where no
+  run breaks. The FMUs' default gains are
+  tuned this way (docs/tuning.md): they are swapped into hosts with unknown timing.
+- nominal (`--scenario S`): the measured-force e_rms of that one scenario (the paper's Table II
+  metric), as the first tuning round did; kept to reproduce the nominal-tuned gain sets
+  (scenarios/tuned/nominal/) and to show what the robust objective costs.
 
 Fairness: the same optimiser, settings and number of closed-loop simulations for every law.
 - Population P = clip(N // 5, 5, 20) members for every law (not scipy's popsize x dimension,
@@ -82,7 +96,10 @@ from .batch import canonical, core_spec, executor, simulate_spec
 from .scenario import ROOT, ScenarioError
 
 PENALTY = 1.0  # N, objective of a failed or diverged run (10x the S-curve amplitude)
+OVERSHOOT_CAP = 0.025  # N, robust objective: a contact overshoot above a quarter of the 0.1 N task fails
+FAIL_STEP = 0.1  # N per failing training run (robust): any failure costs more than every e_rms of a run that tracks
 TUNED = ROOT / "results" / "tuned"
+TRAINING_CASES = ROOT / "scenarios" / "training" / "robust.toml"
 
 BOUNDS = {
     "BCITSMC": (("k_1", 1e-3, 0.3, "log"), ("k_2", 1e-3, 1.0, "log"), ("rho", 0.1, 0.98, "lin"),
@@ -143,26 +160,57 @@ def population(budget: int) -> tuple:
 
 
 # -- the objective, in the workers -----------------------------------------------------------------
-def task_objective(payload, key: str, spec: dict, gains: dict) -> dict:
+def case_failure(m: dict) -> str | None:
+    """Why a completed training run fails the robust objective (None: it does not)."""
+    from .robust import F_RUNAWAY, SAT_TAIL
+    lim = m["limits"]
+    if lim["f_true_peak"] > F_RUNAWAY:
+        return f"true force {lim['f_true_peak']:.3g} N beyond {F_RUNAWAY} N"
+    if lim["sat_fraction_tail"] > SAT_TAIL:
+        return f"limit cycle: {lim['sat_fraction_tail']:.0%} of the last {lim['tail_s']:g} s at the limit"
+    c = m.get("contact")
+    if c is not None and (c.get("overshoot") is None or c["overshoot"] > OVERSHOOT_CAP):
+        return f"contact overshoot {c.get('overshoot')} N above the cap {OVERSHOOT_CAP} N"
+    return None
+
+
+def task_objective(payload, key: str, specs: list, gains: dict, robust: bool = False) -> dict:
+    """Objective of one gain set over [(case id, core spec)]: nominal, the single run's e_rms
+    (PENALTY if it fails); robust, FAIL_STEP per failing run plus the worst e_rms of the others."""
     t0 = time.perf_counter()
-    try:
-        _, m = simulate_spec(spec, gains)
+    cases, failures, worst, e_max = {}, {}, 0.0, None
+    for cid, spec in specs:
+        try:
+            _, m = simulate_spec(spec, gains)
+        except Exception as exc:  # rejected gains, divergence, non-finite metrics
+            failures[cid] = f"{type(exc).__name__}: {exc}"
+            if not robust:
+                break
+            continue
         e = m["measured"]["e_rms"]
-        return {"objective": e, "e_rms": e, "e_max": m["measured"]["e_max"], "error": None,
-                "wall_s": time.perf_counter() - t0}
-    except Exception as exc:  # rejected gains, divergence, non-finite metrics: penalised
-        return {"objective": PENALTY, "e_rms": None, "e_max": None, "error": f"{type(exc).__name__}: {exc}",
-                "wall_s": time.perf_counter() - t0}
+        cases[cid] = e
+        why = case_failure(m) if robust else None
+        if why is not None:
+            failures[cid] = why
+        elif e >= worst:
+            worst, e_max = e, m["measured"]["e_max"]
+    error = "; ".join(f"{c}: {w}" for c, w in failures.items()) or None
+    if not robust:
+        objective = PENALTY if failures else worst
+    else:
+        objective = FAIL_STEP * len(failures) + worst
+    return {"objective": objective, "e_rms": None if failures else worst, "e_max": None if failures else e_max,
+            "error": error, "failed": len(failures), "cases": cases, "wall_s": time.perf_counter() - t0}
 
 
 class Evaluator:
     """Maps search vectors to gains, evaluates populations in parallel, caches every result."""
 
-    def __init__(self, law, spec, ex, cache: Path, echo=print):
-        self.law, self.spec, self.ex, self.cache, self.echo = law, spec, ex, cache, echo
+    def __init__(self, law, spec, ex, cache: Path, echo=print, robust: bool = False):
+        self.law, self.spec, self.ex, self.cache, self.echo, self.robust = law, spec, ex, cache, echo, robust
         self.bounds = bounds_for(law)
         self.names = [b[0] for b in self.bounds]
-        self.spec_digest = hashlib.sha256(canonical(spec).encode()).hexdigest()
+        self.spec_digest = hashlib.sha256(canonical({"specs": spec, "robust": robust}).encode()).hexdigest()
         self.known = {}
         if cache.is_file():
             for line in cache.read_text().splitlines():
@@ -173,15 +221,16 @@ class Evaluator:
                 self.known[rec["key"]] = rec
         self.log = []          # every evaluation the optimiser asked for, in order
         self.reused = 0
-        self.anchor = None     # (search vector, gains) of the starting point
+        self.anchors = []      # (search vector, gains) of the starting points
         self.t0 = time.perf_counter()
 
     def search_bounds(self):
         return [(math.log10(lo), math.log10(hi)) if s == "log" else (lo, hi) for _, lo, hi, s in self.bounds]
 
     def to_gains(self, x) -> dict:
-        if self.anchor is not None and np.allclose(np.asarray(x, float), self.anchor[0], rtol=0.0, atol=1e-12):
-            return dict(self.anchor[1])  # the starting gains exactly (no log/exp round trip)
+        for ax, gains in self.anchors:
+            if np.allclose(np.asarray(x, float), ax, rtol=0.0, atol=1e-12):
+                return dict(gains)  # a starting point's gains exactly (no log/exp round trip)
         out = {}
         for (name, lo, hi, s), v in zip(self.bounds, x):
             g = 10.0 ** float(v) if s == "log" else float(v)
@@ -203,7 +252,8 @@ class Evaluator:
         self.reused += sum(1 for k in keys if k in self.known)
         if todo:
             with open(self.cache, "a") as fh:
-                for k, res, err in self.ex.imap(task_objective, [(k, (k, self.spec, g)) for k, g in todo.items()]):
+                for k, res, err in self.ex.imap(task_objective, [(k, (k, self.spec, g, self.robust))
+                                                                 for k, g in todo.items()]):
                     if err is not None:
                         res = {"objective": PENALTY, "e_rms": None, "e_max": None, "error": err}
                     rec = {"key": k, "gains": todo[k], **res}
@@ -223,7 +273,8 @@ class Evaluator:
         values = self.evaluate([self.to_gains(x) for x in xs])
         best = min(r["objective"] for r in self.log)
         el = time.perf_counter() - self.t0
-        self.echo(f"  {len(self.log)} simulations, best e_rms {best:.6f} N, {len(self.log) / el:.1f} sim/s"
+        self.echo(f"  {len(self.log)} evaluations, best {'worst-case ' if self.robust else ''}e_rms {best:.6f} N, "
+                  f"{len(self.log) / el:.1f} evaluations/s"
                   + (f" ({self.reused} from the cache)" if self.reused else ""))
         return values
 
@@ -254,17 +305,21 @@ def _write_ssv(law: str, gains: dict, path: Path) -> None:
     tmp.replace(path)
 
 
-def tune(law: str, scenario: str, budget: int, out=None, workers=None, scheduler=None, seed: int = 1,
-         check_fmu: bool = True, echo=print, work_dir=None, start_set: str | None = None) -> TuneResult:
-    """Tune `law` on `scenario`; writes `out` (.ssv) and `<out stem>.tune.json` beside it, the
-    evaluation cache and the FMU check run into `work_dir` (default results/tuned/).
-    start_set: a controller parameter set (a name in the system's resources, e.g. "BCITSMC_design",
-    or an .ssv path) applied before the scenario's own overrides: the starting gains."""
-    from scipy.optimize import differential_evolution
-    from scipy.stats import qmc
+def _training(law: str, scenario, cases, start_set):
+    """(scenario for the FMU check, [(case id, core spec)], robust?, label of the training set)."""
     from .scenario import load, resolve
-    check_bounds(law)
-    p, g = population(budget)
+    start = {"parameter_sets": {"controller": [start_set]}} if start_set is not None else {}
+    if scenario is not None and cases is not None:
+        raise ScenarioError("give --scenario (nominal objective) or --cases (robust objective), not both")
+    if scenario is None:
+        from .robust import build_sweep, load_cases
+        case_set = load_cases(Path(cases) if cases is not None else TRAINING_CASES)
+        sweep = build_sweep(case_set, [(law, {"variant": law, **start})], engine="cores")
+        for run in sweep.runs:
+            if run.scenario.controller_fmu is not None:
+                raise ScenarioError(f"{case_set.path}: tuning runs the registered laws; drop 'controller_fmu'")
+        specs = [(f"{r.params['case']}/{r.params['mode']}", core_spec(r.scenario)) for r in sweep.runs]
+        return sweep.runs[0].scenario, specs, True, case_set.path
     try:
         sc_path = resolve(scenario)
     except ScenarioError:
@@ -278,7 +333,38 @@ def tune(law: str, scenario: str, budget: int, out=None, workers=None, scheduler
     if start_set is not None:
         sc.parameter_sets = {**sc.parameter_sets,
                              "controller": list(sc.parameter_sets.get("controller", [])) + [start_set]}
-    spec = core_spec(sc)
+    return sc, [("nominal", core_spec(sc))], False, sc_path
+
+
+def _set_gains(law: str, name: str, fallback: dict) -> dict:
+    """The searched gains of a controller parameter set (.ssv path or resources name), clipped into
+    the bounds; gains it does not set keep `fallback`'s values."""
+    from .ssp import SSP_DIR, read_ssv
+    path = Path(name) if str(name).endswith(".ssv") else SSP_DIR / "resources" / f"{name}.ssv"
+    if not path.is_file():
+        raise ScenarioError(f"--start {name}: no such parameter set ({path})")
+    values = read_ssv(path)
+    return {n: min(max(float(values.get(n, fallback[n])), lo), hi) for n, lo, hi, _ in bounds_for(law)}
+
+
+def tune(law: str, scenario: str | None = None, budget: int = 300, out=None, workers=None, scheduler=None,
+         seed: int = 1, check_fmu: bool = True, echo=print, work_dir=None, start_set=None,
+         cases=None) -> TuneResult:
+    """Tune `law`: robust objective over the training case set `cases` (default), or nominal
+    objective on `scenario`; writes `out` (.ssv) and `<out stem>.tune.json` beside it, the
+    evaluation cache and the FMU check run into `work_dir` (default results/tuned/).
+    start_set: a controller parameter set (a name in the system's resources, e.g. "BCITSMC_design",
+    or an .ssv path) applied before the scenario's own overrides: the starting gains; or a list of
+    them: the first is the start, the others' gains are further members of the initial population."""
+    from scipy.optimize import differential_evolution
+    from scipy.stats import qmc
+    check_bounds(law)
+    p, g = population(budget)
+    starts = [start_set] if isinstance(start_set, str) or start_set is None else list(start_set)
+    sc, specs, robust, sc_path = _training(law, scenario, cases, starts[0])
+    spec = specs[0][1]
+    if len(starts) > p:
+        raise ScenarioError(f"--start: {len(starts)} starting sets, but the population has only {p} members")
     out = Path(out) if out else TUNED / f"{law}.ssv"
     if out.suffix != ".ssv":
         raise ScenarioError(f"--out {out}: the tuned parameter set is written as an .ssv file")
@@ -290,20 +376,26 @@ def tune(law: str, scenario: str, budget: int, out=None, workers=None, scheduler
     start = {n: float(spec["law"].get(n, table[n])) for n, *_ in bounds_for(law)}
     clipped = {n: start[n] for n, lo, hi, _ in bounds_for(law) if not lo <= start[n] <= hi}
     start_in = {n: min(max(start[n], lo), hi) for n, lo, hi, _ in bounds_for(law)}
-    echo(f"tune {law} on {sc_path.name}: {len(start)} gains, budget {budget} simulations = population {p} x "
-         f"{g + 1} generations ({p * (g + 1)} simulations), seed {seed}")
+    what = (f"worst case of measured e_rms over {len(specs)} training runs of {sc_path.name}" if robust else
+            f"measured e_rms over {spec['window']} s of {sc_path.name}")
+    echo(f"tune {law}: {len(start)} gains, budget {budget} evaluations = population {p} x "
+         f"{g + 1} generations ({p * (g + 1)} evaluations, {len(specs)} simulation(s) each), seed {seed}")
     if clipped:
         echo(f"  starting gains outside the search bounds, clipped: {clipped}")
     ex = executor(workers, scheduler)
-    echo(f"  on {ex.description}; objective: measured e_rms over {spec['window']} s (in-process cores)")
+    echo(f"  on {ex.description}; objective: {what} (in-process cores)")
     t0 = time.perf_counter()
     try:
-        ev = Evaluator(law, spec, ex, Path(f"{work_stem}.evals.jsonl"), echo)
+        ev = Evaluator(law, specs, ex, Path(f"{work_stem}.evals.jsonl"), echo, robust)
         lo_hi = ev.search_bounds()
         unit = qmc.LatinHypercube(d=len(lo_hi), seed=seed).random(p)
         init = np.array([lo for lo, _ in lo_hi]) + unit * np.array([hi - lo for lo, hi in lo_hi])
         init[0] = ev.to_x(start_in)
-        ev.anchor = (init[0].copy(), start_in)
+        ev.anchors = [(init[0].copy(), start_in)]
+        for i, extra in enumerate(starts[1:], 1):
+            gains = _set_gains(law, extra, start_in)
+            init[i] = ev.to_x(gains)
+            ev.anchors.append((init[i].copy(), gains))
         res = differential_evolution(ev, lo_hi, init=init, maxiter=g, tol=0.0, atol=0.0, polish=False,
                                      updating="deferred", workers=ev.map, seed=seed, strategy="best1bin",
                                      mutation=(0.5, 1.0), recombination=0.7)
@@ -319,27 +411,33 @@ def tune(law: str, scenario: str, budget: int, out=None, workers=None, scheduler
         best = ev.to_gains(res.x)
     _write_ssv(law, best, out)
     summary = {
-        "law": law, "scenario": str(sc_path), "objective": "measured e_rms [N] over the metrics window",
+        "law": law, ("cases" if robust else "scenario"): str(sc_path),
+        "objective": ("robust: worst case of the measured e_rms [N] over the training runs that pass; each failing run "
+                      f"adds {FAIL_STEP} N (limit cycle, divergence, error, contact overshoot > {OVERSHOOT_CAP} N)"
+                      if robust else "measured e_rms [N] over the metrics window"),
+        "training_runs": [cid for cid, _ in specs],
         "window": spec["window"], "engine": "in-process cores (usmforce.inprocess)", "optimiser":
             "scipy.optimize.differential_evolution best1bin, mutation (0.5, 1), recombination 0.7, tol 0, no polish",
         "budget": budget, "population": p, "generations": g + 1, "simulations": len(ev.log),
         "reused_from_cache": ev.reused, "seed": seed, "penalty": PENALTY,
         "failed_simulations": sum(1 for r in ev.log if r["error"]),
         "bounds": {n: {"lo": lo, "hi": hi, "scale": s} for n, lo, hi, s in bounds_for(law)},
-        "start_gains": start, "start_objective": start_obj, "best_gains": best,
-        "best_objective": best_rec["objective"], "best_e_max": best_rec["e_max"], "wall_s": wall,
+        "start_sets": starts, "start_gains": start, "start_objective": start_obj, "best_gains": best,
+        "best_objective": best_rec["objective"], "best_e_max": best_rec["e_max"],
+        "best_cases": best_rec.get("cases"), "start_cases": ev.log[0].get("cases"), "wall_s": wall,
         "ssv": str(out),
     }
     fmu_e = None
     if check_fmu:
         fmu_e = _check_with_fmus(sc, out, work_stem, echo)
-        summary["fmu_check"] = {"e_rms": fmu_e, "equal": fmu_e == best_rec["objective"],
+        expect = best_rec["cases"][specs[0][0]] if best_rec.get("cases") else best_rec["objective"]
+        summary["fmu_check"] = {"run": specs[0][0], "e_rms": fmu_e, "equal": fmu_e == expect,
                                 "folder": f"{work_stem}.check"}
-        if fmu_e is not None and fmu_e != best_rec["objective"]:
-            echo(f"  WARNING: the FMU co-simulation gives e_rms {fmu_e!r} N, the in-process loop "
-                 f"{best_rec['objective']!r} N: the built FMUs differ from the controller sources (rebuild)")
+        if fmu_e is not None and fmu_e != expect:
+            echo(f"  WARNING: the FMU co-simulation of {specs[0][0]} gives e_rms {fmu_e!r} N, the in-process loop "
+                 f"{expect!r} N: the built FMUs differ from the controller sources (rebuild)")
     Path(f"{stem}.tune.json").write_text(json.dumps(summary, indent=2) + "\n")
-    echo(f"{law}: e_rms {start_obj:.6f} N with the starting gains -> {best_rec['objective']:.6f} N tuned "
+    echo(f"{law}: objective {start_obj:.6f} N with the starting gains -> {best_rec['objective']:.6f} N tuned "
          f"({len(ev.log)} simulations, {wall:.0f} s); wrote {out}")
     return TuneResult(law, out, start, start_obj, best, best_rec["objective"], len(ev.log), fmu_e, summary)
 
