@@ -335,7 +335,8 @@ def precheck(sweep: Sweep) -> None:
         try:
             with SspFolder(sc.system) as folder:
                 desc = folder.ssd(sc.variant if sc.controller_fmu is None else None)
-                component_specs(desc, _overrides(sc, folder), controller_fmu=sc.controller_fmu)
+                component_specs(desc, _overrides(sc, folder), controller_fmu=sc.controller_fmu,
+                                keep_bindings=sc.controller_fmu is None)  # as run.simulate_scenario
         except (SspError, FmuError, ScenarioError) as exc:
             raise ScenarioError(f"{sweep.path}: run {run.id}: {exc}") from None
 

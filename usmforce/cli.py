@@ -51,8 +51,12 @@ def _cmd_info(args) -> int:
 def _cmd_check_controller(args) -> int:
     from .check import STANDARD, check_controller
     from .scenario import resolve
-    rep = check_controller(Path(args.fmu), resolve(args.scenario) if args.scenario else STANDARD)
+    rep = check_controller(Path(args.fmu), resolve(args.scenario) if args.scenario else STANDARD,
+                           Path(args.parameter_set) if args.parameter_set else None, args.full, args.workers)
     print(rep.text())
+    if args.json:
+        import json
+        Path(args.json).write_text(json.dumps(rep.as_json(), indent=2) + "\n")
     return 0 if rep.ok else 1
 
 
@@ -155,6 +159,10 @@ def main(argv=None) -> int:
     p = sub.add_parser("check-controller", help="check any FMU against the controller interface and in closed loop")
     p.add_argument("fmu")
     p.add_argument("--scenario", help="closed-loop scenario (default: scenarios/check/standard.toml)")
+    p.add_argument("--parameter-set", help="an .ssv applied to the controller FMU (e.g. a gain set to check)")
+    p.add_argument("--full", action="store_true", help="every case of the robustness suite, not the short screen")
+    p.add_argument("--json", help="also write the report as JSON to this file")
+    p.add_argument("--workers", type=_positive_int, help="local worker processes (default: one per core)")
     p.set_defaults(func=_cmd_check_controller)
     p = sub.add_parser("new-controller", help="write a new controller law and its test from the template")
     p.add_argument("name", help="model name of the new controller FMU, e.g. MYPI")

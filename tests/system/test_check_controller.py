@@ -45,10 +45,11 @@ def check(fmu: Path):
                           capture_output=True, text=True, cwd=ROOT)
 
 
-def test_foreign_pi_controller_passes(tmp_path):
+def test_foreign_pi_controller_passes_in_both_orders_and_after_the_kicks(tmp_path):
     p = check(build_foreign(tmp_path, "ForeignPIgood", 20.0, 2000.0))
     assert p.returncode == 0, p.stdout + p.stderr
     assert "[ok] interface" in p.stdout and "[ok] stable" in p.stdout and p.stdout.rstrip().endswith("verdict: PASS")
+    assert "[ok] robustness: 12 cases, both orders: no limit cycle" in p.stdout
 
 
 def test_wrong_interface_fails_with_the_reason(tmp_path):
@@ -70,3 +71,33 @@ def test_not_an_fmu(tmp_path):
     bad.write_text("not a zip")
     p = check(bad)
     assert p.returncode == 1 and "[FAIL] file: missing or not a zip archive" in p.stdout
+
+
+def test_a_controller_stable_only_in_gauss_seidel_fails_with_the_jacobi_case_named(tmp_path):
+    """Issue 17: the nominal-tuned FPI gains track in the project's Gauss-Seidel master but lock
+    into a +/-10 V limit cycle in a Jacobi master (libcosim, most hosts): the check says so."""
+    report = tmp_path / "report.json"
+    p = subprocess.run([sys.executable, "-m", "usmforce.cli", "check-controller", str(ROOT / "fmus" / "FPI.fmu"),
+                        "--parameter-set", str(ROOT / "scenarios" / "tuned" / "nominal" / "FPI.ssv"),
+                        "--json", str(report)], capture_output=True, text=True, cwd=ROOT)
+    assert p.returncode == 1, p.stdout + p.stderr
+    lines = {tuple(line.split()[:2]): line for line in p.stdout.splitlines() if line.startswith("  ") and "%" in line}
+    assert lines[("nominal", "gauss-seidel")].endswith("stable")
+    assert lines[("nominal", "jacobi")].endswith("limit cycle")
+    assert "[FAIL] robustness:" in p.stdout and "nominal (jacobi): limit cycle" in p.stdout
+    assert "[ok] stable" in p.stdout  # the Gauss-Seidel loop alone would have passed it
+    import json
+    doc = json.loads(report.read_text())
+    assert doc["verdict"] == "FAIL"
+    by = {(c["case"], c["mode"]): c for c in doc["cases"]}
+    assert by[("nominal", "jacobi")]["sat_fraction_tail"] > 0.5 and by[("nominal", "gauss-seidel")]["sat_fraction"] == 0.0
+    # the screen: every listed case in both orders
+    from usmforce.robust import load_cases
+    screen = load_cases().screen
+    assert {c for c, _ in by} == {"nominal", *screen} and {o for _, o in by} == {"gauss-seidel", "jacobi"}
+
+
+def test_a_missing_parameter_set_is_named(tmp_path):
+    p = subprocess.run([sys.executable, "-m", "usmforce.cli", "check-controller", str(ROOT / "fmus" / "FPI.fmu"),
+                        "--parameter-set", str(tmp_path / "nope.ssv")], capture_output=True, text=True, cwd=ROOT)
+    assert p.returncode == 1 and f"[FAIL] parameter set: {tmp_path / 'nope.ssv'}: no such .ssv file" in p.stdout
