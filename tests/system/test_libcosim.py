@@ -149,3 +149,17 @@ def test_an_invalid_parameter_is_an_error_with_the_fmus_reason_and_the_process_l
     ok = simulate_libcosim(SSP_DIR, stop=0.01)      # libcosim and the FMUs still work afterwards
     ma, _ = _master(None, 0.01, 1e-3)
     assert np.array_equal(ok.data[:9], ma.data[:9])  # identical grids up to k = 8 (see above)
+
+
+@pytest.mark.parametrize("law", sorted(LAWS))
+def test_every_controller_variant_tracks_the_s_curve_in_libcosim_without_saturating(law):
+    """Issue 12: bit-equality with the project's Jacobi mode passed while the loop oscillated at
+    +/-10 V; here libcosim's own run of each variant of the generated archive, with its own
+    bindings, must track: the true force within 15 % of the 0.1 N S-curve after the start and
+    no sample at the actuator limit."""
+    lc = simulate_libcosim(SSP_DIR / ARCHIVE, variant=law, stop=4.0, step=None)
+    t, u = lc.time, lc.column("controller.u")
+    e = lc.column("plant.f_true") - lc.column("reference.f_ref")
+    w = t >= 2.0
+    assert np.max(np.abs(e[w])) < 0.015
+    assert np.max(np.abs(u[w])) < 10.0 - 1e-9
