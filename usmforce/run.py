@@ -170,7 +170,8 @@ def _replace(tmp: Path, final: Path) -> None:
 
 
 # -- suites ---------------------------------------------------------------------------------------
-_SUITE_KEYS = {"title", "base", "paper_table", "runs", "includes", "description"}
+_SUITE_KEYS = {"title", "base", "paper_table", "runs", "includes", "description", "modes"}
+MODE_SUFFIX = {"gauss-seidel": "", "jacobi": "_jacobi"}   # run id suffix per master order
 _RUN_KEYS = {"id", "row"}
 
 
@@ -203,12 +204,19 @@ def load_suite(name_or_path: str) -> list:
     if "runs" not in raw:
         return out
     base = load_raw(path.parent / raw["base"]) if "base" in raw else {"_file": str(path)}
+    modes = raw.get("modes", [None])
+    if modes != [None] and (not isinstance(modes, list) or not modes or any(m not in MODE_SUFFIX for m in modes)):
+        raise ScenarioError(f"{path}: key 'modes': a list of {', '.join(map(repr, MODE_SUFFIX))}, got {modes!r}")
     runs = []
     for i, run in enumerate(raw["runs"]):
         where = f"{path}: runs[{i}]"
         if not isinstance(run, dict) or "id" not in run:
             raise ScenarioError(f"{where}: each run needs an 'id'")
-        for run in _expand_variants(run, where):
+        expanded = []
+        for r in _expand_variants(run, where):
+            for mode in modes:  # `modes`: every run once per master order, id suffixed (_jacobi)
+                expanded.append(r if mode is None else dict(r, mode=mode, id=r["id"] + MODE_SUFFIX[mode]))
+        for run in expanded:
             body = {k: v for k, v in run.items() if k not in _RUN_KEYS}
             _absolutize(body, path)  # paths in a run are relative to the suite file
             merged = _merge(base, body)
