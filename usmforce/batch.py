@@ -403,11 +403,14 @@ def _bundle_root(payload) -> Path | None:
     root = _WORKER["bundles"].get(digest)
     if root is None:
         import atexit
+        from multiprocessing import util
         root = Path(tempfile.mkdtemp(prefix="usmforce_batch_"))
         from .fmu import extract_zip  # the same rules as every archive: no entry may leave the folder
         with zipfile.ZipFile(io.BytesIO(data)) as zf:
             extract_zip(zf, root, "FMU bundle")
-        atexit.register(shutil.rmtree, root, True)
+        atexit.register(shutil.rmtree, root, True)   # a dask worker process
+        # a multiprocessing worker ends with os._exit, skipping atexit: its exit runs these instead
+        util.Finalize(None, shutil.rmtree, args=(root, True), exitpriority=10)
         _WORKER["bundles"][digest] = root
     return root
 
@@ -594,7 +597,17 @@ class LocalExecutor:
             p.join(5)
 
     def close(self):
-        self._kill()
+        """Let idle workers exit normally (they remove their bundle folder), then stop the rest."""
+        pool, self._pool = self._pool, None
+        if pool is None:
+            return
+        procs = list((getattr(pool, "_processes", None) or {}).values())
+        pool.shutdown(wait=False, cancel_futures=True)
+        for p in procs:
+            p.join(10)
+            if p.is_alive():
+                p.terminate()
+                p.join(5)
 
 
 class DaskExecutor:
