@@ -1,2 +1,30 @@
-"""usmforce: FMI co-simulation of robust force-tracking impedance control (Liang et al., IROS 2020)."""
+"""usmforce: FMI co-simulation of robust force-tracking impedance control (Liang et al., IROS 2020).
+
+The Python API (usmforce.api):
+
+- `simulate(scenario_or_path, set=..., stop_time=..., mode=..., outputs=...)` runs a scenario
+  with changes and returns a `SimulationResult` (`.metrics`, `.to_pandas()`, `.plot()`,
+  `.column(name)`, `.units`, `.provenance`);
+- `prepare(...)`: the checked `Scenario` the same arguments give, without running it;
+- `load_scenario(path)`: a scenario file as a `Scenario`;
+- `run_suite(name)`: a suite (scenarios/suites/NAME.toml) into results/NAME/ with its table.md;
+- errors: `ScenarioError` (bad input, named key), `RunError` (a run failed).
+
+Everything else (the master, the FMU builder, batches, tuning) is in the submodules; the command
+line is `usmforce --help`.
+"""
 __version__ = "0.1.0"
+
+__all__ = ["simulate", "prepare", "load_scenario", "run_suite", "SimulationResult", "Scenario", "ScenarioError",
+           "RunError", "__version__"]
+
+
+from .api import SimulationResult, prepare, simulate  # noqa: E402
+from .run import RunError, run_suite  # noqa: E402
+from .scenario import Scenario, ScenarioError  # noqa: E402
+
+
+def load_scenario(path) -> Scenario:
+    """A scenario file (or a name under scenarios/, with or without .toml) as a checked `Scenario`."""
+    from .scenario import load, resolve
+    return load(resolve(str(path)))

@@ -11,6 +11,14 @@ import numpy as np  # noqa: E402
 
 
 def force_plot(result, path: Path, title: str = "", window=None) -> None:
+    """The per-run figure (force_figure) written to `path`."""
+    fig = force_figure(result, title, window)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def force_figure(result, title: str = "", window=None):
+    """Force vs reference, tracking error and command of a run (anything with .time and .column())."""
     t = result.time
     f_ref, f, f_true = (result.column(c) for c in ("reference.f_ref", "plant.f", "plant.f_true"))
     fig, (a1, a2, a3) = plt.subplots(3, 1, figsize=(8, 7), sharex=True,
@@ -34,8 +42,7 @@ def force_plot(result, path: Path, title: str = "", window=None) -> None:
     for a in (a1, a2, a3):
         a.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    return fig
 
 
 def suite_overview(suite_dir: Path, runs, path: Path) -> None:

@@ -44,6 +44,7 @@ class Outcome:
     folder: Path
     metrics: dict
     wall: float
+    result: object = None     # the master's Result (names, data, meta)
 
 
 def write_csv(path: Path, names, data) -> None:
@@ -92,6 +93,8 @@ def simulate_scenario(sc: Scenario, progress=None):
         result = simulate(specs, sc.stop_time, sc.step_size, mode=sc.mode, record=sc.record, progress=progress,
                           **timing_options(sc, specs))
         result.meta["u_limit"] = u_limit(specs)
+        from .provenance import components
+        result.meta["components"] = components(specs)  # FMU hashes, resolved parameters, units (provenance)
         return result
 
 
@@ -139,13 +142,9 @@ def run_scenario(sc: Scenario, out_dir: Path, progress=None) -> Outcome:
             raise RunError(f"scenario {sc.name!r} ({sc.path}): {exc}") from None
         wall = time.perf_counter() - t0
         write_csv(tmp / "timeseries.csv", result.names, result.data)
-        m = metrics_mod.compute(result, sc.metrics_window, sc.settle_band)
-        m.update({"scenario": sc.name, "variant": sc.variant if sc.controller_fmu is None else str(sc.controller_fmu),
-                  "stop_time": sc.stop_time, "step_size": sc.step_size, "mode": sc.mode,
-                  "command_delay": sc.command_delay, "zero_start": sc.zero_start, "dropout": list(sc.dropout),
-                  "wall_time_s": wall,
-                  "real_time_factor": sc.stop_time / wall if wall > 0 else None})
+        m = run_metrics(sc, result, wall)
         (tmp / "metrics.json").write_text(json.dumps(m, indent=2) + "\n")
+        write_provenance(tmp, sc, result)
         from .plots import force_plot
         force_plot(result, tmp / "force.png", title=sc.name, window=sc.metrics_window)
     except RunError as exc:
@@ -157,7 +156,29 @@ def run_scenario(sc: Scenario, out_dir: Path, progress=None) -> Outcome:
         raise
     _replace(tmp, final)
     shutil.rmtree(failed, ignore_errors=True)
-    return Outcome(sc, final, m, wall)
+    return Outcome(sc, final, m, wall, result)
+
+
+def run_metrics(sc: Scenario, result, wall: float) -> dict:
+    """metrics.json of a run: usmforce.metrics over the scenario's window, and the run's settings."""
+    m = metrics_mod.compute(result, sc.metrics_window, sc.settle_band)
+    m.update({"scenario": sc.name, "variant": sc.variant if sc.controller_fmu is None else str(sc.controller_fmu),
+              "stop_time": sc.stop_time, "step_size": sc.step_size, "mode": sc.mode,
+              "command_delay": sc.command_delay, "zero_start": sc.zero_start, "dropout": list(sc.dropout),
+              "wall_time_s": wall,
+              "real_time_factor": sc.stop_time / wall if wall > 0 else None})
+    return m
+
+
+def write_provenance(folder: Path, sc: Scenario, result, engine: str = "fmu") -> None:
+    """provenance.json (versions, commit, FMU sha256s, resolved parameters, seeds, master options)
+    and columns.json (unit of every CSV column) into a run's folder (usmforce.provenance)."""
+    from . import provenance
+    doc = provenance.record(sc, result.meta, engine)
+    (Path(folder) / "provenance.json").write_text(json.dumps(doc, indent=2, default=str) + "\n")
+    units = provenance.column_units(result.names, result.meta)
+    (Path(folder) / "columns.json").write_text(json.dumps(
+        {"file": "timeseries.csv", "columns": [{"name": n, "unit": units[n]} for n in result.names]}, indent=2) + "\n")
 
 
 def _replace(tmp: Path, final: Path) -> None:

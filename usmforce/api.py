@@ -1,0 +1,250 @@
+"""The Python API: one call to run a scenario, a result with metrics, a DataFrame and a plot.
+
+```python
+import usmforce
+
+r = usmforce.simulate("paper/base", set={"controller.k_1": 0.2, "reference.shape": "step"}, stop_time=4)
+print(r.metrics["measured"]["e_rms"])      # N, over the metrics window
+r.plot("force.png")                         # force vs reference, error, command
+df = r.to_pandas()                          # needs pandas (pip install pandas)
+```
+
+`simulate` takes what `usmforce run` takes: a scenario file (or a name under scenarios/, with or
+without `.toml`) or a `usmforce.scenario.Scenario`, plus changes. Every change is checked by the
+same code as a TOML file (`usmforce.scenario.from_dict`), so a wrong key or value is a
+`usmforce.ScenarioError` naming the key, and reference shape names ("constant", "step", "ramp",
+"scurve") work as in TOML.
+"""
+from __future__ import annotations
+
+import copy
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .scenario import COMPONENT_TABLES, _KEYS, Scenario, ScenarioError, from_dict, load_raw, resolve
+
+#: Columns the metrics need; always recorded.
+METRIC_COLUMNS = ("reference.f_ref", "controller.u", "plant.f", "plant.f_true")
+
+
+@dataclass
+class SimulationResult:
+    """The outcome of `simulate`: the time series, their units, the metrics and the scenario run.
+
+    `names` are the column names ("time", then "component.output"), `data` the rows (one per
+    communication point, float64), `units` the unit of each column, `metrics` what `usmforce run`
+    writes to metrics.json (errors in N, effort in V), `folder` the results folder when `out` was given.
+    """
+    scenario: Scenario
+    names: list
+    data: np.ndarray
+    metrics: dict
+    units: dict = field(default_factory=dict)
+    meta: dict = field(default_factory=dict)
+    folder: Path | None = None
+    wall_time: float = 0.0
+
+    @property
+    def time(self) -> np.ndarray:
+        """Time of every row [s]."""
+        return self.data[:, 0]
+
+    def column(self, name: str) -> np.ndarray:
+        """One column by name, e.g. "plant.f" (KeyError naming the recorded columns otherwise)."""
+        try:
+            return self.data[:, self.names.index(name)]
+        except ValueError:
+            raise KeyError(f"no recorded column {name!r}; recorded: {', '.join(self.names)}") from None
+
+    __getitem__ = column
+
+    @property
+    def provenance(self) -> dict:
+        """Versions, git commit, FMU sha256s, resolved parameters and master options of this run."""
+        from . import provenance
+        return provenance.record(self.scenario, self.meta)
+
+    def to_pandas(self):
+        """The time series as a pandas DataFrame indexed by time [s]; column units in `df.attrs["units"]`.
+
+        pandas is optional: without it this raises ImportError saying how to install it."""
+        try:
+            import pandas as pd
+        except ImportError:
+            raise ImportError("SimulationResult.to_pandas() needs pandas, which is not installed: "
+                              "pip install pandas (or use .data / .column(name) / .names)") from None
+        df = pd.DataFrame(self.data[:, 1:], columns=self.names[1:], index=pd.Index(self.data[:, 0], name="time"))
+        df.attrs["units"] = dict(self.units)
+        return df
+
+    def plot(self, path=None, title: str | None = None):
+        """Force vs reference, tracking error and command over time (the per-run figure of
+        `usmforce run`). With a path: writes the PNG (or SVG/PDF by suffix) and returns the path;
+        without: returns the matplotlib Figure."""
+        from .plots import force_figure
+        fig = force_figure(self, title=self.scenario.name if title is None else title,
+                           window=self.scenario.metrics_window)
+        if path is None:
+            return fig
+        import matplotlib.pyplot as plt
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        return Path(path)
+
+
+def _scenario_table(sc: Scenario) -> dict:
+    """A Scenario as the table `from_dict` reads (so that changes go through the same checks)."""
+    raw = {"name": sc.name, "description": sc.description, "system": str(sc.system), "variant": sc.variant,
+           "parameter_sets": copy.deepcopy(sc.parameter_sets), "stop_time": sc.stop_time,
+           "step_size": sc.step_size, "mode": sc.mode, "command_delay": sc.command_delay,
+           "zero_start": sc.zero_start, "dropout": list(sc.dropout), "metrics_window": list(sc.metrics_window)}
+    for comp, values in sc.overrides.items():
+        raw[comp] = dict(values)
+    if sc.controller_fmu is not None:
+        raw["controller_fmu"] = str(sc.controller_fmu)
+    if sc.settle_band is not None:
+        raw["settle_band"] = sc.settle_band
+    if sc.record is not None:
+        raw["record"] = list(sc.record)
+    if sc.path is not None:
+        raw["_file"] = str(sc.path)
+    return raw
+
+
+def _apply(raw: dict, changes: dict) -> None:
+    """Dotted keys into the scenario table: "controller.k_1", "reference.shape", "parameter_sets.plant",
+    or a top-level key ("variant", "mode", ...)."""
+    for key, value in changes.items():
+        if not isinstance(key, str) or not key:
+            raise ScenarioError(f"set: keys are strings such as 'controller.k_1', got {key!r}")
+        head, dot, tail = key.partition(".")
+        tables = COMPONENT_TABLES + ("parameter_sets",)
+        if head in tables:
+            if not tail or "." in tail:
+                raise ScenarioError(f"set: key {key!r}: {head!r} is a table; name one entry, e.g. '{head}.<name>'")
+            if head == "parameter_sets" and isinstance(value, str):
+                value = [value]
+            raw.setdefault(head, {})[tail] = value
+        elif dot:
+            raise ScenarioError(f"set: key {key!r}: {head!r} is not a table (use one of "
+                                f"{', '.join(tables)} with a dot, or a scenario key without)")
+        elif head in _KEYS and head not in ("base", "name"):
+            raw[head] = list(value) if isinstance(value, tuple) else value
+        else:
+            raise ScenarioError(f"set: key {key!r}: not a scenario key; use 'component.parameter' "
+                                f"({', '.join(COMPONENT_TABLES)}) or one of "
+                                f"{', '.join(sorted(_KEYS - {'base', 'name', *COMPONENT_TABLES}))}")
+
+
+def _window_for(old: tuple, old_stop: float, new_stop: float) -> list:
+    """The metrics window after a stop-time change: its end follows the stop time (if it was at the
+    old stop time, or no longer fits); its start stays unless it no longer fits, then the default
+    min(2 s, stop/2)."""
+    t0, t1 = old
+    if abs(t1 - old_stop) <= 1e-12 * max(1.0, old_stop) or t1 > new_stop:
+        t1 = new_stop
+    if t0 >= t1:
+        t0 = min(2.0, new_stop / 2)
+    return [t0, t1]
+
+
+def prepare(scenario_or_path, set: dict | None = None, stop_time: float | None = None, mode: str | None = None,
+             step_size: float | None = None, metrics_window=None, outputs=None, name: str | None = None) -> Scenario:
+    """The checked Scenario `simulate` would run (same arguments); nothing is simulated.
+
+    `set` maps dotted keys to values: "controller.k_1", "plant.seed", "reference.shape" (a name
+    such as "step" or its number), "parameter_sets.plant" (a .ssv name or a list), or any
+    top-level scenario key ("variant", "command_delay", ...). When the stop time changes and no
+    metrics window is given, the window follows: its end moves to the new stop time, its start
+    stays (or becomes min(2 s, stop/2) if it no longer fits)."""
+    if isinstance(scenario_or_path, Scenario):
+        base_sc = scenario_or_path
+        raw = _scenario_table(base_sc)
+        where = f"scenario {base_sc.name!r}" + (f" ({base_sc.path})" if base_sc.path else "")
+        # from_dict checks this table again: a shape name set in Python is mapped as from TOML
+        base_sc = from_dict(copy.deepcopy(raw), where)
+    elif isinstance(scenario_or_path, (str, Path)):
+        path = resolve(str(scenario_or_path))
+        raw = load_raw(path)
+        where = str(path)
+        base_sc = from_dict(copy.deepcopy(raw), where)
+    else:
+        raise TypeError(f"scenario_or_path: a scenario file, a name under scenarios/ or a Scenario, "
+                        f"got {type(scenario_or_path).__name__}")
+    changes = dict(set or {})
+    for key, value in (("stop_time", stop_time), ("mode", mode), ("step_size", step_size), ("name", name)):
+        if value is not None:
+            changes.pop(key, None)
+            raw[key] = value
+    name_given = raw.get("name")
+    _apply(raw, {k: v for k, v in changes.items() if k != "name"})
+    if "name" in changes:
+        raw["name"] = changes["name"]
+    elif name_given is not None:
+        raw["name"] = name_given
+    if metrics_window is not None:
+        raw["metrics_window"] = list(metrics_window)
+    elif "metrics_window" not in changes:
+        new_stop = raw.get("stop_time", base_sc.stop_time)
+        if isinstance(new_stop, (int, float)) and not isinstance(new_stop, bool) and new_stop != base_sc.stop_time \
+                and new_stop > 0:
+            raw["metrics_window"] = _window_for(base_sc.metrics_window, base_sc.stop_time, float(new_stop))
+    if outputs is not None:
+        if isinstance(outputs, str) or not all(isinstance(o, str) for o in outputs):
+            raise ScenarioError(f"outputs: a list of 'component.output' names, got {outputs!r}")
+        raw["record"] = list(dict.fromkeys([*METRIC_COLUMNS, *outputs]))
+    return from_dict(raw, f"{where} (with {', '.join(changes) or 'no changes'})" if changes else where)
+
+
+def simulate(scenario_or_path, set: dict | None = None, stop_time: float | None = None, mode: str | None = None,
+             outputs=None, step_size: float | None = None, metrics_window=None, out=None, name: str | None = None,
+             progress=None) -> SimulationResult:
+    """Run a scenario with changes; return a `SimulationResult`.
+
+    Args:
+        scenario_or_path: a scenario file, a name under scenarios/ ("paper/base"), or a
+            `usmforce.scenario.Scenario` (not modified).
+        set: changes, dotted keys -> values, e.g. {"controller.k_1": 0.2, "reference.shape": "step",
+            "plant.seed": 3, "variant": "ITSMC"} (see `prepare`).
+        stop_time: run length [s]; the metrics window follows it unless `metrics_window` is given.
+        mode: master order, "gauss-seidel" or "jacobi".
+        outputs: "component.output" columns to record, besides the four the metrics need
+            (reference.f_ref, controller.u, plant.f, plant.f_true); default: every output.
+        step_size: communication step [s] (must divide the stop time).
+        metrics_window: (t0, t1) [s] of the error statistics.
+        out: a results folder: also write what `usmforce run --out` writes there (timeseries.csv,
+            metrics.json, provenance.json, columns.json, force.png) under the scenario's name.
+        name: the run's name (its folder under `out`).
+        progress: a callback (k, n) called during the run (e.g. usmforce.progress.REPORTER.callback()).
+
+    Raises:
+        ScenarioError: a wrong key or value (before anything runs).
+        RunError: the run failed; with `out`, its rows and error.json are in `<out>/<name>.failed/`.
+    """
+    from .run import RunError, run_metrics, run_scenario, simulate_scenario
+    from .provenance import column_units
+    sc = prepare(scenario_or_path, set, stop_time, mode, step_size, metrics_window, outputs, name)
+    if out is not None:
+        o = run_scenario(sc, Path(out), progress=progress)
+        res = o.result
+        return SimulationResult(sc, list(res.names), res.data, o.metrics, column_units(res.names, res.meta),
+                                res.meta, o.folder, o.wall)
+    from .fmu import FmuError
+    from .master import SimulationError
+    from .ssp import SspError
+    t0 = time.perf_counter()
+    try:
+        res = simulate_scenario(sc, progress)
+    except SimulationError as exc:
+        raise RunError(f"scenario {sc.name!r} ({sc.path}): {exc} ({len(exc.result.data)} rows computed; "
+                       f"pass out= to keep them)") from None
+    except (FmuError, SspError, ValueError) as exc:
+        if isinstance(exc, ScenarioError):
+            raise
+        raise RunError(f"scenario {sc.name!r} ({sc.path}): {exc}") from None
+    wall = time.perf_counter() - t0
+    return SimulationResult(sc, list(res.names), res.data, run_metrics(sc, res, wall),
+                            column_units(res.names, res.meta), res.meta, None, wall)

@@ -1,0 +1,96 @@
+"""Progress and messages on stderr: one mechanism for `run`, `suite`, `batch` and `tune`.
+
+- A finished run (or a tuning generation, a batch's set-up line) is one plain line, logged at
+  INFO level on the `usmforce` logger: `-q` hides it, stdout never gets it.
+- Progress within a run (percent of the simulated time) is drawn with carriage returns only when
+  stderr is a terminal and INFO is on; redirected to a file or a pipe, nothing is drawn, so a log
+  holds whole lines only.
+
+The library itself configures no handler: `usmforce.simulate` from a script is silent unless the
+script sets up logging. The command line calls `configure(verbosity)`: -1 (`-q`): warnings and
+errors only; 0: progress lines; 1 (`-v`): also debug messages, among them every message the FMUs
+log through the FMI logger callback.
+"""
+from __future__ import annotations
+
+import logging
+import sys
+
+LOG = logging.getLogger("usmforce")
+
+
+class _StderrHandler(logging.StreamHandler):
+    """Writes to the current sys.stderr (looked up at every message: pytest and redirections swap it)."""
+
+    def __init__(self):
+        super().__init__()
+
+    @property
+    def stream(self):
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, value):  # logging.StreamHandler.__init__ assigns it
+        pass
+
+    def emit(self, record):
+        REPORTER.clear()
+        super().emit(record)
+
+
+def configure(verbosity: int = 0) -> None:
+    """Send the `usmforce` logger to stderr: -1 warnings only, 0 info (progress lines), >= 1 debug."""
+    level = logging.WARNING if verbosity < 0 else logging.INFO if verbosity == 0 else logging.DEBUG
+    for h in list(LOG.handlers):
+        if isinstance(h, _StderrHandler):
+            LOG.removeHandler(h)
+    handler = _StderrHandler()
+    handler.setFormatter(logging.Formatter("%(message)s" if verbosity < 1 else "%(levelname)s %(name)s: %(message)s"))
+    LOG.addHandler(handler)
+    LOG.setLevel(level)
+    LOG.propagate = False
+
+
+class Reporter:
+    """The one progress mechanism. `line(text)`: a finished item, one plain line (INFO);
+    `fraction(k, n)`: progress within the current item, drawn only on a terminal."""
+
+    def __init__(self):
+        self._drawn = 0
+
+    @staticmethod
+    def drawing() -> bool:
+        try:
+            return sys.stderr.isatty() and LOG.isEnabledFor(logging.INFO) and bool(LOG.handlers)
+        except (AttributeError, ValueError):  # a closed or replaced stream
+            return False
+
+    def fraction(self, k: int, n: int, label: str = "") -> None:
+        if not self.drawing():
+            return
+        text = f"\r  {label + ' ' if label else ''}{100 * k // max(n, 1):3d} %"
+        sys.stderr.write(text)
+        sys.stderr.flush()
+        self._drawn = max(self._drawn, len(text))
+
+    def clear(self) -> None:
+        if self._drawn:
+            try:
+                sys.stderr.write("\r" + " " * self._drawn + "\r")
+                sys.stderr.flush()
+            except (AttributeError, ValueError):
+                pass
+            self._drawn = 0
+
+    def line(self, text: str) -> None:
+        self.clear()
+        LOG.info(text)
+
+    __call__ = line   # a Reporter is an `echo` for run_suite, run_batch and tune
+
+    def callback(self, label: str = ""):
+        """A master progress callback (k, n) drawing `label NN %`."""
+        return lambda k, n: self.fraction(k, n, label)
+
+
+REPORTER = Reporter()
