@@ -425,9 +425,24 @@ def _localize(value, root: Path):
     return value
 
 
+PARENT_POLL_S = 0.5   # how often a local worker checks that its client is alive
+
+
+def _watch_parent(parent: int) -> None:
+    """A local worker's guard: when its client dies (even by SIGKILL, which runs no clean-up in the
+    client) the worker is re-parented; it then removes its bundle folders and exits at once."""
+    while True:
+        time.sleep(PARENT_POLL_S)
+        if os.getppid() != parent:
+            for root in list(_WORKER["bundles"].values()):
+                shutil.rmtree(root, ignore_errors=True)
+            os._exit(1)
+
+
 def _worker_init(payload) -> None:
     import signal
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the client's: it stops the workers
+    threading.Thread(target=_watch_parent, args=(os.getppid(),), name="usmforce-parent-watch", daemon=True).start()
     _WORKER["payload"] = payload
     _bundle_root(payload)
 
@@ -795,8 +810,9 @@ class Progress:
     def line(self, rid: str, res: dict | None, error: str | None) -> None:
         if error is None:
             self.done += 1
+            from .run import _mn
             m = res["metrics"]["measured"]
-            what = f"e_rms {m['e_rms']:.5f} N  e_max {m['e_max']:.5f} N  ({res['wall_s']:.1f} s)"
+            what = f"e_rms {_mn(m['e_rms'])} mN  e_max {_mn(m['e_max'])} mN  ({res['wall_s']:.1f} s)"
         else:
             self.failed += 1
             what = "FAILED: " + " ".join(str(error).split())[:160]
@@ -807,6 +823,28 @@ class Progress:
         eta = remaining / rate if rate > 0 else float("nan")
         self.echo(f"[{k}/{self.n}] {rid:<40} {what} | done {self.done + self.already}, failed {self.failed}, "
                   f"remaining {remaining}, {rate:.2f} runs/s, ETA {eta:.0f} s")
+
+
+def dry_run(sweep_path, out=None, engine=None) -> str:
+    """What `usmforce batch --dry-run` prints: every run's id, status in `out` and axis values; runs nothing."""
+    sweep = load_sweep(sweep_path)
+    if engine:
+        if engine not in ENGINES:
+            raise ScenarioError(f"engine {engine!r}: use {' or '.join(ENGINES)}")
+        sweep.engine = engine
+    out = Path(out) if out else BATCH_RESULTS / sweep.name
+    st = status(sweep, out) if (out / "runs").is_dir() else {r.id: "missing" for r in sweep.runs}
+    keys = [a.key for a in sweep.axes]
+    lines = [f"batch {sweep.name} (dry run, nothing is run): {len(sweep.runs)} runs "
+             f"({' x '.join(f'{len(a.labels)} {a.key}' for a in sweep.axes)}), engine {sweep.engine}, "
+             f"results in {out}",
+             f"  {sum(v == 'done' for v in st.values())} done, {sum(v == 'failed' for v in st.values())} failed, "
+             f"{sum(v == 'missing' for v in st.values())} missing: a run would compute the failed and missing ones",
+             "", "\t".join(["id", "status", *keys])]
+    for run in sweep.runs:
+        lines.append("\t".join([run.id, st[run.id], *(_fmt(run.params[k]) if not isinstance(run.params[k], float)
+                                                      else repr(run.params[k]) for k in keys)]))
+    return "\n".join(lines)
 
 
 def run_batch(sweep_path, out=None, workers=None, scheduler=None, engine=None, echo=print, plots=True) -> BatchSummary:

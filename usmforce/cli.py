@@ -11,6 +11,19 @@ from .scenario import ScenarioError
 from .ssp import SspError
 
 
+# Exit codes (docs/errors.md)
+EXIT_OK = 0
+EXIT_VERDICT = 1     # validate / check-controller: the check found a problem
+EXIT_USAGE = 2       # bad command line or bad input (refused before anything was simulated)
+EXIT_FAILED = 3      # a run failed while simulating, or some runs of a suite/batch failed
+EXIT_INTERNAL = 4    # an unexpected exception: a bug
+EXIT_INTERRUPTED = 130
+
+
+class UsageError(ValueError):
+    """A wrong command-line value found after argparse (e.g. a malformed --set)."""
+
+
 def _positive_int(text: str) -> int:
     try:
         value = int(text)
@@ -24,7 +37,7 @@ def _positive_int(text: str) -> int:
 def _user_errors():
     from .run import RunError
     from .newcontroller import TemplateError
-    return (FmuError, ParameterError, ScenarioError, SspError, RunError, TemplateError, FileNotFoundError)
+    return (FmuError, ParameterError, ScenarioError, SspError, TemplateError, FileNotFoundError, UsageError)
 
 
 def _cmd_build(args) -> int:
@@ -77,35 +90,66 @@ def _cmd_bench(args) -> int:
     return 0
 
 
+def _parse_value(text: str):
+    """A --set value: TOML syntax (numbers, true/false, "strings", [lists]), else the bare text."""
+    from .scenario import tomllib
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def _changes(pairs) -> dict:
+    out = {}
+    for pair in pairs or []:
+        key, eq, value = pair.partition("=")
+        if not eq or not key.strip():
+            raise UsageError(f"--set {pair!r}: expected KEY=VALUE, e.g. controller.k_1=0.2")
+        out[key.strip()] = _parse_value(value.strip())
+    return out
+
+
 def _cmd_run(args) -> int:
+    from .api import prepare
+    from .progress import REPORTER
     from .run import RESULTS, run_scenario
-    from .scenario import load, resolve
-    sc = load(resolve(args.scenario))
-    if args.mode:
-        sc.mode = args.mode
-    o = run_scenario(sc, Path(args.out) if args.out else RESULTS, progress=_progress(sc.stop_time))
-    print()
+    sc = prepare(args.scenario, _changes(args.set), stop_time=args.stop_time, mode=args.mode,
+                 step_size=args.step_size, outputs=args.output_variables, name=args.name)
+    o = run_scenario(sc, Path(args.out) if args.out else RESULTS, progress=REPORTER.callback(sc.name))
+    REPORTER.clear()
+    if args.output_file:
+        import shutil
+        shutil.copyfile(o.folder / "timeseries.csv", args.output_file)
     m = o.metrics
-    print(f"{sc.name}: e_rms {m['measured']['e_rms']:.5f} N, e_max {m['measured']['e_max']:.5f} N "
-          f"(true force: {m['true']['e_rms']:.5f} / {m['true']['e_max']:.5f} N), "
-          f"{sc.stop_time / o.wall:.1f}x real time; results in {o.folder}")
+    print(f"{sc.name}: e_rms {m['measured']['e_rms'] * 1e3:#.3g} mN, e_max {m['measured']['e_max'] * 1e3:#.3g} mN "
+          f"(true force: {m['true']['e_rms'] * 1e3:#.3g} / {m['true']['e_max'] * 1e3:#.3g} mN) over "
+          f"{sc.metrics_window[0]:g}..{sc.metrics_window[1]:g} s, {sc.stop_time / o.wall:.1f}x real time; "
+          f"results in {o.folder}" + (f"; CSV also in {args.output_file}" if args.output_file else ""))
     return 0
 
 
 def _cmd_suite(args) -> int:
+    from .progress import REPORTER
     from .run import RESULTS, run_suite
-    run_suite(args.suite, Path(args.out) if args.out else RESULTS)
+    run_suite(args.suite, Path(args.out) if args.out else RESULTS, echo=REPORTER, workers=args.workers, show=print)
     return 0
 
 
 def _cmd_batch(args) -> int:
-    from .batch import BatchError, run_batch
+    from .batch import BatchError, dry_run, run_batch
+    from .progress import REPORTER
     from .run import RunError
+    if args.dry_run:
+        print(dry_run(args.sweep, args.out, engine=args.engine))
+        return 0
     try:
-        s = run_batch(args.sweep, args.out, workers=args.workers, scheduler=args.scheduler, engine=args.engine)
+        s = run_batch(args.sweep, args.out, workers=args.workers, scheduler=args.scheduler, engine=args.engine,
+                      echo=REPORTER)
     except BatchError as exc:
         print(f"usmforce batch: error: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
+    print(f"{s.done} of {s.total} runs done ({s.ran} now, {s.skipped} before), {s.failed} failed; "
+          f"table {s.out / 'batch.md'}")
     if s.failed:
         raise RunError(f"{s.failed} of {s.total} runs failed (see {s.out / 'batch.md'} and each run's error.json)")
     return 0
@@ -115,8 +159,9 @@ def _cmd_tune(args) -> int:
     from .batch import BatchError
     from .tune import tune
     try:
+        from .progress import REPORTER
         tune(args.controller, args.scenario, args.budget, args.out, workers=args.workers, scheduler=args.scheduler,
-             seed=args.seed, start_set=args.start, cases=args.cases)
+             seed=args.seed, start_set=args.start, cases=args.cases, echo=REPORTER)
     except BatchError as exc:
         print(f"usmforce tune: error: {exc}", file=sys.stderr)
         return 2
@@ -137,26 +182,71 @@ def _cmd_robust(args) -> int:
     return 0
 
 
-def _progress(stop):
-    def report(k, n):
-        print(f"\r  {100 * k // max(n, 1):3d} %", end="", flush=True)
-    return report
+_EXAMPLES = {
+    "build": ("Build every FMU (pythonfmu) into fmus/, the SSDs and .ssv sets into ssp/, and ssp/usmforce.ssp.\n"
+              "Two builds of the same sources give byte-identical FMUs.",
+              "usmforce build\n  usmforce build --only BCITSMC USMPlant --dest /tmp/fmus"),
+    "validate": ("fmpy's validation of every built FMU (or of the files given); exit 1 on any problem.",
+                 "usmforce validate\n  usmforce validate fmus/BCITSMC.fmu"),
+    "info": ("An FMU's interface: variables, units, causality, defaults, dependencies.", "usmforce info fmus/USMPlant.fmu"),
+    "check-controller": ("Check any FMU against the controller interface, in closed loop and on the robustness screen;\n"
+                         "exit 1 on a FAIL verdict.", "usmforce check-controller fmus/ITSMC.fmu --json report.json"),
+    "new-controller": ("Write a new controller law (controller_fmu/) and its test from the template.",
+                       "usmforce new-controller MYPI"),
+    "bench": ("Measure the real-time factor, the FMI overhead, libcosim vs the master, batch scaling, memory.",
+              "usmforce bench --repeat 5"),
+    "run": ("Run one scenario (TOML) with optional changes; writes timeseries.csv, columns.json (units),\n"
+            "metrics.json, provenance.json and force.png into OUT/NAME/ and prints the errors.\n"
+            "Progress goes to stderr (drawn only on a terminal); the result line to stdout.",
+            "usmforce run scenarios/paper/base.toml --set controller.k_1=0.2 --stop-time 4\n"
+            "  usmforce run paper/base --set reference.shape=step --mode jacobi --output-file step.csv"),
+    "suite": ("Run a suite (scenarios/suites/NAME.toml), print its tables (mN, the paper's values beside) and\n"
+              "write them as OUT/NAME/table.md, with summary.json and overview.png.",
+              "usmforce suite table2 --workers 2\n  usmforce suite paper"),
+    "batch": ("Run a sweep (base scenario x axes) in parallel; resumable: runs already done are kept.",
+              "usmforce batch scenarios/sweeps/layers.toml --dry-run\n"
+              "  usmforce batch scenarios/sweeps/layers.toml --workers 2"),
+    "tune": ("Tune a controller's gains with a fixed budget of evaluations (differential evolution) -> .ssv.",
+             "usmforce tune ITSMC --scenario training/scurve_0.75Hz --budget 200"),
+    "robust": ("Every controller over the perturbation set in both master orders: verdicts, heat-map, JSON.",
+               "usmforce robust BCITSMC ITSMC --engine cores"),
+}
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="usmforce", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("build", help="build every FMU into fmus/")
+def _sub(sub, name, help, common):
+    desc, example = _EXAMPLES[name]
+    return sub.add_parser(name, help=help, description=desc, epilog=f"example:\n  {example}",
+                          formatter_class=argparse.RawDescriptionHelpFormatter, parents=[common])
+
+
+def _verbosity_options(parser, default):
+    g = parser.add_mutually_exclusive_group()
+    g.add_argument("-q", "--quiet", action="store_const", const=-1, dest="verbosity", default=default,
+                   help="only warnings and errors on stderr (no progress)")
+    g.add_argument("-v", "--verbose", action="store_const", const=1, dest="verbosity", default=default,
+                   help="also debug messages, among them the FMUs' own log messages")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from . import __version__
+    parser = argparse.ArgumentParser(prog="usmforce", description=__doc__ + " Exit codes: 0 ok, 1 a check found a "
+                                     "problem, 2 usage or input error, 3 a run failed, 4 internal error.")
+    parser.add_argument("--version", action="version", version=f"usmforce {__version__}")
+    _verbosity_options(parser, 0)
+    common = argparse.ArgumentParser(add_help=False)
+    _verbosity_options(common, argparse.SUPPRESS)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    p = _sub(sub, "build", "build every FMU into fmus/", common)
     p.add_argument("--dest", default=str(Path(__file__).resolve().parent.parent / "fmus"))
     p.add_argument("--only", nargs="*", help="model names to build (default: all)")
     p.set_defaults(func=_cmd_build)
-    p = sub.add_parser("validate", help="run fmpy's validation on every built FMU; non-zero exit on any problem")
+    p = _sub(sub, "validate", "run fmpy's validation on every built FMU; non-zero exit on any problem", common)
     p.add_argument("fmus", nargs="*", help="FMU files (default: fmus/*.fmu)")
     p.set_defaults(func=_cmd_validate)
-    p = sub.add_parser("info", help="list an FMU's interface: variables, units, causality, defaults")
+    p = _sub(sub, "info", "list an FMU's interface: variables, units, causality, defaults", common)
     p.add_argument("fmu")
     p.set_defaults(func=_cmd_info)
-    p = sub.add_parser("check-controller", help="check any FMU against the controller interface and in closed loop")
+    p = _sub(sub, "check-controller", "check any FMU against the controller interface and in closed loop", common)
     p.add_argument("fmu")
     p.add_argument("--scenario", help="closed-loop scenario (default: scenarios/check/standard.toml)")
     p.add_argument("--parameter-set", help="an .ssv applied to the controller FMU (e.g. a gain set to check)")
@@ -164,30 +254,42 @@ def main(argv=None) -> int:
     p.add_argument("--json", help="also write the report as JSON to this file")
     p.add_argument("--workers", type=_positive_int, help="local worker processes (default: one per core)")
     p.set_defaults(func=_cmd_check_controller)
-    p = sub.add_parser("new-controller", help="write a new controller law and its test from the template")
+    p = _sub(sub, "new-controller", "write a new controller law and its test from the template", common)
     p.add_argument("name", help="model name of the new controller FMU, e.g. MYPI")
     p.set_defaults(func=_cmd_new_controller)
-    p = sub.add_parser("bench", help="measure real-time factor, FMI overhead, libcosim ratio, batch scaling, memory")
+    p = _sub(sub, "bench", "measure real-time factor, FMI overhead, libcosim ratio, batch scaling, memory", common)
     p.add_argument("--repeat", type=int, default=3, help="timings are the best of this many runs")
     p.add_argument("--out", default=str(Path(__file__).resolve().parent.parent / "results" / "bench.json"))
     p.set_defaults(func=_cmd_bench)
-    p = sub.add_parser("run", help="run one scenario (TOML); writes CSV, metrics.json and plots")
+    p = _sub(sub, "run", "run one scenario (TOML); writes CSV, metrics.json, provenance and plots", common)
     p.add_argument("scenario", help="scenario file, or a name under scenarios/")
-    p.add_argument("--out", help="results folder (default: results/)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="change a value (repeatable): controller.k_1=0.2, reference.shape=step, plant.seed=3, "
+                        "variant=ITSMC, parameter_sets.plant=membrane_2layer; values in TOML syntax or bare words")
+    p.add_argument("--stop-time", type=float, help="run length [s]; the metrics window's end follows it")
+    p.add_argument("--step-size", type=float, help="communication step [s] (default: the scenario's, 1 ms)")
     p.add_argument("--mode", choices=["gauss-seidel", "jacobi"], help="override the scenario's master mode")
+    p.add_argument("--output-variables", nargs="+", metavar="COMPONENT.OUTPUT",
+                   help="columns to record besides those the metrics need (default: every output)")
+    p.add_argument("--output-file", help="also write the time series (FMPy-style CSV) to this file")
+    p.add_argument("--name", help="the run's name, i.e. its folder under --out (default: the scenario's)")
+    p.add_argument("--out", help="results folder (default: results/)")
     p.set_defaults(func=_cmd_run)
-    p = sub.add_parser("suite", help="run a suite (scenarios/suites/NAME.toml) and print the table beside the paper's")
+    p = _sub(sub, "suite", "run a suite (scenarios/suites/NAME.toml) and print the table beside the paper's", common)
     p.add_argument("suite", help="suite name (table1, table2, table3, fig7, paper) or file")
     p.add_argument("--out", help="results folder (default: results/)")
+    p.add_argument("--workers", type=_positive_int,
+                   help="run the runs in this many local worker processes (default: one at a time, in this process)")
     p.set_defaults(func=_cmd_suite)
-    p = sub.add_parser("batch", help="run a sweep (TOML: base scenario x axes) in parallel; resumable")
+    p = _sub(sub, "batch", "run a sweep (TOML: base scenario x axes) in parallel; resumable", common)
     p.add_argument("sweep", help="sweep file (scenarios/sweeps/*.toml)")
     p.add_argument("--out", help="results folder (default: results/batch/<sweep name>/)")
     p.add_argument("--workers", type=_positive_int, help="local worker processes (default: one per core)")
     p.add_argument("--scheduler", help="address of a dask.distributed scheduler, e.g. tcp://host:8786")
     p.add_argument("--engine", choices=["fmu", "cores"], help="override the sweep's engine (default fmu)")
+    p.add_argument("--dry-run", action="store_true", help="list the runs, their ids and status; run nothing")
     p.set_defaults(func=_cmd_batch)
-    p = sub.add_parser("tune", help="tune a controller's gains (differential evolution, fixed budget) -> .ssv")
+    p = _sub(sub, "tune", "tune a controller's gains (differential evolution, fixed budget) -> .ssv", common)
     p.add_argument("controller", help="a registered controller (controller_fmu.LAWS), e.g. BCITSMC")
     p.add_argument("--cases", help="robust objective: training perturbation set (default: "
                                     "scenarios/training/robust.toml)")
@@ -203,8 +305,8 @@ def main(argv=None) -> int:
                                                "BCITSMC_design; default: the law's table); more than one: the "
                                                "others seed further members of the initial population")
     p.set_defaults(func=_cmd_tune)
-    p = sub.add_parser("robust", help="every controller over the perturbation set, both master orders: verdict table, "
-                                      "heat-map, JSON")
+    p = _sub(sub, "robust", "every controller over the perturbation set, both master orders: verdict table, "
+                            "heat-map, JSON", common)
     p.add_argument("controllers", nargs="*", help="registered laws or controller FMU files (default: every law)")
     p.add_argument("--cases", help="perturbation set (default: scenarios/robust/cases.toml)")
     p.add_argument("--only", nargs="+", metavar="CASE", help="run only these case ids")
@@ -214,18 +316,39 @@ def main(argv=None) -> int:
     p.add_argument("--scheduler", help="address of a dask.distributed scheduler")
     p.add_argument("--out", help="results folder (default: results/robust/<engine>/)")
     p.set_defaults(func=_cmd_robust)
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    from .progress import LOG, REPORTER, configure
+    configure(args.verbosity)
+    from .run import RunError
     try:
         return args.func(args)
     except KeyboardInterrupt:
+        REPORTER.clear()
         print("\ninterrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
     except BrokenPipeError:  # e.g. `usmforce info X.fmu | head`
         sys.stderr.close()
         return 0
-    except _user_errors() as exc:
+    except RunError as exc:
+        REPORTER.clear()
         print(f"usmforce {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE if getattr(exc, "refused", False) else EXIT_FAILED
+    except _user_errors() as exc:
+        REPORTER.clear()
+        print(f"usmforce {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except Exception as exc:  # a bug: one line (the traceback with -v)
+        REPORTER.clear()
+        if args.verbosity >= 1:
+            LOG.exception("traceback of the internal error")
+        msg = " ".join(str(exc).split())
+        print(f"usmforce {args.command}: internal error (a bug; -v shows the traceback): "
+              f"{type(exc).__name__}: {msg}", file=sys.stderr)
+        return EXIT_INTERNAL
 
 
 if __name__ == "__main__":

@@ -15,6 +15,7 @@ Python objects a second time if fmi2FreeInstance follows, which crashes the host
 """
 from __future__ import annotations
 
+import logging
 import re
 import shutil
 import tempfile
@@ -81,6 +82,9 @@ def extract_zip(zf: zipfile.ZipFile, dest: Path, label: str) -> Path:
     return dest
 
 
+_FMU_LOG = logging.getLogger("usmforce.fmu")
+
+
 class FmuInstance:
     def __init__(self, path: Path, name: str, logging_on: bool = True):
         self.path = Path(path)
@@ -137,6 +141,8 @@ class FmuInstance:
     def _log(self, env, instance, status, category, message):
         text = message.decode("utf-8", "replace") if message else ""
         self.messages.append((_STATUS[status] if 0 <= status < 6 else str(status), text))
+        if _FMU_LOG.isEnabledFor(10):  # `usmforce -v`: the FMUs' own messages (logging.DEBUG)
+            _FMU_LOG.debug("%s (%s) [%s]: %s", self.name, self.path.name, self.messages[-1][0], text)
 
     def _explain(self, call: str, t: float | None) -> str:
         when = "" if t is None else f" at t = {t:.6g} s"

@@ -35,7 +35,14 @@ RESULTS = ROOT / "results"
 
 
 class RunError(RuntimeError):
-    """A run failed; its folder holds the partial result and error.json."""
+    """A run failed; its folder holds the partial result and error.json.
+
+    `refused` is True when it failed before the first communication point (the set-up was refused:
+    a wrong file, name or parameter value), False when it failed while simulating."""
+
+    def __init__(self, message: str = "", refused: bool = False):
+        super().__init__(message)
+        self.refused = refused
 
 
 @dataclass
@@ -137,9 +144,9 @@ def run_scenario(sc: Scenario, out_dir: Path, progress=None) -> Outcome:
         except SimulationError as exc:
             write_csv(tmp / "timeseries.csv", exc.result.names, exc.result.data)
             kept = f" ({len(exc.result.data)} rows kept in {failed})" if len(exc.result.data) else ""
-            raise RunError(f"scenario {sc.name!r} ({sc.path}): {exc}{kept}") from None
+            raise RunError(f"scenario {sc.name!r} ({sc.path}): {exc}{kept}", refused=not len(exc.result.data)) from None
         except (FmuError, SspError, ScenarioError, ValueError) as exc:
-            raise RunError(f"scenario {sc.name!r} ({sc.path}): {exc}") from None
+            raise RunError(f"scenario {sc.name!r} ({sc.path}): {exc}", refused=True) from None
         wall = time.perf_counter() - t0
         write_csv(tmp / "timeseries.csv", result.names, result.data)
         m = run_metrics(sc, result, wall)
@@ -248,27 +255,48 @@ def load_suite(name_or_path: str) -> list:
     return out
 
 
-def run_suite(name_or_path: str, out_dir: Path = RESULTS, echo=print) -> Path:
+def run_suite(name_or_path: str, out_dir: Path = RESULTS, echo=print, workers: int | None = None,
+              show=None) -> Path:
+    """Run a suite into out_dir/<suite name>/: every run, then table.md, summary.json, overview.png.
+
+    echo gets one line per finished run (a usmforce.progress.Reporter also draws the progress of the
+    run in hand on a terminal); show gets the tables (default: echo). workers: run the runs in that
+    many local worker processes (usmforce.batch's executor), with the same results as one at a time.
+    Raises RunError after all runs if any failed (the table and summary are written first)."""
+    show = show or echo
     parts = load_suite(name_or_path)
     suite_dir = Path(out_dir) / Path(name_or_path).stem
     suite_dir.mkdir(parents=True, exist_ok=True)
-    total = sum(len(r) for _, _, r in parts)
-    done, failed, rows = 0, 0, []
+    flat = [(title, table, run_id, row, sc) for title, table, runs in parts for run_id, row, sc in runs]
+    total = len(flat)
+    results = {}                       # index -> (metrics, error)
     t_start = time.perf_counter()
-    for title, table, runs in parts:
-        for run_id, row, sc in runs:
-            done += 1
+
+    def report(i, metrics, wall, err):
+        k = len(results)
+        run_id = flat[i][2]
+        eta = (time.perf_counter() - t_start) / k * (total - k)
+        if err is None:
+            m = metrics["measured"]
+            echo(f"[{k}/{total}] {run_id:<28} e_rms {_mn(m['e_rms'])} mN  e_max {_mn(m['e_max'])} mN  "
+                 f"({wall:.1f} s, ETA {eta:.0f} s)")
+        else:
+            echo(f"[{k}/{total}] {run_id:<28} FAILED: {err}")
+
+    if workers:
+        _suite_parallel(flat, suite_dir, workers, results, report, echo)
+    else:
+        draw = getattr(echo, "callback", None)
+        for i, (_, _, run_id, _, sc) in enumerate(flat):
             try:
-                o = run_scenario(sc, suite_dir)
-                m = o.metrics["measured"]
-                rate = (time.perf_counter() - t_start) / done
-                echo(f"[{done}/{total}] {run_id:<28} e_rms {m['e_rms']:.4f} N  e_max {m['e_max']:.4f} N  "
-                     f"({o.wall:.1f} s, ETA {rate * (total - done):.0f} s)")
-                rows.append((title, table, run_id, row, sc, o.metrics, None))
+                o = run_scenario(sc, suite_dir, progress=draw(f"[{i + 1}/{total}] {run_id}") if draw else None)
+                results[i] = (o.metrics, None)
+                report(i, o.metrics, o.wall, None)
             except RunError as exc:
-                failed += 1
-                echo(f"[{done}/{total}] {run_id:<28} FAILED: {exc}")
-                rows.append((title, table, run_id, row, sc, None, str(exc)))
+                results[i] = (None, str(exc))
+                report(i, None, 0.0, str(exc))
+    rows = [(title, table, run_id, row, sc, *results[i]) for i, (title, table, run_id, row, sc) in enumerate(flat)]
+    failed = sum(1 for r in rows if r[5] is None)
     md = suite_table(rows)
     (suite_dir / "table.md").write_text(md)
     summary = [{"suite": t, "paper_table": tb, "id": i, "row": r, "metrics": m, "error": e}
@@ -276,38 +304,176 @@ def run_suite(name_or_path: str, out_dir: Path = RESULTS, echo=print) -> Path:
     (suite_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     from .plots import suite_overview
     suite_overview(suite_dir, [(i, sc) for _, _, i, _, sc, m, _ in rows if m is not None], suite_dir / "overview.png")
-    echo(md)
-    echo(f"{done - failed} of {total} runs done, {failed} failed; results in {suite_dir}")
+    show(md)
+    echo(f"{total - failed} of {total} runs done, {failed} failed; results in {suite_dir}")
     if failed:
         raise RunError(f"{failed} of {total} runs failed (see the table and each run's error.json)")
     return suite_dir
 
 
-def _fmt(v):
-    return "-" if v is None else f"{v:.4f}"
+def _suite_parallel(flat, suite_dir: Path, workers: int, results: dict, report, echo) -> None:
+    """The suite's runs through usmforce.batch's local executor; each finished run is written at once,
+    as run_scenario writes it (folder renamed into place; a failed run into <id>.failed/)."""
+    from .api import _scenario_table
+    from .batch import LocalExecutor, _write_folder, task_fmu
+    items = []
+    for i, (_, _, run_id, _, sc) in enumerate(flat):
+        table = _scenario_table(sc)
+        if from_dict(json.loads(json.dumps(table)), f"run {run_id}", name=run_id) != sc:  # pragma: no cover
+            raise RuntimeError(f"run {run_id}: its scenario does not survive the trip to a worker")
+        items.append((i, (run_id, table)))
+    ex = LocalExecutor(workers, None)
+    echo(f"  on {ex.description}")
+    try:
+        for i, res, err in ex.imap(task_fmu, items):
+            run_id = flat[i][2]
+            if err is None and not res["ok"]:
+                err = res["error"]
+            files = dict(res["files"]) if res is not None else {}
+            if err is None:
+                _write_folder(suite_dir, run_id, files)
+                shutil.rmtree(suite_dir / f"{run_id}.failed", ignore_errors=True)
+                results[i] = (res["metrics"], None)
+                report(i, res["metrics"], res["wall_s"], None)
+            else:
+                files["error.json"] = (json.dumps({"scenario": run_id, "error": err}, indent=2) + "\n").encode()
+                _write_folder(suite_dir, f"{run_id}.failed", files)
+                results[i] = (None, err)
+                report(i, None, 0.0, err)
+    finally:
+        ex.close()
+
+
+# -- suite tables: mN, three significant figures, controllers x frequencies, the paper beside -------
+MODE_LABEL = {"gauss-seidel": "GS", "jacobi": "Jacobi"}
+
+
+def _mn(v) -> str:
+    """A force in N as mN with three significant figures (100 mN and more: whole mN)."""
+    if v is None:
+        return "-"
+    x = v * 1e3
+    return f"{x:.0f}" if abs(x) >= 100 else f"{x:#.3g}"
+
+
+def _paper_mn(v) -> str:
+    return "-" if v is None else f"{v * 1e3:.3g}"
+
+
+def _hz(f) -> str:
+    return f"{f:g}"
+
+
+def _base_id(run_id: str, mode: str) -> str:
+    suffix = MODE_SUFFIX.get(mode, "")
+    return run_id[:-len(suffix)] if suffix and run_id.endswith(suffix) else run_id
 
 
 def suite_table(rows) -> str:
-    lines = []
-    current = None
+    """The suite's tables as markdown (rows: (title, paper table, id, row, Scenario, metrics|None, error|None)).
+
+    Per part of the suite: a tracking table, one line per row label (the paper table's row, e.g.
+    the controller; else the run id without its master-order suffix), columns e_rms and e_max [mN]
+    for each master order over the part's reference frequencies, the paper's values beside; runs
+    with a settle band (contact, Fig. 7) go to a contact table instead: overshoot [mN] and settling
+    time [s] per master order. "failed" marks a failed run, "-" a combination not run."""
+    parts = {}
     for title, table, run_id, row, sc, m, err in rows:
-        if title != current:
-            current = title
-            lines += ["", f"### {title}", "",
-                      "| run | e_rms [N] | paper e_rms | e_max [N] | paper e_max | e_rms true [N] | u_rms [V] |",
-                      "|---|---|---|---|---|---|---|"]
-        freq = sc.overrides.get("reference", {}).get("frequency")
-        p_rms = paper.lookup(table, row, "e_rms", freq) if table and row else None
-        p_max = paper.lookup(table, row, "e_max", freq) if table and row else None
-        if m is None:
-            lines.append(f"| {run_id} | failed | {_fmt(p_rms)} | | {_fmt(p_max)} | | |")
-            continue
-        line = (f"| {run_id} | {_fmt(m['measured']['e_rms'])} | {_fmt(p_rms)} | {_fmt(m['measured']['e_max'])} | "
-                f"{_fmt(p_max)} | {_fmt(m['true']['e_rms'])} | {_fmt(m['effort']['u_rms'])} |")
-        lines.append(line)
-        if "contact" in m:
-            c = m["contact"]
-            settle = "never" if c.get("settling_time") is None else f"{c['settling_time']:.3f} s"
-            lines.append(f"|   contact: overshoot {_fmt(c['overshoot'])} N, settled (band +/-{c.get('band')} N) at "
-                         f"{settle}, first contact at {_fmt(c['contact_time'])} s | | | | | | |")
-    return "\n".join(lines).lstrip() + "\n"
+        parts.setdefault(title, (table, []))[1].append((run_id, row, sc, m, err))
+    out = []
+    for title, (table, runs) in parts.items():
+        out += ["", f"### {title}", ""]
+        tracking = [r for r in runs if r[2].settle_band is None]
+        contact = [r for r in runs if r[2].settle_band is not None]
+        if tracking:
+            out += _tracking_table(table, tracking)
+        if contact:
+            if tracking:
+                out.append("")
+            out += _contact_table(contact)
+    return "\n".join(out).lstrip() + "\n"
+
+
+def _by_variant(runs) -> bool:
+    """No paper rows, and one run id per controller: the controller names the row."""
+    if any(row is not None for _, row, _, _, _ in runs):
+        return False
+    pairs = {(_base_id(run_id, sc.mode), sc.variant if sc.controller_fmu is None else None) for run_id, _, sc, _, _ in runs}
+    ids, variants = {i for i, _ in pairs}, {v for _, v in pairs}
+    return None not in variants and len(ids) == len(variants) == len(pairs)
+
+
+def _layout(runs):
+    labels, modes, freqs, cells = [], [], [], {}
+    variant_rows = _by_variant(runs)
+    for run_id, row, sc, m, err in runs:
+        label = row or (sc.variant if variant_rows else _base_id(run_id, sc.mode))
+        f = sc.overrides.get("reference", {}).get("frequency")
+        for lst, v in ((labels, label), (modes, sc.mode), (freqs, f)):
+            if v not in lst:
+                lst.append(v)
+        cells[(label, sc.mode, f)] = (m, err)
+    modes.sort(key=lambda md: list(MODE_LABEL).index(md) if md in MODE_LABEL else 99)
+    if all(f is not None for f in freqs):
+        freqs.sort()
+    return labels, modes, freqs, cells
+
+
+def _first_col(runs) -> str:
+    rows_are_variants = all(row is not None and row == sc.variant for _, row, sc, _, _ in runs)
+    return "controller" if rows_are_variants or _by_variant(runs) else "run"
+
+
+def _tracking_table(table, runs) -> list:
+    labels, modes, freqs, cells = _layout(runs)
+    fr = " / ".join(f"{_hz(f)}" for f in freqs if f is not None)
+    span = f" {fr} Hz" if fr and len(freqs) > 1 else (f" {fr} Hz" if fr else "")
+    has_paper = bool(table) and any(paper.lookup(table, lab, "e_rms", f) is not None for lab in labels for f in freqs)
+    head = [_first_col(runs)]
+    for metric in ("e_rms", "e_max"):
+        head += [f"{metric} {MODE_LABEL.get(md, md)}{span} [mN]" for md in modes]
+        if has_paper:
+            head.append("paper")
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for lab in labels:
+        cols = [lab]
+        for metric in ("e_rms", "e_max"):
+            for md in modes:
+                vals = []
+                for f in freqs:
+                    m, err = cells.get((lab, md, f), (None, None))
+                    vals.append("failed" if err is not None else "-" if m is None else _mn(m["measured"][metric]))
+                cols.append(" / ".join(vals))
+            if has_paper:
+                cols.append(" / ".join(_paper_mn(paper.lookup(table, lab, metric, f)) for f in freqs))
+        lines.append("| " + " | ".join(cols) + " |")
+    return lines
+
+
+def _contact_table(runs) -> list:
+    labels, modes, freqs, cells = _layout(runs)
+    band = runs[0][2].settle_band
+    head = [_first_col(runs)]
+    head += [f"overshoot {MODE_LABEL.get(md, md)} [mN]" for md in modes]
+    head += [f"settling time {MODE_LABEL.get(md, md)} [s] (band +/-{_mn(band)} mN)" for md in modes]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for lab in labels:
+        cols = [lab]
+        for what in ("overshoot", "settling_time"):
+            for md in modes:
+                vals = []
+                for f in freqs:
+                    m, err = cells.get((lab, md, f), (None, None))
+                    if err is not None:
+                        vals.append("failed")
+                    elif m is None or "contact" not in m:
+                        vals.append("-")
+                    elif what == "overshoot":
+                        c = m["contact"]
+                        vals.append("no contact" if c.get("contact_time") is None else _mn(c["overshoot"]))
+                    else:
+                        st = m["contact"].get("settling_time")
+                        vals.append("not settled" if st is None else f"{st:.3f}")
+                cols.append(" / ".join(vals))
+        lines.append("| " + " | ".join(cols) + " |")
+    return lines

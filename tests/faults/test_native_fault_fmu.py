@@ -124,7 +124,7 @@ def run_fault(healthy, fmu, mode: int, label: str):
                             f'mode = {mode}\n')
     tmp = d / f"tmp_{label}"
     p = cli("run", sc, "--out", out, tmpdir=tmp)
-    assert p.returncode == 2, p.stderr
+    assert p.returncode == 3, p.stderr   # failed while simulating (docs/errors.md)
     err = one_clear_line(p.stderr)
     assert str(sc) in err                                   # names the scenario file
     assert leftovers(tmp) == []                             # every temporary folder removed

@@ -54,7 +54,7 @@ def run_fault(healthy, kind_fmu, label, body="", system=None):
     sc = scenario(d, label, text)
     tmp = d / f"tmp_{label}"
     p = cli("run", sc, "--out", out, tmpdir=tmp)
-    assert p.returncode == 2
+    assert p.returncode == 3   # failed while simulating (docs/errors.md, exit codes)
     err = one_clear_line(p.stderr)
     assert str(sc) in err                                  # names the scenario file
     assert leftovers(tmp) == []                            # every temporary folder removed
@@ -111,7 +111,7 @@ def test_force_beyond_the_sensor_range_is_reported_as_diverged(tmp_path):
     # BCITSMC tracks 0.05 .. 0.15 N; a 0.08 N sensor range is left on the way up
     sc = scenario(tmp_path, "overrange", "[plant]\nf_range = 0.08\n")
     p = cli("run", sc, "--out", tmp_path / "res", tmpdir=tmp_path / "tmp")
-    assert p.returncode == 2
+    assert p.returncode == 3   # failed while simulating (docs/errors.md, exit codes)
     err = one_clear_line(p.stderr)
     assert "FMU 'plant' (USMPlant.fmu)" in err and "diverged: contact force f = 0.08" in err
     assert "beyond the sensor range +/- 0.08 N" in err

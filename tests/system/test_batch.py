@@ -118,9 +118,10 @@ def test_a_failing_run_is_recorded_and_the_others_finish(tmp_path, capsys):
     # rho must lie in (0, 1) (controller_fmu.bcitsmc): the FMU rejects 1.5 at instantiation
     sweep = _sweep(tmp_path, '"controller.rho" = [0.5, 1.5, 0.7]')
     out = tmp_path / "out"
-    assert main(["batch", str(sweep), "--out", str(out), "--workers", "2"]) == 2
-    err = capsys.readouterr().err
-    assert "1 of 3 runs failed" in err and len(err.strip().splitlines()) == 1
+    assert main(["batch", str(sweep), "--out", str(out), "--workers", "2"]) == 3   # some runs failed
+    err = capsys.readouterr().err   # progress lines, then the one error line
+    errors = [x for x in err.strip().splitlines() if x.startswith("usmforce batch: error:")]
+    assert len(errors) == 1 and "1 of 3 runs failed" in errors[0] and err.strip().splitlines()[-1] == errors[0]
     runs = {r.params["controller.rho"]: r.id for r in load_sweep(sweep).runs}
     bad = out / "runs" / f"{runs[1.5]}.failed" / "error.json"
     assert "rho" in json.loads(bad.read_text())["error"]

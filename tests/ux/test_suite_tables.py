@@ -1,0 +1,129 @@
+"""Suite tables (mN, 3 significant figures, controllers x frequencies, GS and Jacobi side by side,
+the paper beside, contact in its own table) and `suite --workers` equal to a sequential suite."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from usmforce.cli import main
+from usmforce.run import read_csv, run_suite
+
+ROOT = Path(__file__).resolve().parents[2]
+# the paper's Table II values in mN (Liang et al., IROS 2020; docs/paper-results.md)
+PAPER_RMS = {"BCITSMC": ("1.6", "1.7"), "PIDC": ("7.1", "10.8")}    # 0.5 / 1 Hz
+PAPER_MAX = {"BCITSMC": ("4.5", "5.7"), "PIDC": ("14.1", "25.7")}
+
+
+def _suite(tmp: Path) -> Path:
+    (tmp / "contact.toml").write_text(
+        f'title = "mini contact"\nbase = "{ROOT}/scenarios/paper/fig7_contact.toml"\n'
+        'modes = ["gauss-seidel", "jacobi"]\n'
+        '[[runs]]\nid = "c_BCITSMC"\nvariant = "BCITSMC"\nstop_time = 0.6\nmetrics_window = [0.3, 0.6]\n'
+        '[[runs]]\nid = "c_PIDC"\nvariant = "PIDC"\nstop_time = 0.6\nmetrics_window = [0.3, 0.6]\n')
+    runs = "".join(f'[[runs]]\nid = "t_{v}_{f}Hz"\nrow = "{v}"\nvariant = "{v}"\nreference = {{ frequency = {f} }}\n'
+                   for v in ("BCITSMC", "PIDC") for f in (0.5, 1.0))
+    path = tmp / "mini.toml"
+    path.write_text(f'title = "mini Table II"\nbase = "{tmp}/short.toml"\nincludes = ["contact"]\n'
+                    'modes = ["gauss-seidel", "jacobi"]\npaper_table = "table2"\n' + runs)
+    (tmp / "short.toml").write_text(f'base = "{ROOT}/scenarios/paper/base.toml"\nstop_time = 0.6\n'
+                                    'metrics_window = [0.3, 0.6]\n')
+    return path
+
+
+def _mn(v):  # written out again here, independent of usmforce.run._mn
+    x = v * 1000.0
+    if abs(x) >= 100:
+        return str(int(round(x)))
+    s = f"{x:.{2 - int(np.floor(np.log10(abs(x))))}f}" if x != 0 else "0.00"
+    return s
+
+
+@pytest.fixture(scope="module")
+def sequential(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("suite")
+    suite = _suite(tmp)
+    lines = []
+    run_suite(str(suite), tmp / "seq", echo=lines.append)
+    return tmp, suite, tmp / "seq" / "mini", lines
+
+
+def _metrics(d: Path, rid: str) -> dict:
+    m = json.loads((d / rid / "metrics.json").read_text())
+    # the metrics are what the time series say (computed here from the CSV)
+    names, data = read_csv(d / rid / "timeseries.csv")
+    t = data[:, 0]
+    w = (t >= m["window"][0] - 1e-12) & (t <= m["window"][1] + 1e-12)
+    e = data[w, names.index("plant.f")] - data[w, names.index("reference.f_ref")]
+    assert m["measured"]["e_rms"] == pytest.approx(np.sqrt(np.mean(e ** 2)), rel=1e-12)
+    assert m["measured"]["e_max"] == pytest.approx(np.max(np.abs(e)), rel=1e-12)
+    return m
+
+
+def test_tracking_table_layout_and_values(sequential):
+    _, _, d, _ = sequential
+    md = (d / "table.md").read_text()
+    lines = md.splitlines()
+    i = lines.index("### mini Table II")
+    head = lines[i + 2]
+    assert head == ("| controller | e_rms GS 0.5 / 1 Hz [mN] | e_rms Jacobi 0.5 / 1 Hz [mN] | paper | "
+                    "e_max GS 0.5 / 1 Hz [mN] | e_max Jacobi 0.5 / 1 Hz [mN] | paper |")
+    assert lines[i + 3] == "|---|---|---|---|---|---|---|"
+    for k, v in enumerate(("BCITSMC", "PIDC")):
+        cells = [c.strip() for c in lines[i + 4 + k].strip("|").split("|")]
+        want = [v]
+        for metric, paper in (("e_rms", PAPER_RMS), ("e_max", PAPER_MAX)):
+            for suffix in ("", "_jacobi"):
+                want.append(" / ".join(_mn(_metrics(d, f"t_{v}_{f}Hz{suffix}")["measured"][metric])
+                                       for f in (0.5, 1.0)))
+            want.append(" / ".join(paper[v]))
+        assert cells == want
+    # Gauss-Seidel and Jacobi really are different runs
+    a = _metrics(d, "t_BCITSMC_0.5Hz")["measured"]["e_rms"]
+    assert a != _metrics(d, "t_BCITSMC_0.5Hz_jacobi")["measured"]["e_rms"]
+
+
+def test_contact_metrics_have_their_own_table(sequential):
+    _, _, d, _ = sequential
+    lines = (d / "table.md").read_text().splitlines()
+    i = lines.index("### mini contact")
+    assert lines[i + 2] == ("| controller | overshoot GS [mN] | overshoot Jacobi [mN] | settling time GS [s] "
+                            "(band +/-5.00 mN) | settling time Jacobi [s] (band +/-5.00 mN) |")
+    for k, v in enumerate(("BCITSMC", "PIDC")):
+        cells = [c.strip() for c in lines[i + 4 + k].strip("|").split("|")]
+        want = [v]
+        cs = [json.loads((d / f"c_{v}{s}" / "metrics.json").read_text())["contact"] for s in ("", "_jacobi")]
+        want += [_mn(c["overshoot"]) for c in cs]
+        want += ["not settled" if c["settling_time"] is None else f"{c['settling_time']:.3f}" for c in cs]
+        assert cells == want
+    assert "contact:" not in "\n".join(lines) and "never" not in "\n".join(lines)   # no fake rows any more
+
+
+def test_progress_lines_in_mN(sequential):
+    _, _, d, lines = sequential
+    m = _metrics(d, "t_PIDC_1.0Hz")["measured"]
+    line = next(x for x in lines if " t_PIDC_1.0Hz " in x)
+    assert f"e_rms {_mn(m['e_rms'])} mN  e_max {_mn(m['e_max'])} mN" in line
+    assert line.startswith("[") and "/12]" in line
+
+
+def test_suite_workers_give_the_sequential_results_and_print_table_md(sequential, tmp_path, capsys):
+    tmp, suite, seq, _ = sequential
+    assert main(["suite", str(suite), "--out", str(tmp_path), "--workers", "2"]) == 0
+    out, err = capsys.readouterr()
+    par = tmp_path / "mini"
+    md = (par / "table.md").read_text()
+    assert out == md + "\n"                              # stdout: exactly the table.md text
+    assert md == (seq / "table.md").read_text()          # same numbers as one at a time
+    assert "\r" not in err and sum(" mN  e_max " in x for x in err.splitlines()) == 12   # a line per run, stderr
+    ids = sorted(p.name for p in seq.iterdir() if p.is_dir())
+    assert ids == sorted(p.name for p in par.iterdir() if p.is_dir()) and len(ids) == 12
+    for rid in ids:
+        assert (par / rid / "timeseries.csv").read_bytes() == (seq / rid / "timeseries.csv").read_bytes(), rid
+        a, b = (json.loads((x / rid / "metrics.json").read_text()) for x in (seq, par))
+        for k in ("wall_time_s", "real_time_factor"):
+            a.pop(k), b.pop(k)
+        assert a == b, rid
+        assert (par / rid / "provenance.json").is_file() and (par / rid / "columns.json").is_file()
