@@ -8,6 +8,7 @@ to that prefix. The sources themselves use only the `from X import Y` form for p
 """
 from __future__ import annotations
 
+import hashlib
 import re
 import struct
 import tempfile
@@ -91,17 +92,87 @@ def fix_teardown(elf: bytes, label: str) -> bytes:
     return elf[:off + 4] + bytes([_RET]) + elf[off + 5:]
 
 
+# Reproducible builds: the same sources give byte-identical FMUs. pythonfmu stamps every build
+# with a fresh uuid1 GUID, the current time and the files' modification times; the build rewrites
+# the archive it made:
+# - entries in name order (modelDescription.xml first), each with the zip timestamp ZIP_DATE,
+#   permissions 0644 and the entry's own compression;
+# - modelDescription.xml: generationDateAndTime = build_time() (SOURCE_DATE_EPOCH if set, else the
+#   time of the git commit HEAD, else ZIP_DATE), version = the usmforce version, and
+#   guid = the UUID made of the first 16 bytes of the sha256 of the archive's content with the
+#   GUID left empty (every entry's name and bytes, in order; see content_guid).
+ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+_GUID = re.compile(rb'guid="[^"]*"')
+_DATE = re.compile(rb'generationDateAndTime="[^"]*"')
+
+
+def build_time() -> str:
+    """The generationDateAndTime of every FMU of a build (FMI 2.0 form YYYY-MM-DDThh:mm:ssZ)."""
+    import datetime
+    import os
+    import subprocess
+    epoch = os.environ.get("SOURCE_DATE_EPOCH")
+    if epoch is None:
+        try:
+            p = subprocess.run(["git", "-C", str(ROOT), "log", "-1", "--format=%ct"], capture_output=True, text=True,
+                               timeout=10)
+            epoch = p.stdout.strip() if p.returncode == 0 and p.stdout.strip() else None
+        except (OSError, subprocess.SubprocessError):
+            epoch = None
+    if epoch is None:
+        return "%04d-%02d-%02dT%02d:%02d:%02dZ" % ZIP_DATE
+    t = datetime.datetime.fromtimestamp(int(epoch), datetime.timezone.utc)
+    return t.strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
+def content_guid(entries) -> str:
+    """The GUID of an FMU from its entries [(name, bytes)] (modelDescription.xml with guid="")."""
+    import uuid
+    h = hashlib.sha256()
+    for name, data in entries:
+        if name == "modelDescription.xml":
+            data = _GUID.sub(b'guid=""', data, count=1)
+        h.update(name.encode() + b"\0" + str(len(data)).encode() + b"\0" + data)
+    return "{" + str(uuid.UUID(bytes=h.digest()[:16], version=4)) + "}"
+
+
+def _model_description(data: bytes, version: str, stamp: str) -> bytes:
+    data = _DATE.sub(f'generationDateAndTime="{stamp}"'.encode(), data, count=1)
+    if re.search(rb'<fmiModelDescription[^>]*\sversion="', data) is None:
+        data = data.replace(b"<fmiModelDescription ", f'<fmiModelDescription version="{version}" '.encode(), 1)
+    return data
+
+
 def _fix_fmu_binaries(fmu: Path, model: str) -> None:
-    """Rewrite the FMU archive with its linux64 binary fixed (entries, order and compression kept)."""
+    """Rewrite the FMU archive: its linux64 binary fixed, reproducible (see ZIP_DATE, content_guid)."""
+    from . import __version__
     name = f"binaries/linux64/{model}.so"
     with zipfile.ZipFile(fmu) as zf:
-        items = [(info, zf.read(info)) for info in zf.infolist()]
-    if name not in {info.filename for info, _ in items}:
+        items = {info.filename: (info, zf.read(info)) for info in zf.infolist() if not info.is_dir()}
+    if name not in items:
         raise RuntimeError(f"{fmu}: no {name} in the FMU pythonfmu built")
+    if "modelDescription.xml" not in items:
+        raise RuntimeError(f"{fmu}: no modelDescription.xml in the FMU pythonfmu built")
+    order = ["modelDescription.xml"] + sorted(n for n in items if n != "modelDescription.xml")
+    entries = []
+    for n in order:
+        info, data = items[n]
+        if n == name:
+            data = fix_teardown(data, f"{fmu.name}:{name}")
+        elif n == "modelDescription.xml":
+            data = _model_description(data, __version__, build_time())
+        entries.append((n, data, info.compress_type))
+    guid = content_guid([(n, d) for n, d, _ in entries]).encode()
     tmp = fmu.with_suffix(".fmu.tmp")
     with zipfile.ZipFile(tmp, "w") as out:
-        for info, data in items:
-            out.writestr(info, fix_teardown(data, f"{fmu.name}:{name}") if info.filename == name else data)
+        for n, data, compress in entries:
+            if n == "modelDescription.xml":
+                data = _GUID.sub(b'guid="' + guid + b'"', data, count=1)
+            info = zipfile.ZipInfo(n, date_time=ZIP_DATE)
+            info.compress_type = compress
+            info.external_attr = 0o644 << 16
+            info.create_system = 3
+            out.writestr(info, data)
     tmp.replace(fmu)
 
 

@@ -88,7 +88,8 @@ class Var:
         bad_lo = self.lo is not None and (v < self.lo or (self.lo_open and v == self.lo))
         bad_hi = self.hi is not None and (v > self.hi or (self.hi_open and v == self.hi))
         if bad_lo or bad_hi:
-            return f"{self.name} = {v!r} {self.unit} is outside its admissible range {self.admissible()}"
+            unit = f" {self.unit}" if self.unit and self.unit != "1" else ""  # no "rho = 1.5 1 is ..."
+            return f"{self.name} = {v!r}{unit} is outside its admissible range {self.admissible()}"
         return None
 
 

@@ -35,11 +35,11 @@ def raw_get(inst: FmuInstance, name: str) -> float:
 
 BAD_PARAMETERS = [
     ("USMPlant", "m", -1.0, "m = -1.0 kg is outside its admissible range (0, inf)"),
-    ("USMPlant", "n", 0.5, "n = 0.5 1 is outside its admissible range [1, inf)"),
+    ("USMPlant", "n", 0.5, "n = 0.5 is outside its admissible range [1, inf)"),
     ("USMPlant", "h_max", 0.01, "h_max = 0.01 s is outside its admissible range (0, 0.001]"),
     ("USMPlant", "x_max", math.nan, "x_max = nan is not finite"),
-    ("BCITSMC", "rho", 1.5, "rho = 1.5 1 is outside its admissible range (0, 1)"),
-    ("ITSMC", "rho", 1.0, "rho = 1.0 1 is outside its admissible range (0, 1)"),
+    ("BCITSMC", "rho", 1.5, "rho = 1.5 is outside its admissible range (0, 1)"),
+    ("ITSMC", "rho", 1.0, "rho = 1.0 is outside its admissible range (0, 1)"),
     ("PIDC", "K_D", -50.0, "K_D = -50.0 V.s/m is outside its admissible range [0, inf)"),
     ("SMCC", "u_max", math.inf, "u_max = inf is not finite"),
 ]
@@ -61,7 +61,7 @@ def test_invalid_parameter_is_refused_with_a_logged_reason(model, name, value, r
 
 def test_the_wrapper_reports_the_fmus_reason():
     with pytest.raises(FmuError, match=r"FMU 'dut' \(BCITSMC.fmu\): setting rho = 1.5 failed; FMU says: "
-                                       r"dut: invalid parameter: rho = 1.5 1 is outside its admissible range \(0, 1\)"):
+                                       r"dut: invalid parameter: rho = 1.5 is outside its admissible range \(0, 1\)"):
         with FmuInstance(fmu_path("BCITSMC"), "dut") as inst:
             inst.set({"rho": 1.5})
     assert inst.fatal and inst._tmp is None

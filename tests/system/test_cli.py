@@ -58,7 +58,7 @@ BAD = [
     ("variant", 'variant = "LQR"\n', "unknown controller variant 'LQR'"),
     ("override", "[plant]\nmass = 1.0\n", "override plant.mass: USMPlant.fmu has no parameter 'mass'"),
     ("bad_value", "[plant]\nm = -0.05\n", "m = -0.05 kg is outside its admissible range"),
-    ("bad_n", "[plant]\nn = 0.5\n", "n = 0.5 1 is outside its admissible range"),
+    ("bad_n", "[plant]\nn = 0.5\n", "n = 0.5 is outside its admissible range"),
     ("set", '[parameter_sets]\nplant = ["membrane_9layer"]\n', "parameter set 'membrane_9layer'"),
     ("shape", '[reference]\nshape = "sine"\n', "unknown shape 'sine'"),
 ]
