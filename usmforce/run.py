@@ -152,8 +152,9 @@ def run_scenario(sc: Scenario, out_dir: Path, progress=None) -> Outcome:
         m = run_metrics(sc, result, wall)
         (tmp / "metrics.json").write_text(json.dumps(m, indent=2) + "\n")
         write_provenance(tmp, sc, result)
-        from .plots import force_plot
-        force_plot(result, tmp / "force.png", title=sc.name, window=sc.metrics_window)
+        from .plots import contact_zoom, force_plot
+        zoom = contact_zoom(m, sc.stop_time) if sc.settle_band is not None else None
+        force_plot(result, tmp / "force.png", title=sc.name, window=sc.metrics_window, zoom=zoom)
     except RunError as exc:
         (tmp / "error.json").write_text(json.dumps({"scenario": sc.name, "error": str(exc)}, indent=2) + "\n")
         _replace(tmp, failed)
@@ -426,6 +427,8 @@ def _first_col(runs) -> str:
 
 def _tracking_table(table, runs) -> list:
     labels, modes, freqs, cells = _layout(runs)
+    order = list({"table1": paper.TABLE1, "table2": paper.TABLE2}.get(table or "", {}))
+    labels.sort(key=lambda lab: order.index(lab) if lab in order else len(order))   # the paper's row order
     fr = " / ".join(f"{_hz(f)}" for f in freqs if f is not None)
     span = f" {fr} Hz" if fr and len(freqs) > 1 else (f" {fr} Hz" if fr else "")
     has_paper = bool(table) and any(paper.lookup(table, lab, "e_rms", f) is not None for lab in labels for f in freqs)
@@ -445,7 +448,8 @@ def _tracking_table(table, runs) -> list:
                     vals.append("failed" if err is not None else "-" if m is None else _mn(m["measured"][metric]))
                 cols.append(" / ".join(vals))
             if has_paper:
-                cols.append(" / ".join(_paper_mn(paper.lookup(table, lab, metric, f)) for f in freqs))
+                pv = [paper.lookup(table, lab, metric, f) for f in freqs]
+                cols.append("-" if all(v is None for v in pv) else " / ".join(_paper_mn(v) for v in pv))
         lines.append("| " + " | ".join(cols) + " |")
     return lines
 

@@ -71,7 +71,7 @@ def test_tracking_table_layout_and_values(sequential):
     assert head == ("| controller | e_rms GS 0.5 / 1 Hz [mN] | e_rms Jacobi 0.5 / 1 Hz [mN] | paper | "
                     "e_max GS 0.5 / 1 Hz [mN] | e_max Jacobi 0.5 / 1 Hz [mN] | paper |")
     assert lines[i + 3] == "|---|---|---|---|---|---|---|"
-    for k, v in enumerate(("BCITSMC", "PIDC")):
+    for k, v in enumerate(("PIDC", "BCITSMC")):     # the paper's row order
         cells = [c.strip() for c in lines[i + 4 + k].strip("|").split("|")]
         want = [v]
         for metric, paper in (("e_rms", PAPER_RMS), ("e_max", PAPER_MAX)):
@@ -127,3 +127,25 @@ def test_suite_workers_give_the_sequential_results_and_print_table_md(sequential
             a.pop(k), b.pop(k)
         assert a == b, rid
         assert (par / rid / "provenance.json").is_file() and (par / rid / "columns.json").is_file()
+
+
+def test_overview_is_a_grid_with_one_labelled_panel_per_run_pair(sequential):
+    import matplotlib.image as mpimg
+    _, _, d, _ = sequential
+    img = mpimg.imread(d / "overview.png")
+    h, w = img.shape[:2]
+    # 6 run pairs (GS + Jacobi in one panel) in a 4-column grid: 2 rows, wider than high
+    assert w > h and h < 900, (w, h)
+
+
+def test_plots_command_line(tmp_path):
+    import subprocess
+    import sys
+    p = subprocess.run([sys.executable, "-m", "usmforce.plots", "--help"], capture_output=True, text=True, timeout=60)
+    assert p.returncode == 0 and "usage: python -m usmforce.plots" in p.stdout and "Traceback" not in p.stderr
+    p = subprocess.run([sys.executable, "-m", "usmforce.plots", str(tmp_path / "missing"), str(tmp_path / "x.png")],
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2 and "no such results folder" in p.stderr and not (tmp_path / "x.png").exists()
+    p = subprocess.run([sys.executable, "-m", "usmforce.plots", str(tmp_path), str(tmp_path / "x.png")],
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2 and "no Table II run at 0.5Hz" in p.stderr and not (tmp_path / "x.png").exists()
