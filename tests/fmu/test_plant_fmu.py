@@ -135,7 +135,7 @@ def test_long_communication_steps_stay_stable(h):
 
 @pytest.mark.parametrize("name,value,needle", [
     ("m", -0.05, "m = -0.05 kg is outside"),
-    ("n", 0.5, "n = 0.5 1 is outside"),
+    ("n", 0.5, "n = 0.5 is outside"),
     ("c", float("nan"), "c = nan is not finite"),
     ("k_e", float("inf"), "k_e = inf is not finite"),
     ("h_max", 0.0, "h_max = 0.0 s is outside"),
