@@ -5,7 +5,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test build validate bench clean
+.PHONY: run test build validate bench robust clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -32,3 +32,6 @@ clean:
 
 bench: build
 	$(VENV)/bin/usmforce bench
+
+robust: build
+	$(VENV)/bin/usmforce robust

@@ -104,9 +104,9 @@ PARAMETERS = common_parameters(
 # the design values (kept for the analytic unit tests), then the gains tuned with the same
 # optimiser and budget as every law (docs/tuning.md)
 DESIGN_PARAMETERS = PARAMETERS
-PARAMETERS = tuned(PARAMETERS, {"k_1": 0.29222706808625465, "k_2": 0.01936164346617426, "rho": 0.5496624413117887, "xi_1": 702.6203164653366, "xi_2": 23.293004452963228, "lambda_1": 51.660199002572874, "lambda_2": 140.6169919227688, "gamma": 13826.806553572425, "K_s_max": 12.739623623198408},
-                   "usmforce tune BCITSMC --scenario training/scurve_0.75Hz --budget 1000 --start BCITSMC_design",
-                   0.002621459904627441, 0.001192090062780607)
+PARAMETERS = tuned(PARAMETERS, {"k_1": 0.2777418409351337, "k_2": 0.023945222928467364, "rho": 0.7754554808241161, "xi_1": 579.5772894692345, "xi_2": 13.628575165583596, "lambda_1": 40.92194093459257, "lambda_2": 30.00170077385339, "gamma": 26380.002329754687, "K_s_max": 12.74919163433921},
+                   "usmforce tune BCITSMC --budget 400 --start BCITSMC_design scenarios/tuned/nominal/BCITSMC.ssv --out scenarios/tuned/robust/BCITSMC.ssv",
+                   0.006512422613580291, 0.0013919237209050973, objective="robust training worst-case e_rms")
 
 VARIABLES = io_variables() + PARAMETERS
 

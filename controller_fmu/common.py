@@ -302,7 +302,8 @@ def common_parameters(**starts) -> tuple:
     return tuple(out)
 
 
-def tuned(table: tuple, values: dict, command: str, before: float, after: float) -> tuple:
+def tuned(table: tuple, values: dict, command: str, before: float, after: float,
+          objective: str = "training e_rms") -> tuple:
     """The table with tuned start values. Each tuned Var's source names the tuning command and the
     training objective before and after, and keeps the design value it replaced (docs/tuning.md)."""
     from dataclasses import replace
@@ -313,7 +314,7 @@ def tuned(table: tuple, values: dict, command: str, before: float, after: float)
     for v in table:
         if v.name in values:
             v = replace(v, start=float(values[v.name]),
-                        source=f"tuned: `{command}` (training e_rms {before * 1e3:.2f} -> {after * 1e3:.2f} mN); "
+                        source=f"tuned: `{command}` ({objective} {before * 1e3:.2f} -> {after * 1e3:.2f} mN); "
                                f"design value {v.start:g} ({v.source})")
         out.append(v)
     return tuple(out)

@@ -41,9 +41,9 @@ PARAMETERS = (
 # the design values (kept for the analytic unit tests), then the gains tuned with the same
 # optimiser and budget as every law (docs/tuning.md)
 DESIGN_PARAMETERS = PARAMETERS
-PARAMETERS = tuned(PARAMETERS, {"K_P": 456.80640588394107, "K_I": 27859.979622932187},
-                   "usmforce tune FPI --scenario training/scurve_0.75Hz --budget 1000 --start FPI_design",
-                   0.0032886812020490423, 0.0011484492175087486)
+PARAMETERS = tuned(PARAMETERS, {"K_P": 154.54178028026251, "K_I": 6878.140364911245},
+                   "usmforce tune FPI --budget 400 --start FPI_design scenarios/tuned/nominal/FPI.ssv --out scenarios/tuned/robust/FPI.ssv",
+                   0.10776567432510939, 0.10183702782847834, objective="robust training worst-case e_rms")
 
 VARIABLES = io_variables() + PARAMETERS
 

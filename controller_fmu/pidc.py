@@ -56,9 +56,9 @@ PARAMETERS = common_parameters(
 # the design values (kept for the analytic unit tests), then the gains tuned with the same
 # optimiser and budget as every law (docs/tuning.md)
 DESIGN_PARAMETERS = PARAMETERS
-PARAMETERS = tuned(PARAMETERS, {"K_P": 3713.132140780813, "K_I": 181409.8623218715, "K_D": 426.45460861030483},
-                   "usmforce tune PIDC --scenario training/scurve_0.75Hz --budget 1000 --start PIDC_design",
-                   0.002502563594782299, 0.002470622966831403)
+PARAMETERS = tuned(PARAMETERS, {"K_P": 10100.066580650302, "K_I": 62772.6783315652, "K_D": 197.95379638349448},
+                   "usmforce tune PIDC --budget 400 --start PIDC_design scenarios/tuned/nominal/PIDC.ssv --out scenarios/tuned/robust/PIDC.ssv",
+                   0.1026972486397242, 0.0025858536612436817, objective="robust training worst-case e_rms")
 
 VARIABLES = io_variables() + PARAMETERS
 

@@ -50,9 +50,9 @@ PARAMETERS = common_parameters(
 # the design values (kept for the analytic unit tests), then the gains tuned with the same
 # optimiser and budget as every law (docs/tuning.md)
 DESIGN_PARAMETERS = PARAMETERS
-PARAMETERS = tuned(PARAMETERS, {"k_s": 6.282880028352861, "d": 0.007532544158759745, "alpha": 0.12751688318087698},
-                   "usmforce tune SMCC --scenario training/scurve_0.75Hz --budget 1000 --start SMCC_design",
-                   0.0025295244774624906, 0.0024795185459872597)
+PARAMETERS = tuned(PARAMETERS, {"k_s": 3.8838507833386164, "d": 0.004942569191887991, "alpha": 0.19787654134734842},
+                   "usmforce tune SMCC --budget 400 --start SMCC_design scenarios/tuned/nominal/SMCC.ssv --out scenarios/tuned/robust/SMCC.ssv",
+                   0.2053668207640518, 0.0025815008431135608, objective="robust training worst-case e_rms")
 
 VARIABLES = io_variables() + PARAMETERS
 
