@@ -188,12 +188,14 @@ def build_archive(fmu_dir: Path, dest: Path = SSP_DIR) -> Path:
         shutil.copy2(fmu, res / fmu.name)
     archive = dest / ARCHIVE
     tmp = archive.with_suffix(".ssp.tmp")
+    entries = [(f, f.name) for f in sorted(dest.glob("*.ssd"))]
+    entries += [(f, f"resources/{f.name}") for f in sorted(res.iterdir()) if f.suffix in (".fmu", ".ssv")]
     with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
-        for f in sorted(dest.glob("*.ssd")):
-            zf.write(f, f.name)
-        for f in sorted(res.iterdir()):
-            if f.suffix in (".fmu", ".ssv"):
-                zf.write(f, f"resources/{f.name}")
+        for f, name in entries:  # fixed timestamps and modes: the same files give the same archive
+            info = zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            zf.writestr(info, f.read_bytes())
     tmp.replace(archive)
     return archive
 

@@ -57,3 +57,16 @@ def test_two_builds_are_byte_identical_and_the_guid_is_the_content_hash(tmp_path
                                                                            for m in MODELS)],
                        capture_output=True, text=True, timeout=120)
     assert v.returncode == 0, v.stdout + v.stderr
+
+
+def test_two_archives_of_the_same_files_are_byte_identical(tmp_path):
+    """The .ssp: the same SSDs, parameter sets and FMUs give the same bytes, whatever the files'
+    modification times."""
+    from usmforce.ssp import build_archive
+    fmus = ROOT / "fmus"
+    a = build_archive(fmus, tmp_path / "a")
+    b = build_archive(fmus, tmp_path / "b")
+    assert a.read_bytes() == b.read_bytes()
+    with zipfile.ZipFile(b) as zf:
+        assert {i.date_time for i in zf.infolist()} == {(1980, 1, 1, 0, 0, 0)}
+        assert "SystemStructure.ssd" in zf.namelist() and "resources/USMPlant.fmu" in zf.namelist()
