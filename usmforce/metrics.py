@@ -5,7 +5,8 @@ transient), e_rms = sqrt(mean(e^2)) and e_max = max |e|, on the measured force f
 experiment does) and on the true contact force f_true. Control effort: rms and max |u| and the
 mean absolute rate |du/dt| over the window. Contact (when a settle band is given): first contact
 time (f_true > 0), overshoot of f_true above the final reference value, and settling time: the
-first time after which |f_true - f_ref| stays within the band. Limits: the fraction of samples
+first time after which |f_true - f_ref| stays within the band, if it stays there for at least
+SETTLE_HOLD = 0.5 s before the run ends (else "not settled"). Limits: the fraction of samples
 at the actuator limit (|u| >= u_limit, the controller's u_max; 10 V unless the run says) over
 the window and over the last TAIL seconds of the run (a limit cycle keeps it high there), and
 the peak true force of the whole run.
@@ -43,12 +44,15 @@ def contact(t: np.ndarray, f_true: np.ndarray, f_ref: np.ndarray, band: float) -
     settled = None
     if outside.size == 0 or outside[-1] < len(t) - 1:
         settled = float(t[outside[-1] + 1]) if outside.size else float(t[0])
+        if settled > float(t[-1]) - SETTLE_HOLD + 1e-12:  # inside the band only for the last instants
+            settled = None
     return {"contact_time": float(t[k0]), "overshoot": float(max(0.0, np.max(f_true[k0:]) - target)),
             "settling_time": settled, "settling_after_contact": None if settled is None else settled - float(t[k0]),
             "target": target, "band": band}
 
 
 TAIL = 2.0          # s, the end of a run in which persisting saturation marks a limit cycle
+SETTLE_HOLD = 0.5   # s, how long the force must stay in its band before the run ends to count as settled
 U_LIMIT = 10.0      # V, PI M-663 analog driver command range (docs/parameter-sources.md)
 
 
