@@ -104,9 +104,9 @@ PARAMETERS = common_parameters(
 # the design values (kept for the analytic unit tests), then the gains tuned with the same
 # optimiser and budget as every law (docs/tuning.md)
 DESIGN_PARAMETERS = PARAMETERS
-PARAMETERS = tuned(PARAMETERS, {"k_1": 0.2777418409351337, "k_2": 0.023945222928467364, "rho": 0.7754554808241161, "xi_1": 579.5772894692345, "xi_2": 13.628575165583596, "lambda_1": 40.92194093459257, "lambda_2": 30.00170077385339, "gamma": 26380.002329754687, "K_s_max": 12.74919163433921},
-                   "usmforce tune BCITSMC --budget 400 --start BCITSMC_design scenarios/tuned/nominal/BCITSMC.ssv --out scenarios/tuned/robust/BCITSMC.ssv",
-                   0.006512422613580291, 0.0013919237209050973, objective="robust training worst-case e_rms")
+PARAMETERS = tuned(PARAMETERS, {"k_1": 0.05125607326714538, "k_2": 0.011471889336532898, "rho": 0.6862947180875629, "xi_1": 203.26022245415098, "xi_2": 13.853298585117061, "lambda_1": 156.29492469161295, "lambda_2": 113.59215914487375, "gamma": 343.0410803425366, "K_s_max": 11.001823470470216},
+                   "usmforce tune BCITSMC --budget 400 --start BCITSMC_design scenarios/tuned/nominal/BCITSMC.ssv scenarios/tuned/robust_round1/BCITSMC.ssv --out scenarios/tuned/robust/BCITSMC.ssv",
+                   0.11009887243087844, 0.0021837283591996937, objective="robust training worst-case e_rms")
 
 VARIABLES = io_variables() + PARAMETERS
 

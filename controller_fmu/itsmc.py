@@ -16,7 +16,7 @@ meaning (Lyapunov weight 1/(2 gamma)) as in BCITSMC's (33). Here K_s bounds |f_t
 
 The term Lambda de_p of (46) is not defined in the paper and does not follow from (19): on
 the manifold it acts as extra velocity damping (a disturbance of the reaching law of size
-m_n Lambda |de_p|). `Lambda` is kept as a parameter with design value 0 (the robust-tuned default is 16.8 1/s), 0 being the exact
+m_n Lambda |de_p|). `Lambda` is kept as a parameter with design value 0 (the robust-tuned default is 5.5 1/s), 0 being the exact
 reaching law derived from (19).
 
 rho: admissible (0, 1) for the reason given in controller_fmu.bcitsmc and docs/controllers.md.
@@ -69,9 +69,9 @@ PARAMETERS = common_parameters(
 # the design values (kept for the analytic unit tests), then the gains tuned with the same
 # optimiser and budget as every law (docs/tuning.md)
 DESIGN_PARAMETERS = PARAMETERS
-PARAMETERS = tuned(PARAMETERS, {"k_1": 0.0014565298218039, "k_2": 0.05098087695138224, "rho": 0.8837301779420793, "Lambda": 16.75449639281301, "gamma": 43.781436682760024, "K_s_max": 0.10855729738916678},
-                   "usmforce tune ITSMC --budget 400 --start ITSMC_design scenarios/tuned/nominal/ITSMC.ssv --out scenarios/tuned/robust/ITSMC.ssv",
-                   0.023759154790226587, 0.0065371275646274275, objective="robust training worst-case e_rms")
+PARAMETERS = tuned(PARAMETERS, {"k_1": 0.0027724611466401336, "k_2": 0.004637185082207402, "rho": 0.470205088795037, "Lambda": 5.537767493189747, "gamma": 27.72209342989227, "K_s_max": 0.8540594076158173},
+                   "usmforce tune ITSMC --budget 400 --start ITSMC_design scenarios/tuned/nominal/ITSMC.ssv scenarios/tuned/robust_round1/ITSMC.ssv --out scenarios/tuned/robust/ITSMC.ssv",
+                   0.12375915479022659, 0.012690553853986647, objective="robust training worst-case e_rms")
 
 VARIABLES = io_variables() + PARAMETERS
 

@@ -438,7 +438,7 @@ def tune(law: str, scenario: str | None = None, budget: int = 300, out=None, wor
                  f"{expect!r} N: the built FMUs differ from the controller sources (rebuild)")
     Path(f"{stem}.tune.json").write_text(json.dumps(summary, indent=2) + "\n")
     echo(f"{law}: objective {start_obj:.6f} N with the starting gains -> {best_rec['objective']:.6f} N tuned "
-         f"({len(ev.log)} simulations, {wall:.0f} s); wrote {out}")
+         f"({len(ev.log)} evaluations, {wall:.0f} s); wrote {out}")
     return TuneResult(law, out, start, start_obj, best, best_rec["objective"], len(ev.log), fmu_e, summary)
 
 
