@@ -76,8 +76,8 @@ import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .scenario import (COMPONENT_TABLES, ROOT, ScenarioError, _KEYS, _absolutize, _load_toml, _merge, dropout_steps,
-                       from_dict, load_raw)
+from .scenario import (COMPONENT_TABLES, ROOT, ScenarioError, _KEYS, _absolutize, _merge, dropout_steps, from_dict,
+                       load_raw, load_with_base)
 
 SWEEP_KEYS = {"base", "description", "engine", "axes"}
 ENGINES = ("fmu", "cores")
@@ -278,13 +278,7 @@ def run_id(params: dict) -> str:
 
 
 def load_sweep(path) -> Sweep:
-    path = Path(path).resolve()
-    raw = _load_toml(path)
-    unknown = sorted(set(raw) - SWEEP_KEYS)
-    if unknown:
-        raise ScenarioError(f"{path}: unknown key {unknown[0]!r}; allowed keys: {', '.join(sorted(SWEEP_KEYS))}")
-    if not isinstance(raw.get("base"), str):
-        raise ScenarioError(f"{path}: key 'base': needs the path of a base scenario (a string)")
+    path, raw = load_with_base(path, SWEEP_KEYS)
     engine = raw.get("engine", "fmu")
     if engine not in ENGINES:
         raise ScenarioError(f"{path}: key 'engine': {engine!r}; use {' or '.join(map(repr, ENGINES))}")

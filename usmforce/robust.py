@@ -39,8 +39,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .batch import Axis, BatchError, Run, Sweep, run_sweep, status, table_rows
-from .scenario import (ROOT, SCENARIO_DIR, ScenarioError, _absolutize, _KEYS, _load_toml, _merge, from_dict,
-                       load_raw)
+from .scenario import (ROOT, SCENARIO_DIR, ScenarioError, _absolutize, _KEYS, _merge, from_dict, load_raw,
+                       load_with_base)
 
 CASES = SCENARIO_DIR / "robust" / "cases.toml"
 RESULTS = ROOT / "results" / "robust"
@@ -80,13 +80,7 @@ class CaseSet:
 
 
 def load_cases(path=CASES) -> CaseSet:
-    path = Path(path).resolve()
-    raw = _load_toml(path)
-    unknown = sorted(set(raw) - _SUITE_KEYS)
-    if unknown:
-        raise ScenarioError(f"{path}: unknown key {unknown[0]!r}; allowed keys: {', '.join(sorted(_SUITE_KEYS))}")
-    if not isinstance(raw.get("base"), str):
-        raise ScenarioError(f"{path}: key 'base': needs the path of a base scenario (a string)")
+    path, raw = load_with_base(path, _SUITE_KEYS)
     orders = raw.get("orders", list(ORDERS))
     if not isinstance(orders, list) or not orders or any(o not in ORDERS for o in orders):
         raise ScenarioError(f"{path}: key 'orders': a non-empty list of {', '.join(map(repr, ORDERS))}, got {orders!r}")

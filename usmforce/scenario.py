@@ -87,6 +87,19 @@ def _load_toml(path: Path) -> dict:
         raise ScenarioError(f"{path}: malformed TOML: {exc}") from None
 
 
+def load_with_base(path, allowed: set) -> tuple:
+    """(absolute path, table) of a TOML file of a format built on a base scenario (a sweep, a
+    robustness case set): only `allowed` keys, and a `base` string; ScenarioError naming the key."""
+    path = Path(path).resolve()
+    raw = _load_toml(path)
+    unknown = sorted(set(raw) - set(allowed))
+    if unknown:
+        raise ScenarioError(f"{path}: unknown key {unknown[0]!r}; allowed keys: {', '.join(sorted(allowed))}")
+    if not isinstance(raw.get("base"), str):
+        raise ScenarioError(f"{path}: key 'base': needs the path of a base scenario (a string)")
+    return path, raw
+
+
 def _merge(base: dict, top: dict) -> dict:
     out = dict(base)
     for k, v in top.items():
