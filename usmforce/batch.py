@@ -520,6 +520,31 @@ def simulate_spec(spec: dict, law_overrides: dict | None = None):
     return result, metrics_mod.compute(result, spec["window"], spec["settle_band"])
 
 
+def cores_provenance(sc, spec: dict) -> dict:
+    """provenance.json and columns.json of a cores-engine run (as usmforce.provenance writes for an
+    FMU run): the resolved parameters of each core and the sha256 of the model sources instead of
+    FMU hashes."""
+    import importlib
+    from controller_fmu import LAWS
+    from plant_fmu import reference, stage
+    from . import provenance
+    from .interface import check_values
+    law = importlib.import_module(LAWS[spec["variant"]].__module__)
+    tables = {"plant": (stage, stage.validate(spec["plant"])), "controller": (law, law.validate(spec["law"])),
+              "reference": (reference, check_values(reference.PARAMETERS, spec["reference"]))}
+    comps = {}
+    for name, (module, params) in tables.items():
+        src = Path(module.__file__)
+        comps[name] = {"core": f"{module.__name__} ({src.name})", "sha256": provenance.sha256(src),
+                       "parameters": params, "units": {v.name: v.unit for v in module.VARIABLES if v.unit}}
+    meta = {"components": comps, "delays": {"plant.u": spec.get("command_delay", 0)} if spec.get("command_delay")
+            else {}}
+    from .inprocess import COLUMNS
+    doc = provenance.record(sc, meta, engine="cores")
+    return {"provenance.json": (json.dumps(doc, indent=2, default=str) + "\n").encode(),
+            "columns.json": (json.dumps(provenance.column_units(COLUMNS, meta), indent=2) + "\n").encode()}
+
+
 def task_cores(payload, rid: str, spec: dict) -> dict:
     from .run import write_csv
     t0 = time.perf_counter()
@@ -872,7 +897,8 @@ def run_sweep(sweep: Sweep, out: Path, workers=None, scheduler=None, echo=print,
             items = [(r.id, (r.id, tables[r.id])) for r in todo]
         else:
             payload, fn = None, task_cores
-            items = [(r.id, (r.id, core_spec(r.scenario))) for r in todo]
+            specs_by_id = {r.id: core_spec(r.scenario) for r in todo}
+            items = [(r.id, (r.id, specs_by_id[r.id])) for r in todo]
         by_id = {r.id: r for r in todo}
         ex = executor(workers, scheduler, payload)
         echo(f"  on {ex.description}")
@@ -889,6 +915,8 @@ def run_sweep(sweep: Sweep, out: Path, workers=None, scheduler=None, echo=print,
                 files = dict(res["files"]) if res is not None else {}
                 if err is None:
                     files["run.json"] = (json.dumps(info, indent=2) + "\n").encode()
+                    if sweep.engine == "cores":
+                        files.update(cores_provenance(run.scenario, specs_by_id[rid]))
                     _write_folder(runs_dir, rid, files)
                     shutil.rmtree(runs_dir / f"{rid}.failed", ignore_errors=True)
                 else:

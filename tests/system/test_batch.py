@@ -193,3 +193,26 @@ def test_bad_sweep_files_name_the_file_and_the_key(tmp_path, axes, needle):
     with pytest.raises(ScenarioError) as exc:
         load_sweep(sweep)
     assert str(sweep) in str(exc.value) and needle in str(exc.value), str(exc.value)
+
+
+def test_a_cores_engine_run_records_its_provenance(tmp_path):
+    """Every result folder says what made it, also on the cores engine: the resolved parameters
+    the run used, the sha256 of the model sources, the master options and units of each column."""
+    import hashlib
+    from usmforce.batch import run_batch
+    sweep = tmp_path / "s.toml"
+    (tmp_path / "short.toml").write_text(f'base = "{ROOT}/scenarios/paper/base.toml"\nstop_time = 0.5\n'
+                                         'metrics_window = [0.1, 0.5]\ncommand_delay = 2\n')
+    sweep.write_text('base = "short.toml"\nengine = "cores"\n[axes]\n"plant.seed" = [3]\n')
+    s = run_batch(sweep, tmp_path / "out", workers=1, echo=lambda *a: None, plots=False)
+    run = next((tmp_path / "out" / "runs").iterdir())
+    doc = json.loads((run / "provenance.json").read_text())
+    assert doc["engine"] == "cores" and s.done == 1
+    assert doc["components"]["plant"]["parameters"]["seed"] == 3 and doc["seeds"]["plant.seed"] == 3
+    assert doc["master"]["command_delay"] == 2 and doc["master"]["delays"] == {"plant.u": 2}
+    src = ROOT / "controller_fmu" / "bcitsmc.py"
+    assert doc["components"]["controller"]["sha256"] == hashlib.sha256(src.read_bytes()).hexdigest()
+    from controller_fmu.bcitsmc import PARAMETERS
+    assert doc["components"]["controller"]["parameters"]["k_1"] == next(v.start for v in PARAMETERS if v.name == "k_1")
+    units = json.loads((run / "columns.json").read_text())
+    assert units["plant.f"] == "N" and units["controller.u"] == "V" and units["time"] == "s"
