@@ -109,6 +109,20 @@ def _changes(pairs) -> dict:
     return out
 
 
+def _write_output(csv_path: Path, dest: Path) -> None:
+    """The run's time series as CSV (copied) or, for a .mat name, a MATLAB file (scipy.io.savemat):
+    one column vector per variable, named like the CSV columns with '.' as '_', and `names`."""
+    if dest.suffix.lower() != ".mat":
+        import shutil
+        shutil.copyfile(csv_path, dest)
+        return
+    from scipy.io import savemat
+    from .run import read_csv
+    names, data = read_csv(csv_path)
+    keys = [n.replace(".", "_") for n in names]
+    savemat(dest, {**{k: data[:, i:i + 1] for i, k in enumerate(keys)}, "names": names}, oned_as="column")
+
+
 def _cmd_run(args) -> int:
     from .api import prepare
     from .progress import REPORTER
@@ -118,13 +132,12 @@ def _cmd_run(args) -> int:
     o = run_scenario(sc, Path(args.out) if args.out else RESULTS, progress=REPORTER.callback(sc.name))
     REPORTER.clear()
     if args.output_file:
-        import shutil
-        shutil.copyfile(o.folder / "timeseries.csv", args.output_file)
+        _write_output(o.folder / "timeseries.csv", Path(args.output_file))
     m = o.metrics
     print(f"{sc.name}: e_rms {m['measured']['e_rms'] * 1e3:#.3g} mN, e_max {m['measured']['e_max'] * 1e3:#.3g} mN "
           f"(true force: {m['true']['e_rms'] * 1e3:#.3g} / {m['true']['e_max'] * 1e3:#.3g} mN) over "
           f"{sc.metrics_window[0]:g}..{sc.metrics_window[1]:g} s, {sc.stop_time / o.wall:.1f}x real time; "
-          f"results in {o.folder}" + (f"; CSV also in {args.output_file}" if args.output_file else ""))
+          f"results in {o.folder}" + (f"; time series also in {args.output_file}" if args.output_file else ""))
     return 0
 
 
@@ -271,7 +284,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mode", choices=["gauss-seidel", "jacobi"], help="override the scenario's master mode")
     p.add_argument("--output-variables", nargs="+", metavar="COMPONENT.OUTPUT",
                    help="columns to record besides those the metrics need (default: every output)")
-    p.add_argument("--output-file", help="also write the time series (FMPy-style CSV) to this file")
+    p.add_argument("--output-file", help="also write the time series to this file: FMPy-style CSV, or a "
+                                          "MATLAB .mat (one vector per column, '.' written '_')")
     p.add_argument("--name", help="the run's name, i.e. its folder under --out (default: the scenario's)")
     p.add_argument("--out", help="results folder (default: results/)")
     p.set_defaults(func=_cmd_run)

@@ -5,7 +5,8 @@ overlay axis (e.g. tuned/hand-tuned set-ups), else one group (the base scenario'
 For each other axis with two or more values, `sweep_<axis>.png` shows measured e_rms (top) and
 e_max (bottom) against the axis value: the line is the mean over the remaining axes (e.g. noise
 seeds), the band their min..max. Numeric axes are plotted on their values (log scale when they
-span more than a decade), others (layer parameter sets, ids) as categories in sweep order.
+span more than a decade) with their unit, others (layer parameter sets, ids, seeds) as categories
+in sweep order.
 Failed runs are left out (they are in the table).
 """
 from __future__ import annotations
@@ -24,6 +25,26 @@ def _key(v):
     return "+".join(map(str, v)) if isinstance(v, list) else v
 
 
+def axis_unit(key: str) -> str:
+    """The unit of a swept scenario key ("" for a label or a dimensionless value), from the
+    variable tables of the FMUs."""
+    if key in ("stop_time", "step_size"):
+        return "s"
+    comp, _, name = key.partition(".")
+    if comp == "plant":
+        from plant_fmu.stage import VARIABLES
+    elif comp == "reference":
+        from plant_fmu.reference import VARIABLES
+    elif comp == "controller":
+        from controller_fmu import LAWS
+        import importlib
+        VARIABLES = [v for law in LAWS.values() for v in importlib.import_module(law.__module__).VARIABLES]
+    else:
+        return ""
+    unit = next((v.unit for v in VARIABLES if v.name == name), "")
+    return "" if unit in (None, "1") else unit
+
+
 def sweep_plots(sweep, rows, out: Path) -> list:
     done = [r for r in rows if r["status"] == "done"]
     if not done:
@@ -36,10 +57,11 @@ def sweep_plots(sweep, rows, out: Path) -> list:
     for axis in sweep.axes:
         if axis is group_axis or len(axis.labels) < 2:
             continue
-        numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in axis.labels)
+        numeric = (all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in axis.labels)
+                   and not axis.key.endswith("seed"))   # a seed is a name, not a quantity
         xs = [_key(v) for v in axis.labels]
         pos = {x: (float(x) if numeric else i) for i, x in enumerate(xs)}
-        fig, axes = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+        fig, axes = plt.subplots(2, 1, figsize=(8.5, 6), sharex=True)
         for g in groups:
             for ax, metric in zip(axes, ("e_rms", "e_max")):
                 px, mean, lo, hi = [], [], [], []
@@ -63,8 +85,9 @@ def sweep_plots(sweep, rows, out: Path) -> list:
             axes[1].set_xscale("log")
         if not numeric:
             axes[1].set_xticks(list(pos.values()), [str(x) for x in xs], rotation=20, fontsize=8)
-        axes[1].set_xlabel(axis.key)
-        axes[0].legend(fontsize=8)
+        unit = axis_unit(axis.key)
+        axes[1].set_xlabel(axis.key + (f" [{unit}]" if unit else ""))
+        axes[0].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
         others = [a.key for a in sweep.axes if a is not group_axis and a is not axis and len(a.labels) > 1]
         axes[0].set_title(f"{sweep.name}: error vs {axis.key}" + (f" (mean, band: min..max over {', '.join(others)})"
                                                                   if others else ""), fontsize=9)

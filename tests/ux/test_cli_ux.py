@@ -187,3 +187,22 @@ def test_sigkill_of_a_batch_client_takes_its_workers_with_it(tmp_path):
                 os.kill(w, signal.SIGKILL)
         if proc.poll() is None:
             proc.kill()
+
+
+def test_run_writes_a_mat_file_with_the_same_numbers_as_the_csv(tmp_path):
+    from scipy.io import loadmat
+    out = tmp_path / "series.mat"
+    assert main(["-q", "run", "paper/base", "--stop-time", "0.3", "--out", str(tmp_path / "res"),
+                 "--output-file", str(out)]) == 0
+    names, data = read_csv(tmp_path / "res" / "base" / "timeseries.csv")
+    mat = loadmat(out)
+    assert [str(n).strip() for n in mat["names"]] == names
+    for i, n in enumerate(names):
+        assert np.array_equal(mat[n.replace(".", "_")][:, 0], data[:, i])
+
+
+def test_sweep_axis_units_come_from_the_variable_tables():
+    from usmforce.sweep_plots import axis_unit
+    assert axis_unit("reference.frequency") == "Hz" and axis_unit("plant.k_e") == "N/m^n"
+    assert axis_unit("controller.k_1") == "s" and axis_unit("stop_time") == "s"
+    assert axis_unit("plant.seed") == "" and axis_unit("setup") == ""
