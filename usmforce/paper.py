@@ -1,4 +1,4 @@
-"""The paper's reported numbers (shared/paper/README.md; copied into docs/paper-results.md).
+"""The paper's reported numbers (docs/paper-results.md).
 
 Liang et al., IROS 2020, force errors in newtons, one membrane layer unless stated.
 Table III's values were lost in the text extraction: only the trend is known (both errors grow

@@ -15,7 +15,7 @@ from .fmu import FmuError
 from .master import ComponentSpec
 from .ssp import SspError, SystemDescription
 
-#: The controller interface every controller FMU must have (DESIGN.md): name -> (causality, unit).
+#: The controller interface every controller FMU must have (README, "The FMUs elsewhere"): name -> (causality, unit).
 CONTROLLER_INTERFACE = {"x": ("input", "m"), "f": ("input", "N"), "f_ref": ("input", "N"), "u": ("output", "V")}
 
 

@@ -72,7 +72,7 @@ def test_controller_info_shows_the_design_interface_and_its_feedthrough(law):
         pytest.skip(f"{path.name} not built")
     text = info(path)
     rows = variable_rows(text)
-    # DESIGN.md, Interfaces: inputs x [m], f [N], f_ref [N]; output u [V]
+    # the controller interface (README): inputs x [m], f [N], f_ref [N]; output u [V]
     for name, causality, unit in (("x", "input", "m"), ("f", "input", "N"), ("f_ref", "input", "N"),
                                   ("u", "output", "V")):
         assert (rows[name]["causality"], rows[name]["unit"]) == (causality, unit), name
