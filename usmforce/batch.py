@@ -721,6 +721,18 @@ def _inputs(run: Run, engine: str) -> dict:
     return {"id": run.id, "axes": run.params, "engine": engine, "scenario": json.loads(json.dumps(run.raw))}
 
 
+def changed_inputs(run: Run, engine: str, out: Path) -> str | None:
+    """The first difference between a finished run's recorded inputs (its run.json) and the run's
+    inputs now, or None (same inputs, or nothing recorded)."""
+    info = Path(out) / "runs" / run.id / "run.json"
+    if not info.is_file():
+        return None
+    old = json.loads(info.read_text())
+    old_in = {k: old.get(k) for k in ("axes", "scenario")}
+    new_in = {k: v for k, v in _inputs(run, engine).items() if k in ("axes", "scenario")}
+    return _diff(old_in, new_in)
+
+
 def status(sweep: Sweep, out: Path) -> dict:
     """run id -> "done" | "failed" | "missing" (a run is done iff runs/<id>/metrics.json exists)."""
     runs_dir = Path(out) / "runs"
@@ -728,15 +740,10 @@ def status(sweep: Sweep, out: Path) -> dict:
     for run in sweep.runs:
         if (runs_dir / run.id / "metrics.json").is_file():
             st[run.id] = "done"
-            info = runs_dir / run.id / "run.json"
-            if info.is_file():
-                old = json.loads(info.read_text())
-                old_in = {k: old.get(k) for k in ("axes", "scenario")}
-                new_in = {k: v for k, v in _inputs(run, sweep.engine).items() if k in ("axes", "scenario")}
-                d = _diff(old_in, new_in)
-                if d:
-                    raise BatchError(f"{runs_dir / run.id}: this finished run was computed from other inputs "
-                                     f"({d}); use another --out, or delete the folder to recompute it")
+            d = changed_inputs(run, sweep.engine, out)
+            if d:
+                raise BatchError(f"{runs_dir / run.id}: this finished run was computed from other inputs "
+                                 f"({d}); use another --out, or delete the folder to recompute it")
         elif (runs_dir / f"{run.id}.failed" / "error.json").is_file():
             st[run.id] = "failed"
         else:

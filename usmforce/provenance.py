@@ -70,15 +70,23 @@ def _start(v: dict):
     return s
 
 
+def parameters(spec) -> dict:
+    """Every parameter of one component (a master ComponentSpec) as the run sets it: its FMU's start
+    value unless the SSD's bindings, a parameter set or an override set it."""
+    info = model_info(spec.fmu)
+    params = {n: _start(v) for n, v in info["variables"].items() if v["causality"] == "parameter"}
+    params.update({n: (float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) and
+                       info["variables"].get(n, {}).get("type") == "Real" else v)
+                   for n, v in spec.parameters.items()})
+    return params
+
+
 def components(specs) -> dict:
     """Per component of a run (master ComponentSpecs): FMU, sha256, model, resolved parameters, units."""
     out = {}
     for s in specs:
         info = model_info(s.fmu)
-        params = {n: _start(v) for n, v in info["variables"].items() if v["causality"] == "parameter"}
-        params.update({n: (float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) and
-                           info["variables"].get(n, {}).get("type") == "Real" else v)
-                       for n, v in s.parameters.items()})
+        params = parameters(s)
         out[s.name] = {"fmu": Path(s.fmu).name, "sha256": sha256(s.fmu), "model": info["model"],
                        "guid": info["guid"], "version": info["version"], "parameters": params,
                        "units": {n: v["unit"] for n, v in info["variables"].items() if v["unit"]}}

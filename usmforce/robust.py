@@ -38,7 +38,7 @@ import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .batch import Axis, BatchError, Run, Sweep, run_sweep, status, table_rows
+from .batch import Axis, Run, Sweep, changed_inputs, run_sweep, table_rows
 from .scenario import (ROOT, SCENARIO_DIR, ScenarioError, _absolutize, _KEYS, _merge, from_dict, load_raw,
                        load_with_base)
 
@@ -142,41 +142,38 @@ def controller_overlay(spec: str) -> tuple:
     raise ScenarioError(f"controller {spec!r}: neither a registered law ({', '.join(LAWS)}) nor an .fmu file")
 
 
-def _resolved(sc, comp: str, name: str) -> float:
-    """The value a scenario would give a parameter: overrides, parameter sets, SSD, FMU default."""
-    from .run import _overrides
+def resolved_parameters(sc) -> dict:
+    """component -> {parameter: value} as the scenario's run would set them (overrides, parameter
+    sets, the SSD's bindings, the FMUs' start values): one reading of the system."""
+    from .provenance import parameters
+    from .run import scenario_specs
     from .ssp import SspFolder
-    from .system import model_variables
     with SspFolder(sc.system) as folder:
-        desc = folder.ssd(sc.variant if sc.controller_fmu is None else None)
-        over = _overrides(sc, folder).get(comp, {})
-        if name in over:
-            return float(over[name])
-        c = desc.components[comp]
-        if name in c.parameters:
-            return float(c.parameters[name])
-        fmu = sc.controller_fmu if comp == "controller" and sc.controller_fmu is not None else c.source
-        v = model_variables(Path(fmu)).get(name)
-    if v is None or v.start is None:
-        raise ScenarioError(f"{sc.path}: cannot scale {comp}.{name}: the system has no such parameter")
-    return float(v.start)
+        return {s.name: parameters(s) for s in scenario_specs(sc, folder)}
 
 
-def _apply_case(raw: dict, case: Case, where: str) -> dict:
-    """The run's scenario table: scaled values and the static start written as overrides."""
+def _apply_case(raw: dict, case: Case, where: str, cache: dict) -> dict:
+    """The run's scenario table: scaled values and the static start written as overrides. `cache`
+    holds the resolved parameters per system, controller and overrides (the master order, which
+    the case adds, does not change them)."""
     raw = json.loads(json.dumps(raw))
     if not case.scale and case.start is None:
         return raw
-    sc = from_dict(raw, where)
-    for key, factor in case.scale.items():
-        comp, _, name = key.partition(".")
-        raw.setdefault(comp, {})[name] = _resolved(sc, comp, name) * float(factor)
+    key = json.dumps({k: raw.get(k) for k in ("system", "variant", "controller_fmu", "parameter_sets",
+                                              "plant", "controller", "reference")}, sort_keys=True)
+    if key not in cache:
+        cache[key] = resolved_parameters(from_dict(raw, where))
+    values = {comp: dict(v) for comp, v in cache[key].items()}
+    for name_key, factor in case.scale.items():
+        comp, _, name = name_key.partition(".")
+        if not isinstance(values.get(comp, {}).get(name), (int, float)):
+            raise ScenarioError(f"{where}: cannot scale {name_key}: the system has no such parameter")
+        values[comp][name] = raw.setdefault(comp, {})[name] = values[comp][name] * float(factor)
     if case.start == "static":
         from plant_fmu.stage import static_position
-        sc = from_dict(raw, where)
-        k_e, n, x_e = (_resolved(sc, "plant", p) for p in ("k_e", "n", "x_e"))
-        preload = _resolved(sc, "reference", "preload")
-        raw.setdefault("plant", {})["x0"] = static_position(preload, k_e, n, x_e)  # (7)
+        plant = values["plant"]
+        raw.setdefault("plant", {})["x0"] = static_position(values["reference"]["preload"], plant["k_e"],
+                                                            plant["n"], plant["x_e"])  # (7)
     return raw
 
 
@@ -212,7 +209,7 @@ def build_sweep(cases: CaseSet, controllers: list, picked=None, base: Path | Non
     base_raw = load_raw(base or cases.base)
     base_raw.pop("name", None)
     runs = []
-    digests = {}
+    digests, resolved = {}, {}
     for label, over in controllers:
         for case in picked:
             raw0 = load_raw(case.scenario) if case.scenario else base_raw
@@ -226,7 +223,7 @@ def build_sweep(cases: CaseSet, controllers: list, picked=None, base: Path | Non
                     w = table.get("metrics_window", [2.0, table.get("stop_time", 10.0)])
                     table["stop_time"] = stop_time
                     table["metrics_window"] = [min(w[0], stop_time / 2), stop_time]
-                table = _apply_case(table, case, where)
+                table = _apply_case(table, case, where, resolved)
                 table["name"] = rid
                 system = str(table.get("system", from_dict(table, where).system))
                 if system not in digests:
@@ -242,13 +239,10 @@ def build_sweep(cases: CaseSet, controllers: list, picked=None, base: Path | Non
 
 def _drop_stale(sweep: Sweep, out: Path, echo) -> None:
     """Delete finished runs computed from other inputs (edited cases, rebuilt FMUs): recomputed."""
-    runs_dir = out / "runs"
     for run in sweep.runs:
-        try:
-            status(Sweep(sweep.path, sweep.name, "", sweep.engine, sweep.axes, [run]), out)
-        except BatchError:
+        if (out / "runs" / run.id / "metrics.json").is_file() and changed_inputs(run, sweep.engine, out):
             echo(f"  {run.id}: inputs changed since it was computed, recomputing")
-            shutil.rmtree(runs_dir / run.id, ignore_errors=True)
+            shutil.rmtree(out / "runs" / run.id, ignore_errors=True)
 
 
 # -- verdicts ---------------------------------------------------------------------------------------

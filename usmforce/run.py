@@ -88,15 +88,20 @@ def _overrides(sc: Scenario, folder: SspFolder, origins: dict | None = None) -> 
     return out
 
 
+def scenario_specs(sc: Scenario, folder: SspFolder) -> list:
+    """The master's ComponentSpecs of a scenario in an open SSP folder (their paths live as long as it)."""
+    desc = folder.ssd(sc.variant if sc.controller_fmu is None else None)
+    # a controller_fmu from elsewhere gets its own defaults, not the SSD variant's gain set
+    origins = {}
+    overrides = _overrides(sc, folder, origins)
+    return component_specs(desc, overrides, controller_fmu=sc.controller_fmu,
+                           keep_bindings=sc.controller_fmu is None, origins=origins)
+
+
 def simulate_scenario(sc: Scenario, progress=None):
     """Run a scenario; returns the master's Result (raises SimulationError with partial rows)."""
     with SspFolder(sc.system) as folder:
-        desc = folder.ssd(sc.variant if sc.controller_fmu is None else None)
-        # a controller_fmu from elsewhere gets its own defaults, not the SSD variant's gain set
-        origins = {}
-        overrides = _overrides(sc, folder, origins)
-        specs = component_specs(desc, overrides, controller_fmu=sc.controller_fmu,
-                                keep_bindings=sc.controller_fmu is None, origins=origins)
+        specs = scenario_specs(sc, folder)
         result = simulate(specs, sc.stop_time, sc.step_size, mode=sc.mode, record=sc.record, progress=progress,
                           **timing_options(sc, specs))
         result.meta["u_limit"] = u_limit(specs)
@@ -441,12 +446,7 @@ def _tracking_table(table, runs) -> list:
     for lab in labels:
         cols = [lab]
         for metric in ("e_rms", "e_max"):
-            for md in modes:
-                vals = []
-                for f in freqs:
-                    m, err = cells.get((lab, md, f), (None, None))
-                    vals.append("failed" if err is not None else "-" if m is None else _mn(m["measured"][metric]))
-                cols.append(" / ".join(vals))
+            cols += _per_mode(cells, lab, modes, freqs, lambda m: _mn(m["measured"][metric]))
             if has_paper:
                 pv = [paper.lookup(table, lab, metric, f) for f in freqs]
                 cols.append("-" if all(v is None for v in pv) else " / ".join(_paper_mn(v) for v in pv))
@@ -463,21 +463,34 @@ def _contact_table(runs) -> list:
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for lab in labels:
         cols = [lab]
-        for what in ("overshoot", "settling_time"):
-            for md in modes:
-                vals = []
-                for f in freqs:
-                    m, err = cells.get((lab, md, f), (None, None))
-                    if err is not None:
-                        vals.append("failed")
-                    elif m is None or "contact" not in m:
-                        vals.append("-")
-                    elif what == "overshoot":
-                        c = m["contact"]
-                        vals.append("no contact" if c.get("contact_time") is None else _mn(c["overshoot"]))
-                    else:
-                        st = m["contact"].get("settling_time")
-                        vals.append("not settled" if st is None else f"{st:.3f}")
-                cols.append(" / ".join(vals))
+        cols += _per_mode(cells, lab, modes, freqs, _overshoot_cell)
+        cols += _per_mode(cells, lab, modes, freqs, _settling_cell)
         lines.append("| " + " | ".join(cols) + " |")
     return lines
+
+
+def _per_mode(cells, lab, modes, freqs, fmt) -> list:
+    """One table cell per master order: fmt(metrics) for each frequency joined by ' / ', "failed"
+    for a failed run, "-" for a combination not run."""
+    out = []
+    for md in modes:
+        vals = []
+        for f in freqs:
+            m, err = cells.get((lab, md, f), (None, None))
+            vals.append("failed" if err is not None else "-" if m is None else fmt(m))
+        out.append(" / ".join(vals))
+    return out
+
+
+def _overshoot_cell(m) -> str:
+    c = m.get("contact")
+    if c is None:
+        return "-"
+    return "no contact" if c.get("contact_time") is None else _mn(c["overshoot"])
+
+
+def _settling_cell(m) -> str:
+    c = m.get("contact")
+    if c is None:
+        return "-"
+    return "not settled" if c.get("settling_time") is None else f"{c['settling_time']:.3f}"
