@@ -18,7 +18,7 @@ from xml.etree.ElementTree import Element, SubElement
 from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Status
 
-from usmforce.interface import BASE_UNITS, INPUT, INTEGER, OUTPUT, PARAMETER, ParameterError, Var
+from .interface import BASE_UNITS, INPUT, INTEGER, OUTPUT, PARAMETER, ParameterError, Var
 
 class SlaveFault(RuntimeError):
     """Raised inside a slave after logging the reason; pythonfmu turns it into fmi2Fatal."""
