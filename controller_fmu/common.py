@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import math
 
-from usmforce.interface import INPUT, OUTPUT, PARAMETER, ParameterError, Var
+from ..runtime.interface import INPUT, OUTPUT, PARAMETER, ParameterError, Var
 
 
 # ---- elementary functions -----------------------------------------------------------------------

@@ -21,7 +21,7 @@ saturated and the error would drive it further (conditional anti-windup); it sta
 """
 from __future__ import annotations
 
-from usmforce.interface import PARAMETER, Var, check_values
+from ..runtime.interface import PARAMETER, Var, check_values
 
 from .common import check_step, io_variables, saturate, tuned
 

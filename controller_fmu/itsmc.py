@@ -39,7 +39,7 @@ Notation
 """
 from __future__ import annotations
 
-from usmforce.interface import PARAMETER, Var, check_values
+from ..runtime.interface import PARAMETER, Var, check_values
 
 from .common import (LawBase, check_adaptive_bounds, check_common, check_step, common_parameters,
                      io_variables, project, saturate, sig, sign, tuned)

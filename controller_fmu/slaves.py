@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import importlib
 
-from usmforce.fmislave import TableSlave
+from ..runtime.slave import TableSlave
 
 from . import LAWS
 

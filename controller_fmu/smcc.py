@@ -29,7 +29,7 @@ Notation
 """
 from __future__ import annotations
 
-from usmforce.interface import PARAMETER, Var, check_values
+from ..runtime.interface import PARAMETER, Var, check_values
 
 from .common import (LawBase, check_common, check_step, common_parameters, first_order_step,
                      io_variables, saturate, sign, tuned)

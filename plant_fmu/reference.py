@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 
-from usmforce.interface import INTEGER, OUTPUT, PARAMETER, Var, check_values
+from ..runtime.interface import INTEGER, OUTPUT, PARAMETER, Var, check_values
 
 from .stage import PRELOAD
 

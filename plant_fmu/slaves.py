@@ -1,7 +1,7 @@
 """Thin pythonfmu slaves of the plant and the force reference (no physics here)."""
 from __future__ import annotations
 
-from usmforce.fmislave import TableSlave
+from ..runtime.slave import TableSlave
 
 from . import reference, stage
 

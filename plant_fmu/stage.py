@@ -59,7 +59,7 @@ from __future__ import annotations
 import math
 import random
 
-from usmforce.interface import INPUT, INTEGER, OUTPUT, PARAMETER, ParameterError, Var, check_values
+from ..runtime.interface import INPUT, INTEGER, OUTPUT, PARAMETER, ParameterError, Var, check_values
 
 # ---- nominal values, each with its provenance ----------------------------------------------------
 PRELOAD = 0.05          # N, estimate (docs/parameter-sources.md): keeps the tool in contact under a 0.1 N S-curve

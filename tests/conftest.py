@@ -7,10 +7,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from usmforce.fmu import FmuInstance
+from usmforce.fmi.fmu import FmuInstance
 
+# The tests run in the checkout (make test): its built FMUs, SSP folder and .ssp archive.
 ROOT = Path(__file__).resolve().parent.parent
 FMU_DIR = ROOT / "fmus"
+SSP_DIR = ROOT / "ssp"
+SSP_ARCHIVE = SSP_DIR / "usmforce.ssp"
+SCENARIO_DIR = ROOT / "scenarios"
 
 
 def fmu_path(model: str) -> Path:

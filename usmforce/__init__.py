@@ -19,12 +19,12 @@ __all__ = ["simulate", "prepare", "load_scenario", "run_suite", "SimulationResul
            "RunError", "__version__"]
 
 
-from .api import SimulationResult, prepare, simulate  # noqa: E402
-from .run import RunError, run_suite  # noqa: E402
-from .scenario import Scenario, ScenarioError  # noqa: E402
+from usmforce.api import SimulationResult, prepare, simulate  # noqa: E402
+from usmforce.experiments.run import RunError, run_suite  # noqa: E402
+from usmforce.experiments.scenario import Scenario, ScenarioError  # noqa: E402
 
 
 def load_scenario(path) -> Scenario:
     """A scenario file (or a name under scenarios/, with or without .toml) as a checked `Scenario`."""
-    from .scenario import load, resolve
+    from usmforce.experiments.scenario import load, resolve
     return load(resolve(str(path)))

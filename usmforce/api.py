@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .scenario import COMPONENT_TABLES, _KEYS, Scenario, ScenarioError, from_dict, load_raw, resolve
+from usmforce.experiments.scenario import COMPONENT_TABLES, KEYS, Scenario, ScenarioError, from_dict, load_raw, resolve
 
 #: Columns the metrics need; always recorded.
 METRIC_COLUMNS = ("reference.f_ref", "controller.u", "plant.f", "plant.f_true")
@@ -64,7 +64,7 @@ class SimulationResult:
     @property
     def provenance(self) -> dict:
         """Versions, git commit, FMU sha256s, resolved parameters and master options of this run."""
-        from . import provenance
+        from usmforce.experiments import provenance
         return provenance.record(self.scenario, self.meta)
 
     def to_pandas(self):
@@ -84,7 +84,7 @@ class SimulationResult:
         """Force vs reference, tracking error and command over time (the per-run figure of
         `usmforce run`). With a path: writes the PNG (or SVG/PDF by suffix) and returns the path;
         without: returns the matplotlib Figure."""
-        from .plots import force_figure
+        from usmforce.reports.plots import force_figure
         fig = force_figure(self, title=self.scenario.name if title is None else title,
                            window=self.scenario.metrics_window)
         if path is None:
@@ -131,12 +131,12 @@ def _apply(raw: dict, changes: dict) -> None:
         elif dot:
             raise ScenarioError(f"set: key {key!r}: {head!r} is not a table (use one of "
                                 f"{', '.join(tables)} with a dot, or a scenario key without)")
-        elif head in _KEYS and head not in ("base", "name"):
+        elif head in KEYS and head not in ("base", "name"):
             raw[head] = list(value) if isinstance(value, tuple) else value
         else:
             raise ScenarioError(f"set: key {key!r}: not a scenario key; use 'component.parameter' "
                                 f"({', '.join(COMPONENT_TABLES)}) or one of "
-                                f"{', '.join(sorted(_KEYS - {'base', 'name', *COMPONENT_TABLES}))}")
+                                f"{', '.join(sorted(KEYS - {'base', 'name', *COMPONENT_TABLES}))}")
 
 
 def _window_for(old: tuple, old_stop: float, new_stop: float) -> list:
@@ -224,17 +224,17 @@ def simulate(scenario_or_path, set: dict | None = None, stop_time: float | None 
         ScenarioError: a wrong key or value (before anything runs).
         RunError: the run failed; with `out`, its rows and error.json are in `<out>/<name>.failed/`.
     """
-    from .run import RunError, run_metrics, run_scenario, simulate_scenario
-    from .provenance import column_units
+    from usmforce.experiments.run import RunError, run_metrics, run_scenario, simulate_scenario
+    from usmforce.experiments.provenance import column_units
     sc = prepare(scenario_or_path, set, stop_time, mode, step_size, metrics_window, outputs, name)
     if out is not None:
         o = run_scenario(sc, Path(out), progress=progress)
         res = o.result
         return SimulationResult(sc, list(res.names), res.data, o.metrics, column_units(res.names, res.meta),
                                 res.meta, o.folder, o.wall)
-    from .fmu import FmuError
-    from .master import SimulationError
-    from .ssp import SspError
+    from usmforce.fmi.fmu import FmuError
+    from usmforce.cosim.master import SimulationError
+    from usmforce.ssp import SspError
     t0 = time.perf_counter()
     try:
         res = simulate_scenario(sc, progress)

@@ -5,10 +5,10 @@ import argparse
 import sys
 from pathlib import Path
 
-from .fmu import FmuError
-from .interface import ParameterError
-from .scenario import ScenarioError
-from .ssp import SspError
+from usmforce.fmi.fmu import FmuError
+from usmforce.runtime.interface import ParameterError
+from usmforce.experiments.scenario import ScenarioError
+from usmforce.ssp import SspError
 
 
 # Exit codes (docs/errors.md)
@@ -35,15 +35,16 @@ def _positive_int(text: str) -> int:
 
 
 def _user_errors():
-    from .run import RunError
-    from .newcontroller import TemplateError
+    from usmforce.experiments.run import RunError
+    from usmforce.tools.newcontroller import TemplateError
     return (FmuError, ParameterError, ScenarioError, SspError, TemplateError, FileNotFoundError, UsageError)
 
 
 def _cmd_build(args) -> int:
-    from .build import build
-    from .ssp import build_archive
-    dest = Path(args.dest)
+    from usmforce.tools.build import build
+    from usmforce.ssp.write import build_archive
+    from usmforce import paths
+    dest = Path(args.dest) if args.dest else paths.fmu_dir()
     for path in build(dest, args.only or None):
         print(f"built {path}")
     print(f"built {build_archive(dest)}")
@@ -51,20 +52,20 @@ def _cmd_build(args) -> int:
 
 
 def _cmd_validate(args) -> int:
-    from .fmutools import validate_all
+    from usmforce.fmi.tools import validate_all
     return validate_all([Path(p) for p in args.fmus] or None)
 
 
 def _cmd_info(args) -> int:
-    from .fmutools import info
+    from usmforce.fmi.tools import info
     print(info(Path(args.fmu)))
     return 0
 
 
 def _cmd_check_controller(args) -> int:
-    from .check import STANDARD, check_controller
-    from .scenario import resolve
-    rep = check_controller(Path(args.fmu), resolve(args.scenario) if args.scenario else STANDARD,
+    from usmforce.tools.check import check_controller
+    from usmforce.experiments.scenario import resolve
+    rep = check_controller(Path(args.fmu), resolve(args.scenario) if args.scenario else None,
                            Path(args.parameter_set) if args.parameter_set else None, args.full, args.workers)
     print(rep.text())
     if args.json:
@@ -74,7 +75,7 @@ def _cmd_check_controller(args) -> int:
 
 
 def _cmd_new_controller(args) -> int:
-    from .newcontroller import new_controller
+    from usmforce.tools.newcontroller import new_controller
     for path in new_controller(args.name):
         print(f"wrote {path}")
     print(f"next: edit the law, then `usmforce build` and `usmforce check-controller fmus/{args.name}.fmu`")
@@ -82,17 +83,18 @@ def _cmd_new_controller(args) -> int:
 
 
 def _cmd_bench(args) -> int:
-    from .bench import run
+    from usmforce import paths
+    from usmforce.tools.bench import run
     if args.repeat < 1:
         print(f"usmforce bench: error: --repeat {args.repeat}: need at least 1 run per timing", file=sys.stderr)
         return 2
-    run(repeat=args.repeat, out=Path(args.out))
+    run(repeat=args.repeat, out=Path(args.out) if args.out else paths.results_dir("bench.json"))
     return 0
 
 
 def _parse_value(text: str):
     """A --set value: TOML syntax (numbers, true/false, "strings", [lists]), else the bare text."""
-    from .scenario import tomllib
+    from usmforce.experiments.scenario import tomllib
     try:
         return tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
@@ -117,19 +119,20 @@ def _write_output(csv_path: Path, dest: Path) -> None:
         shutil.copyfile(csv_path, dest)
         return
     from scipy.io import savemat
-    from .run import read_csv
+    from usmforce.experiments.run import read_csv
     names, data = read_csv(csv_path)
     keys = [n.replace(".", "_") for n in names]
     savemat(dest, {**{k: data[:, i:i + 1] for i, k in enumerate(keys)}, "names": names}, oned_as="column")
 
 
 def _cmd_run(args) -> int:
-    from .api import prepare
-    from .progress import REPORTER
-    from .run import RESULTS, run_scenario
+    from usmforce.api import prepare
+    from usmforce.progress import REPORTER
+    from usmforce import paths
+    from usmforce.experiments.run import run_scenario
     sc = prepare(args.scenario, _changes(args.set), stop_time=args.stop_time, mode=args.mode,
                  step_size=args.step_size, outputs=args.output_variables, name=args.name)
-    o = run_scenario(sc, Path(args.out) if args.out else RESULTS, progress=REPORTER.callback(sc.name))
+    o = run_scenario(sc, Path(args.out) if args.out else paths.results_dir(), progress=REPORTER.callback(sc.name))
     REPORTER.clear()
     if args.output_file:
         _write_output(o.folder / "timeseries.csv", Path(args.output_file))
@@ -142,16 +145,16 @@ def _cmd_run(args) -> int:
 
 
 def _cmd_suite(args) -> int:
-    from .progress import REPORTER
-    from .run import RESULTS, run_suite
-    run_suite(args.suite, Path(args.out) if args.out else RESULTS, echo=REPORTER, workers=args.workers, show=print)
+    from usmforce.progress import REPORTER
+    from usmforce.experiments.run import run_suite
+    run_suite(args.suite, Path(args.out) if args.out else None, echo=REPORTER, workers=args.workers, show=print)
     return 0
 
 
 def _cmd_batch(args) -> int:
-    from .batch import BatchError, dry_run, run_batch
-    from .progress import REPORTER
-    from .run import RunError
+    from usmforce.batch.sweep import BatchError, dry_run, run_batch
+    from usmforce.progress import REPORTER
+    from usmforce.experiments.run import RunError
     if args.dry_run:
         print(dry_run(args.sweep, args.out, engine=args.engine))
         return 0
@@ -169,10 +172,10 @@ def _cmd_batch(args) -> int:
 
 
 def _cmd_tune(args) -> int:
-    from .batch import BatchError
-    from .tune import tune
+    from usmforce.batch.sweep import BatchError
+    from usmforce.tuning.tune import tune
     try:
-        from .progress import REPORTER
+        from usmforce.progress import REPORTER
         tune(args.controller, args.scenario, args.budget, args.out, workers=args.workers, scheduler=args.scheduler,
              seed=args.seed, start_set=args.start, cases=args.cases, echo=REPORTER)
     except BatchError as exc:
@@ -182,10 +185,10 @@ def _cmd_tune(args) -> int:
 
 
 def _cmd_robust(args) -> int:
-    from .batch import BatchError
-    from .robust import CASES, run_robust
+    from usmforce.batch.sweep import BatchError
+    from usmforce.studies.robust import run_robust
     try:
-        r = run_robust(args.controllers or None, args.cases or CASES, args.only, args.engine, args.workers,
+        r = run_robust(args.controllers or None, args.cases, args.only, args.engine, args.workers,
                        args.scheduler, args.out)
     except BatchError as exc:
         print(f"usmforce robust: error: {exc}", file=sys.stderr)
@@ -241,7 +244,7 @@ def _verbosity_options(parser, default):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import __version__
+    from usmforce import __version__
     parser = argparse.ArgumentParser(prog="usmforce", description=__doc__ + " Exit codes: 0 ok, 1 a check found a "
                                      "problem, 2 usage or input error, 3 a run failed, 4 internal error.")
     parser.add_argument("--version", action="version", version=f"usmforce {__version__}")
@@ -250,7 +253,7 @@ def build_parser() -> argparse.ArgumentParser:
     _verbosity_options(common, argparse.SUPPRESS)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     p = _sub(sub, "build", "build every FMU into fmus/", common)
-    p.add_argument("--dest", default=str(Path(__file__).resolve().parent.parent / "fmus"))
+    p.add_argument("--dest", help="folder of the FMUs (default: ./fmus; the SSP goes to ./ssp)")
     p.add_argument("--only", nargs="*", help="model names to build (default: all)")
     p.set_defaults(func=_cmd_build)
     p = _sub(sub, "validate", "run fmpy's validation on every built FMU; non-zero exit on any problem", common)
@@ -272,7 +275,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_new_controller)
     p = _sub(sub, "bench", "measure real-time factor, FMI overhead, libcosim ratio, batch scaling, memory", common)
     p.add_argument("--repeat", type=int, default=3, help="timings are the best of this many runs")
-    p.add_argument("--out", default=str(Path(__file__).resolve().parent.parent / "results" / "bench.json"))
+    p.add_argument("--out", help="JSON report (default: ./results/bench.json)")
     p.set_defaults(func=_cmd_bench)
     p = _sub(sub, "run", "run one scenario (TOML); writes CSV, metrics.json, provenance and plots", common)
     p.add_argument("scenario", help="scenario file, or a name under scenarios/")
@@ -335,9 +338,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
-    from .progress import LOG, REPORTER, configure
+    from usmforce.progress import LOG, REPORTER, configure
     configure(args.verbosity)
-    from .run import RunError
+    from usmforce.experiments.run import RunError
     try:
         return args.func(args)
     except KeyboardInterrupt:

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import usmforce
-from usmforce.run import simulate_scenario
-from usmforce.scenario import load, resolve
+from usmforce.experiments.run import simulate_scenario
+from usmforce.experiments.scenario import load, resolve
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -71,7 +71,7 @@ def test_outputs_and_out_folder(tmp_path):
     assert r.folder == tmp_path / "short"
     for f in ("timeseries.csv", "metrics.json", "provenance.json", "columns.json", "force.png"):
         assert (r.folder / f).is_file(), f
-    from usmforce.run import read_csv
+    from usmforce.experiments.run import read_csv
     names, data = read_csv(r.folder / "timeseries.csv")
     assert names == r.names and np.array_equal(data, r.data)
 

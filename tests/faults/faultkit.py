@@ -27,7 +27,7 @@ SOURCE = '''"""Fault-injection controller for usmforce's fault tests (kind {kind
 import ctypes
 import math
 
-ctypes.pythonapi.Py_IncRef(ctypes.py_object(globals()))  # PythonFMU#228, see usmforce.build
+ctypes.pythonapi.Py_IncRef(ctypes.py_object(globals()))  # PythonFMU#228, see usmforce.tools.build
 
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 

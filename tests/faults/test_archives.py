@@ -10,7 +10,7 @@ import pytest
 
 from faultkit import BASE, ROOT, leftovers, one_clear_line, with_entry
 from usmforce.cli import main
-from usmforce.fmu import FmuError, safe_extract
+from usmforce.fmi.fmu import FmuError, safe_extract
 
 ESCAPES = ["../escaped.txt", "sub/../../escaped.txt", "..\\escaped.txt", "C:escaped.txt"]
 

@@ -16,7 +16,7 @@ import pytest
 from fmpy.fmi2 import fmi2Real
 
 from conftest import fmu_path
-from usmforce.fmu import FmuError, FmuInstance
+from usmforce.fmi.fmu import FmuError, FmuInstance
 
 FATAL = 4          # what pythonfmu 0.7.0 returns; FMI 2.0 would want fmi2Error = 3
 H = 1e-3

@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 from faultkit import ROOT, cli, leftovers, one_clear_line, scenario
-from usmforce.run import read_csv
+from usmforce.experiments.run import read_csv
 
 SRC = ROOT / "tests" / "native" / "fault_controller.c"
 GUID = "{8c4e810f-3df3-4a00-8276-176fa3c9f000}"
@@ -192,8 +192,8 @@ def test_nan_output_names_the_variable_and_time(healthy, faulty):
 # ---- in process: the FMI calls the master makes ------------------------------------------------------------
 @pytest.mark.parametrize("mode", [1, 2, 3])
 def test_every_instance_is_freed_and_nothing_called_after_an_error(faulty, tmp_path, monkeypatch, mode):
-    from usmforce.run import RunError, run_scenario
-    from usmforce.scenario import load
+    from usmforce.experiments.run import RunError, run_scenario
+    from usmforce.experiments.scenario import load
 
     log = tmp_path / "lifecycle.log"
     monkeypatch.setenv("FAULT_FMU_LOG", str(log))

@@ -16,8 +16,8 @@ import pytest
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
-from controller_fmu import LAWS
-from plant_fmu import stage
+from usmforce.controllers import LAWS
+from usmforce.plant import stage
 
 H = 1e-3
 SETTINGS = settings(max_examples=100, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow])

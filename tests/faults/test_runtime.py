@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from faultkit import DRIVE, FALSE, NAN, RAISE, ROOT, build_fault_fmu, cli, leftovers, one_clear_line, scenario
-from usmforce.run import read_csv
+from usmforce.experiments.run import read_csv
 
 T_FAULT = 0.5
 H = 1e-3
@@ -123,9 +123,9 @@ def test_force_beyond_the_sensor_range_is_reported_as_diverged(tmp_path):
 
 def test_every_fmu_instance_is_freed_after_a_fault(tmp_path, monkeypatch):
     """In-process: the master frees every instance it made, and their folders go, on a fault too."""
-    import usmforce.master as master
-    from usmforce.run import RunError, run_scenario
-    from usmforce.scenario import load
+    import usmforce.cosim.master as master
+    from usmforce.experiments.run import RunError, run_scenario
+    from usmforce.experiments.scenario import load
 
     fmu = build_fault_fmu(NAN, tmp_path, "NanInproc")   # a fresh class: pythonfmu shares the interpreter
     made = []

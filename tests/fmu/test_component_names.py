@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from conftest import ROOT, fmu_path
-from usmforce.fmu import FmuError, FmuInstance, folder_label
+from usmforce.fmi.fmu import FmuError, FmuInstance, folder_label
 
 RENAMED = {"plant": "a+b", "controller": "a%b", "reference": "a b"}
 STOP = 0.2
@@ -27,9 +27,9 @@ STOP = 0.2
 # must fail this test, not end the test session.
 CHILD = r"""
 import json, sys
-from usmforce.master import simulate
-from usmforce.ssp import SspFolder
-from usmforce.system import component_specs
+from usmforce.cosim.master import simulate
+from usmforce.ssp.read import SspFolder
+from usmforce.cosim.system import component_specs
 with SspFolder(sys.argv[1]) as folder:
     specs = component_specs(folder.ssd(), {})
 res = simulate(specs, float(sys.argv[2]), 1e-3)

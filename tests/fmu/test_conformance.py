@@ -20,9 +20,9 @@ from fmpy import read_model_description
 from fmpy.fmi2 import FMU2Slave
 
 from conftest import FMU_DIR, fmu_path
-from controller_fmu import LAWS
-from plant_fmu import reference, stage
-from usmforce.fmu import safe_extract
+from usmforce.controllers import LAWS
+from usmforce.plant import reference, stage
+from usmforce.fmi.fmu import safe_extract
 
 ALL = sorted(p.stem for p in FMU_DIR.glob("*.fmu")) or ["USMPlant"]
 # FMI 2.0 section 2.2.1, attribute generationDateAndTime
@@ -57,8 +57,8 @@ def test_outputs_are_calculated_initial_unknowns_without_start(model):
 
 
 def _table(model: str):
-    from controller_fmu import slaves as controller_slaves
-    from plant_fmu import slaves as plant_slaves
+    from usmforce.controllers import slaves as controller_slaves
+    from usmforce.plant import slaves as plant_slaves
     return getattr(plant_slaves, model, None) or getattr(controller_slaves, model)
 
 

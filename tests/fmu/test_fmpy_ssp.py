@@ -20,10 +20,10 @@ import pytest
 from fmpy.ssp.simulation import simulate_ssp
 
 from conftest import ROOT
-from usmforce.fmutools import fmpy_parameter_set
-from usmforce.master import simulate
-from usmforce.ssp import SspFolder
-from usmforce.system import component_specs
+from usmforce.fmi.tools import fmpy_parameter_set
+from usmforce.cosim.master import simulate
+from usmforce.ssp.read import SspFolder
+from usmforce.cosim.system import component_specs
 
 SSP = ROOT / "ssp" / "usmforce.ssp"
 H = 2.0 ** -10

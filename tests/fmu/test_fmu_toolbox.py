@@ -25,9 +25,9 @@ from fmpy import simulate_fmu
 import fmu_manipulation_toolbox  # noqa: F401  (the `test` extra of pyproject.toml installs it)
 
 from conftest import FMU_DIR, ROOT, fmu_path
-from usmforce.master import simulate
-from usmforce.ssp import SspFolder
-from usmforce.system import component_specs
+from usmforce.cosim.master import simulate
+from usmforce.ssp.read import SspFolder
+from usmforce.cosim.system import component_specs
 
 BIN = Path(sys.executable).parent
 H, STOP = 1e-3, 1.0

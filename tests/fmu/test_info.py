@@ -8,10 +8,10 @@ import zipfile
 import pytest
 
 from conftest import FMU_DIR, fmu_path
-from plant_fmu import stage
-from usmforce.fmu import FmuError
-from usmforce.fmutools import info
-from usmforce.interface import INTEGER
+from usmforce.plant import stage
+from usmforce.fmi.fmu import FmuError
+from usmforce.fmi.tools import info
+from usmforce.runtime.interface import INTEGER
 
 # FMI 2.0 causality/variability that usmforce's slaves declare for each table causality
 CAUSALITY = {"parameter": ("parameter", "fixed"), "input": ("input", "continuous"),

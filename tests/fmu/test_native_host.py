@@ -27,9 +27,9 @@ import pytest
 from fmpy import read_model_description
 
 from conftest import FMU_DIR, fmu_path, run_fmu
-from plant_fmu import stage
-from usmforce.fmu import safe_extract
-from usmforce.interface import by_name
+from usmforce.plant import stage
+from usmforce.fmi.fmu import safe_extract
+from usmforce.runtime.interface import by_name
 
 HOST_SRC = Path(__file__).resolve().parent.parent / "native" / "fmi_host.c"
 H = 1e-3
@@ -214,7 +214,7 @@ def test_shipped_code_imports_only_stdlib_and_its_own_modules(fmu):
 # pythonfmu 0.7.0's Linux binary used freed memory at process exit (finalizePythonInterpreter, run
 # by the library's ELF destructor after the C++ static destructor had freed its PyState); each
 # loaded pythonfmu library did it once, and two different FMUs could end the host in glibc's
-# "free(): corrupted unsorted chunks". The build reduces that function to a return (usmforce.build).
+# "free(): corrupted unsorted chunks". The build reduces that function to a return (usmforce.tools.build).
 ORIGINAL_BINARY = Path(__import__("pythonfmu").__file__).parent / "resources" / "binaries" / "linux64" / "libpythonfmu-export.so"
 SYSTEM_STEPS = 300
 TABLE2 = {"reference": {"frequency": 1.0}, "controller": {"k_i": 0.0}}
@@ -224,8 +224,8 @@ ORDER = ("controller", "reference", "plant")  # the master's Gauss-Seidel order 
 @pytest.fixture(scope="module")
 def system(tmp_path_factory):
     """The BCITSMC system of the SSP (its bindings + Table II overrides) as native-host arguments."""
-    from usmforce.ssp import SspFolder
-    from usmforce.system import component_specs
+    from usmforce.ssp.read import SspFolder
+    from usmforce.cosim.system import component_specs
     with SspFolder(Path(__file__).resolve().parents[2] / "ssp") as folder:
         specs = {s.name: s for s in component_specs(folder.ssd("BCITSMC"), TABLE2)}
         assert set(specs) == set(ORDER)
@@ -272,7 +272,7 @@ def test_three_different_fmus_in_a_native_host_equal_the_master_and_exit_cleanly
     """Controller, reference and plant (three different pythonfmu FMUs, one interpreter) in the C
     host: exit status 0 after the results, nothing on stderr, and the loop equals the project's
     Gauss-Seidel master (FMPy) bit for bit."""
-    from usmforce.master import simulate
+    from usmforce.cosim.master import simulate
     specs, args, columns = system
     proc = run_host([str(host), "--steps", str(SYSTEM_STEPS), "--h", repr(H), *args],
                     env={"PYTHONHOME": python_home(), "LD_PRELOAD": str(libpython)})

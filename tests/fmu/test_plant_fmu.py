@@ -9,9 +9,9 @@ import pytest
 from scipy.optimize import brentq
 
 from conftest import fmu_path, run_fmu
-from plant_fmu import stage
-from plant_fmu.reference import smoothstep
-from usmforce.fmu import FmuError, FmuInstance
+from usmforce.plant import stage
+from usmforce.plant.reference import smoothstep
+from usmforce.fmi.fmu import FmuError, FmuInstance
 
 IDEAL = {"F_c": 0.0, "F_s": 0.0, "f_h_max": 0.0, "f_d_max": 0.0, "f_noise": 0.0,
          "x_resolution": 0.0, "adc_bits": 0,

@@ -1,4 +1,4 @@
-"""Batches (usmforce.batch) and tuning (usmforce.tune) on short scenarios (1-1.5 s)."""
+"""Batches (usmforce.batch.sweep) and tuning (usmforce.tuning.tune) on short scenarios (1-1.5 s)."""
 from __future__ import annotations
 
 import json
@@ -12,11 +12,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from usmforce.batch import load_sweep, run_batch
+from usmforce.batch.sweep import load_sweep, run_batch
 from usmforce.cli import main
-from usmforce.run import read_csv, run_scenario
-from usmforce.scenario import ScenarioError
-from usmforce.ssp import read_ssv
+from usmforce.experiments.run import read_csv, run_scenario
+from usmforce.experiments.scenario import ScenarioError
+from usmforce.ssp.read import read_ssv
 
 ROOT = Path(__file__).resolve().parents[2]
 PAPER_BASE = ROOT / "scenarios" / "paper" / "base.toml"
@@ -66,7 +66,7 @@ def test_local_and_localcluster_give_the_same_metrics(tmp_path):
     direct = run_scenario(run.scenario, tmp_path / "direct")
     assert direct.metrics["measured"] == a[run.id]["measured"]
     # the axis value reached the simulation: f_ref recorded = the reference core at that frequency
-    from plant_fmu.reference import ForceReference
+    from usmforce.plant.reference import ForceReference
     for run in s.runs:
         names, data = read_csv(tmp_path / "local" / "runs" / run.id / "timeseries.csv")
         ref = ForceReference(run.scenario.overrides["reference"])
@@ -136,7 +136,7 @@ def test_a_failing_run_is_recorded_and_the_others_finish(tmp_path, capsys):
 
 
 def test_tuning_improves_on_the_starting_gains_and_the_fmus_agree(tmp_path):
-    from usmforce.tune import BOUNDS, tune
+    from usmforce.tuning.tune import BOUNDS, tune
     base = _short_base(tmp_path, stop=1.5)
     train = tmp_path / "train.toml"
     # start from PIDC's design values (its table holds tuned values; tuning must improve on a start)
@@ -199,7 +199,7 @@ def test_a_cores_engine_run_records_its_provenance(tmp_path):
     """Every result folder says what made it, also on the cores engine: the resolved parameters
     the run used, the sha256 of the model sources, the master options and units of each column."""
     import hashlib
-    from usmforce.batch import run_batch
+    from usmforce.batch.sweep import run_batch
     sweep = tmp_path / "s.toml"
     (tmp_path / "short.toml").write_text(f'base = "{ROOT}/scenarios/paper/base.toml"\nstop_time = 0.5\n'
                                          'metrics_window = [0.1, 0.5]\ncommand_delay = 2\n')
@@ -212,7 +212,7 @@ def test_a_cores_engine_run_records_its_provenance(tmp_path):
     assert doc["master"]["command_delay"] == 2 and doc["master"]["delays"] == {"plant.u": 2}
     src = ROOT / "controller_fmu" / "bcitsmc.py"
     assert doc["components"]["controller"]["sha256"] == hashlib.sha256(src.read_bytes()).hexdigest()
-    from controller_fmu.bcitsmc import PARAMETERS
+    from usmforce.controllers.bcitsmc import PARAMETERS
     assert doc["components"]["controller"]["parameters"]["k_1"] == next(v.start for v in PARAMETERS if v.name == "k_1")
     units = json.loads((run / "columns.json").read_text())
     assert units["plant.f"] == "N" and units["controller.u"] == "V" and units["time"] == "s"

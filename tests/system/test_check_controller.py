@@ -92,7 +92,7 @@ def test_a_controller_stable_only_in_gauss_seidel_fails_with_the_jacobi_case_nam
     by = {(c["case"], c["mode"]): c for c in doc["cases"]}
     assert by[("nominal", "jacobi")]["sat_fraction_tail"] > 0.5 and by[("nominal", "gauss-seidel")]["sat_fraction"] == 0.0
     # the screen: every listed case in both orders
-    from usmforce.robust import load_cases
+    from usmforce.studies.robust import load_cases
     screen = load_cases().screen
     assert {c for c, _ in by} == {"nominal", *screen} and {o for _, o in by} == {"gauss-seidel", "jacobi"}
 

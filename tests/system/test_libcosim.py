@@ -20,14 +20,15 @@ import os
 import numpy as np
 import pytest
 
-from controller_fmu import LAWS
-from plant_fmu.reference import ForceReference
-from plant_fmu.stage import USMStage
-from usmforce.libcosim import annotated_algorithm, simulate_libcosim
-from usmforce.master import SimulationError, simulate
-from usmforce.run import _overrides, load_suite
-from usmforce.ssp import ARCHIVE, SSP_DIR, SspFolder
-from usmforce.system import component_specs
+from usmforce.controllers import LAWS
+from usmforce.plant.reference import ForceReference
+from usmforce.plant.stage import USMStage
+from usmforce.cosim.libcosim import annotated_algorithm, simulate_libcosim
+from usmforce.cosim.master import SimulationError, simulate
+from usmforce.experiments.run import _overrides, load_suite
+from usmforce.ssp.read import SspFolder
+from conftest import SSP_ARCHIVE, SSP_DIR
+from usmforce.cosim.system import component_specs
 
 H_NS = 1_000_000          # 1 ms, the paper's sampling time, in libcosim's nanoseconds
 H2 = 2.0 ** -9            # 1.953125 ms = 1 953 125 ns: t_k and h exact in binary and in ns
@@ -93,7 +94,7 @@ def test_table2_run_in_libcosim_equals_the_jacobi_master_up_to_the_time_grid(run
 @pytest.mark.parametrize("law", CONTROLLERS)
 def test_each_variant_of_the_archive_agrees_bit_for_bit(law):
     _, ov = _table2(f"table2_{law}_1Hz")
-    lc = simulate_libcosim(SSP_DIR / ARCHIVE, variant=law, stop=1.0, step=H2, overrides=ov)
+    lc = simulate_libcosim(SSP_ARCHIVE, variant=law, stop=1.0, step=H2, overrides=ov)
     ma, _ = _master(ov, 1.0, H2, law)
     assert lc.names == ma.names
     assert np.array_equal(lc.data, ma.data)
@@ -114,7 +115,7 @@ def test_changing_the_controller_source_swaps_the_controller_in_libcosim():
 
 
 def test_the_archive_runs_unchanged_with_libcosims_own_step_and_bindings():
-    archive = SSP_DIR / ARCHIVE
+    archive = SSP_ARCHIVE
     with SspFolder(archive) as folder:
         assert annotated_algorithm(folder.root / "SystemStructure.ssd") == (1e-3, 0)
         params = {s.name: s.parameters for s in component_specs(folder.ssd())}
@@ -157,7 +158,7 @@ def test_every_controller_variant_tracks_the_s_curve_in_libcosim_without_saturat
     +/-10 V; here libcosim's own run of each variant of the generated archive, with its own
     bindings, must track: the true force within 15 % of the 0.1 N S-curve after the start and
     no sample at the actuator limit."""
-    lc = simulate_libcosim(SSP_DIR / ARCHIVE, variant=law, stop=4.0, step=None)
+    lc = simulate_libcosim(SSP_ARCHIVE, variant=law, stop=4.0, step=None)
     t, u = lc.time, lc.column("controller.u")
     e = lc.column("plant.f_true") - lc.column("reference.f_ref")
     w = t >= 2.0

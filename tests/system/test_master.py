@@ -4,13 +4,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from usmforce.fmu import FmuInstance
-from usmforce.inprocess import COLUMNS, simulate_cores
-from usmforce.master import simulate
-from usmforce.run import _overrides
-from usmforce.scenario import from_dict
-from usmforce.ssp import SSP_DIR, SspFolder
-from usmforce.system import component_specs
+from usmforce.fmi.fmu import FmuInstance
+from usmforce.cosim.cores import COLUMNS, simulate_cores
+from usmforce.cosim.master import simulate
+from usmforce.experiments.run import _overrides
+from usmforce.experiments.scenario import from_dict
+from conftest import SSP_DIR
+from usmforce.ssp.read import SspFolder
+from usmforce.cosim.system import component_specs
 
 
 def _specs(variant="BCITSMC", overrides=None):
@@ -48,7 +49,7 @@ def test_parameter_sets_and_overrides_reach_the_fmus():
                     "controller": {"k_i": 12.0}, "reference": {"frequency": 1.0}}, "test")
     with SspFolder(SSP_DIR) as folder:
         specs = component_specs(folder.ssd("BCITSMC"), _overrides(sc, folder))
-    from plant_fmu import stage
+    from usmforce.plant import stage
     expect = {"plant": dict(stage.membrane(3), c=5.5, x0=stage.static_position(stage.PRELOAD, 2.1e4, 1.5)),
               "controller": {"k_i": 12.0}, "reference": {"frequency": 1.0}}
     for spec in specs:
@@ -60,7 +61,7 @@ def test_parameter_sets_and_overrides_reach_the_fmus():
                 assert inst.get(["seed"]) == [7]  # an Integer parameter
 
 
-@pytest.mark.parametrize("variant", sorted(__import__("controller_fmu").LAWS))
+@pytest.mark.parametrize("variant", sorted(__import__("usmforce.controllers", fromlist=["LAWS"]).LAWS))
 def test_every_controller_fmu_tracks_the_paper_s_curve_stably_within_its_limit(variant):
     """Issue 3: each controller FMU with the plant and reference FMUs at 1 ms, 0.5 Hz S-curve of
     0.1 N, one layer: bounded tracking error after the start transient, |u| <= u_max, no

@@ -1,8 +1,8 @@
 """The master's timing options (command delay, connections at 0 at the first exchange, a
 dropout sample) against a hand-written loop of the pure cores, and against each other.
 
-The hand-written loop below is written from the definitions in usmforce.master's docstring,
-not from usmforce.inprocess, so it is a third implementation: the FMU master, the cores engine
+The hand-written loop below is written from the definitions in usmforce.cosim.master's docstring,
+not from usmforce.cosim.cores, so it is a third implementation: the FMU master, the cores engine
 and this loop must agree bit for bit.
 """
 from __future__ import annotations
@@ -10,15 +10,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controller_fmu import LAWS
-from plant_fmu.reference import ForceReference
-from plant_fmu.stage import USMStage
-from usmforce.inprocess import simulate_cores
-from usmforce.master import simulate
-from usmforce.run import simulate_scenario
-from usmforce.scenario import ScenarioError, from_dict
-from usmforce.ssp import SSP_DIR, SspFolder
-from usmforce.system import component_specs
+from usmforce.controllers import LAWS
+from usmforce.plant.reference import ForceReference
+from usmforce.plant.stage import USMStage
+from usmforce.cosim.cores import simulate_cores
+from usmforce.cosim.master import simulate
+from usmforce.experiments.run import simulate_scenario
+from usmforce.experiments.scenario import ScenarioError, from_dict
+from usmforce.ssp.read import SspFolder
+from conftest import SSP_DIR
+from usmforce.cosim.system import component_specs
 
 STOP = 0.6
 
@@ -128,6 +129,6 @@ def test_bad_timing_keys_name_the_key(key, value, words):
 def test_bad_master_options_name_the_input():
     with pytest.raises(ValueError, match="delay of 'plant.u'"):
         simulate(_specs(), 0.01, delays={"plant.u": -1})
-    from usmforce.master import SimulationError
+    from usmforce.cosim.master import SimulationError
     with pytest.raises(SimulationError, match="no wired input 'plant.v'"):
         simulate(_specs(), 0.01, delays={"plant.v": 1})

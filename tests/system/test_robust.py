@@ -1,4 +1,4 @@
-"""The robustness suite (usmforce.robust), the kicks every law must survive, and the tuner's
+"""The robustness suite (usmforce.studies.robust), the kicks every law must survive, and the tuner's
 robust objective.
 
 Verdicts are checked against their definitions on hand-made metrics; the case machinery against
@@ -12,12 +12,12 @@ import json
 import numpy as np
 import pytest
 
-from controller_fmu import LAWS
-from plant_fmu.stage import static_position
-from usmforce import robust
-from usmforce.batch import core_spec, simulate_spec
-from usmforce.scenario import ScenarioError, load, resolve
-from usmforce.tune import FAIL_STEP, OVERSHOOT_CAP, case_failure, task_objective
+from usmforce.controllers import LAWS
+from usmforce.plant.stage import static_position
+from usmforce.studies import robust
+from usmforce.batch.sweep import core_spec, simulate_spec
+from usmforce.experiments.scenario import ScenarioError, load, resolve
+from usmforce.tuning.tune import FAIL_STEP, OVERSHOOT_CAP, case_failure, task_objective
 
 
 def _metrics(e_true=1e-3, sat_tail=0.0, peak=0.15, contact=None):
@@ -65,7 +65,7 @@ def test_a_stiffness_case_starts_at_rest_at_the_preload_and_scales_damping_with_
     nominal = core_spec(load(resolve("paper/base")))["plant"]
     assert plant["k_e"] == 4 * nominal["k_e"] and plant["c_e"] == 4 * nominal["c_e"]
     assert plant["x0"] == static_position(0.05, plant["k_e"], plant["n"], plant["x_e"])  # (7)
-    from plant_fmu.stage import USMStage
+    from usmforce.plant.stage import USMStage
     assert USMStage(plant).f_true == pytest.approx(0.05, rel=1e-12)  # at rest in contact at the preload
     b = core_spec(by["b_x0.5"].scenario)["plant"]
     assert b["b"] == 0.5 * nominal["b"] and b["x0"] == nominal["x0"]
@@ -147,7 +147,7 @@ def test_every_law_recovers_from_a_bad_sample_with_its_default_gains(law, mode):
 
 # -- the tuner's robust objective --------------------------------------------------------------------
 def test_the_robust_objective_counts_failures_and_takes_the_worst_case_of_the_rest():
-    from usmforce.tune import _training
+    from usmforce.tuning.tune import _training
     _, specs, is_robust, _ = _training("FPI", None, None, None)
     assert is_robust and len(specs) > 5
     nominal_fpi = {"K_P": 456.80640588394107, "K_I": 27859.979622932187}  # scenarios/tuned/nominal/FPI.ssv
@@ -178,7 +178,7 @@ def test_a_contact_overshoot_above_the_cap_fails_the_robust_objective():
 
 
 def test_robust_tuning_on_a_tiny_budget_never_ends_worse_than_its_start(tmp_path):
-    from usmforce.tune import _training, tune
+    from usmforce.tuning.tune import _training, tune
     cases = tmp_path / "train.toml"
     cases.write_text(f'base = "{resolve("training/scurve_0.75Hz")}"\norders = ["gauss-seidel"]\n'
                      '[[case]]\nid = "gs"\nstop_time = 1.5\nmetrics_window = [0.5, 1.5]\n'

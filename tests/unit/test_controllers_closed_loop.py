@@ -11,7 +11,7 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
-from controller_fmu import LAWS
+from usmforce.controllers import LAWS
 
 PAPER_LAWS = ["BCITSMC", "ITSMC", "SMCC", "PIDC"]  # impedance laws (registry may hold more)
 
@@ -21,8 +21,8 @@ def design(name: str) -> dict:
     tables hold the tuned gains (docs/tuning.md)."""
     import importlib
     return {v.name: v.start for v in importlib.import_module(LAWS[name].__module__).DESIGN_PARAMETERS}
-from controller_fmu.bcitsmc import BCITSMC
-from controller_fmu.itsmc import ITSMC
+from usmforce.controllers.bcitsmc import BCITSMC
+from usmforce.controllers.itsmc import ITSMC
 
 M, C, K, B = 0.05, 6.0, 10.0, 0.2            # the controllers' default nominal model
 # a 10 Hz target impedance (k_i = 0: K_f k~_e ~ (2 pi 10)^2, zeta ~0.7), slow against the 1 ms

@@ -5,7 +5,7 @@ import math
 import pytest
 from hypothesis import given, strategies as st
 
-from controller_fmu.common import Differentiator, first_order_step, project, saturate, sig, sign
+from usmforce.controllers.common import Differentiator, first_order_step, project, saturate, sig, sign
 
 finite = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False)
 

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from controller_fmu.bcitsmc import PARAMETERS as BC_PARAMETERS
-from controller_fmu.bcitsmc import BCITSMC
-from controller_fmu.itsmc import ITSMC
-from usmforce.interface import ParameterError
+from usmforce.controllers.bcitsmc import PARAMETERS as BC_PARAMETERS
+from usmforce.controllers.bcitsmc import BCITSMC
+from usmforce.controllers.itsmc import ITSMC
+from usmforce.runtime.interface import ParameterError
 
 K_1, K_2, Z0 = 0.01, 0.05, 2e-3
 

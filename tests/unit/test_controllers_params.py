@@ -6,9 +6,9 @@ import math
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from controller_fmu import LAWS
-from controller_fmu import bcitsmc, itsmc, pidc, smcc
-from usmforce.interface import INPUT, OUTPUT, PARAMETER, ParameterError
+from usmforce.controllers import LAWS
+from usmforce.controllers import bcitsmc, itsmc, pidc, smcc
+from usmforce.runtime.interface import INPUT, OUTPUT, PARAMETER, ParameterError
 
 MODULES = {"BCITSMC": bcitsmc, "ITSMC": itsmc, "SMCC": smcc, "PIDC": pidc}
 COMMON = ("m_n", "c_n", "k_n", "b_n", "m_i", "c_i", "k_i", "k_f", "x_d", "u_max", "omega_d")

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from controller_fmu import LAWS
-from controller_fmu.fpi import FPI
+from usmforce.controllers import LAWS
+from usmforce.controllers.fpi import FPI
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from usmforce.metrics import SETTLE_HOLD, contact
+from usmforce.experiments.metrics import SETTLE_HOLD, contact
 
 
 def test_first_order_approach_settles_at_the_analytic_time_and_overshoots_nothing():

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import pytest
 
-from usmforce.newcontroller import TemplateError, new_controller
+from usmforce.tools.newcontroller import TemplateError, new_controller
 
 
 @pytest.mark.parametrize("name", ["USMPlant", "ForceReference", "SystemStructure", "Usmplant"])

@@ -5,8 +5,8 @@ import re
 
 import pytest
 
-from usmforce.batch import load_sweep
-from usmforce.scenario import SCENARIO_DIR
+from usmforce.batch.sweep import load_sweep
+from conftest import SCENARIO_DIR
 
 SWEEPS = sorted((SCENARIO_DIR / "sweeps").glob("*.toml"))
 

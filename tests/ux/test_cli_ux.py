@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 from usmforce.cli import build_parser, main
-from usmforce.run import read_csv, simulate_scenario
-from usmforce.scenario import load, resolve
+from usmforce.experiments.run import read_csv, simulate_scenario
+from usmforce.experiments.scenario import load, resolve
 
 ROOT = Path(__file__).resolve().parents[2]
 CLI = [sys.executable, "-m", "usmforce.cli"]
@@ -80,7 +80,7 @@ def test_quiet_and_verbose(tmp_path):
                               "--out", str(tmp_path)], capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert v.returncode == 2
     # -v passes the FMU's own log message through, before the one error line
-    assert "DEBUG usmforce.fmu: controller (BCITSMC.fmu) [error]: controller: invalid parameter: rho" in v.stderr
+    assert "DEBUG usmforce.fmi.fmu: controller (BCITSMC.fmu) [error]: controller: invalid parameter: rho" in v.stderr
     assert v.stderr.splitlines()[-1].startswith("usmforce run: error: ")
 
 
@@ -118,8 +118,8 @@ def test_exit_codes_usage_and_failed_run(tmp_path, capsys, args, code, needle):
 
 
 def test_exit_code_of_an_internal_error(capsys, monkeypatch):
-    import usmforce.fmutools
-    monkeypatch.setattr(usmforce.fmutools, "info", lambda path: 1 / 0)
+    import usmforce.fmi.tools
+    monkeypatch.setattr(usmforce.fmi.tools, "info", lambda path: 1 / 0)
     assert main(["info", "whatever.fmu"]) == 4
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "internal error" in err and "ZeroDivisionError: division by zero" in err
@@ -131,7 +131,7 @@ def test_argparse_usage_error_is_2():
 
 
 def test_batch_dry_run_lists_the_runs_and_runs_nothing(tmp_path, capsys):
-    from usmforce.batch import load_sweep
+    from usmforce.batch.sweep import load_sweep
     sweep = ROOT / "scenarios" / "sweeps" / "layers.toml"
     out = tmp_path / "out"
     assert main(["batch", str(sweep), "--out", str(out), "--dry-run"]) == 0
@@ -202,7 +202,7 @@ def test_run_writes_a_mat_file_with_the_same_numbers_as_the_csv(tmp_path):
 
 
 def test_sweep_axis_units_come_from_the_variable_tables():
-    from usmforce.sweep_plots import axis_unit
+    from usmforce.reports.sweep_plots import axis_unit
     assert axis_unit("reference.frequency") == "Hz" and axis_unit("plant.k_e") == "N/m^n"
     assert axis_unit("controller.k_1") == "s" and axis_unit("stop_time") == "s"
     assert axis_unit("plant.seed") == "" and axis_unit("setup") == ""

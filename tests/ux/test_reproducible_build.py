@@ -19,7 +19,7 @@ MODELS = ["ForceReference", "PIDC"]
 
 def _build(dest: Path, epoch: str) -> None:
     # a fresh interpreter: pythonfmu cannot build in a process that has run one of its FMUs
-    code = f"from pathlib import Path; from usmforce.build import build; build(Path({str(dest)!r}), {MODELS!r})"
+    code = f"from pathlib import Path; from usmforce.tools.build import build; build(Path({str(dest)!r}), {MODELS!r})"
     env = dict(os.environ, SOURCE_DATE_EPOCH=epoch)
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
     assert p.returncode == 0, p.stderr
@@ -62,7 +62,7 @@ def test_two_builds_are_byte_identical_and_the_guid_is_the_content_hash(tmp_path
 def test_two_archives_of_the_same_files_are_byte_identical(tmp_path):
     """The .ssp: the same SSDs, parameter sets and FMUs give the same bytes, whatever the files'
     modification times."""
-    from usmforce.ssp import build_archive
+    from usmforce.ssp.write import build_archive
     fmus = ROOT / "fmus"
     a = build_archive(fmus, tmp_path / "a")
     b = build_archive(fmus, tmp_path / "b")

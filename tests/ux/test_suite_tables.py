@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from usmforce.cli import main
-from usmforce.run import read_csv, run_suite
+from usmforce.experiments.run import read_csv, run_suite
 
 ROOT = Path(__file__).resolve().parents[2]
 # the paper's Table II values in mN (Liang et al., IROS 2020; docs/paper-results.md)
@@ -141,11 +141,11 @@ def test_overview_is_a_grid_with_one_labelled_panel_per_run_pair(sequential):
 def test_plots_command_line(tmp_path):
     import subprocess
     import sys
-    p = subprocess.run([sys.executable, "-m", "usmforce.plots", "--help"], capture_output=True, text=True, timeout=60)
-    assert p.returncode == 0 and "usage: python -m usmforce.plots" in p.stdout and "Traceback" not in p.stderr
-    p = subprocess.run([sys.executable, "-m", "usmforce.plots", str(tmp_path / "missing"), str(tmp_path / "x.png")],
+    p = subprocess.run([sys.executable, "-m", "usmforce.reports.plots", "--help"], capture_output=True, text=True, timeout=60)
+    assert p.returncode == 0 and "usage: python -m usmforce.reports.plots" in p.stdout and "Traceback" not in p.stderr
+    p = subprocess.run([sys.executable, "-m", "usmforce.reports.plots", str(tmp_path / "missing"), str(tmp_path / "x.png")],
                        capture_output=True, text=True, timeout=60)
     assert p.returncode == 2 and "no such results folder" in p.stderr and not (tmp_path / "x.png").exists()
-    p = subprocess.run([sys.executable, "-m", "usmforce.plots", str(tmp_path), str(tmp_path / "x.png")],
+    p = subprocess.run([sys.executable, "-m", "usmforce.reports.plots", str(tmp_path), str(tmp_path / "x.png")],
                        capture_output=True, text=True, timeout=60)
     assert p.returncode == 2 and "no Table II run at 0.5Hz" in p.stderr and not (tmp_path / "x.png").exists()

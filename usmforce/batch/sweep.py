@@ -8,7 +8,7 @@ axes. Keys of a sweep file:
 | base        | path of the base scenario (relative to the sweep file, like a scenario's `base`)  |
 | description | free text                                                                         |
 | engine      | "fmu" (default: the co-simulation of the FMUs) or "cores" (the in-process loop of |
-|             | the pure cores, usmforce.inprocess: bit-identical, no FMUs, no plots)            |
+|             | the pure cores, usmforce.cosim.cores: bit-identical, no FMUs, no plots)            |
 | [axes]      | dotted scenario key -> values (see below); at least one axis                      |
 
 An axis key is a scenario key in dotted form: "variant", "stop_time", "reference.frequency",
@@ -76,12 +76,12 @@ import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .scenario import (COMPONENT_TABLES, ROOT, ScenarioError, _KEYS, _absolutize, _merge, dropout_steps, from_dict,
+from usmforce import paths
+from usmforce.experiments.scenario import (COMPONENT_TABLES, ScenarioError, KEYS, absolutize, merge, dropout_steps, from_dict,
                        load_raw, load_with_base)
 
 SWEEP_KEYS = {"base", "description", "engine", "axes"}
 ENGINES = ("fmu", "cores")
-BATCH_RESULTS = ROOT / "results" / "batch"
 METRIC_COLUMNS = (("e_rms", "measured", "e_rms"), ("e_max", "measured", "e_max"), ("e_rms_true", "true", "e_rms"),
                   ("e_max_true", "true", "e_max"), ("u_rms", "effort", "u_rms"))
 BUNDLE = "@bundle/"
@@ -194,9 +194,9 @@ def _set_dotted(table: dict, key: str, value) -> None:
 def _check_key(path: Path, key: str) -> None:
     head, dot, tail = key.partition(".")
     tables = COMPONENT_TABLES + ("parameter_sets",)
-    if head not in _KEYS or head in ("base", "name"):
+    if head not in KEYS or head in ("base", "name"):
         raise ScenarioError(f"{_where(path, key)}: {head!r} is not a scenario key that can be swept; "
-                            f"use one of {', '.join(sorted(_KEYS - {'base', 'name'}))} (dotted for tables, "
+                            f"use one of {', '.join(sorted(KEYS - {'base', 'name'}))} (dotted for tables, "
                             f"e.g. 'plant.k_e'), or a list of overlay tables with an 'id'")
     if head in tables and (not tail or "." in tail):
         raise ScenarioError(f"{_where(path, key)}: {head!r} is a table: name one entry, e.g. '{head}.<name>'")
@@ -222,11 +222,11 @@ def _make_axis(path: Path, key: str, spec) -> Axis:
             if not isinstance(table.get("id"), str) or not table["id"]:
                 raise ScenarioError(f"{_where(path, key)}: overlay table [{i}] needs an 'id' string")
             body = {k: v for k, v in table.items() if k != "id"}
-            bad = sorted(k for k in body if k not in _KEYS or k in ("base", "name"))
+            bad = sorted(k for k in body if k not in KEYS or k in ("base", "name"))
             if bad:
                 raise ScenarioError(f"{_where(path, key)}: overlay {table['id']!r}: {bad[0]!r} is not a scenario key "
                                     f"that can be set here")
-            _absolutize(body, path)
+            absolutize(body, path)
             overlays.append(body)
             labels.append(table["id"])
         if len(set(labels)) != len(labels):
@@ -243,7 +243,7 @@ def _make_axis(path: Path, key: str, spec) -> Axis:
                 raise ScenarioError(f"{_where(path, key)}: each value must be a .ssv name or a list of them, got {v!r}")
         mini = {}
         _set_dotted(mini, key, v)
-        _absolutize(mini, path)
+        absolutize(mini, path)
         head, _, tail = key.partition(".")
         out.append(mini[head][tail] if tail else mini[head])
     labels = [_label(v) for v in out]
@@ -301,10 +301,10 @@ def load_sweep(path) -> Sweep:
         table = {}
         for a, i in zip(sweep.axes, combo):
             if a.overlay:
-                table = _merge(table, a.values[i])
+                table = merge(table, a.values[i])
             else:
                 _set_dotted(table, a.key, a.values[i])
-        merged = _merge(base, table)
+        merged = merge(base, table)
         merged["name"] = rid
         where = f"{path}: run {rid} ({', '.join(f'{k} = {v!r}' for k, v in params.items())})"
         sweep.runs.append(Run(rid, params, merged, from_dict(merged, where)))
@@ -313,10 +313,11 @@ def load_sweep(path) -> Sweep:
 
 def precheck(sweep: Sweep) -> None:
     """Every parameter name a run sets exists in its FMUs (once per distinct combination)."""
-    from .run import _overrides
-    from .ssp import SspError, SspFolder
-    from .system import component_specs
-    from .fmu import FmuError
+    from usmforce.experiments.run import _overrides
+    from usmforce.ssp.read import SspFolder
+    from usmforce.ssp import SspError
+    from usmforce.cosim.system import component_specs
+    from usmforce.fmi.fmu import FmuError
     seen = set()
     for run in sweep.runs:
         sc = run.scenario
@@ -374,10 +375,9 @@ def make_bundle(runs: list) -> tuple:
                 names[p] = arc
             return BUNDLE + names[p]
 
-        from .ssp import SSP_DIR
         for run in runs:
             t = json.loads(json.dumps(run.raw))
-            t["system"] = system(str(t.get("system", SSP_DIR)))
+            t["system"] = system(str(t.get("system", paths.ssp_dir())))
             if isinstance(t.get("controller_fmu"), str):
                 t["controller_fmu"] = single(t["controller_fmu"])
             for comp, sets in (t.get("parameter_sets") or {}).items():
@@ -399,7 +399,7 @@ def _bundle_root(payload) -> Path | None:
         import atexit
         from multiprocessing import util
         root = Path(tempfile.mkdtemp(prefix="usmforce_batch_"))
-        from .fmu import extract_zip  # the same rules as every archive: no entry may leave the folder
+        from usmforce.fmi.fmu import extract_zip  # the same rules as every archive: no entry may leave the folder
         with zipfile.ZipFile(io.BytesIO(data)) as zf:
             extract_zip(zf, root, "FMU bundle")
         atexit.register(shutil.rmtree, root, True)   # a dask worker process
@@ -459,7 +459,7 @@ def _stamp() -> dict:
 # == tasks (run in the workers) ====================================================================
 def task_fmu(payload, rid: str, table: dict) -> dict:
     """One run through the FMU co-simulation (usmforce.run.run_scenario) in a private folder."""
-    from .run import RunError, run_scenario
+    from usmforce.experiments.run import RunError, run_scenario
     root = _bundle_root(payload)
     tmp = Path(tempfile.mkdtemp(prefix="usmforce_run_"))
     try:
@@ -488,8 +488,8 @@ def task_fmu(payload, rid: str, table: dict) -> dict:
 
 def core_spec(sc) -> dict:
     """The in-process loop's inputs for a scenario: parameter values as the FMU path would set them."""
-    from .run import _overrides
-    from .ssp import SspFolder
+    from usmforce.experiments.run import _overrides
+    from usmforce.ssp.read import SspFolder
     if sc.controller_fmu is not None:
         raise ScenarioError(f"{sc.path}: the 'cores' engine runs the registered laws only, not controller_fmu")
     with SspFolder(sc.system) as folder:
@@ -505,30 +505,30 @@ def core_spec(sc) -> dict:
 
 def simulate_spec(spec: dict, law_overrides: dict | None = None):
     """(Result, metrics) of a core spec on the in-process loop; raises on failure."""
-    from . import metrics as metrics_mod
-    from .inprocess import simulate_cores
-    from .master import Result
+    from usmforce.experiments import metrics as metrics_mod
+    from usmforce.cosim.cores import simulate_cores
+    from usmforce.cosim.master import Result
     law = dict(spec["law"], **(law_overrides or {}))
     names, data = simulate_cores(spec["variant"], spec["plant"], law, spec["reference"], spec["stop"], spec["step"],
                                  mode=spec["mode"], command_delay=spec.get("command_delay", 0),
                                  zero_start=spec.get("zero_start", False), dropout_steps=spec.get("dropout_steps", ()))
     import importlib
-    from controller_fmu import LAWS
-    from .metrics import U_LIMIT
+    from usmforce.controllers import LAWS
+    from usmforce.experiments.metrics import U_LIMIT
     resolved = importlib.import_module(LAWS[spec["variant"]].__module__).validate(law)
     result = Result(list(names), data, {"u_limit": resolved.get("u_max", U_LIMIT)})
     return result, metrics_mod.compute(result, spec["window"], spec["settle_band"])
 
 
 def cores_provenance(sc, spec: dict) -> dict:
-    """provenance.json and columns.json of a cores-engine run (as usmforce.provenance writes for an
+    """provenance.json and columns.json of a cores-engine run (as usmforce.experiments.provenance writes for an
     FMU run): the resolved parameters of each core and the sha256 of the model sources instead of
     FMU hashes."""
     import importlib
-    from controller_fmu import LAWS
-    from plant_fmu import reference, stage
-    from . import provenance
-    from .interface import check_values
+    from usmforce.controllers import LAWS
+    from usmforce.plant import reference, stage
+    from usmforce.experiments import provenance
+    from usmforce.runtime.interface import check_values
     law = importlib.import_module(LAWS[spec["variant"]].__module__)
     tables = {"plant": (stage, stage.validate(spec["plant"])), "controller": (law, law.validate(spec["law"])),
               "reference": (reference, check_values(reference.PARAMETERS, spec["reference"]))}
@@ -539,14 +539,14 @@ def cores_provenance(sc, spec: dict) -> dict:
                        "parameters": params, "units": {v.name: v.unit for v in module.VARIABLES if v.unit}}
     meta = {"components": comps, "delays": {"plant.u": spec.get("command_delay", 0)} if spec.get("command_delay")
             else {}}
-    from .inprocess import COLUMNS
+    from usmforce.cosim.cores import COLUMNS
     doc = provenance.record(sc, meta, engine="cores")
     return {"provenance.json": (json.dumps(doc, indent=2, default=str) + "\n").encode(),
             "columns.json": (json.dumps(provenance.column_units(COLUMNS, meta), indent=2) + "\n").encode()}
 
 
 def task_cores(payload, rid: str, spec: dict) -> dict:
-    from .run import write_csv
+    from usmforce.experiments.run import write_csv
     t0 = time.perf_counter()
     try:
         result, m = simulate_spec(spec)
@@ -696,7 +696,7 @@ def executor(workers=None, scheduler=None, payload=None):
 
 # == results folder ================================================================================
 def _write_folder(runs_dir: Path, name: str, files: dict) -> Path:
-    from .run import _replace
+    from usmforce.experiments.run import _replace
     tmp = runs_dir / f".{name}.partial"
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
@@ -836,7 +836,7 @@ class Progress:
     def line(self, rid: str, res: dict | None, error: str | None) -> None:
         if error is None:
             self.done += 1
-            from .run import _mn
+            from usmforce.experiments.run import _mn
             m = res["metrics"]["measured"]
             what = f"e_rms {_mn(m['e_rms'])} mN  e_max {_mn(m['e_max'])} mN  ({res['wall_s']:.1f} s)"
         else:
@@ -858,7 +858,7 @@ def dry_run(sweep_path, out=None, engine=None) -> str:
         if engine not in ENGINES:
             raise ScenarioError(f"engine {engine!r}: use {' or '.join(ENGINES)}")
         sweep.engine = engine
-    out = Path(out) if out else BATCH_RESULTS / sweep.name
+    out = Path(out) if out else paths.results_dir("batch", sweep.name)
     st = status(sweep, out) if (out / "runs").is_dir() else {r.id: "missing" for r in sweep.runs}
     keys = [a.key for a in sweep.axes]
     lines = [f"batch {sweep.name} (dry run, nothing is run): {len(sweep.runs)} runs "
@@ -879,7 +879,7 @@ def run_batch(sweep_path, out=None, workers=None, scheduler=None, engine=None, e
         if engine not in ENGINES:
             raise ScenarioError(f"engine {engine!r}: use {' or '.join(ENGINES)}")
         sweep.engine = engine
-    return run_sweep(sweep, Path(out) if out else BATCH_RESULTS / sweep.name, workers, scheduler, echo, plots)
+    return run_sweep(sweep, Path(out) if out else paths.results_dir("batch", sweep.name), workers, scheduler, echo, plots)
 
 
 def run_sweep(sweep: Sweep, out: Path, workers=None, scheduler=None, echo=print, plots=True) -> BatchSummary:
@@ -943,7 +943,7 @@ def run_sweep(sweep: Sweep, out: Path, workers=None, scheduler=None, echo=print,
             write_tables(sweep, out)
     rows = write_tables(sweep, out)
     if plots:
-        from .sweep_plots import sweep_plots
+        from usmforce.reports.sweep_plots import sweep_plots
         for p in sweep_plots(sweep, rows, out):
             echo(f"  plot {p}")
     n_done = sum(r["status"] == "done" for r in rows)

@@ -11,7 +11,7 @@ import keyword
 import re
 from pathlib import Path
 
-from .scenario import ROOT
+from usmforce import paths
 
 TEMPLATES = Path(__file__).resolve().parent / "templates"
 
@@ -20,11 +20,18 @@ class TemplateError(ValueError):
     pass
 
 
-# FMU and SSD names the build already uses (usmforce.build.specs, usmforce.ssp.variant_file)
+# FMU and SSD names the build already uses (usmforce.tools.build.specs, usmforce.ssp.variant_file)
 _RESERVED = {"usmplant", "forcereference", "systemstructure"}
 
 
-def new_controller(name: str, root: Path = ROOT) -> list[Path]:
+def new_controller(name: str, root: Path | None = None) -> list[Path]:
+    """Write controller_fmu/<name>.py and tests/unit/test_law_<name>.py into a source checkout (default: this one)."""
+    if root is None:
+        if paths.CHECKOUT is None:
+            raise TemplateError("new-controller adds a law to the source tree (controller_fmu/): run it in a checkout of "
+                                "usmforce (git clone, then `make build`), not from an installed wheel")
+        root = paths.CHECKOUT
+    root = Path(root)
     if not re.fullmatch(r"[A-Z][A-Za-z0-9]*", name) or keyword.iskeyword(name):
         raise TemplateError(f"controller name {name!r}: use a capitalised identifier such as 'MYPI' "
                             "(it becomes the FMU's model name and the law's class name)")

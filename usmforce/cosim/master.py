@@ -43,7 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .fmu import FmuError, FmuInstance
+from usmforce.fmi.fmu import FmuError, FmuInstance
 from fmpy.fmi2 import fmi2Real
 
 GAUSS_SEIDEL = "gauss-seidel"

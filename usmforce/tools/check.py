@@ -17,7 +17,7 @@ Jacobi, which libcosim and most other hosts use). `--full` runs every case of th
 | limits       | |u| <= 10 V at every step (the M-663 driver's +/-10 V command range)              |
 | tracking     | e_rms over the window (measured force) is reported beside the paper's BCITSMC     |
 | robustness   | no case of the screen ends in a limit cycle, a divergence or an FMU error          |
-|              | (verdicts of usmforce.robust; "degraded" is reported, not failed)                |
+|              | (verdicts of usmforce.studies.robust; "degraded" is reported, not failed)                |
 
 One line per case: e_rms, e_max, the saturated fraction of the window and of the last 2 s, the
 verdict. Verdict PASS if every check passes, else FAIL with the reasons (naming the cases).
@@ -32,10 +32,10 @@ import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .fmu import FmuError
-from .scenario import SCENARIO_DIR
+from usmforce.fmi.fmu import FmuError
+from usmforce import paths
 
-STANDARD = SCENARIO_DIR / "check" / "standard.toml"
+
 U_LIMIT = 10.0          # V, PI M-663 analog driver command range (+/-10 V, docs/parameter-sources.md)
 E_MAX_STABLE = 0.05     # N, half the S-curve amplitude: beyond it the loop is not tracking
 F_CEILING = 1.0         # N, ten times the reference peak: a force beyond it is a runaway
@@ -46,7 +46,7 @@ class Report:
     fmu: Path
     checks: list = field(default_factory=list)   # (name, ok, detail)
     metrics: dict | None = None
-    cases: list = field(default_factory=list)    # usmforce.robust cells of the screen
+    cases: list = field(default_factory=list)    # usmforce.studies.robust cells of the screen
 
     def as_json(self) -> dict:
         return {"fmu": str(self.fmu), "verdict": "PASS" if self.ok else "FAIL",
@@ -81,8 +81,8 @@ class Report:
 
 def static_checks(fmu: Path, rep: Report) -> bool:
     from fmpy import read_model_description
-    from .fmutools import problems
-    from .system import check_controller_interface
+    from usmforce.fmi.tools import problems
+    from usmforce.cosim.system import check_controller_interface
     if not rep.add("file", fmu.is_file() and zipfile.is_zipfile(fmu),
                    "a zip archive" if fmu.is_file() and zipfile.is_zipfile(fmu) else "missing or not a zip archive"):
         return False
@@ -112,18 +112,19 @@ def static_checks(fmu: Path, rep: Report) -> bool:
     return True
 
 
-def closed_loop(fmu: Path, rep: Report, scenario: Path = STANDARD, parameter_set: Path | None = None,
+def closed_loop(fmu: Path, rep: Report, scenario: Path | None = None, parameter_set: Path | None = None,
                 full: bool = False, workers=None, echo=None) -> None:
-    from .robust import CASES, build_sweep, cells, load_cases
-    from .batch import run_sweep
-    cases = load_cases(CASES)
+    from usmforce.studies.robust import build_sweep, cells, load_cases
+    from usmforce.batch.sweep import run_sweep
+    cases = load_cases()
     picked = cases.cases if full else cases.pick(cases.screen if "nominal" in cases.screen
                                                  else ("nominal",) + cases.screen)
     over = {"controller_fmu": str(fmu.resolve())}
     if parameter_set is not None:
         over["parameter_sets"] = {"controller": [str(Path(parameter_set).resolve())]}
     label = fmu.stem
-    sweep = build_sweep(cases, [(label, over)], picked, base=Path(scenario))
+    scenario = paths.shipped_scenarios() / "check" / "standard.toml" if scenario is None else Path(scenario)
+    sweep = build_sweep(cases, [(label, over)], picked, base=scenario)
     out = Path(tempfile.mkdtemp(prefix="usmforce_check_"))
     try:
         run_sweep(sweep, out, workers=workers, echo=echo or (lambda *a: None), plots=False)
@@ -156,7 +157,7 @@ def closed_loop(fmu: Path, rep: Report, scenario: Path = STANDARD, parameter_set
         shutil.rmtree(out, ignore_errors=True)
 
 
-def check_controller(fmu: Path, scenario: Path = STANDARD, parameter_set: Path | None = None, full: bool = False,
+def check_controller(fmu: Path, scenario: Path | None = None, parameter_set: Path | None = None, full: bool = False,
                      workers=None) -> Report:
     fmu = Path(fmu)
     rep = Report(fmu)

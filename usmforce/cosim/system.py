@@ -11,9 +11,10 @@ from pathlib import Path
 
 from fmpy import read_model_description
 
-from .fmu import FmuError
-from .master import ComponentSpec
-from .ssp import SspError, SystemDescription
+from usmforce.fmi.fmu import FmuError
+from usmforce.cosim.master import ComponentSpec
+from usmforce.ssp.read import SystemDescription
+from usmforce.ssp import SspError
 
 #: The controller interface every controller FMU must have (README, "The FMUs elsewhere"): name -> (causality, unit).
 CONTROLLER_INTERFACE = {"x": ("input", "m"), "f": ("input", "N"), "f_ref": ("input", "N"), "u": ("output", "V")}

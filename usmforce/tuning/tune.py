@@ -7,7 +7,7 @@ set (`F.ssv`, applied after the SSD's `<LAW>_gains.ssv`, e.g. with a scenario's
 
 - robust (the default; `--cases`, default scenarios/training/robust.toml): the worst case over a
   training set of perturbations (timing, kicks, plant variation, an approach from free space; a
-  case set in the format of usmforce.robust, distinct from the evaluation suite
+  case set in the format of usmforce.studies.robust, distinct from the evaluation suite
   scenarios/robust/cases.toml). Each run scores its measured-force e_rms over its metrics
   window, unless it fails: an FMU/law error, a divergence, a limit cycle (more than
   robust.SAT_TAIL of its last 2 s at the actuator limit), a true force beyond robust.F_RUNAWAY,
@@ -41,7 +41,7 @@ master is tested bit for bit against that loop (tests/system/test_master.py), so
 is the same number, 2.5-4.5x faster (6 s training run on this 2-core machine under load:
 BCITSMC 1.61 s co-simulated vs 0.63 s in process, PIDC 0.98 s vs 0.22 s, metrics equal; see
 docs/tuning.md), and no CSV or plot is written per candidate. The candidates of each generation run in
-parallel through the batch engine (usmforce.batch: local worker processes, or `--scheduler`
+parallel through the batch engine (usmforce.batch.sweep: local worker processes, or `--scheduler`
 for a dask cluster). The best gains are then re-run once as a co-simulation of the FMUs from
 the written .ssv (`results/tuned/<F stem>.check/`): its e_rms must equal the in-process objective; a difference
 means the built FMUs are older than the controller sources (rebuild), and is reported.
@@ -92,14 +92,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .batch import canonical, core_spec, executor, simulate_spec
-from .scenario import ROOT, ScenarioError
+from usmforce.batch.sweep import canonical, core_spec, executor, simulate_spec
+from usmforce import paths
+from usmforce.experiments.scenario import ScenarioError
 
 PENALTY = 1.0  # N, objective of a failed or diverged run (10x the S-curve amplitude)
 OVERSHOOT_CAP = 0.025  # N, robust objective: a contact overshoot above a quarter of the 0.1 N task fails
 FAIL_STEP = 0.1  # N per failing training run (robust): any failure costs more than every e_rms of a run that tracks
-TUNED = ROOT / "results" / "tuned"
-TRAINING_CASES = ROOT / "scenarios" / "training" / "robust.toml"
 
 BOUNDS = {
     "BCITSMC": (("k_1", 1e-3, 0.3, "log"), ("k_2", 1e-3, 1.0, "log"), ("rho", 0.1, 0.98, "lin"),
@@ -115,7 +114,7 @@ BOUNDS = {
 
 def _law_module(law: str):
     import importlib
-    from controller_fmu import LAWS
+    from usmforce.controllers import LAWS
     if law not in LAWS:
         raise ScenarioError(f"unknown controller {law!r}; registered: {', '.join(LAWS)}")
     return importlib.import_module(LAWS[law].__module__)
@@ -133,7 +132,7 @@ def bounds_for(law: str) -> tuple:
     found = getattr(_law_module(law), "TUNE_BOUNDS", None)
     if not found:
         raise ScenarioError(f"controller {law!r} has no search bounds: add TUNE_BOUNDS = ((name, lo, hi, "
-                            f"'log'|'lin'), ...) to its module (see usmforce.tune)")
+                            f"'log'|'lin'), ...) to its module (see usmforce.tuning.tune)")
     return tuple(found)
 
 
@@ -162,7 +161,7 @@ def population(budget: int) -> tuple:
 # -- the objective, in the workers -----------------------------------------------------------------
 def case_failure(m: dict) -> str | None:
     """Why a completed training run fails the robust objective (None: it does not)."""
-    from .robust import F_RUNAWAY, SAT_TAIL
+    from usmforce.studies.robust import F_RUNAWAY, SAT_TAIL
     lim = m["limits"]
     if lim["f_true_peak"] > F_RUNAWAY:
         return f"true force {lim['f_true_peak']:.3g} N beyond {F_RUNAWAY} N"
@@ -297,7 +296,7 @@ class TuneResult:
 
 def _write_ssv(law: str, gains: dict, path: Path) -> None:
     from lxml import etree
-    from .ssp import ssv_tree
+    from usmforce.ssp.write import ssv_tree
     tree = ssv_tree(f"{law}_tuned", law_table(law), only=gains)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp")
@@ -307,13 +306,13 @@ def _write_ssv(law: str, gains: dict, path: Path) -> None:
 
 def _training(law: str, scenario, cases, start_set):
     """(scenario for the FMU check, [(case id, core spec)], robust?, label of the training set)."""
-    from .scenario import load, resolve
+    from usmforce.experiments.scenario import load, resolve
     start = {"parameter_sets": {"controller": [start_set]}} if start_set is not None else {}
     if scenario is not None and cases is not None:
         raise ScenarioError("give --scenario (nominal objective) or --cases (robust objective), not both")
     if scenario is None:
-        from .robust import build_sweep, load_cases
-        case_set = load_cases(Path(cases) if cases is not None else TRAINING_CASES)
+        from usmforce.studies.robust import build_sweep, load_cases
+        case_set = load_cases(Path(cases) if cases is not None else paths.shipped_scenarios() / "training" / "robust.toml")
         sweep = build_sweep(case_set, [(law, {"variant": law, **start})], engine="cores")
         for run in sweep.runs:
             if run.scenario.controller_fmu is not None:
@@ -339,8 +338,8 @@ def _training(law: str, scenario, cases, start_set):
 def _set_gains(law: str, name: str, fallback: dict) -> dict:
     """The searched gains of a controller parameter set (.ssv path or resources name), clipped into
     the bounds; gains it does not set keep `fallback`'s values."""
-    from .ssp import SSP_DIR, read_ssv
-    path = Path(name) if str(name).endswith(".ssv") else SSP_DIR / "resources" / f"{name}.ssv"
+    from usmforce.ssp.read import read_ssv
+    path = Path(name) if str(name).endswith(".ssv") else paths.ssp_dir() / "resources" / f"{name}.ssv"
     if not path.is_file():
         raise ScenarioError(f"--start {name}: no such parameter set ({path})")
     values = read_ssv(path)
@@ -365,11 +364,11 @@ def tune(law: str, scenario: str | None = None, budget: int = 300, out=None, wor
     spec = specs[0][1]
     if len(starts) > p:
         raise ScenarioError(f"--start: {len(starts)} starting sets, but the population has only {p} members")
-    out = Path(out) if out else TUNED / f"{law}.ssv"
+    out = Path(out) if out else paths.results_dir("tuned", f"{law}.ssv")
     if out.suffix != ".ssv":
         raise ScenarioError(f"--out {out}: the tuned parameter set is written as an .ssv file")
     out.parent.mkdir(parents=True, exist_ok=True)
-    work = Path(work_dir) if work_dir else TUNED
+    work = Path(work_dir) if work_dir else paths.results_dir("tuned")
     work.mkdir(parents=True, exist_ok=True)
     stem, work_stem = out.with_suffix(""), work / out.stem
     table = {v.name: v.start for v in law_table(law)}
@@ -416,7 +415,7 @@ def tune(law: str, scenario: str | None = None, budget: int = 300, out=None, wor
                       f"adds {FAIL_STEP} N (limit cycle, divergence, error, contact overshoot > {OVERSHOOT_CAP} N)"
                       if robust else "measured e_rms [N] over the metrics window"),
         "training_runs": [cid for cid, _ in specs],
-        "window": spec["window"], "engine": "in-process cores (usmforce.inprocess)", "optimiser":
+        "window": spec["window"], "engine": "in-process cores (usmforce.cosim.cores)", "optimiser":
             "scipy.optimize.differential_evolution best1bin, mutation (0.5, 1), recombination 0.7, tol 0, no polish",
         "budget": budget, "population": p, "generations": g + 1, "simulations": len(ev.log),
         "reused_from_cache": ev.reused, "seed": seed, "penalty": PENALTY,
@@ -444,9 +443,9 @@ def tune(law: str, scenario: str | None = None, budget: int = 300, out=None, wor
 
 def _check_with_fmus(sc, ssv: Path, stem: Path, echo):
     """Re-run the tuned gains as a co-simulation of the FMUs, from the written .ssv."""
-    from .run import RunError, run_scenario
+    from usmforce.experiments.run import RunError, run_scenario
     check = Path(f"{stem}.check")
-    from .ssp import read_ssv
+    from usmforce.ssp.read import read_ssv
     sc.parameter_sets = {**sc.parameter_sets, "controller": list(sc.parameter_sets.get("controller", [])) + [str(ssv)]}
     # the scenario's own overrides apply after parameter sets: drop those of the tuned gains (the
     # starting values), or they would replace the gains under test

@@ -39,10 +39,9 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-from .ssp import DEFAULT_VARIANT, SSP_DIR
+from usmforce.ssp import DEFAULT_VARIANT
+from usmforce import paths
 
-ROOT = Path(__file__).resolve().parent.parent
-SCENARIO_DIR = ROOT / "scenarios"
 COMPONENT_TABLES = ("reference", "plant", "controller")
 
 
@@ -55,7 +54,7 @@ class Scenario:
     name: str
     path: Path | None
     description: str = ""
-    system: Path = SSP_DIR
+    system: Path = field(default_factory=paths.ssp_dir)   # default ./ssp
     variant: str = DEFAULT_VARIANT
     controller_fmu: Path | None = None
     parameter_sets: dict = field(default_factory=dict)
@@ -71,11 +70,11 @@ class Scenario:
     record: list | None = None
 
 
-_KEYS = {"name", "description", "base", "system", "variant", "controller_fmu", "parameter_sets",
+KEYS = {"name", "description", "base", "system", "variant", "controller_fmu", "parameter_sets",
          "stop_time", "step_size", "mode", "command_delay", "zero_start", "dropout", "metrics_window", "settle_band", "record", *COMPONENT_TABLES}
 
 
-def _load_toml(path: Path) -> dict:
+def load_toml(path: Path) -> dict:
     try:
         with open(path, "rb") as fh:
             return tomllib.load(fh)
@@ -91,7 +90,7 @@ def load_with_base(path, allowed: set) -> tuple:
     """(absolute path, table) of a TOML file of a format built on a base scenario (a sweep, a
     robustness case set): only `allowed` keys, and a `base` string; ScenarioError naming the key."""
     path = Path(path).resolve()
-    raw = _load_toml(path)
+    raw = load_toml(path)
     unknown = sorted(set(raw) - set(allowed))
     if unknown:
         raise ScenarioError(f"{path}: unknown key {unknown[0]!r}; allowed keys: {', '.join(sorted(allowed))}")
@@ -100,11 +99,11 @@ def load_with_base(path, allowed: set) -> tuple:
     return path, raw
 
 
-def _merge(base: dict, top: dict) -> dict:
+def merge(base: dict, top: dict) -> dict:
     out = dict(base)
     for k, v in top.items():
         if isinstance(v, dict) and isinstance(out.get(k), dict):
-            out[k] = _merge(out[k], v)
+            out[k] = merge(out[k], v)
         else:
             out[k] = v
     return out
@@ -115,22 +114,22 @@ def load_raw(path: Path, _seen=()) -> dict:
     path = Path(path).resolve()
     if path in _seen:
         raise ScenarioError(f"{path}: `base` chain loops back to this file")
-    raw = _load_toml(path)
-    unknown = sorted(k for k in raw if k not in _KEYS)
+    raw = load_toml(path)
+    unknown = sorted(k for k in raw if k not in KEYS)
     if unknown:  # checked per file, so that the message names the file of a `base` chain that has it
-        raise ScenarioError(f"{path}: unknown key {unknown[0]!r}; allowed keys: {', '.join(sorted(_KEYS))}")
-    _absolutize(raw, path)
+        raise ScenarioError(f"{path}: unknown key {unknown[0]!r}; allowed keys: {', '.join(sorted(KEYS))}")
+    absolutize(raw, path)
     if "base" in raw:
         if not isinstance(raw["base"], str):
             raise ScenarioError(f"{path}: key 'base': expected a string (path of a scenario), got {raw['base']!r}")
         parent = load_raw(Path(raw.pop("base")), _seen + (path,))
         parent.pop("name", None)
-        raw = _merge(parent, raw)
+        raw = merge(parent, raw)
     raw["_file"] = str(path)
     return raw
 
 
-def _absolutize(raw: dict, path: Path) -> None:
+def absolutize(raw: dict, path: Path) -> None:
     for key in ("base", "system", "controller_fmu"):
         if isinstance(raw.get(key), str):
             raw[key] = str((path.parent / raw[key]).resolve())
@@ -163,10 +162,10 @@ def _string(where, key, value):
 
 def from_dict(raw: dict, where: str, name: str | None = None) -> Scenario:
     """Check a scenario table (already merged with its base) and build the Scenario."""
-    from plant_fmu.reference import SHAPES
-    unknown = sorted(k for k in raw if k not in _KEYS and not k.startswith("_"))
+    from usmforce.plant.reference import SHAPES
+    unknown = sorted(k for k in raw if k not in KEYS and not k.startswith("_"))
     if unknown:
-        raise ScenarioError(f"{where}: unknown key {unknown[0]!r}; allowed keys: {', '.join(sorted(_KEYS))}")
+        raise ScenarioError(f"{where}: unknown key {unknown[0]!r}; allowed keys: {', '.join(sorted(KEYS))}")
     path = Path(raw["_file"]) if "_file" in raw else None
     sc = Scenario(name=_string(where, "name", raw.get("name", name or (path.stem if path else "scenario"))), path=path)
     sc.description = _string(where, "description", raw.get("description", ""))
@@ -254,11 +253,12 @@ def load(path: Path) -> Scenario:
 
 
 def resolve(name_or_path: str, folder: str = "") -> Path:
-    """A scenario/suite path: as given, or found under scenarios/ (with or without .toml)."""
+    """A scenario/suite path: as given, or found under ./scenarios or the shipped scenarios (with or without .toml)."""
     p = Path(name_or_path)
     toml = Path(f"{name_or_path}.toml")  # not with_suffix: "scurve_0.75Hz" has a dot of its own
-    candidates = [p, toml, SCENARIO_DIR / folder / p, SCENARIO_DIR / folder / toml]
+    dirs = [d / folder for d in paths.scenario_dirs()]
+    candidates = [p, toml] + [c for d in dirs for c in (d / p, d / toml)]
     for c in candidates:
         if c.is_file():
             return c
-    raise ScenarioError(f"{name_or_path}: no such file (looked in ., {SCENARIO_DIR / folder})")
+    raise ScenarioError(f"{name_or_path}: no such file (looked in ., {', '.join(str(d) for d in dirs)})")

@@ -46,10 +46,11 @@ from pathlib import Path
 import numpy as np
 from lxml import etree
 
-from .fmu import FmuError
-from .master import JACOBI, Result, SimulationError, step_count
-from .ssp import NS, SspError, SspFolder
-from .system import component_specs
+from usmforce.fmi.fmu import FmuError
+from usmforce.cosim.master import JACOBI, Result, SimulationError, step_count
+from usmforce.ssp.read import SspFolder
+from usmforce.ssp import NS, SspError
+from usmforce.cosim.system import component_specs
 
 NS_PER_S = 1_000_000_000
 _REAL, _INTEGER = 0, 1          # libcosim variable types (CosimVariableType)
@@ -157,7 +158,7 @@ def simulate_libcosim(ssp_path, variant: str | None = None, controller_fmu=None,
                       step: float | None = 1e-3, overrides: dict | None = None, keep_bindings: bool = True,
                       record: list | None = None, apply_parameters: bool = True,
                       log_level: str | None = "warning") -> Result:
-    """Run the SSP (`.ssp` archive or SSD folder) in libcosim; a Result like usmforce.master's.
+    """Run the SSP (`.ssp` archive or SSD folder) in libcosim; a Result like usmforce.cosim.master's.
 
     variant: controller variant (its .ssd; None = SystemStructure.ssd). controller_fmu: replaces
     the controller component's FMU (keep_bindings=False drops the controller's bindings, as in

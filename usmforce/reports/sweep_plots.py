@@ -32,11 +32,11 @@ def axis_unit(key: str) -> str:
         return "s"
     comp, _, name = key.partition(".")
     if comp == "plant":
-        from plant_fmu.stage import VARIABLES
+        from usmforce.plant.stage import VARIABLES
     elif comp == "reference":
-        from plant_fmu.reference import VARIABLES
+        from usmforce.plant.reference import VARIABLES
     elif comp == "controller":
-        from controller_fmu import LAWS
+        from usmforce.controllers import LAWS
         import importlib
         VARIABLES = [v for law in LAWS.values() for v in importlib.import_module(law.__module__).VARIABLES]
     else:

@@ -22,16 +22,17 @@ from pathlib import Path
 
 import numpy as np
 
-from . import metrics as metrics_mod
-from . import paper
-from .fmu import FmuError
-from .master import SimulationError, simulate
-from .scenario import (ROOT, Scenario, ScenarioError, _absolutize, _load_toml, _merge, dropout_steps, from_dict,
+from usmforce import paths
+from usmforce.experiments import metrics as metrics_mod
+from usmforce.experiments import paper
+from usmforce.fmi.fmu import FmuError
+from usmforce.cosim.master import SimulationError, simulate
+from usmforce.experiments.scenario import (Scenario, ScenarioError, absolutize, load_toml, merge, dropout_steps, from_dict,
                        load_raw, resolve)
-from .ssp import SspError, SspFolder, read_ssv
-from .system import component_specs
+from usmforce.ssp.read import SspFolder, read_ssv
+from usmforce.ssp import SspError
+from usmforce.cosim.system import component_specs
 
-RESULTS = ROOT / "results"
 
 
 class RunError(RuntimeError):
@@ -105,15 +106,15 @@ def simulate_scenario(sc: Scenario, progress=None):
         result = simulate(specs, sc.stop_time, sc.step_size, mode=sc.mode, record=sc.record, progress=progress,
                           **timing_options(sc, specs))
         result.meta["u_limit"] = u_limit(specs)
-        from .provenance import components
+        from usmforce.experiments.provenance import components
         result.meta["components"] = components(specs)  # FMU hashes, resolved parameters, units (provenance)
         return result
 
 
 def u_limit(specs) -> float:
     """The controller's actuator limit u_max [V]: as set, else its FMU's start value, else 10 V."""
-    from .metrics import U_LIMIT
-    from .system import model_variables
+    from usmforce.experiments.metrics import U_LIMIT
+    from usmforce.cosim.system import model_variables
     for s in specs:
         if s.name == "controller":
             if "u_max" in s.parameters:
@@ -157,7 +158,7 @@ def run_scenario(sc: Scenario, out_dir: Path, progress=None) -> Outcome:
         m = run_metrics(sc, result, wall)
         (tmp / "metrics.json").write_text(json.dumps(m, indent=2) + "\n")
         write_provenance(tmp, sc, result)
-        from .plots import contact_zoom, force_plot
+        from usmforce.reports.plots import contact_zoom, force_plot
         zoom = contact_zoom(m, sc.stop_time) if sc.settle_band is not None else None
         force_plot(result, tmp / "force.png", title=sc.name, window=sc.metrics_window, zoom=zoom)
     except RunError as exc:
@@ -173,7 +174,7 @@ def run_scenario(sc: Scenario, out_dir: Path, progress=None) -> Outcome:
 
 
 def run_metrics(sc: Scenario, result, wall: float) -> dict:
-    """metrics.json of a run: usmforce.metrics over the scenario's window, and the run's settings."""
+    """metrics.json of a run: usmforce.experiments.metrics over the scenario's window, and the run's settings."""
     m = metrics_mod.compute(result, sc.metrics_window, sc.settle_band)
     m.update({"scenario": sc.name, "variant": sc.variant if sc.controller_fmu is None else str(sc.controller_fmu),
               "stop_time": sc.stop_time, "step_size": sc.step_size, "mode": sc.mode,
@@ -185,8 +186,8 @@ def run_metrics(sc: Scenario, result, wall: float) -> dict:
 
 def write_provenance(folder: Path, sc: Scenario, result, engine: str = "fmu") -> None:
     """provenance.json (versions, commit, FMU sha256s, resolved parameters, seeds, master options)
-    and columns.json (unit of every CSV column) into a run's folder (usmforce.provenance)."""
-    from . import provenance
+    and columns.json (unit of every CSV column) into a run's folder (usmforce.experiments.provenance)."""
+    from usmforce.experiments import provenance
     doc = provenance.record(sc, result.meta, engine)
     (Path(folder) / "provenance.json").write_text(json.dumps(doc, indent=2, default=str) + "\n")
     units = provenance.column_units(result.names, result.meta)
@@ -213,7 +214,7 @@ def _expand_variants(run: dict, where: str) -> list:
     """`variant = "*"`: one run per registered controller, `{variant}` filled in id and row."""
     if run.get("variant") != "*":
         return [run]
-    from controller_fmu import LAWS
+    from usmforce.controllers import LAWS
     if "{variant}" not in run["id"]:
         raise ScenarioError(f"{where}: a run with variant = \"*\" needs '{{variant}}' in its id")
     out = []
@@ -228,7 +229,7 @@ def _expand_variants(run: dict, where: str) -> list:
 def load_suite(name_or_path: str) -> list:
     """[(suite title, paper table, [(run id, row, Scenario)])] for the suite and its includes."""
     path = resolve(name_or_path, "suites").resolve()
-    raw = _load_toml(path)
+    raw = load_toml(path)
     unknown = sorted(set(raw) - _SUITE_KEYS)
     if unknown:
         raise ScenarioError(f"{path}: unknown key {unknown[0]!r}; allowed: {', '.join(sorted(_SUITE_KEYS))}")
@@ -252,8 +253,8 @@ def load_suite(name_or_path: str) -> list:
                 expanded.append(r if mode is None else dict(r, mode=mode, id=r["id"] + MODE_SUFFIX[mode]))
         for run in expanded:
             body = {k: v for k, v in run.items() if k not in _RUN_KEYS}
-            _absolutize(body, path)  # paths in a run are relative to the suite file
-            merged = _merge(base, body)
+            absolutize(body, path)  # paths in a run are relative to the suite file
+            merged = merge(base, body)
             merged["name"] = run["id"]
             merged["_file"] = str(path)  # errors and results name the suite, not its base
             runs.append((run["id"], run.get("row"), from_dict(merged, f"{where} (id {run['id']!r})")))
@@ -261,17 +262,17 @@ def load_suite(name_or_path: str) -> list:
     return out
 
 
-def run_suite(name_or_path: str, out_dir: Path = RESULTS, echo=print, workers: int | None = None,
+def run_suite(name_or_path: str, out_dir: Path | None = None, echo=print, workers: int | None = None,
               show=None) -> Path:
     """Run a suite into out_dir/<suite name>/: every run, then table.md, summary.json, overview.png.
 
     echo gets one line per finished run (a usmforce.progress.Reporter also draws the progress of the
     run in hand on a terminal); show gets the tables (default: echo). workers: run the runs in that
-    many local worker processes (usmforce.batch's executor), with the same results as one at a time.
+    many local worker processes (usmforce.batch.sweep's executor), with the same results as one at a time.
     Raises RunError after all runs if any failed (the table and summary are written first)."""
     show = show or echo
     parts = load_suite(name_or_path)
-    suite_dir = Path(out_dir) / Path(name_or_path).stem
+    suite_dir = (paths.results_dir() if out_dir is None else Path(out_dir)) / Path(name_or_path).stem
     suite_dir.mkdir(parents=True, exist_ok=True)
     flat = [(title, table, run_id, row, sc) for title, table, runs in parts for run_id, row, sc in runs]
     total = len(flat)
@@ -308,7 +309,7 @@ def run_suite(name_or_path: str, out_dir: Path = RESULTS, echo=print, workers: i
     summary = [{"suite": t, "paper_table": tb, "id": i, "row": r, "metrics": m, "error": e}
                for t, tb, i, r, _, m, e in rows]
     (suite_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    from .plots import suite_overview
+    from usmforce.reports.plots import suite_overview
     suite_overview(suite_dir, [(i, sc) for _, _, i, _, sc, m, _ in rows if m is not None], suite_dir / "overview.png")
     show(md)
     echo(f"{total - failed} of {total} runs done, {failed} failed; results in {suite_dir}")
@@ -318,10 +319,10 @@ def run_suite(name_or_path: str, out_dir: Path = RESULTS, echo=print, workers: i
 
 
 def _suite_parallel(flat, suite_dir: Path, workers: int, results: dict, report, echo) -> None:
-    """The suite's runs through usmforce.batch's local executor; each finished run is written at once,
+    """The suite's runs through usmforce.batch.sweep's local executor; each finished run is written at once,
     as run_scenario writes it (folder renamed into place; a failed run into <id>.failed/)."""
-    from .api import _scenario_table
-    from .batch import LocalExecutor, _write_folder, task_fmu
+    from usmforce.api import _scenario_table
+    from usmforce.batch.sweep import LocalExecutor, _write_folder, task_fmu
     items = []
     for i, (_, _, run_id, _, sc) in enumerate(flat):
         table = _scenario_table(sc)

@@ -88,7 +88,7 @@ def _mode_of(run_id: str, sc) -> str:
 def suite_overview(suite_dir: Path, runs, path: Path, ncols: int = 4) -> None:
     """A labelled grid, one panel per run (both master orders of a run in the same panel): the
     tracking error of the true force f_true - f_ref [mN] over time [s], from each run's CSV."""
-    from .run import MODE_SUFFIX, read_csv
+    from usmforce.experiments.run import MODE_SUFFIX, read_csv
     if not runs:
         return
     panels = {}
@@ -137,8 +137,8 @@ def suite_overview(suite_dir: Path, runs, path: Path, ncols: int = 4) -> None:
 def table2_figure(suite_dir: Path, path: Path, frequency: str = "0.5Hz", t0: float = 6.0, t1: float = 10.0) -> Path:
     """The README's picture: every controller's Table II run (Gauss-Seidel) at one frequency: the
     true forces beside the reference (legend outside the data), then one error panel per controller."""
-    from controller_fmu import LAWS
-    from .run import read_csv
+    from usmforce.controllers import LAWS
+    from usmforce.experiments.run import read_csv
     suite_dir = Path(suite_dir)
     if not suite_dir.is_dir():
         raise FileNotFoundError(f"{suite_dir}: no such results folder (run `usmforce suite table2` or "
@@ -194,13 +194,13 @@ def table2_figure(suite_dir: Path, path: Path, frequency: str = "0.5Hz", t0: flo
 
 
 def main(argv=None) -> int:
-    """python -m usmforce.plots SUITE_DIR OUT.png: the README's Table II figure from a suite's results."""
+    """python -m usmforce.reports.plots SUITE_DIR OUT.png: the README's Table II figure from a suite's results."""
     import argparse
     import sys
-    parser = argparse.ArgumentParser(prog="python -m usmforce.plots", description=(
+    parser = argparse.ArgumentParser(prog="python -m usmforce.reports.plots", description=(
         "Draw the README's Table II figure (forces of every controller at one frequency, one error panel per "
         "controller) from the results folder of `usmforce suite table2` or `usmforce suite paper`."),
-        epilog="example:\n  python -m usmforce.plots results/paper results/paper/table2_0.5Hz.png",
+        epilog="example:\n  python -m usmforce.reports.plots results/paper results/paper/table2_0.5Hz.png",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("suite_dir", help="results folder of the suite, e.g. results/paper")
     parser.add_argument("out", help="image file to write (.png, .svg or .pdf)")
@@ -210,10 +210,10 @@ def main(argv=None) -> int:
     try:
         print(f"wrote {table2_figure(Path(args.suite_dir), Path(args.out), args.frequency)}")
     except FileNotFoundError as exc:
-        print(f"python -m usmforce.plots: error: {exc}", file=sys.stderr)
+        print(f"python -m usmforce.reports.plots: error: {exc}", file=sys.stderr)
         return 2
     return 0
 
 
-if __name__ == "__main__":  # python -m usmforce.plots RESULTS_SUITE_DIR OUT.png
+if __name__ == "__main__":  # python -m usmforce.reports.plots RESULTS_SUITE_DIR OUT.png
     raise SystemExit(main())

@@ -82,7 +82,7 @@ def extract_zip(zf: zipfile.ZipFile, dest: Path, label: str) -> Path:
     return dest
 
 
-_FMU_LOG = logging.getLogger("usmforce.fmu")
+_FMU_LOG = logging.getLogger("usmforce.fmi.fmu")
 
 
 class FmuInstance:

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .build import FMU_DIR
+from usmforce import paths
 
 
 def problems(fmu: Path) -> list[str]:
@@ -13,10 +13,10 @@ def problems(fmu: Path) -> list[str]:
 
 
 def validate_all(fmus: list[Path] | None = None) -> int:
-    from .fmu import FmuError
-    fmus = fmus or sorted(FMU_DIR.glob("*.fmu"))
+    from usmforce.fmi.fmu import FmuError
+    fmus = fmus or sorted(paths.fmu_dir().glob("*.fmu"))
     if not fmus:
-        raise FmuError(f"no FMUs found in {FMU_DIR}; run `usmforce build` first")
+        raise FmuError(f"no FMUs found in {paths.fmu_dir()}; run `usmforce build` first")
     missing = [str(f) for f in fmus if not f.is_file()]
     if missing:
         raise FmuError(f"no such FMU file: {', '.join(missing)}")
@@ -35,7 +35,7 @@ def _read_description(path: Path):
     """fmpy's ModelDescription of an FMU file, or FmuError with a one-line reason."""
     import zipfile
 
-    from .fmu import FmuError
+    from usmforce.fmi.fmu import FmuError
 
     path = Path(path)
     if not path.exists():
@@ -137,8 +137,8 @@ def fmpy_parameter_set(ssp: Path, variant: str | None = None, overrides: dict | 
     """
     from fmpy.ssp.ssd import Parameter, ParameterSet
 
-    from .ssp import SspFolder
-    from .system import component_specs, model_variables
+    from usmforce.ssp.read import SspFolder
+    from usmforce.cosim.system import component_specs, model_variables
 
     params = []
     with SspFolder(ssp) as folder:

@@ -6,7 +6,7 @@ benchmark, and wherever many fast evaluations are needed (tuning, the robustness
 mirrors the master's semantics exactly: row k holds f_ref(t_k), the plant outputs at t_k and the
 controller output at the exchange of t_k (Gauss-Seidel: u_k, applied over [t_k, t_k+1)); the
 reference publishes value(t_k + h) after its step, as its FMU does. The master's timing options
-are mirrored too (usmforce.master): `command_delay` samples of extra delay on u (a FIFO starting
+are mirrored too (usmforce.cosim.master): `command_delay` samples of extra delay on u (a FIFO starting
 at the controller's initial output 0 V), `zero_start` (the first exchange hands the controller
 x = f = f_ref = 0; in Jacobi the plant's u is 0 then anyway) and `dropout_steps` (communication
 points at which the controller reads x = f = 0).
@@ -17,9 +17,9 @@ from collections import deque
 
 import numpy as np
 
-from controller_fmu import LAWS
-from plant_fmu.reference import ForceReference
-from plant_fmu.stage import USMStage
+from usmforce.controllers import LAWS
+from usmforce.plant.reference import ForceReference
+from usmforce.plant.stage import USMStage
 
 COLUMNS = ["time", "reference.f_ref", "controller.u", "plant.x", "plant.f", "plant.x_true", "plant.v_true",
            "plant.f_true"]

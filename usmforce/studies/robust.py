@@ -7,7 +7,7 @@ each a scenario overlay with an `id` (a case that sets `mode` runs in that order
 membrane, so that a stiffness case measures stiffness, not a start kick) and `scenario` (the
 case's own base scenario, e.g. the Fig. 7 approach).
 
-The runs (controller x case x order) go through the batch machinery (usmforce.batch: parallel,
+The runs (controller x case x order) go through the batch machinery (usmforce.batch.sweep: parallel,
 resumable, each finished run written at once). A finished run is reused only if its inputs are
 unchanged: the scenario table and a digest of the FMUs and of the model sources; stale runs are
 recomputed. Each run gets a verdict:
@@ -38,12 +38,11 @@ import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .batch import Axis, Run, Sweep, changed_inputs, run_sweep, table_rows
-from .scenario import (ROOT, SCENARIO_DIR, ScenarioError, _absolutize, _KEYS, _merge, from_dict, load_raw,
+from usmforce import paths
+from usmforce.batch.sweep import Axis, Run, Sweep, changed_inputs, run_sweep, table_rows
+from usmforce.experiments.scenario import (ScenarioError, absolutize, KEYS, merge, from_dict, load_raw,
                        load_with_base)
 
-CASES = SCENARIO_DIR / "robust" / "cases.toml"
-RESULTS = ROOT / "results" / "robust"
 VERDICTS = ("stable", "degraded", "limit cycle", "diverged", "FMU error")
 DEGRADED = 3.0      # x the controller's nominal true-force e_rms
 SAT_TAIL = 0.05     # fraction of the last 2 s at the actuator limit that marks a limit cycle
@@ -79,8 +78,14 @@ class CaseSet:
         return [known[i] for i in ids]
 
 
-def load_cases(path=CASES) -> CaseSet:
-    path, raw = load_with_base(path, _SUITE_KEYS)
+def default_cases() -> Path:
+    """The shipped perturbation set, scenarios/robust/cases.toml."""
+    return paths.shipped_scenarios() / "robust" / "cases.toml"
+
+
+def load_cases(path=None) -> CaseSet:
+    """A perturbation set (default: the shipped scenarios/robust/cases.toml)."""
+    path, raw = load_with_base(default_cases() if path is None else path, _SUITE_KEYS)
     orders = raw.get("orders", list(ORDERS))
     if not isinstance(orders, list) or not orders or any(o not in ORDERS for o in orders):
         raise ScenarioError(f"{path}: key 'orders': a non-empty list of {', '.join(map(repr, ORDERS))}, got {orders!r}")
@@ -93,7 +98,7 @@ def load_cases(path=CASES) -> CaseSet:
         if c["id"] in seen:
             raise ScenarioError(f"{where}: repeated id")
         seen.add(c["id"])
-        bad = sorted(k for k in c if k not in _CASE_EXTRA and (k not in _KEYS or k in ("base", "name")))
+        bad = sorted(k for k in c if k not in _CASE_EXTRA and (k not in KEYS or k in ("base", "name")))
         if bad:
             raise ScenarioError(f"{where}: {bad[0]!r} is not a case key (scenario keys except base, name; "
                                 f"or {', '.join(sorted(_CASE_EXTRA))})")
@@ -114,7 +119,7 @@ def load_cases(path=CASES) -> CaseSet:
             raise ScenarioError(f"{where}: key 'start': only \"static\" (the static contact position (7)), "
                                 f"got {c['start']!r}")
         body = {k: v for k, v in c.items() if k not in _CASE_EXTRA}
-        _absolutize(body, path)
+        absolutize(body, path)
         scen = None
         if "scenario" in c:
             if not isinstance(c["scenario"], str):
@@ -131,7 +136,7 @@ def load_cases(path=CASES) -> CaseSet:
 
 def controller_overlay(spec: str) -> tuple:
     """(label, scenario overlay) of a registered law name or a controller FMU path."""
-    from controller_fmu import LAWS
+    from usmforce.controllers import LAWS
     if spec in LAWS:
         return spec, {"variant": spec}
     p = Path(spec)
@@ -145,9 +150,9 @@ def controller_overlay(spec: str) -> tuple:
 def resolved_parameters(sc) -> dict:
     """component -> {parameter: value} as the scenario's run would set them (overrides, parameter
     sets, the SSD's bindings, the FMUs' start values): one reading of the system."""
-    from .provenance import parameters
-    from .run import scenario_specs
-    from .ssp import SspFolder
+    from usmforce.experiments.provenance import parameters
+    from usmforce.experiments.run import scenario_specs
+    from usmforce.ssp.read import SspFolder
     with SspFolder(sc.system) as folder:
         return {s.name: parameters(s) for s in scenario_specs(sc, folder)}
 
@@ -170,7 +175,7 @@ def _apply_case(raw: dict, case: Case, where: str, cache: dict) -> dict:
             raise ScenarioError(f"{where}: cannot scale {name_key}: the system has no such parameter")
         values[comp][name] = raw.setdefault(comp, {})[name] = values[comp][name] * float(factor)
     if case.start == "static":
-        from plant_fmu.stage import static_position
+        from usmforce.plant.stage import static_position
         plant = values["plant"]
         raw.setdefault("plant", {})["x0"] = static_position(values["reference"]["preload"], plant["k_e"],
                                                             plant["n"], plant["x_e"])  # (7)
@@ -187,8 +192,8 @@ def code_digest(system: Path) -> str:
         files += sorted((system / "resources").glob("*.fmu"))
     elif system.is_file():
         files.append(system)
-    for pkg in ("plant_fmu", "controller_fmu"):
-        files += sorted((ROOT / pkg).glob("*.py"))
+    for pkg in paths.FMU_PACKAGES:
+        files += paths.fmu_sources(pkg)
     for f in files:
         h.update(f.name.encode())
         h.update(f.read_bytes())
@@ -218,7 +223,7 @@ def build_sweep(cases: CaseSet, controllers: list, picked=None, base: Path | Non
             for order in ([case.overlay["mode"]] if "mode" in case.overlay else cases.orders):
                 rid = _rid(label, case.id, "gs" if order == "gauss-seidel" else "jacobi")
                 where = f"{cases.path}: case {case.id!r}, controller {label}, {order}"
-                table = _merge(raw0, {**over, **case.overlay, "mode": order})
+                table = merge(raw0, {**over, **case.overlay, "mode": order})
                 if stop_time is not None:
                     w = table.get("metrics_window", [2.0, table.get("stop_time", 10.0)])
                     table["stop_time"] = stop_time
@@ -379,9 +384,9 @@ class RobustResult:
     summary: object
 
 
-def run_robust(controllers=None, cases_file=CASES, only=None, engine: str = "fmu", workers=None, scheduler=None,
+def run_robust(controllers=None, cases_file=None, only=None, engine: str = "fmu", workers=None, scheduler=None,
                out=None, echo=print, base=None, stop_time=None, plots=True, title=None) -> RobustResult:
-    from controller_fmu import LAWS
+    from usmforce.controllers import LAWS
     cases = load_cases(cases_file)
     picked = cases.pick(only) if only else cases.cases
     ctrl = [controller_overlay(c) for c in (controllers or list(LAWS))]
@@ -389,7 +394,7 @@ def run_robust(controllers=None, cases_file=CASES, only=None, engine: str = "fmu
     if len(set(labels)) != len(labels):
         raise ScenarioError(f"controllers with the same name: {labels}")
     sweep = build_sweep(cases, ctrl, picked, base, engine, stop_time)
-    out = Path(out) if out else RESULTS / engine
+    out = Path(out) if out else paths.results_dir("robust", engine)
     (out / "runs").mkdir(parents=True, exist_ok=True)
     _drop_stale(sweep, out, echo)
     summary = run_sweep(sweep, out, workers, scheduler, echo, plots=False)

@@ -6,7 +6,7 @@ best of `repeat` runs. Measured:
 
 - loop_fmu: the three FMUs through the project's master (Gauss-Seidel and Jacobi): wall time and
   real-time factor (simulated time / wall time);
-- loop_cores: the same loop on the pure cores in-process (usmforce.inprocess): the FMI overhead
+- loop_cores: the same loop on the pure cores in-process (usmforce.cosim.cores): the FMI overhead
   ratio fmu / cores;
 - libcosim: the same SSP in libcosim (Jacobi): ratio to the project's Jacobi master;
 - plant: the plant FMU alone (one 1 ms communication step through FMI) and its core (one step,
@@ -31,10 +31,15 @@ import tempfile
 import time
 from pathlib import Path
 
-from .scenario import ROOT, SCENARIO_DIR, load
+from usmforce import paths
+from usmforce.experiments.scenario import load
 
-SCENARIO = SCENARIO_DIR / "paper" / "base.toml"
 STOP = 10.0
+
+
+def _scenario() -> Path:
+    """The benchmarked run: the paper's base scenario (10 s, 0.5 Hz S-curve, BCITSMC)."""
+    return paths.shipped_scenarios() / "paper" / "base.toml"
 
 
 def _best(fn, repeat: int) -> float:
@@ -47,17 +52,17 @@ def _best(fn, repeat: int) -> float:
 
 
 def _specs(sc):
-    from .run import _overrides
-    from .ssp import SspFolder
-    from .system import component_specs
+    from usmforce.experiments.run import _overrides
+    from usmforce.ssp.read import SspFolder
+    from usmforce.cosim.system import component_specs
     with SspFolder(sc.system) as folder:
         return component_specs(folder.ssd(sc.variant), _overrides(sc, folder))
 
 
 def loop_timings(repeat: int) -> dict:
-    from .inprocess import simulate_cores
-    from .master import simulate
-    sc = load(SCENARIO)
+    from usmforce.cosim.cores import simulate_cores
+    from usmforce.cosim.master import simulate
+    sc = load(_scenario())
     specs = _specs(sc)
     params = {s.name: s.parameters for s in specs}
     out = {}
@@ -68,9 +73,8 @@ def loop_timings(repeat: int) -> dict:
     out["real_time_factor"] = STOP / out["fmu_gauss_seidel_s"]
     out["fmi_overhead_ratio"] = out["fmu_gauss_seidel_s"] / out["cores_s"]
     try:
-        from .libcosim import simulate_libcosim
-        from .ssp import SSP_DIR
-        out["libcosim_s"] = _best(lambda: simulate_libcosim(SSP_DIR, stop=STOP), repeat)
+        from usmforce.cosim.libcosim import simulate_libcosim
+        out["libcosim_s"] = _best(lambda: simulate_libcosim(paths.ssp_dir(), stop=STOP), repeat)
         out["libcosim_over_master_jacobi"] = out["libcosim_s"] / out["fmu_jacobi_s"]
     except ImportError as exc:  # libcosimpy is a test extra
         out["libcosim_s"] = None
@@ -79,9 +83,8 @@ def loop_timings(repeat: int) -> dict:
 
 
 def plant_timings(repeat: int) -> dict:
-    from plant_fmu.stage import USMStage
-    from .fmu import FmuInstance
-    from .build import FMU_DIR
+    from usmforce.plant.stage import USMStage
+    from usmforce.fmi.fmu import FmuInstance
     n = 5000
     core = USMStage({})
 
@@ -90,7 +93,7 @@ def plant_timings(repeat: int) -> dict:
             core.step(k * 1e-3, 1e-3, 0.8)
     t_core = _best(run_core, repeat) / n
     substeps = max(1, round(1e-3 / core.h_max))
-    with FmuInstance(FMU_DIR / "USMPlant.fmu", "bench_plant") as fmu:
+    with FmuInstance(paths.fmu_dir() / "USMPlant.fmu", "bench_plant") as fmu:
         fmu.initialize(0.0)
         fmu.set_inputs(["u"], [0.8])
         c, do_step, _, _ = fmu.step_functions()
@@ -107,7 +110,7 @@ def _child(code: str) -> tuple:
     """Run python code in a child; (wall s, child peak RSS MiB)."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     t0 = time.perf_counter()
-    p = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     if p.returncode:
         raise RuntimeError(f"benchmark child failed: {code}\n{p.stderr[-2000:]}")
     wall = time.perf_counter() - t0
@@ -116,8 +119,8 @@ def _child(code: str) -> tuple:
 
 
 def memory() -> dict:
-    single = ("from usmforce.scenario import load; from usmforce.run import simulate_scenario;"
-              f"simulate_scenario(load({str(SCENARIO)!r}))")
+    single = ("from usmforce.experiments.scenario import load; from usmforce.experiments.run import simulate_scenario;"
+              f"simulate_scenario(load({str(_scenario())!r}))")
     _, rss_single = _child(single)
     return {"single_run_peak_rss_mib": rss_single}
 
@@ -136,12 +139,12 @@ SWEEP = """base = "short.toml"
 def batch_timings() -> dict:
     out = {}
     with tempfile.TemporaryDirectory(prefix="usmforce_bench_") as tmp:
-        (Path(tmp) / "short.toml").write_text(SHORT.format(base=SCENARIO))
+        (Path(tmp) / "short.toml").write_text(SHORT.format(base=_scenario()))
         sweep = Path(tmp) / "bench_sweep.toml"
         sweep.write_text(SWEEP.format(seeds=list(range(BATCH_RUNS))))
         for workers in (1, 2):
             res = Path(tmp) / f"out{workers}"
-            code = ("from usmforce.batch import run_batch;"
+            code = ("from usmforce.batch.sweep import run_batch;"
                     f"run_batch({str(sweep)!r}, out={str(res)!r}, workers={workers}, echo=lambda *a: None, plots=False)")
             wall, rss = _child(code)
             out[f"workers_{workers}_s"] = wall
@@ -152,8 +155,8 @@ def batch_timings() -> dict:
 
 
 def growth(repeat: int) -> dict:
-    from .master import simulate
-    sc = load(SCENARIO)
+    from usmforce.cosim.master import simulate
+    sc = load(_scenario())
     specs = _specs(sc)
     out = {}
     for stop in (5.0, 10.0):

@@ -13,6 +13,8 @@ with `out=`) holds:
 """
 from __future__ import annotations
 
+from usmforce import paths
+
 import functools
 import hashlib
 import os
@@ -21,7 +23,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
 
 
 def _file_key(path: Path):
@@ -95,13 +96,16 @@ def components(specs) -> dict:
 
 @functools.lru_cache(maxsize=1)
 def git_state() -> dict | None:
-    """{"commit", "dirty"} of the source tree, or None when it is not a git checkout (or git is absent)."""
+    """{"commit", "dirty"} of the source checkout, or None for an installed wheel, a tree that is not a git
+    checkout, or no git."""
+    if paths.CHECKOUT is None:
+        return None
     try:
-        commit = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True,
+        commit = subprocess.run(["git", "-C", str(paths.CHECKOUT), "rev-parse", "HEAD"], capture_output=True, text=True,
                                 timeout=10)
         if commit.returncode != 0:
             return None
-        dirty = subprocess.run(["git", "-C", str(ROOT), "status", "--porcelain", "--untracked-files=no"],
+        dirty = subprocess.run(["git", "-C", str(paths.CHECKOUT), "status", "--porcelain", "--untracked-files=no"],
                                capture_output=True, text=True, timeout=10)
         return {"commit": commit.stdout.strip(), "dirty": bool(dirty.stdout.strip()) if dirty.returncode == 0 else None}
     except (OSError, subprocess.SubprocessError):
@@ -109,7 +113,7 @@ def git_state() -> dict | None:
 
 
 def versions() -> dict:
-    from . import __version__
+    from usmforce import __version__
     out = {"usmforce": __version__, "python": platform.python_version(), "platform": platform.platform()}
     for mod in ("fmpy", "pythonfmu", "numpy"):
         m = sys.modules.get(mod)

@@ -1,0 +1,1 @@
+"""Many runs: sweep files, the bundle shipped to workers, local and dask executors, result tables."""

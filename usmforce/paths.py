@@ -1,0 +1,87 @@
+"""One place for the project's paths.
+
+Two kinds of place:
+
+- **Shipped, read-only**: the scenario files (`scenarios/`) and the FMU-side source folders the
+  build copies into every FMU (`usmforce.runtime`, `usmforce.plant`, `usmforce.controllers`). In
+  a source checkout (or an editable install) they are the checkout's folders `scenarios/`,
+  `fmu_runtime/`, `plant_fmu/`, `controller_fmu/`; in an installed wheel they are package data.
+- **The workspace**, where every output goes: `fmus/` (built FMUs), `ssp/` (the generated SSD
+  and .ssv sources and the .ssp archive), `results/`. The workspace is the current directory
+  (or the folder a command's `--out`/`--dest` names); nothing is ever written into the installed
+  package or into a checkout the user is not standing in.
+
+A scenario name such as `paper/base` is looked up in the workspace's `scenarios/` first (a
+user's own or edited copy; `usmforce init` makes one), then in the shipped scenarios.
+"""
+from __future__ import annotations
+
+import importlib
+from pathlib import Path
+
+PACKAGE = Path(__file__).resolve().parent
+
+#: The source checkout this package runs from (its pyproject.toml and FMU-side folders beside
+#: usmforce/), or None for an installed wheel.
+CHECKOUT = PACKAGE.parent if (PACKAGE.parent / "pyproject.toml").is_file() and \
+    (PACKAGE.parent / "fmu_runtime").is_dir() else None
+
+#: The FMU-side packages: installed name under `usmforce` -> folder of the source checkout.
+#: Every FMU ships "runtime" and the package of its model.
+FMU_PACKAGES = {"runtime": "fmu_runtime", "plant": "plant_fmu", "controllers": "controller_fmu"}
+
+ARCHIVE = "usmforce.ssp"
+
+
+def workspace() -> Path:
+    """The folder outputs go to: the current directory."""
+    return Path.cwd()
+
+
+def fmu_dir() -> Path:
+    """Where `usmforce build` writes the FMUs and where runs look for them: ./fmus."""
+    return workspace() / "fmus"
+
+
+def ssp_dir() -> Path:
+    """The generated SSD/.ssv sources and the .ssp archive: ./ssp."""
+    return workspace() / "ssp"
+
+
+def results_dir(*parts: str) -> Path:
+    """./results, or a folder below it."""
+    return workspace().joinpath("results", *parts)
+
+
+def shipped_scenarios() -> Path:
+    """The scenario files shipped with the package (the checkout's scenarios/ in a checkout)."""
+    packaged = PACKAGE / "scenarios"
+    if packaged.is_dir():
+        return packaged
+    if CHECKOUT is not None:
+        return CHECKOUT / "scenarios"
+    raise FileNotFoundError(f"{packaged}: the installed package has no scenarios (a broken install?)")
+
+
+def scenario_dirs() -> list[Path]:
+    """Where scenario names are looked up, in order: ./scenarios (if any), then the shipped ones."""
+    out = []
+    local = workspace() / "scenarios"
+    if local.is_dir():
+        out.append(local)
+    shipped = shipped_scenarios()
+    if not out or out[0].resolve() != shipped.resolve():
+        out.append(shipped)
+    return out
+
+
+def fmu_package_dir(package: str) -> Path:
+    """The source folder of an FMU-side package ("runtime", "plant", "controllers")."""
+    if package not in FMU_PACKAGES:
+        raise KeyError(f"{package!r} is not an FMU-side package; known: {', '.join(FMU_PACKAGES)}")
+    return Path(importlib.import_module(f"usmforce.{package}").__file__).resolve().parent
+
+
+def fmu_sources(package: str) -> list[Path]:
+    """The Python files of an FMU-side package, as the build ships them (byte for byte)."""
+    return sorted(fmu_package_dir(package).glob("*.py"))

@@ -1,0 +1,52 @@
+"""The SSP system: generated from the FMUs' variable tables, read back for the master.
+
+Layout written by `usmforce build` (SSP 1.0):
+
+    ssp/SystemStructure.ssd      default variant: BCITSMC
+    ssp/<LAW>.ssd                one variant per other registered controller
+    ssp/resources/*.ssv          parameter sets: plant_nominal, membrane_<n>layer, <LAW>_gains
+                                 (the tables' values: tuned gains), <LAW>_design (pre-tuning)
+    ssp/resources/*.fmu          copies of fmus/*.fmu (not committed)
+    ssp/usmforce.ssp             the archive of all of the above
+
+Each SSD wires reference -> controller -> plant: reference.f_ref -> controller.f_ref,
+plant.x -> controller.x, plant.f -> controller.f, controller.u -> plant.u. Every FMU input and
+output is a connector with its ssc:Real unit; the noise-free plant outputs are connectors too
+(unconnected), so that a master records them. Each component has one parameter binding (libcosim
+applies only the first binding of a component): the plant binds plant_nominal.ssv (every plant
+parameter, one membrane layer), the controller its <LAW>_gains.ssv; the membrane_<n>layer.ssv
+sets are overlays for scenarios (`parameter_sets`). A libcosim fixed-step annotation
+(1 ms) sits in the default experiment; other tools ignore it.
+"""
+from __future__ import annotations
+
+DEFAULT_VARIANT = "BCITSMC"
+STEP = 1e-3  # s, the paper's sampling time (dSPACE DS1104, section V)
+STOP = 10.0  # s, default experiment
+
+NS = {
+    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+    "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+    "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
+}
+CONNECTIONS = (
+    ("reference", "f_ref", "controller", "f_ref"),
+    ("plant", "x", "controller", "x"),
+    ("plant", "f", "controller", "f"),
+    ("controller", "u", "plant", "u"),
+)
+
+
+class SspError(ValueError):
+    """An SSD/SSV/SSP file is invalid or inconsistent; the message names the file and the element."""
+
+
+def qname(prefix: str, tag: str) -> str:
+    """The Clark name {namespace}tag of an SSP element."""
+    return f"{{{NS[prefix]}}}{tag}"
+
+
+def variant_file(variant: str) -> str:
+    """The SSD file of a controller variant: SystemStructure.ssd for the default one."""
+    return "SystemStructure.ssd" if variant == DEFAULT_VARIANT else f"{variant}.ssd"

@@ -1,0 +1,162 @@
+"""Reading the SSP back for the master: SSD and .ssv parsing (schema-checked), SSP folders and archives."""
+from __future__ import annotations
+
+import shutil
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from lxml import etree
+
+from usmforce.ssp import NS, STEP, STOP, SspError
+
+@dataclass
+class Component:
+    name: str
+    source: Path
+    parameters: dict = field(default_factory=dict)   # name -> value, from the bindings, in order
+    connectors: dict = field(default_factory=dict)   # name -> (kind, unit)
+    origins: dict = field(default_factory=dict)      # parameter name -> the file that set it
+
+
+@dataclass
+class SystemDescription:
+    path: Path                 # the .ssd file
+    name: str
+    components: dict           # name -> Component, in SSD order
+    connections: list          # (start element, start connector, end element, end connector)
+    start: float = 0.0
+    stop: float = STOP
+    step: float = STEP
+
+
+def _validate(root, path: Path, schema: str) -> None:
+    from fmpy.ssp.ssd import validate_tree
+    try:
+        validate_tree(root, schema)
+    except Exception as exc:
+        raise SspError(f"{path}: fails the SSP 1.0 schema: {str(exc).split(':', 1)[-1].strip()}") from None
+
+
+def _parse(path: Path):
+    try:
+        return etree.parse(str(path)).getroot()
+    except OSError:
+        raise SspError(f"{path}: no such file") from None
+    except etree.XMLSyntaxError as exc:
+        raise SspError(f"{path}: not well-formed XML: {exc}") from None
+
+
+def read_ssv(path: Path) -> dict:
+    root = _parse(path)
+    _validate(root, path, "SystemStructureParameterValues.xsd")
+    return _parameters(root, path)
+
+
+def _parameters(set_element, path) -> dict:
+    out = {}
+    for p in set_element.findall("ssv:Parameters/ssv:Parameter", NS):
+        for kind in ("Real", "Integer"):
+            e = p.find(f"ssv:{kind}", NS)
+            if e is not None:
+                out[p.get("name")] = float(e.get("value")) if kind == "Real" else int(e.get("value"))
+                break
+        else:
+            raise SspError(f"{path}: parameter {p.get('name')!r} is not Real or Integer (not supported)")
+    return out
+
+
+def read_ssd(path: Path) -> SystemDescription:
+    """Read and check one SSD (schema, components' sources, connections, bindings)."""
+    path = Path(path)
+    root = _parse(path)
+    _validate(root, path, "SystemStructureDescription.xsd")
+    base = path.parent
+    system = root.find("ssd:System", NS)
+    comps = {}
+    for c in system.findall("ssd:Elements/ssd:Component", NS):
+        name, src = c.get("name"), c.get("source")
+        source = (base / src).resolve()
+        if not source.is_file():
+            raise SspError(f"{path}: component {name!r} references {src!r}, which does not exist ({source})")
+        comp = Component(name, source)
+        for conn in c.findall("ssd:Connectors/ssd:Connector", NS):
+            real = conn.find("ssc:Real", NS)
+            comp.connectors[conn.get("name")] = (conn.get("kind"), None if real is None else real.get("unit"))
+        for b in c.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
+            if b.get("source"):
+                values = read_ssv(base / b.get("source"))
+                comp.parameters.update(values)
+                comp.origins.update(dict.fromkeys(values, base / b.get("source")))
+            for inline in b.findall("ssd:ParameterValues/ssv:ParameterSet", NS):
+                values = _parameters(inline, path)
+                comp.parameters.update(values)
+                comp.origins.update(dict.fromkeys(values, path))
+        comps[name] = comp
+    connections = []
+    for e in system.findall("ssd:Connections/ssd:Connection", NS):
+        c = (e.get("startElement"), e.get("startConnector"), e.get("endElement"), e.get("endConnector"))
+        for elem, conn, kind in ((c[0], c[1], "output"), (c[2], c[3], "input")):
+            if elem not in comps:
+                raise SspError(f"{path}: connection {c[0]}.{c[1]} -> {c[2]}.{c[3]} names the missing component {elem!r}")
+            if conn not in comps[elem].connectors:
+                raise SspError(f"{path}: connection {c[0]}.{c[1]} -> {c[2]}.{c[3]}: component {elem!r} has no connector {conn!r}")
+            if comps[elem].connectors[conn][0] != kind:
+                raise SspError(f"{path}: connection {c[0]}.{c[1]} -> {c[2]}.{c[3]}: {elem}.{conn} is not an {kind}")
+        connections.append(c)
+    desc = SystemDescription(path, system.get("name"), comps, connections)
+    de = root.find("ssd:DefaultExperiment", NS)
+    if de is not None:
+        desc.start = float(de.get("startTime", 0.0))
+        desc.stop = float(de.get("stopTime", STOP))
+    return desc
+
+
+class SspFolder:
+    """An SSP as a folder: an SSD folder as is, or an .ssp archive extracted to a temporary folder."""
+
+    def __init__(self, path: Path):
+        from usmforce.fmi.fmu import FmuError, safe_extract
+        path = Path(path)
+        self._tmp = None
+        if path.is_dir():
+            self.root = path
+        elif path.is_file():
+            self._tmp = Path(tempfile.mkdtemp(prefix="usmforce_ssp_"))
+            try:
+                safe_extract(path, self._tmp)
+            except FmuError as exc:
+                self.close()
+                raise SspError(str(exc)) from None
+            self.root = self._tmp
+        else:
+            raise SspError(f"{path}: no such SSD folder or .ssp archive")
+
+    def variants(self) -> dict:
+        """Controller variant name -> SSD file (a variant is named after its controller FMU)."""
+        out = {}
+        for ssd in sorted(self.root.glob("*.ssd")):
+            root = _parse(ssd)
+            for c in root.iterfind(".//ssd:Component", NS):
+                if c.get("name") == "controller":
+                    out[Path(c.get("source")).stem] = ssd
+        return out
+
+    def ssd(self, variant: str | None = None) -> SystemDescription:
+        if variant is None:
+            return read_ssd(self.root / "SystemStructure.ssd")
+        found = self.variants()
+        if variant not in found:
+            raise SspError(f"{self.root}: unknown controller variant {variant!r}; available: {', '.join(sorted(found))}")
+        return read_ssd(found[variant])
+
+    def close(self) -> None:
+        if self._tmp is not None:
+            shutil.rmtree(self._tmp, ignore_errors=True)
+            self._tmp = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()

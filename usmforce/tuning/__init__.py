@@ -1,0 +1,1 @@
+"""Equal-effort gain tuning of the controller laws (robust and nominal objectives)."""
