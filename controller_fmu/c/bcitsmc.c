@@ -1,0 +1,157 @@
+/*
+ * BCITSMC: integral backstepping impedance control with an integral terminal sliding function
+ * (paper section IV, equations (16)-(43)); C99 twin of controller_fmu/bcitsmc.py, bit for bit.
+ *
+ *   e_p = x - x_d,  e_f = f - f_ref                                                      (3)
+ *   eps_bar = dde_p + C_i de_p + K_i e_p + K_f e_f                                      (17)
+ *   de_l = K_f e_f + K_i e_p - B_i e_l,  B_i = C_i = c_i/m_i,  z = de_p + e_l            (18), (42)
+ *   sigma_1 = k_1 (z - z(0)) + int (z + k_2 sig(z)^rho) dt                              (19)
+ *   sigma_2 = k_1 z' + z + k_2 sig(z)^rho,  z' = dde_p + de_l                           (21), (22)
+ *   chi_1 = int sigma_1 dt                                                              (23)
+ *   phi = -xi_1 sigma_1 - lambda_1 chi_1                                                (26)
+ *   eps = sigma_2 - phi,  chi_2 = int eps dt = sigma_1 + int (xi_1 sigma_1 + lambda_1 chi_1) dt   (27)
+ *   u = (1/b)[c_n v + k_n x + f - int K_s^ sign(eps) dt] + (m_n/b)(-de_l)
+ *       - m_n/(b k_1) [z + k_2 sig(z)^rho - phi + chi_1 + xi_2 chi_2 + lambda_2 int chi_2 dt]   (43)
+ *   K_s^' = Proj_[K_s_min, K_s_max]( gamma k_1/m_n |eps| )                              (33), (41)
+ *
+ * Notation
+ * | symbol        | code         | unit           | meaning                                   |
+ * |---------------|--------------|----------------|-------------------------------------------|
+ * | x, v, a       | x, v, a      | m, m/s, m/s^2  | measured position, estimated vel./accel.  |
+ * | z             | z            | m/s            | auxiliary variable (18)                   |
+ * | k_1, k_2, rho | k_1, k_2, rho| s, (m/s)^(1-rho), 1 | sliding function (19), rho in (0, 1) |
+ * | sigma_1       | sigma_1      | m              | integral terminal sliding function (19)   |
+ * | sigma_2       | sigma_2      | m/s            | its derivative (22)                       |
+ * | chi_1, chi_2  | chi_1, chi_2 | m s, m         | integral errors (23), (27)                |
+ * | xi_1, xi_2    | xi_1, xi_2   | 1/s            | backstepping gains (26), (43)             |
+ * | lambda_1, lambda_2 | lambda_1, lambda_2 | 1/s^2 | integral gains (24), (30)             |
+ * | phi, eps      | phi, eps     | m/s            | virtual control (26), backstepping error (27) |
+ * | K_s^, gamma   | K_s_hat, gamma | N/s, N kg/(m s^2) | adaptive bound (33) and its gain       |
+ *
+ * Anti-windup: conditional integration per integrator (sigma, chi_1, chi_2, int chi_2,
+ * int K_s^ sign(eps)); K_s^ frozen while the unsaturated u exceeds u_max.
+ */
+#include "bcitsmc.h"
+
+#include <math.h>
+#include <string.h>
+
+static const usm_Range RANGES[] = {
+    USM_COMMON_RANGES(BCITSMC_Params),
+    USM_LO_OPEN(BCITSMC_Params, k_1, "s", 0.0),
+    USM_LO_OPEN(BCITSMC_Params, k_2, "(m/s)^(1-rho)", 0.0),
+    USM_OPEN(BCITSMC_Params, rho, "1", 0.0, 1.0),
+    USM_LO_OPEN(BCITSMC_Params, xi_1, "1/s", 0.0),
+    USM_LO_OPEN(BCITSMC_Params, xi_2, "1/s", 0.0),
+    USM_LO_OPEN(BCITSMC_Params, lambda_1, "1/s2", 0.0),
+    USM_LO_OPEN(BCITSMC_Params, lambda_2, "1/s2", 0.0),
+    USM_LO(BCITSMC_Params, gamma, "N.kg/(m.s2)", 0.0),
+    USM_LO(BCITSMC_Params, K_s_min, "N/s", 0.0),
+    USM_LO(BCITSMC_Params, K_s_max, "N/s", 0.0),
+    USM_LO(BCITSMC_Params, K_s0, "N/s", 0.0),
+};
+
+int BCITSMC_check(const BCITSMC_Params *p, char *msg, size_t n)
+{
+    if (usm_check_ranges(RANGES, sizeof RANGES / sizeof RANGES[0], p, msg, n)) return 1;
+    if (usm_check_common(p->c_i, p->m_i, msg, n)) return 1;
+    if (usm_check_adaptive_bounds(p->K_s_min, p->K_s_max, p->K_s0, msg, n)) return 1;
+    if (usm_check_omega(p->omega_d, msg, n)) return 1;
+    return 0;
+}
+
+void BCITSMC_init(BCITSMC_State *s, const BCITSMC_Params *p)
+{
+    memset(s, 0, sizeof *s);   /* padding too: two saved states of equal runs are equal bytes */
+    usm_base_init(&s->base, p->x_d, p->m_i, p->c_i, p->k_i, p->k_f, p->omega_d);
+    s->z0 = 0.0;
+    s->I_s = 0.0;
+    s->chi_1 = 0.0;
+    s->J = 0.0;
+    s->X_2 = 0.0;
+    s->I_K = 0.0;
+    s->K_s_hat = p->K_s0;
+    s->z = s->sigma_1 = s->sigma_2 = s->phi = s->eps = s->chi_2 = 0.0;
+    s->eps_bar = s->e_l = 0.0;
+    s->e_f = 0.0;
+}
+
+/* conditional integration: keep an update only if it does not deepen the saturation */
+#define OK(new_, old_) (((new_) - (old_)) * u_un >= 0.0)
+
+double BCITSMC_step(BCITSMC_State *s, const BCITSMC_Params *p, double h, double x, double f,
+                    double f_ref)
+{
+    usm_Impedance *imp = &s->base.imp;
+    double v, a, e_p, e_f, de_l, e_l, z, sz, sigma_1, sigma_2, phi, eps, chi_2, u_ff, g, u_un;
+    double I_s, chi_1, J, X_2, I_K, u_max, u;
+    const double k_1 = p->k_1, k_2 = p->k_2, rho = p->rho;
+    const double xi_1 = p->xi_1, xi_2 = p->xi_2, lambda_1 = p->lambda_1, lambda_2 = p->lambda_2;
+    const double m_n = p->m_n, b = p->b_n;
+    int saturated;
+
+    if (!(h > 0.0 && isfinite(h))) return NAN;                  /* check_step */
+    v = usm_base_sample(&s->base, x);
+    a = s->base.diff.a_hat;
+
+    usm_imp_errors(imp, x, f, f_ref, &e_p, &e_f, &de_l);        /* (3), (42) */
+    e_l = imp->e_l;
+    z = v + e_l;                                                /* (18) */
+    if (s->base.first) {
+        s->z0 = z;
+        s->base.first = 0;
+    }
+    sz = usm_sig(z, rho);
+    sigma_1 = k_1 * (z - s->z0) + s->I_s;                       /* (19) */
+    sigma_2 = k_1 * (a + de_l) + z + k_2 * sz;                  /* (21), (22) */
+    phi = -xi_1 * sigma_1 - lambda_1 * s->chi_1;                /* (26) */
+    eps = sigma_2 - phi;                                        /* (27) */
+    chi_2 = sigma_1 + s->J;                                     /* chi_2 = int eps dt */
+    u_ff = (p->c_n * v + p->k_n * x + f) / b - m_n / b * de_l;  /* (43), first terms */
+    g = m_n / (b * k_1);
+    u_un = u_ff - s->I_K / b - g * (z + k_2 * sz - phi + s->chi_1 + xi_2 * chi_2
+                                    + lambda_2 * s->X_2);      /* (43) */
+
+    /* tentative integrator updates over [t_k, t_k + h) */
+    I_s = s->I_s + h * (z + k_2 * sz);
+    chi_1 = s->chi_1 + h * sigma_1;
+    J = s->J + h * (xi_1 * sigma_1 + lambda_1 * s->chi_1);
+    X_2 = s->X_2 + h * chi_2;
+    I_K = s->I_K + h * s->K_s_hat * usm_sign(eps);
+    u_max = p->u_max;
+    saturated = fabs(u_un) > u_max;
+    if (saturated) {
+        /* du/d(state) < 0 for every integrator: keep an update only if it does not decrease the
+         * state above +u_max (or increase it below -u_max) */
+        if (OK(I_s, s->I_s)) s->I_s = I_s;
+        if (OK(chi_1, s->chi_1)) s->chi_1 = chi_1;
+        if (OK(J, s->J)) s->J = J;
+        if (OK(X_2, s->X_2)) s->X_2 = X_2;
+        if (OK(I_K, s->I_K)) s->I_K = I_K;
+    } else {
+        s->I_s = I_s;
+        s->chi_1 = chi_1;
+        s->J = J;
+        s->X_2 = X_2;
+        s->I_K = I_K;
+        s->K_s_hat = usm_project(s->K_s_hat + h * p->gamma * k_1 / m_n * fabs(eps),
+                                 p->K_s_min, p->K_s_max);      /* (33), (41) */
+    }
+    usm_imp_advance(imp, e_p, e_f, h);                          /* (42) */
+    s->base.h_prev = h;
+
+    u = usm_saturate(u_un, u_max);
+    s->z = z;
+    s->sigma_1 = sigma_1;
+    s->sigma_2 = sigma_2;
+    s->phi = phi;
+    s->eps = eps;
+    s->chi_2 = chi_2;
+    s->eps_bar = usm_imp_eps_bar(imp, e_p, v, a, e_f);          /* (17) */
+    s->e_l = e_l;
+    s->e_f = e_f;
+    s->base.u_unsat = u_un;
+    s->base.u = u;
+    s->base.saturated = saturated;
+    return u;
+}

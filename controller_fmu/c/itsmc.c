@@ -1,0 +1,110 @@
+/*
+ * ITSMC: integral terminal sliding mode impedance control, the paper's baseline (46) with the
+ * adaptive law (41); C99 twin of controller_fmu/itsmc.py, bit for bit.
+ *
+ *   de_l = K_f e_f + K_i e_p - B_i e_l,  B_i = C_i = c_i/m_i,  z = de_p + e_l            (18), (42)
+ *   sigma = k_1 (z - z(0)) + int (z + k_2 sig(z)^rho) dt                                   (19)
+ *   u = (1/b)[c_n v + k_n x + f - K_s^ sign(sigma)] + (m_n/b)(-Lambda de_p - de_l)
+ *       - m_n/(b k_1) [z + k_2 sig(z)^rho]                                                (46)
+ *   K_s^' = Proj_[K_s_min, K_s_max]( gamma k_1/m_n |sigma| )                               (41)
+ *
+ * Notation
+ * | symbol    | code     | unit            | meaning                                   |
+ * |-----------|----------|-----------------|-------------------------------------------|
+ * | z         | z        | m/s             | auxiliary variable (18)                   |
+ * | sigma     | sigma    | m               | integral terminal sliding function (19)   |
+ * | k_1       | k_1      | s               | (19)                                      |
+ * | k_2       | k_2      | (m/s)^(1-rho)   | (19)                                      |
+ * | rho       | rho      | 1               | (19), in (0, 1)                           |
+ * | Lambda    | Lambda   | 1/s             | velocity term of (46)                     |
+ * | K_s^      | K_s_hat  | N               | adaptive switching gain (41)              |
+ * | gamma     | gamma    | N kg/(m s^2)    | adaptation gain (41)                      |
+ *
+ * Anti-windup: conditional integration of the sigma integral; K_s^ frozen while saturated.
+ */
+#include "itsmc.h"
+
+#include <math.h>
+#include <string.h>
+
+static const usm_Range RANGES[] = {
+    USM_COMMON_RANGES(ITSMC_Params),
+    USM_LO_OPEN(ITSMC_Params, k_1, "s", 0.0),
+    USM_LO_OPEN(ITSMC_Params, k_2, "(m/s)^(1-rho)", 0.0),
+    USM_OPEN(ITSMC_Params, rho, "1", 0.0, 1.0),
+    USM_LO(ITSMC_Params, Lambda, "1/s", 0.0),
+    USM_LO(ITSMC_Params, gamma, "N.kg/(m.s2)", 0.0),
+    USM_LO(ITSMC_Params, K_s_min, "N", 0.0),
+    USM_LO(ITSMC_Params, K_s_max, "N", 0.0),
+    USM_LO(ITSMC_Params, K_s0, "N", 0.0),
+};
+
+int ITSMC_check(const ITSMC_Params *p, char *msg, size_t n)
+{
+    if (usm_check_ranges(RANGES, sizeof RANGES / sizeof RANGES[0], p, msg, n)) return 1;
+    if (usm_check_common(p->c_i, p->m_i, msg, n)) return 1;
+    if (usm_check_adaptive_bounds(p->K_s_min, p->K_s_max, p->K_s0, msg, n)) return 1;
+    if (usm_check_omega(p->omega_d, msg, n)) return 1;
+    return 0;
+}
+
+void ITSMC_init(ITSMC_State *s, const ITSMC_Params *p)
+{
+    memset(s, 0, sizeof *s);   /* padding too: two saved states of equal runs are equal bytes */
+    usm_base_init(&s->base, p->x_d, p->m_i, p->c_i, p->k_i, p->k_f, p->omega_d);
+    s->z0 = 0.0;
+    s->I_s = 0.0;
+    s->K_s_hat = p->K_s0;
+    s->z = s->sigma = s->eps_bar = s->e_l = s->e_f = 0.0;
+}
+
+double ITSMC_step(ITSMC_State *s, const ITSMC_Params *p, double h, double x, double f, double f_ref)
+{
+    usm_Impedance *imp = &s->base.imp;
+    double v, e_p, e_f, de_l, e_l, z, sz, sigma, s_sw, u_rest, u_un, I_s, u_max, u;
+    const double k_1 = p->k_1, k_2 = p->k_2, rho = p->rho;
+    const double m_n = p->m_n, b = p->b_n;
+    int saturated;
+
+    if (!(h > 0.0 && isfinite(h))) return NAN;                  /* check_step */
+    v = usm_base_sample(&s->base, x);
+
+    usm_imp_errors(imp, x, f, f_ref, &e_p, &e_f, &de_l);        /* (3), (42) */
+    e_l = imp->e_l;
+    z = v + e_l;                                                /* (18) */
+    if (s->base.first) {
+        s->z0 = z;
+        s->base.first = 0;
+    }
+    sz = usm_sig(z, rho);
+    sigma = k_1 * (z - s->z0) + s->I_s;                         /* (19) */
+    s_sw = usm_sign(sigma);
+    u_rest = ((p->c_n * v + p->k_n * x + f) / b + m_n / b * (-p->Lambda * v - de_l)
+              - m_n / (b * k_1) * (z + k_2 * sz));              /* (46) without the switching term */
+    u_un = u_rest - s->K_s_hat * s_sw / b;                      /* (46) */
+
+    I_s = s->I_s + h * (z + k_2 * sz);
+    u_max = p->u_max;
+    saturated = fabs(u_un) > u_max;
+    if (saturated) {
+        /* conditional integration: an increase of sigma pushes u down through -K_s^ sign(sigma)/b */
+        if (-(I_s - s->I_s) * u_un <= 0.0) s->I_s = I_s;
+    } else {
+        s->I_s = I_s;
+        s->K_s_hat = usm_project(s->K_s_hat + h * p->gamma * k_1 / m_n * fabs(sigma),
+                                 p->K_s_min, p->K_s_max);      /* (41) */
+    }
+    usm_imp_advance(imp, e_p, e_f, h);                          /* (42) */
+    s->base.h_prev = h;
+
+    u = usm_saturate(u_un, u_max);
+    s->z = z;
+    s->sigma = sigma;
+    s->e_l = e_l;
+    s->e_f = e_f;
+    s->eps_bar = usm_imp_eps_bar(imp, e_p, v, s->base.diff.a_hat, e_f);  /* (17) */
+    s->base.u_unsat = u_un;
+    s->base.u = u;
+    s->base.saturated = saturated;
+    return u;
+}

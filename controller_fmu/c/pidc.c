@@ -1,0 +1,105 @@
+/*
+ * PIDC: position-based impedance control, the paper's baseline (44); C99 twin of
+ * controller_fmu/pidc.py, bit for bit.
+ *
+ *   m_i x_r'' + c_i x_r' + k_i (x_r - x_d) = -k_f e_f,       e_f = f - f_ref              (3)
+ *   u = -K_P e - K_I int e dt - K_D e',   e = x - x_r,  e' = v - x_r'                   (44)
+ * The reference model: trapezoidal rule with e_f held over the step; the PID integral: forward
+ * Euler. Initial conditions (bumpless): x_r(0) = x(0), x_r'(0) = 0,
+ * int e(0) = -(k_n x(0) + f(0)) / (b_n K_I) (0 when K_I = 0). Anti-windup: conditional
+ * integration of the integral and of each reference-model state.
+ *
+ * Notation
+ * | symbol   | code      | unit      | meaning                               |
+ * |----------|-----------|-----------|---------------------------------------|
+ * | x_r, v_r | x_r, v_r  | m, m/s    | impedance position reference (3)      |
+ * | e        | e         | m         | x - x_r                               |
+ * | K_P      | K_P       | V/m       | proportional gain (44)                |
+ * | K_I      | K_I       | V/(m s)   | integral gain (44)                    |
+ * | K_D      | K_D       | V s/m     | derivative gain (44)                  |
+ */
+#include "pidc.h"
+
+#include <math.h>
+#include <string.h>
+
+static const usm_Range RANGES[] = {
+    USM_COMMON_RANGES(PIDC_Params),
+    USM_LO(PIDC_Params, K_P, "V/m", 0.0),
+    USM_LO(PIDC_Params, K_I, "V/(m.s)", 0.0),
+    USM_LO(PIDC_Params, K_D, "V.s/m", 0.0),
+};
+
+int PIDC_check(const PIDC_Params *p, char *msg, size_t n)
+{
+    if (usm_check_ranges(RANGES, sizeof RANGES / sizeof RANGES[0], p, msg, n)) return 1;
+    if (usm_check_common(p->c_i, p->m_i, msg, n)) return 1;
+    if (usm_check_omega(p->omega_d, msg, n)) return 1;
+    return 0;
+}
+
+void PIDC_init(PIDC_State *s, const PIDC_Params *p)
+{
+    memset(s, 0, sizeof *s);   /* padding too: two saved states of equal runs are equal bytes */
+    usm_base_init(&s->base, p->x_d, p->m_i, p->c_i, p->k_i, p->k_f, p->omega_d);
+    s->x_r = s->v_r = s->I_e = 0.0;
+    s->e = s->e_f = 0.0;
+}
+
+/* Trapezoidal step of x_r' = v_r, v_r' = -K_i (x_r - x_d) - C_i v_r - K_f e_f. */
+static void reference_step(const usm_Impedance *imp, double x_r, double v_r, double e_f, double h,
+                           double *x_r1, double *v_r1)
+{
+    const double K_i = imp->K_i, C_i = imp->C_i;
+    double y = x_r - imp->x_d;
+    double w = -imp->K_f * e_f;
+    double r0 = y + 0.5 * h * v_r;
+    double r1 = -0.5 * h * K_i * y + (1.0 - 0.5 * h * C_i) * v_r + h * w;
+    double det = 1.0 + 0.5 * h * C_i + 0.25 * h * h * K_i;
+    double y1 = ((1.0 + 0.5 * h * C_i) * r0 + 0.5 * h * r1) / det;
+    double v1 = (r1 - 0.5 * h * K_i * r0) / det;
+    *x_r1 = y1 + imp->x_d;                                      /* (3) */
+    *v_r1 = v1;                                                 /* (3) */
+}
+
+double PIDC_step(PIDC_State *s, const PIDC_Params *p, double h, double x, double f, double f_ref)
+{
+    double v, e_f, e, u_un, I_e, x_r, v_r, u_max, u;
+    const double K_P = p->K_P, K_I = p->K_I, K_D = p->K_D;
+    int saturated;
+
+    if (!(h > 0.0 && isfinite(h))) return NAN;                  /* check_step */
+    v = usm_base_sample(&s->base, x);
+    if (s->base.first) {
+        s->x_r = x;
+        s->v_r = 0.0;
+        s->I_e = p->K_I > 0.0 ? -(p->k_n * x + f) / (p->b_n * p->K_I) : 0.0;
+        s->base.first = 0;
+    }
+    e_f = f - f_ref;                                            /* (3) */
+    e = x - s->x_r;
+    u_un = -K_P * e - K_I * s->I_e - K_D * (v - s->v_r);        /* (44) */
+
+    I_e = s->I_e + h * e;
+    reference_step(&s->base.imp, s->x_r, s->v_r, e_f, h, &x_r, &v_r);
+    u_max = p->u_max;
+    saturated = fabs(u_un) > u_max;
+    if (saturated) {
+        /* conditional integration per state: du/dI_e = -K_I, du/dx_r = K_P, du/dv_r = K_D */
+        if (-K_I * (I_e - s->I_e) * u_un <= 0.0) s->I_e = I_e;
+        if (K_P * (x_r - s->x_r) * u_un <= 0.0) s->x_r = x_r;
+        if (K_D * (v_r - s->v_r) * u_un <= 0.0) s->v_r = v_r;
+    } else {
+        s->I_e = I_e;
+        s->x_r = x_r;
+        s->v_r = v_r;
+    }
+    s->base.h_prev = h;
+    u = usm_saturate(u_un, u_max);
+    s->e = e;
+    s->e_f = e_f;
+    s->base.u_unsat = u_un;
+    s->base.u = u;
+    s->base.saturated = saturated;
+    return u;
+}

@@ -1,0 +1,88 @@
+/*
+ * SMCC: sliding-mode impedance control after Liaw & Shirinzadeh [25], the paper's baseline (45);
+ * C99 twin of controller_fmu/smcc.py, bit for bit.
+ *
+ *   u = (1/b)[c_n v + k_n x + f - k_s sigma - d sign(sigma)] + (m_n/b)(x_d'' - xi')       (45)
+ *   sigma = de_p + xi,   xi' = -alpha xi + k_p e_p + k_v de_p + K_f e_f                  (45)
+ * with the impedance fixing k_p = K_i = k_i/m_i, k_v = C_i - alpha (derived, not free gains),
+ * x_d'' = 0. xi: exact ZOH update; conditional update while saturated.
+ *
+ * Notation
+ * | symbol | code   | unit         | meaning                                         |
+ * |--------|--------|--------------|-------------------------------------------------|
+ * | sigma  | sigma  | m/s          | sliding variable (45)                           |
+ * | xi     | xi     | m/s          | impedance filter state (45)                     |
+ * | alpha  | alpha  | 1/s          | filter pole (45)                                |
+ * | k_p    | k_p    | 1/s^2        | = k_i/m_i (derived)                             |
+ * | k_v    | k_v    | 1/s          | = c_i/m_i - alpha (derived)                     |
+ * | k_s    | k_s    | N s/m        | linear sliding gain (45)                        |
+ * | d      | d      | N            | switching gain (45), bound of |f_t|             |
+ */
+#include "smcc.h"
+
+#include <math.h>
+#include <string.h>
+
+static const usm_Range RANGES[] = {
+    USM_COMMON_RANGES(SMCC_Params),
+    USM_LO(SMCC_Params, k_s, "N.s/m", 0.0),
+    USM_LO(SMCC_Params, d, "N", 0.0),
+    USM_LO_OPEN(SMCC_Params, alpha, "1/s", 0.0),
+};
+
+int SMCC_check(const SMCC_Params *p, char *msg, size_t n)
+{
+    if (usm_check_ranges(RANGES, sizeof RANGES / sizeof RANGES[0], p, msg, n)) return 1;
+    if (usm_check_common(p->c_i, p->m_i, msg, n)) return 1;
+    if (usm_check_omega(p->omega_d, msg, n)) return 1;
+    return 0;
+}
+
+void SMCC_init(SMCC_State *s, const SMCC_Params *p)
+{
+    memset(s, 0, sizeof *s);   /* padding too: two saved states of equal runs are equal bytes */
+    usm_base_init(&s->base, p->x_d, p->m_i, p->c_i, p->k_i, p->k_f, p->omega_d);
+    s->k_p = s->base.imp.K_i;                                   /* derived */
+    s->k_v = s->base.imp.C_i - p->alpha;                        /* derived */
+    s->xi = 0.0;
+    s->sigma = s->e_f = 0.0;
+}
+
+double SMCC_step(SMCC_State *s, const SMCC_Params *p, double h, double x, double f, double f_ref)
+{
+    double v, e_p, e_f, sigma, w, dxi, u_un, xi, u_max, u;
+    const double m_n = p->m_n, b = p->b_n, alpha = p->alpha;
+    int saturated;
+
+    if (!(h > 0.0 && isfinite(h))) return NAN;                  /* check_step */
+    v = usm_base_sample(&s->base, x);
+    s->base.first = 0;
+    e_p = x - p->x_d;                                           /* (3) */
+    e_f = f - f_ref;                                            /* (3) */
+    sigma = v + s->xi;                                          /* (45) */
+    w = s->k_p * e_p + s->k_v * v + s->base.imp.K_f * e_f;      /* (45) */
+    dxi = -alpha * s->xi + w;                                   /* (45) */
+    u_un = ((p->c_n * v + p->k_n * x + f - p->k_s * sigma - p->d * usm_sign(sigma)) / b
+            - m_n / b * dxi);                                   /* (45) */
+    xi = usm_first_order_step(s->xi, alpha, w, h);
+    u_max = p->u_max;
+    saturated = fabs(u_un) > u_max;
+    if (saturated) {
+        /* the change of xi moves u through (-k_s + m_n alpha) dxi / b and, in direction, through
+         * -d sign(sigma); update xi only if neither deepens the saturation */
+        double dxi_ = xi - s->xi;
+        double du_lin = (-p->k_s + m_n * alpha) * dxi_ / b;
+        double du_sw = -p->d * dxi_;
+        if (du_lin * u_un <= 0.0 && du_sw * u_un <= 0.0) s->xi = xi;
+    } else {
+        s->xi = xi;
+    }
+    s->base.h_prev = h;
+    u = usm_saturate(u_un, u_max);
+    s->sigma = sigma;
+    s->e_f = e_f;
+    s->base.u_unsat = u_un;
+    s->base.u = u;
+    s->base.saturated = saturated;
+    return u;
+}

@@ -1,0 +1,26 @@
+/*
+ * SMCC: sliding-mode impedance control after Liaw & Shirinzadeh [25], the paper's baseline (45);
+ * C99 twin of controller_fmu/smcc.py, bit for bit. Notation: smcc.c and the Python docstring.
+ */
+#ifndef USMFORCE_SMCC_H
+#define USMFORCE_SMCC_H
+
+#include <stddef.h>
+
+#include "SMCC_params.h"   /* generated from the Python VARIABLES table */
+#include "common.h"
+
+typedef struct {
+    usm_Base base;
+    double k_p;       /* = K_i = k_i/m_i (derived) */
+    double k_v;       /* = C_i - alpha (derived) */
+    double xi;        /* impedance filter state (45) */
+    /* the internal signals of the last step */
+    double sigma, e_f;
+} SMCC_State;
+
+int SMCC_check(const SMCC_Params *p, char *msg, size_t n);
+void SMCC_init(SMCC_State *s, const SMCC_Params *p);
+double SMCC_step(SMCC_State *s, const SMCC_Params *p, double h, double x, double f, double f_ref);
+
+#endif

@@ -1,0 +1,364 @@
+"""The C99 cores of the five controller laws (controller_fmu/c/) against the Python cores, bit for bit.
+
+The five laws and the shared parts are compiled into one shared library (one gcc call per file,
+-std=c99 -O2 -fPIC -ffp-contract=off, the <L>_params.h headers generated from the Python variable
+tables by usmforce.tools.native_build.params_header) and called through ctypes:
+(a) random excitation, every u compared bit for bit (several parameter sets, varying h);
+(b) the closed loop with the Python plant core and the paper's 0.5 Hz S-curve, C and Python laws
+    in lockstep for 2 s;
+(c) every ParameterError of validate() (table ranges, check_common, check_adaptive_bounds) and
+    the check_step message: the C text equals the Python text byte for byte; repr() of floats;
+(d) the state struct is plain old data: a copy taken mid-run continues with the same u.
+"""
+from __future__ import annotations
+
+import ctypes
+import importlib
+import math
+import shutil
+import struct
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from usmforce.controllers import LAWS
+from usmforce.plant.reference import ForceReference
+from usmforce.plant.stage import USMStage
+from usmforce.runtime.interface import INTEGER, PARAMETER, ParameterError, defaults
+
+ROOT = Path(__file__).resolve().parents[2]
+C_DIR = ROOT / "controller_fmu" / "c"
+HERE = Path(__file__).resolve().parent
+NAMES = ("BCITSMC", "ITSMC", "SMCC", "PIDC", "FPI")
+CFLAGS = ["-std=c99", "-O2", "-fPIC", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror", "-pedantic"]
+MSG_LEN = 512
+
+
+def module(name: str):
+    return importlib.import_module(LAWS[name].__module__)
+
+
+def params_header(name: str) -> str:
+    from usmforce.tools.native_build import params_header as generate
+    return generate(name, module(name).VARIABLES)
+
+
+_BASE = ("u", "u_unsat", "saturated", "diff.x_hat", "diff.v_hat", "diff.a_hat", "imp.e_l")
+# the Python attributes behind laws_signals_<L> (tests/native/laws_sizes.c), in its order
+SIGNALS = {
+    "BCITSMC": _BASE + ("z0", "I_s", "chi_1", "J", "X_2", "I_K", "K_s_hat", "z", "sigma_1", "sigma_2", "phi",
+                        "eps", "chi_2", "eps_bar", "e_l", "e_f"),
+    "ITSMC": _BASE + ("z0", "I_s", "K_s_hat", "z", "sigma", "eps_bar", "e_l", "e_f"),
+    "SMCC": _BASE + ("k_p", "k_v", "xi", "sigma", "e_f"),
+    "PIDC": _BASE + ("x_r", "v_r", "I_e", "e", "e_f"),
+    "FPI": ("I", "u"),
+}
+
+
+def py_signals(law, name: str) -> list:
+    out = []
+    for attr in SIGNALS[name]:
+        obj = law
+        for part in attr.split("."):
+            obj = getattr(obj, part)
+        out.append(float(obj))
+    return out
+
+
+def bits(u: float) -> bytes:
+    return struct.pack("<d", u)
+
+
+@pytest.fixture(scope="module")
+def lib(tmp_path_factory):
+    gcc = shutil.which("gcc")
+    if gcc is None:
+        pytest.skip("gcc not found on PATH: the C laws (controller_fmu/c/) cannot be compiled")
+    d = tmp_path_factory.mktemp("native_laws")
+    for name in NAMES:
+        (d / f"{name}_params.h").write_text(params_header(name))
+    sources = [C_DIR / f for f in ("common.c", "bcitsmc.c", "itsmc.c", "smcc.c", "pidc.c", "fpi.c")]
+    sources.append(HERE / "laws_sizes.c")
+    objects = []
+    for src in sources:  # one compile job at a time
+        obj = d / (src.stem + ".o")
+        proc = subprocess.run([gcc, *CFLAGS, "-I", str(d), "-I", str(C_DIR), "-c", str(src), "-o", str(obj)],
+                              capture_output=True, text=True)
+        assert proc.returncode == 0, f"gcc {src.name}:\n{proc.stderr}"
+        objects.append(str(obj))
+    so = d / "liblaws.so"
+    proc = subprocess.run([gcc, "-shared", "-o", str(so), *objects, "-lm"], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    lib = ctypes.CDLL(str(so))
+    for name in NAMES:
+        for fn in ("state_size", "params_size"):
+            getattr(lib, f"laws_{fn}_{name}").restype = ctypes.c_size_t
+        getattr(lib, f"{name}_check").argtypes = [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_size_t]
+        getattr(lib, f"{name}_check").restype = ctypes.c_int
+        getattr(lib, f"{name}_init").argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+        getattr(lib, f"{name}_init").restype = None
+        getattr(lib, f"{name}_step").argtypes = [ctypes.c_void_p, ctypes.c_void_p] + [ctypes.c_double] * 4
+        getattr(lib, f"{name}_step").restype = ctypes.c_double
+        getattr(lib, f"laws_signals_{name}").argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+        getattr(lib, f"laws_signals_{name}").restype = ctypes.c_size_t
+    lib.usm_repr.argtypes = [ctypes.c_double, ctypes.c_char_p, ctypes.c_size_t]
+    lib.usm_repr.restype = None
+    lib.usm_check_step.argtypes = [ctypes.c_double, ctypes.c_char_p, ctypes.c_size_t]
+    lib.usm_check_step.restype = ctypes.c_int
+    return lib
+
+
+def params_struct(name: str):
+    """The ctypes twin of <name>_Params: one field per PARAMETER of the table, in table order."""
+    fields = [(v.name, ctypes.c_int if v.type == INTEGER else ctypes.c_double)
+              for v in module(name).VARIABLES if v.causality == PARAMETER]
+    return type(f"{name}_Params", (ctypes.Structure,), {"_fields_": fields})
+
+
+class CLaw:
+    """One C law instance: Params struct from the table defaults updated by `changes`, its state."""
+
+    def __init__(self, lib, name: str, changes: dict | None = None, check: bool = True):
+        self.lib, self.name = lib, name
+        values = defaults(module(name).VARIABLES)
+        values.update(changes or {})
+        P = params_struct(name)
+        assert ctypes.sizeof(P) == getattr(lib, f"laws_params_size_{name}")(), f"{name}_Params layout"
+        self.params = P(**values)
+        self.size = getattr(lib, f"laws_state_size_{name}")()
+        self.state = ctypes.create_string_buffer(self.size)
+        self._step = getattr(lib, f"{name}_step")
+        if check:
+            msg = self.check()
+            assert msg is None, f"{name}: C check refused valid parameters: {msg}"
+        getattr(lib, f"{name}_init")(self.state, ctypes.byref(self.params))
+
+    def check(self):
+        buf = ctypes.create_string_buffer(MSG_LEN)
+        rc = getattr(self.lib, f"{self.name}_check")(ctypes.byref(self.params), buf, MSG_LEN)
+        return buf.value.decode() if rc else None
+
+    def step(self, h, x, f, f_ref) -> float:
+        return self._step(self.state, ctypes.byref(self.params), h, x, f, f_ref)
+
+    def signals(self) -> list:
+        """The internal signals of the state (the Python attributes SIGNALS[name])."""
+        out = (ctypes.c_double * 64)()
+        n = getattr(self.lib, f"laws_signals_{self.name}")(self.state, out)
+        assert n == len(SIGNALS[self.name])
+        return list(out[:n])
+
+    def copy(self) -> "CLaw":
+        other = object.__new__(CLaw)
+        other.__dict__.update(self.__dict__)
+        other.state = ctypes.create_string_buffer(self.size)
+        ctypes.memmove(other.state, self.state, self.size)  # FMU state save = memcpy
+        return other
+
+
+def py_message(name: str, changes: dict):
+    values = defaults(module(name).VARIABLES)
+    values.update(changes)
+    try:
+        LAWS[name](values)
+    except ParameterError as exc:
+        return str(exc)
+    return None
+
+
+# ---- excitation ---------------------------------------------------------------------------------
+def excitation(seed: int, n: int, vary_h: bool):
+    """Random (h, x, f, f_ref) sequences: a stepping reference, a wandering encoder position
+    (quantised to 20 nm, with jumps) and a noisy force that follows the reference with a lag, in
+    stretches of 250 steps whose intensity is drawn from three decades, so that saturated and
+    unsaturated stretches alternate."""
+    rng = np.random.default_rng(seed)
+    scale = rng.choice([0.03, 0.3, 3.0], n // 250 + 1)[np.arange(n) // 250]
+    jumps = np.where(rng.random(n) < 0.005, rng.normal(0.0, 2e-6, n), 0.0)
+    x = 1e-5 + np.cumsum(scale * (rng.normal(0.0, 2e-9, n) + jumps))
+    x = np.round(x / 2e-8) * 2e-8
+    f_ref = 0.05 + 0.1 * (rng.random(n // 200 + 1) < 0.5)[np.arange(n) // 200]
+    lag = np.empty(n)  # the force follows the reference with a 20 ms lag, plus noise
+    y = f_ref[0]
+    for k in range(n):
+        y += 0.05 * (f_ref[k] - y)
+        lag[k] = y
+    f = lag + scale * rng.normal(0.0, 3e-4, n)
+    h = np.full(n, 1e-3)
+    if vary_h:
+        h = rng.choice([1e-3, 5e-4, 2e-3, 1e-3, 1e-3], n)
+    return h.tolist(), x.tolist(), f.tolist(), f_ref.tolist()
+
+
+def variants(name: str):
+    """Parameter sets: the defaults, the design values, and a law-specific changed set."""
+    mod = module(name)
+    design = {v.name: v.start for v in mod.DESIGN_PARAMETERS}
+    changed = {
+        "BCITSMC": {"k_i": 3947.61, "x_d": 1e-4, "rho": 0.3, "K_s_min": 0.2, "K_s0": 1.0, "omega_d": 1000.0},
+        "ITSMC": {"k_i": 3947.61, "x_d": -2e-5, "Lambda": 0.0, "gamma": 0.0, "u_max": 2.0},
+        "SMCC": {"k_i": 0.0, "alpha": 30.0, "d": 0.05, "c_i": 300.0, "m_i": 2.0},
+        "PIDC": {"K_I": 0.0, "k_i": 0.0, "u_max": 3.0, "K_D": 50.0},
+        "FPI": {"K_P": 300.0, "u_max": 1.0},
+    }[name]
+    return {"default": {}, "design": design, "changed": changed}
+
+
+def compare_run(lib, name: str, changes: dict, seq, label: str):
+    c_law = CLaw(lib, name, changes)
+    values = defaults(module(name).VARIABLES)
+    values.update(changes)
+    py_law = LAWS[name](values)
+    saturated = 0
+    for k, (h, x, f, r) in enumerate(zip(*seq)):
+        u_py = py_law.step(h, x, f, r)
+        u_c = c_law.step(h, x, f, r)
+        if bits(u_c) != bits(u_py):
+            pytest.fail(f"{name} ({label}): step {k}: C u = {u_c!r}, Python u = {u_py!r}")
+        for sig, a, b in zip(SIGNALS[name], c_law.signals(), py_signals(py_law, name)):
+            if bits(a) != bits(b):
+                pytest.fail(f"{name} ({label}): step {k}: internal {sig}: C {a!r}, Python {b!r}")
+        saturated += abs(u_py) >= values["u_max"]
+    return saturated
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_random_excitation(lib, name):
+    """(a) thousands of random steps per parameter set, every u bit for bit (h varies in one run)."""
+    n = 3000
+    total_sat = total = 0
+    for i, (label, changes) in enumerate(variants(name).items()):
+        seq = excitation(1000 + 17 * i + NAMES.index(name), n, vary_h=(label == "changed"))
+        total_sat += compare_run(lib, name, changes, seq, label)
+        total += n
+    # the excitation reaches both regimes (the anti-windup branches are exercised)
+    assert 0 < total_sat < total, f"{name}: {total_sat} of {total} steps saturated"
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_closed_loop_scurve(lib, name):
+    """(b) the Python plant core with the 0.5 Hz S-curve, one plant per law flavour, 2 s in lockstep."""
+    h = 1e-3
+    ref = ForceReference({})
+    plant_c, plant_py = USMStage({}), USMStage({})
+    c_law, py_law = CLaw(lib, name), LAWS[name]({})
+    for k in range(2000):
+        t = k * h
+        r = ref.value(t)
+        u_c = c_law.step(h, plant_c.x_meas, plant_c.f_meas, r)
+        u_py = py_law.step(h, plant_py.x_meas, plant_py.f_meas, r)
+        if bits(u_c) != bits(u_py):
+            pytest.fail(f"{name} closed loop: step {k} (t = {t:.3f} s): C u = {u_c!r}, Python u = {u_py!r}")
+        plant_c.step(t, h, u_c)
+        plant_py.step(t, h, u_py)
+    assert (plant_c.x_meas, plant_c.f_meas) == (plant_py.x_meas, plant_py.f_meas)
+    assert abs(plant_py.f_true - ref.value(2.0)) < 0.05  # the loop tracks (not a diverged run)
+
+
+# ---- parameter messages -------------------------------------------------------------------------
+def probes(var):
+    """Values around every bound of a table row, the non-finite ones and a few plain ones."""
+    out = [math.nan, math.inf, -math.inf, -1e300, 1e300, -1.0, -0.0, 0.0, 5e-324, 1e-05, 0.1, 1.0,
+           123456.789, 1e16, 2.5e-7]
+    for bound in (var.lo, var.hi):
+        if bound is not None:
+            out += [bound, math.nextafter(bound, -math.inf), math.nextafter(bound, math.inf),
+                    bound - 1.0, bound + 1.0]
+    return out
+
+
+CROSS = {
+    # check_common: c_i/m_i underflows to 0 with both in range
+    "common": [{"c_i": 5e-324, "m_i": 2.0}, {"c_i": 1e-300, "m_i": 1e10}],
+    # check_adaptive_bounds
+    "adaptive": [{"K_s_min": 2.0, "K_s_max": 1.0}, {"K_s_min": 0.5, "K_s_max": 0.5, "K_s0": 0.25},
+                 {"K_s0": 1e6}, {"K_s_min": 0.1, "K_s0": 0.01}, {"K_s_min": 1e-05, "K_s_max": 1e-05, "K_s0": 1e-05},
+                 {"K_s_min": 0.3, "K_s_max": 0.1, "K_s0": 0.2}],
+}
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_parameter_messages(lib, name):
+    """(c) every ParameterError path: the C message equals the Python message, byte for byte."""
+    kinds = set()
+    table = [v for v in module(name).VARIABLES if v.causality == PARAMETER]
+    cases = [{v.name: value} for v in table for value in probes(v)]
+    names = {v.name for v in table}
+    for group in CROSS.values():
+        cases += [c for c in group if set(c) <= names]
+    cases.append({v.name: math.nan for v in table})  # several bad values: the first in table order
+    cases.append({table[-1].name: -math.inf, table[0].name: -1.0})
+    for changes in cases:
+        expected = py_message(name, changes)
+        got = CLaw(lib, name, changes, check=False).check()
+        assert got == expected, f"{name} {changes}: C {got!r} != Python {expected!r}"
+        if expected:
+            kinds.add(next((k for k in ("is not finite", "admissible range", "c_i/m_i", "must not exceed",
+                                        "must lie in") if k in expected), expected))
+    want = {"is not finite", "admissible range"}
+    if "c_i" in names:
+        want.add("c_i/m_i")
+    if "K_s0" in names:
+        want |= {"must not exceed", "must lie in"}
+    assert kinds == want, f"{name}: message kinds reached {sorted(kinds)}"
+
+
+def test_check_step_message(lib):
+    """check_step's ValueError text, and the C step refusing such an h without touching the state."""
+    from usmforce.controllers.common import check_step
+    buf = ctypes.create_string_buffer(MSG_LEN)
+    for h in (0.0, -0.0, -1e-3, math.inf, -math.inf, math.nan, 5e-324, 1e-3):
+        try:
+            check_step(h)
+            expected = None
+        except ValueError as exc:
+            expected = str(exc)
+        rc = lib.usm_check_step(h, buf, MSG_LEN)
+        assert (buf.value.decode() if rc else None) == expected, h
+    for name in NAMES:
+        law = CLaw(lib, name)
+        law.step(1e-3, 1e-6, 0.05, 0.1)
+        before = law.state.raw
+        for h in (0.0, -1e-3, math.inf, math.nan):
+            with pytest.raises(ValueError):
+                LAWS[name]({}).step(h, 1e-6, 0.05, 0.1)
+            assert math.isnan(law.step(h, 1e-6, 0.05, 0.1))
+            assert law.state.raw == before, f"{name}: state changed by a refused step h = {h!r}"
+
+
+def test_repr(lib):
+    """usm_repr (the C repr of a float in every message) against Python's repr."""
+    rng = np.random.default_rng(7)
+    values = list(rng.integers(0, 2 ** 64, 20000, dtype=np.uint64).view(np.float64))
+    values += [2.0 ** k for k in range(-1074, 1024, 7)] + [-(2.0 ** k) for k in range(-1070, 1024, 53)]
+    values += [10.0 ** k for k in range(-30, 30)] + [1.5 * 10.0 ** k for k in range(-20, 20)]
+    values += [0.1, 0.2, 0.3, 1e-05, 0.0001, 9.999999999999999e-05, 1e16, 9999999999999998.0, 1e15, 5.0,
+               123.0, -0.0, 0.0, math.inf, -math.inf, math.nan, 5e-324, 2.2250738585072014e-308,
+               1.7976931348623157e308, 3947.61, 2 ** 53 + 0.0, 0.1 + 0.2]
+    buf = ctypes.create_string_buffer(64)
+    for v in values:
+        v = float(v)
+        lib.usm_repr(v, buf, 64)
+        assert buf.value.decode() == repr(v), f"bits {struct.pack('<d', v).hex()}"
+
+
+# ---- the state is plain old data ----------------------------------------------------------------
+@pytest.mark.parametrize("name", NAMES)
+def test_state_copy(lib, name):
+    """(d) a state copied by memcpy mid-run continues bit for bit; the Python law agrees throughout."""
+    seq = list(zip(*excitation(55 + NAMES.index(name), 1200, vary_h=True)))
+    law, py_law = CLaw(lib, name), LAWS[name]({})
+    fresh = CLaw(lib, name)
+    assert fresh.state.raw == law.state.raw  # init is deterministic to the byte (padding included)
+    for h, x, f, r in seq[:600]:
+        assert bits(law.step(h, x, f, r)) == bits(py_law.step(h, x, f, r))
+    saved = law.copy()
+    assert saved.state.raw == law.state.raw
+    out = [law.step(*s) for s in seq[600:]]
+    out_copy = [saved.step(*s) for s in seq[600:]]
+    out_py = [py_law.step(*s) for s in seq[600:]]
+    for k, (a, b, c) in enumerate(zip(out, out_copy, out_py)):
+        assert bits(a) == bits(b) == bits(c), f"{name}: step {600 + k}: run {a!r}, copy {b!r}, Python {c!r}"
+    assert saved.state.raw == law.state.raw
