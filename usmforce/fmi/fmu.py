@@ -23,6 +23,8 @@ import zipfile
 from pathlib import Path, PurePosixPath
 
 from fmpy import read_model_description
+
+from usmforce.errors import UsmforceError
 from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2CallbackAllocateMemoryTYPE, \
     fmi2CallbackFreeMemoryTYPE, fmi2Integer, fmi2Real, fmi2ValueReference
 from fmpy.fmi1 import calloc, free as c_free
@@ -34,7 +36,7 @@ _STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
 _AFTER_FATAL: list = []
 
 
-class FmuError(RuntimeError):
+class FmuError(UsmforceError, RuntimeError):
     """An FMU could not be loaded, or one of its FMI calls failed."""
 
 

@@ -1,0 +1,37 @@
+"""One base for every error the project reports to its user, and the exit codes they map to.
+
+Every error a user can cause or meet (a bad file, name or value; a run that failed; a cluster
+that cannot be reached) is a `UsmforceError`; its message names the problem and where it is
+(file, key, variable), and its `exit_code` is what the command line returns (docs/errors.md).
+The command line catches this one class; anything else that escapes is a bug (exit 4).
+
+The models' own `ParameterError` (usmforce.runtime.interface) lives below the host side and
+cannot derive from this class; the host re-raises it as `ParameterValueError` where it calls a
+model core (usmforce.cosim.cores).
+"""
+from __future__ import annotations
+
+EXIT_OK = 0
+EXIT_VERDICT = 1      # validate / check-controller: the check found a problem
+EXIT_USAGE = 2        # bad command line or bad input (refused before anything was simulated)
+EXIT_FAILED = 3       # a run failed while simulating, or some runs of a suite/batch failed
+EXIT_INTERNAL = 4     # an unexpected exception: a bug
+EXIT_INTERRUPTED = 130
+
+
+class UsmforceError(Exception):
+    """Base of the errors reported to the user; `exit_code` is the command line's exit status."""
+
+    exit_code = EXIT_USAGE
+
+
+class UsageError(UsmforceError, ValueError):
+    """A wrong command-line value found after argparse (e.g. a malformed --set)."""
+
+
+class ParameterValueError(UsmforceError, ValueError):
+    """A parameter value a model core refuses (its ParameterError, raised on the host side)."""
+
+
+class MissingDataError(UsmforceError, FileNotFoundError):
+    """A file or folder the command needs is not there (results not computed yet, a broken install)."""
