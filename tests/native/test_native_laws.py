@@ -186,14 +186,17 @@ def excitation(seed: int, n: int, vary_h: bool):
         y += 0.05 * (f_ref[k] - y)
         lag[k] = y
     f = lag + scale * rng.normal(0.0, 3e-4, n)
+    exact = rng.random(n) < 0.02  # exact zero force errors (sign(0), ties of the anti-windup tests)
+    f[exact] = f_ref[exact]
     h = np.full(n, 1e-3)
-    if vary_h:
-        h = rng.choice([1e-3, 5e-4, 2e-3, 1e-3, 1e-3], n)
+    if vary_h:  # repeated values (the cached transition matrix) and arbitrary ones
+        h = np.where(rng.random(n) < 0.5, rng.choice([1e-3, 5e-4, 2e-3], n), rng.uniform(2e-4, 3e-3, n))
     return h.tolist(), x.tolist(), f.tolist(), f_ref.tolist()
 
 
 def variants(name: str):
-    """Parameter sets: the defaults, the design values, and a law-specific changed set."""
+    """Parameter sets: the defaults, the design values, a law-specific changed set, and every
+    gain with the admissible range [0, ...) at 0."""
     mod = module(name)
     design = {v.name: v.start for v in mod.DESIGN_PARAMETERS}
     changed = {
@@ -203,7 +206,10 @@ def variants(name: str):
         "PIDC": {"K_I": 0.0, "k_i": 0.0, "u_max": 3.0, "K_D": 50.0},
         "FPI": {"K_P": 300.0, "u_max": 1.0},
     }[name]
-    return {"default": {}, "design": design, "changed": changed}
+    keep = {"PIDC": ("K_P", "K_D"), "FPI": ("K_P",)}.get(name, ())
+    zeros = {v.name: 0.0 for v in mod.PARAMETERS  # the gains that may be 0 switched off
+             if v.lo == 0.0 and not v.lo_open and v.name not in keep}
+    return {"default": {}, "design": design, "changed": changed, "zeros": zeros}
 
 
 def compare_run(lib, name: str, changes: dict, seq, label: str):
@@ -235,6 +241,40 @@ def test_random_excitation(lib, name):
         total += n
     # the excitation reaches both regimes (the anti-windup branches are exercised)
     assert 0 < total_sat < total, f"{name}: {total_sat} of {total} steps saturated"
+
+
+def random_params(name: str, rng) -> dict:
+    """A random admissible-looking parameter set: every start value scaled by up to 2x either way,
+    bounds [0, ...) hit exactly now and then (gains switched off), the adaptive bounds ordered."""
+    out = {}
+    for v in module(name).PARAMETERS:
+        if v.lo == 0.0 and not v.lo_open and rng.random() < 0.15:
+            out[v.name] = 0.0
+        elif v.name == "rho":
+            out[v.name] = float(rng.uniform(0.1, 0.95))
+        elif v.name == "x_d":
+            out[v.name] = float(rng.normal(0.0, 2e-5))
+        elif v.start == 0.0:
+            out[v.name] = float(rng.choice([0.0, 3947.61 if v.name == "k_i" else 1.0]) * np.exp(rng.uniform(-1, 1)))
+        else:
+            out[v.name] = float(v.start * np.exp(rng.uniform(-0.7, 0.7)))
+    if "K_s0" in out:
+        out["K_s_min"], out["K_s0"], out["K_s_max"] = sorted((out["K_s_min"], out["K_s0"], out["K_s_max"]))
+    return out
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_random_parameters(lib, name):
+    """(a) 25 random parameter sets of 240 steps each (varying h): every u and internal signal
+    bit for bit; expressions of the parameters alone are computed once per set, so many sets."""
+    rng = np.random.default_rng(20261215 + NAMES.index(name))
+    for i in range(25):
+        changes = random_params(name, rng)
+        msg = py_message(name, changes)
+        if msg is not None:  # not admissible: both flavours say the same
+            assert CLaw(lib, name, changes, check=False).check() == msg
+            continue
+        compare_run(lib, name, changes, excitation(int(rng.integers(1 << 30)), 240, vary_h=True), f"set {i} {changes}")
 
 
 @pytest.mark.parametrize("name", NAMES)
