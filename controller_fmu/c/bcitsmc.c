@@ -108,6 +108,7 @@ double BCITSMC_step(BCITSMC_State *s, const BCITSMC_Params *p, double h, double 
     eps = sigma_2 - phi;                                        /* (27) */
     chi_2 = sigma_1 + s->J;                                     /* chi_2 = int eps dt */
     u_ff = (p->c_n * v + p->k_n * x + f) / b - m_n / b * de_l;  /* (43), first terms */
+    if (b * k_1 == 0.0) return NAN;   /* Python: ZeroDivisionError (b_n k_1 underflows to 0) */
     g = m_n / (b * k_1);
     u_un = u_ff - s->I_K / b - g * (z + k_2 * sz - phi + s->chi_1 + xi_2 * chi_2
                                     + lambda_2 * s->X_2);      /* (43) */

@@ -160,7 +160,10 @@ int usm_check_adaptive_bounds(double K_s_min, double K_s_max, double K_s0, char 
 int usm_check_omega(double omega, char *msg, size_t n);
 /* check_step: the sample time h must be positive and finite (a ValueError in Python, raised by
  * step() before any state changes). Every <L>_step returns NaN and leaves the state unchanged
- * for such an h; the caller reports this message. */
+ * for such an h; the caller reports this message.
+ * <L>_step returns NaN in one more case, where the Python step raises ZeroDivisionError for
+ * admissible parameters whose product underflows to 0 (BCITSMC, ITSMC: b_n k_1; PIDC at its
+ * first step: b_n K_I, e.g. both 1e-200): the caller treats a NaN u as a failed step. */
 int usm_check_step(double h, char *msg, size_t n);
 
 #endif

@@ -79,6 +79,7 @@ double ITSMC_step(ITSMC_State *s, const ITSMC_Params *p, double h, double x, dou
     sz = usm_sig(z, rho);
     sigma = k_1 * (z - s->z0) + s->I_s;                         /* (19) */
     s_sw = usm_sign(sigma);
+    if (b * k_1 == 0.0) return NAN;   /* Python: ZeroDivisionError (b_n k_1 underflows to 0) */
     u_rest = ((p->c_n * v + p->k_n * x + f) / b + m_n / b * (-p->Lambda * v - de_l)
               - m_n / (b * k_1) * (z + k_2 * sz));              /* (46) without the switching term */
     u_un = u_rest - s->K_s_hat * s_sw / b;                      /* (46) */

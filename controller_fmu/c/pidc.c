@@ -71,6 +71,8 @@ double PIDC_step(PIDC_State *s, const PIDC_Params *p, double h, double x, double
     if (!(h > 0.0 && isfinite(h))) return NAN;                  /* check_step */
     v = usm_base_sample(&s->base, x);
     if (s->base.first) {
+        if (p->K_I > 0.0 && p->b_n * p->K_I == 0.0)
+            return NAN;   /* Python: ZeroDivisionError (b_n K_I underflows to 0) */
         s->x_r = x;
         s->v_r = 0.0;
         s->I_e = p->K_I > 0.0 ? -(p->k_n * x + f) / (p->b_n * p->K_I) : 0.0;

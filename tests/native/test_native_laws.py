@@ -368,6 +368,18 @@ def test_check_step_message(lib):
             assert law.state.raw == before, f"{name}: state changed by a refused step h = {h!r}"
 
 
+@pytest.mark.parametrize("name, changes", [("BCITSMC", {"b_n": 1e-200, "k_1": 1e-200}),
+                                           ("ITSMC", {"b_n": 1e-200, "k_1": 1e-200}),
+                                           ("PIDC", {"b_n": 1e-200, "K_I": 1e-200})])
+def test_zero_division(lib, name, changes):
+    """Admissible parameters whose product underflows: Python's step raises ZeroDivisionError, C
+    returns NaN (the failed step)."""
+    assert py_message(name, changes) is None
+    with pytest.raises(ZeroDivisionError):
+        LAWS[name]({**defaults(module(name).VARIABLES), **changes}).step(1e-3, 1e-6, 0.05, 0.1)
+    assert math.isnan(CLaw(lib, name, changes).step(1e-3, 1e-6, 0.05, 0.1))
+
+
 def test_repr(lib):
     """usm_repr (the C repr of a float in every message) against Python's repr."""
     rng = np.random.default_rng(7)
