@@ -1,0 +1,53 @@
+/* usmf_model.h: what the shared FMI 2.0 layer (usmf_fmi2.c) needs of a model.
+ *
+ * Reference-FMUs style: the FMI glue knows nothing of the physics or the control law; each
+ * model's generated <MODEL>_model.c (usmforce.tools.native_build) defines `usmf_model`: the
+ * variable table (value reference = index, the same as the pythonfmu FMU), the size of the
+ * model's core (plain old data: no pointers, so an FMU state is a memcpy of it) and three
+ * functions that bind the core to the value array.
+ *
+ * Every value lives in `values[vr]` (Integer values as exact doubles). The messages a function
+ * writes are the text the pythonfmu FMU logs after "<instance>: ".
+ */
+#ifndef USMF_MODEL_H
+#define USMF_MODEL_H
+
+#include <stddef.h>
+
+enum { USMF_REAL = 0, USMF_INTEGER = 1 };
+enum { USMF_PARAMETER = 0, USMF_INPUT = 1, USMF_OUTPUT = 2 };
+
+#define USMF_MSG_LEN 1024
+
+typedef struct {
+    const char *name;
+    int type;                 /* USMF_REAL / USMF_INTEGER */
+    int causality;            /* USMF_PARAMETER / USMF_INPUT / USMF_OUTPUT */
+    double start;
+    int has_lo, has_hi, lo_open, hi_open;
+    double lo, hi;
+    const char *unit_suffix;  /* " <unit>" as Var.check writes it after the value, or "" */
+    const char *admissible;   /* Var.admissible(), e.g. "(0, inf)" */
+} usmf_Var;
+
+typedef struct {
+    const char *identifier;   /* modelIdentifier */
+    const char *guid;
+    size_t n_vars;
+    const usmf_Var *vars;
+    size_t core_size;         /* bytes of the model core */
+    /* Check the parameters (the table checks, then the model's cross checks) and build the core
+       at the start time t0: the core the pythonfmu FMU builds in exitInitializationMode. */
+    int (*init)(void *core, const double *values, double t0, char *msg, size_t n);
+    /* Write the outputs after initialisation (pythonfmu's publish); may fail like the Python one. */
+    int (*publish)(void *core, double *values, char *msg, size_t n);
+    /* One communication step [t, t + h): read the inputs, advance, write the outputs. */
+    int (*step)(void *core, double *values, double t, double h, char *msg, size_t n);
+} usmf_Model;
+
+extern const usmf_Model usmf_model;
+
+/* Var.check(value) of usmforce.runtime.interface: 0 if admissible, else 1 and the message. */
+int usmf_check_var(const usmf_Var *var, double value, char *msg, size_t n);
+
+#endif

@@ -1,0 +1,211 @@
+/* USMPlant core: plant_fmu/stage.py's USMStage in C99, operation for operation (see usmplant.h).
+ *
+ * Python float semantics where they differ from C: x ** y, math.exp/sin, round() and math.ceil
+ * go through usmf_pymath.h (the same libm calls, Python's special cases and exceptions);
+ * repr() and format(".6g") of the messages through usmf_pyfmt.h.
+ */
+#include "usmplant.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "usmf_pyfmt.h"
+#include "usmf_pymath.h"
+
+static const double PI = 3.141592653589793;   /* math.pi */
+
+static int report(const usmf_PyError *e, char *msg, size_t n) {
+    snprintf(msg, n, "%s: %s", e->type, e->text);
+    return 1;
+}
+
+int USMPlant_check(const USMPlant_Params *p, char *msg, size_t n) {
+    char a[USMF_NUM_LEN], b[USMF_NUM_LEN], c[USMF_NUM_LEN];
+    int friction = p->F_c > 0.0 || p->F_s > 0.0;
+    if (friction && p->F_c <= 0.0) {
+        snprintf(msg, n, "F_c = %s N: with static friction F_s > 0 the Coulomb level F_c must be > 0",
+                 usmf_repr(p->F_c, a, sizeof a));
+        return 1;
+    }
+    if (friction && p->F_s < p->F_c) {
+        snprintf(msg, n, "F_s = %s N must be >= F_c = %s N (static friction at least Coulomb)",
+                 usmf_repr(p->F_s, a, sizeof a), usmf_repr(p->F_c, b, sizeof b));
+        return 1;
+    }
+    if (!(p->x_min < p->x_max)) {
+        snprintf(msg, n, "stage travel: x_min = %s m must be < x_max = %s m",
+                 usmf_repr(p->x_min, a, sizeof a), usmf_repr(p->x_max, b, sizeof b));
+        return 1;
+    }
+    if (!(p->x_min <= p->x0 && p->x0 <= p->x_max)) {
+        snprintf(msg, n, "x0 = %s m is outside the stage travel [%s, %s] m", usmf_repr(p->x0, a, sizeof a),
+                 usmf_repr(p->x_min, b, sizeof b), usmf_repr(p->x_max, c, sizeof c));
+        return 1;
+    }
+    return 0;
+}
+
+/* Hunt-Crossley force (4), zero out of contact and never pulling (USMStage.contact_force) */
+static double contact_force(const USMPlant_Params *p, double x, double v, usmf_PyError *e) {
+    double d = x - p->x_e;
+    if (d <= 0.0) return 0.0;
+    double dn = usmf_py_pow(d, p->n, e);
+    double f = p->k_e * dn + p->c_e * dn * v;  /* (4) */
+    return f > 0.0 ? f : 0.0;
+}
+
+/* sensor models at a communication point (USMStage.sample) */
+static void sample(USMPlant_State *s, const USMPlant_Params *p, usmf_PyError *e) {
+    double x = s->x;
+    s->x_true = x;
+    s->v_true = s->v;
+    s->f_true = contact_force(p, x, s->v, e);
+    double res = p->x_resolution;
+    s->x_meas = res > 0.0 ? usmf_py_round(x / res, e) * res : x;
+    double f = s->f_true;
+    if (p->f_noise > 0.0) f += usmf_pyrandom_gauss(&s->noise, 0.0, p->f_noise);
+    double lsb = s->lsb;
+    if (lsb > 0.0) f = usmf_py_round(f / lsb, e) * lsb;
+    double rng = p->f_range;
+    s->f_meas = f > rng ? rng : (f < -rng ? -rng : f);
+}
+
+int USMPlant_init(USMPlant_State *s, const USMPlant_Params *p, char *msg, size_t n) {
+    usmf_PyError e = {NULL, NULL};
+    char seed[64];
+    memset(s, 0, sizeof *s);
+    s->m = p->m;
+    s->c = p->c + p->sigma_2;
+    s->k = p->k;
+    s->b = p->b;
+    s->friction = p->F_c > 0.0 || p->F_s > 0.0;
+    s->hysteresis = p->f_h_max > 0.0;
+    s->x = p->x0;
+    s->v = p->v0;
+    s->z = 0.0;
+    s->w = 0.0;
+    s->f_dist = 0.0;
+    snprintf(seed, sizeof seed, "usmforce-noise-%d", p->seed);
+    usmf_pyrandom_seed_str(&s->noise, seed);
+    /* disturbance terms (USMStage._disturbance_terms): weights, frequencies, phases from the seed */
+    s->n_dist = 0;
+    if (p->f_d_max > 0.0) {
+        usmf_PyRandom rng;
+        double ra[USMPLANT_N_DIST], rnu[USMPLANT_N_DIST], rphi[USMPLANT_N_DIST];
+        snprintf(seed, sizeof seed, "usmforce-disturbance-%d", p->seed);
+        usmf_pyrandom_seed_str(&rng, seed);
+        for (int i = 0; i < USMPLANT_N_DIST; i++) {
+            ra[i] = usmf_pyrandom_uniform(&rng, 0.2, 1.0);
+            rnu[i] = usmf_pyrandom_uniform(&rng, 0.05, 1.0) * p->f_d_fmax;
+            rphi[i] = usmf_pyrandom_uniform(&rng, 0.0, 2.0 * PI);
+        }
+        double total = 0.0;  /* sum(): 0 + a_0 + a_1 + ... left to right */
+        for (int i = 0; i < USMPLANT_N_DIST; i++) total += ra[i];
+        for (int i = 0; i < USMPLANT_N_DIST; i++) {
+            s->dist_a[i] = p->f_d_max * ra[i] / total;
+            s->dist_om[i] = 2.0 * PI * rnu[i];
+            s->dist_phi[i] = rphi[i];
+        }
+        s->n_dist = USMPLANT_N_DIST;
+    }
+    s->lsb = p->adc_bits > 0 ? 2.0 * p->f_range / ldexp(1.0, p->adc_bits) : 0.0;
+    sample(s, p, &e);
+    if (e.type) return report(&e, msg, n);
+    return 0;
+}
+
+/* the right-hand side of (1) at one RK4 stage, with the contact force (4) and the LuGre force
+   at that stage's (xs, vs), z and w held (written out as in stage.py) */
+static double stage_force(const USMPlant_Params *p, const USMPlant_State *s, double bu, double xs, double vs,
+                          double z, double f_dist, double fhw, double sz, double F_c, double dF,
+                          usmf_PyError *e) {
+    double d = xs - p->x_e;
+    double fe = 0.0;
+    if (d > 0.0) {
+        double dn = usmf_py_pow(d, p->n, e);
+        fe = p->k_e * dn + p->c_e * dn * vs;  /* (4) */
+        if (fe < 0.0) fe = 0.0;
+    }
+    double f = bu - s->c * vs - s->k * xs - fe - f_dist - fhw;
+    if (s->friction) {
+        double q = usmf_py_pow(vs / p->v_s, 2.0, e);
+        double g = q < 40.0 ? F_c + dF * usmf_py_exp(-q, e) : F_c;
+        f -= sz + p->sigma_1 * (vs - p->sigma_0 * (vs >= 0.0 ? vs : -vs) * z / g);
+    }
+    return f;
+}
+
+/* half a step of the exact flow of z (bristles) and w (hysteresis) with v frozen */
+static void half_flow(const USMPlant_Params *p, const USMPlant_State *s, double v, double half, double F_c,
+                      double dF, double *z, double *w, usmf_PyError *e) {
+    if (s->friction) {
+        double q = usmf_py_pow(v / p->v_s, 2.0, e);
+        double a = p->sigma_0 * (v >= 0.0 ? v : -v) / (q < 40.0 ? F_c + dF * usmf_py_exp(-q, e) : F_c);
+        if (a * half > 1e-12) {
+            double zss = v / a;
+            *z = zss + (*z - zss) * usmf_py_exp(-a * half, e);
+        } else {
+            *z = *z + v * half;
+        }
+    }
+    if (s->hysteresis && v != 0.0) {
+        double sv = v > 0.0 ? 1.0 : -1.0;
+        *w = sv + (*w - sv) * usmf_py_exp(-(v >= 0.0 ? v : -v) * half / p->x_h, e);
+    }
+}
+
+int USMPlant_step(USMPlant_State *s, const USMPlant_Params *p, double t, double H, double u, char *msg, size_t n) {
+    usmf_PyError e = {NULL, NULL};
+    char a[USMF_NUM_LEN], b[USMF_NUM_LEN], c[USMF_NUM_LEN], g6[USMF_NUM_LEN];
+    double n_sub = usmf_py_ceil(H / p->h_max - 1e-9, &e);   /* max(1, math.ceil(H / h_max - 1e-9)) */
+    if (e.type) return report(&e, msg, n);
+    if (n_sub < 1.0) n_sub = 1.0;
+    double h = H / n_sub;
+    double half = 0.5 * h;
+    double m = s->m, bu = s->b * u;
+    double x = s->x, v = s->v, z = s->z, w = s->w;
+    double F_c = p->F_c, dF = p->F_s - p->F_c;
+    double f_h_max = p->f_h_max;
+    double f_dist = 0.0;
+    for (double i = 0.0; i < n_sub; i += 1.0) {
+        /* Strang splitting: half flow of (z, w) (exact for v frozen), RK4 of (x, v), half flow */
+        half_flow(p, s, v, half, F_c, dF, &z, &w, &e);
+        if (s->n_dist) {
+            f_dist = 0.0;
+            double tm = t + (i + 0.5) * h;
+            for (int j = 0; j < s->n_dist; j++)
+                f_dist += s->dist_a[j] * usmf_py_sin(s->dist_om[j] * tm + s->dist_phi[j], &e);
+        }
+        double fhw = f_h_max * w;
+        double sz = p->sigma_0 * z;
+        double a1 = stage_force(p, s, bu, x, v, z, f_dist, fhw, sz, F_c, dF, &e) / m;  /* (1) */
+        double v2 = v + half * a1;
+        double a2 = stage_force(p, s, bu, x + half * v, v2, z, f_dist, fhw, sz, F_c, dF, &e) / m;  /* (1) */
+        double v3 = v + half * a2;
+        double a3 = stage_force(p, s, bu, x + half * v2, v3, z, f_dist, fhw, sz, F_c, dF, &e) / m;  /* (1) */
+        double v4 = v + h * a3;
+        double a4 = stage_force(p, s, bu, x + h * v3, v4, z, f_dist, fhw, sz, F_c, dF, &e) / m;  /* (1) */
+        x += h * (v + 2.0 * v2 + 2.0 * v3 + v4) / 6.0;
+        v += h * (a1 + 2.0 * a2 + 2.0 * a3 + a4) / 6.0;
+        half_flow(p, s, v, half, F_c, dF, &z, &w, &e);
+        if (e.type) return report(&e, msg, n);   /* Python raised here: the state is not updated */
+    }
+    s->x = x; s->v = v; s->z = z; s->w = w;
+    s->f_dist = f_dist;
+    sample(s, p, &e);
+    if (e.type) return report(&e, msg, n);
+    if (!(p->x_min <= x && x <= p->x_max)) {
+        snprintf(msg, n, "DivergenceError: diverged: position x = %s m at t = %s s beyond the stage travel [%s, %s] m",
+                 usmf_repr(x, a, sizeof a), usmf_fmt_g(t + H, 6, g6, sizeof g6), usmf_repr(p->x_min, b, sizeof b),
+                 usmf_repr(p->x_max, c, sizeof c));
+        return 1;
+    }
+    if (!(s->f_true <= p->f_range)) {
+        snprintf(msg, n, "DivergenceError: diverged: contact force f = %s N at t = %s s beyond the sensor range "
+                 "+/- %s N", usmf_repr(s->f_true, a, sizeof a), usmf_fmt_g(t + H, 6, g6, sizeof g6),
+                 usmf_repr(p->f_range, b, sizeof b));
+        return 1;
+    }
+    return 0;
+}

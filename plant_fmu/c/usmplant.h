@@ -1,0 +1,48 @@
+/* USMPlant core in C99: the ultrasonic-motor stage on a Hunt-Crossley membrane with its sensors.
+ *
+ * The same model, the same arithmetic in the same order as the Python core
+ * plant_fmu/stage.py (class USMStage): stage dynamics (1), LuGre friction, bounded Bouc-Wen
+ * hysteresis, the seeded disturbance, Hunt-Crossley contact (4), the Strang-split RK4
+ * integrator, the quantised encoder and the noisy, quantised force sensor; the noise and the
+ * disturbance come from usmf_random (CPython's random.Random, bit for bit), so the outputs
+ * equal the Python core's bit for bit (tests/native/test_native_fmus.py). See stage.py for the
+ * model and its references, docs/native.md for the C flavour.
+ *
+ * The state is plain old data (no pointers): an FMU state is a memcpy of it.
+ */
+#ifndef USMPLANT_H
+#define USMPLANT_H
+
+#include <stddef.h>
+
+#include "USMPlant_params.h"
+#include "usmf_random.h"
+
+#define USMPLANT_N_DIST 4
+
+typedef struct {
+    double m, c, k, b;           /* c = c + sigma_2 (stage.py) */
+    int friction, hysteresis;
+    double x, v;                 /* true position [m], velocity [m/s] */
+    double z;                    /* LuGre bristle deflection [m] */
+    double w;                    /* Bouc-Wen state [1] */
+    double f_dist;               /* disturbance at the last inner step [N] */
+    usmf_PyRandom noise;         /* random.Random(f"usmforce-noise-{seed}") */
+    int n_dist;                  /* 0 (disturbance off) or USMPLANT_N_DIST */
+    double dist_a[USMPLANT_N_DIST], dist_om[USMPLANT_N_DIST], dist_phi[USMPLANT_N_DIST];
+    double lsb;                  /* force converter step [N] (0: not quantised) */
+    /* outputs at the last communication point */
+    double x_true, v_true, f_true, x_meas, f_meas;
+} USMPlant_State;
+
+/* validate()'s cross checks (the single-parameter ranges are the table's): 0 if valid, else
+   nonzero and the ParameterError message */
+int USMPlant_check(const USMPlant_Params *p, char *msg, size_t n);
+
+/* USMStage.__init__ (after the checks): 0, or nonzero and "<PythonException>: <text>" */
+int USMPlant_init(USMPlant_State *s, const USMPlant_Params *p, char *msg, size_t n);
+
+/* USMStage.step(t, H, u): 0, or nonzero and "<PythonException>: <text>" (DivergenceError, ...) */
+int USMPlant_step(USMPlant_State *s, const USMPlant_Params *p, double t, double H, double u, char *msg, size_t n);
+
+#endif
