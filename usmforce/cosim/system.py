@@ -6,12 +6,9 @@ scenario that sets a variable the FMU does not have is an error that names both.
 """
 from __future__ import annotations
 
-import zipfile
 from pathlib import Path
 
-from fmpy import read_model_description
-
-from usmforce.fmi.fmu import FmuError
+from usmforce.fmi.fmu import FmuError, read_description
 from usmforce.cosim.master import ComponentSpec
 from usmforce.ssp.read import SystemDescription
 from usmforce.ssp import SspError
@@ -21,15 +18,8 @@ CONTROLLER_INTERFACE = {"x": ("input", "m"), "f": ("input", "N"), "f_ref": ("inp
 
 
 def model_variables(fmu: Path) -> dict:
-    if not Path(fmu).is_file():
-        raise FmuError(f"{fmu}: no such FMU file")
-    if not zipfile.is_zipfile(fmu):
-        raise FmuError(f"{fmu}: not a zip archive (an FMU must be a zip file)")
-    try:
-        md = read_model_description(str(fmu))
-    except Exception as exc:
-        raise FmuError(f"{fmu}: cannot read its modelDescription.xml: {exc}") from None
-    return {v.name: v for v in md.modelVariables}
+    """name -> fmpy ModelVariable of the FMU file (usmforce.fmi.fmu.read_description's errors)."""
+    return {v.name: v for v in read_description(fmu).modelVariables}
 
 
 def check_controller_interface(fmu: Path) -> None:

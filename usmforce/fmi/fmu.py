@@ -1,5 +1,9 @@
 """One FMI 2.0 co-simulation FMU instance driven through FMPy, with a fast per-step path.
 
+`read_description(path)` is the one way to open an FMU file and read its modelDescription.xml
+(every other module uses it): an `FmuError` with a one-line reason for a missing file, a folder,
+a file that is not a zip archive, an archive without modelDescription.xml, or invalid XML.
+
 `FmuInstance` extracts the FMU safely (no entry may leave the temporary folder), instantiates it
 with a logger that keeps the FMU's messages, sets start values by name, initialises, and gives
 preallocated ctypes arrays for the per-step calls (`fmi2SetReal`, `fmi2DoStep`, `fmi2GetReal`
@@ -84,6 +88,29 @@ def extract_zip(zf: zipfile.ZipFile, dest: Path, label: str) -> Path:
     return dest
 
 
+def read_description(path):
+    """fmpy's ModelDescription of the FMU file `path`, or FmuError with a one-line reason."""
+    path = Path(path)
+    if not path.exists():
+        raise FmuError(f"{path}: no such file")
+    if path.is_dir():
+        raise FmuError(f"{path}: is a directory; give the .fmu file")
+    if not zipfile.is_zipfile(path):
+        raise FmuError(f"{path}: not a zip archive (an FMU must be a zip file)")
+    try:
+        with zipfile.ZipFile(path) as zf:
+            names = zf.namelist()
+    except (zipfile.BadZipFile, OSError) as exc:
+        raise FmuError(f"{path}: unreadable zip archive: {exc}") from None
+    if "modelDescription.xml" not in names:
+        raise FmuError(f"{path}: no modelDescription.xml at the top of the archive; not an FMU")
+    try:
+        return read_model_description(str(path))
+    except Exception as exc:  # lxml syntax errors, fmpy's schema/validation messages
+        text = " ".join(str(exc).split()) or type(exc).__name__
+        raise FmuError(f"{path}: invalid modelDescription.xml: {text}") from None
+
+
 _FMU_LOG = logging.getLogger("usmforce.fmi.fmu")
 
 
@@ -98,11 +125,8 @@ class FmuInstance:
         self._tmp = Path(tempfile.mkdtemp(prefix=f"usmforce_{folder_label(name)}_"))
         self._fmu = None
         try:
+            self.md = read_description(self.path)
             safe_extract(self.path, self._tmp)
-            try:
-                self.md = read_model_description(str(self._tmp / "modelDescription.xml"))
-            except Exception as exc:
-                raise FmuError(f"{self.path}: unreadable modelDescription.xml: {exc}") from None
             if (self.md.generationTool or "").startswith("PythonFMU"):
                 check_unzip_folder(self._tmp, f"FMU {name!r} ({self.path.name})")
             if self.md.coSimulation is None:

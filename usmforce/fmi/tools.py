@@ -4,6 +4,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from usmforce import paths
+from usmforce.fmi.fmu import FmuError, read_description
 
 
 def problems(fmu: Path) -> list[str]:
@@ -13,7 +14,6 @@ def problems(fmu: Path) -> list[str]:
 
 
 def validate_all(fmus: list[Path] | None = None) -> int:
-    from usmforce.fmi.fmu import FmuError
     fmus = fmus or sorted(paths.fmu_dir().glob("*.fmu"))
     if not fmus:
         raise FmuError(f"no FMUs found in {paths.fmu_dir()}; run `usmforce build` first")
@@ -31,34 +31,6 @@ def validate_all(fmus: list[Path] | None = None) -> int:
 
 
 # ---- interface listing (`usmforce info FILE.fmu`) ------------------------------------------------
-def _read_description(path: Path):
-    """fmpy's ModelDescription of an FMU file, or FmuError with a one-line reason."""
-    import zipfile
-
-    from usmforce.fmi.fmu import FmuError
-
-    path = Path(path)
-    if not path.exists():
-        raise FmuError(f"{path}: no such file")
-    if path.is_dir():
-        raise FmuError(f"{path}: is a directory; give the .fmu file")
-    if not zipfile.is_zipfile(path):
-        raise FmuError(f"{path}: not a zip archive (an FMU is a zip file with a modelDescription.xml)")
-    try:
-        with zipfile.ZipFile(path) as zf:
-            names = zf.namelist()
-    except (zipfile.BadZipFile, OSError) as exc:
-        raise FmuError(f"{path}: unreadable zip archive: {exc}") from None
-    if "modelDescription.xml" not in names:
-        raise FmuError(f"{path}: no modelDescription.xml at the top of the archive; not an FMU")
-    from fmpy import read_model_description
-    try:
-        return read_model_description(str(path))
-    except Exception as exc:  # lxml syntax errors, fmpy's schema/validation messages
-        text = " ".join(str(exc).split()) or type(exc).__name__
-        raise FmuError(f"{path}: invalid modelDescription.xml: {text}") from None
-
-
 def _table(header: tuple, rows: list[tuple]) -> list[str]:
     """Left-aligned columns; the last column is not padded."""
     widths = [max(len(str(r[i])) for r in [header, *rows]) for i in range(len(header) - 1)]
@@ -74,11 +46,11 @@ def info(path) -> str:
 
     Model name, description, FMI version and kind(s), then one row per variable (name,
     causality, variability, type, unit, start, description; '-' where the FMU declares nothing)
-    and the declared direct dependencies of each output. Raises `usmforce.fmu.FmuError` with a
-    one-line reason for a path that does not exist, is not a zip archive, or holds no (valid)
-    modelDescription.xml.
+    and the declared direct dependencies of each output. Raises `usmforce.fmi.fmu.FmuError` with a
+    one-line reason (usmforce.fmi.fmu.read_description) for a path that does not exist, is a folder,
+    is not a zip archive, or holds no (valid) modelDescription.xml.
     """
-    md = _read_description(Path(path))
+    md = read_description(Path(path))
     kinds = []
     for label, part in (("co-simulation", md.coSimulation), ("model exchange", md.modelExchange),
                         ("scheduled execution", getattr(md, "scheduledExecution", None))):
