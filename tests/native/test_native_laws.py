@@ -212,6 +212,15 @@ def variants(name: str):
     return {"default": {}, "design": design, "changed": changed, "zeros": zeros}
 
 
+def assert_same(name: str, label: str, k: int, u_c: float, u_py: float, c_law, py_law) -> None:
+    """u and every internal signal bit for bit; a mismatch names the law, the step and both values."""
+    if bits(u_c) != bits(u_py):
+        pytest.fail(f"{name} ({label}): step {k}: C u = {u_c!r}, Python u = {u_py!r}")
+    for sig, a, b in zip(SIGNALS[name], c_law.signals(), py_signals(py_law, name)):
+        if bits(a) != bits(b):
+            pytest.fail(f"{name} ({label}): step {k}: internal {sig}: C {a!r}, Python {b!r}")
+
+
 def compare_run(lib, name: str, changes: dict, seq, label: str):
     c_law = CLaw(lib, name, changes)
     values = defaults(module(name).VARIABLES)
@@ -221,11 +230,7 @@ def compare_run(lib, name: str, changes: dict, seq, label: str):
     for k, (h, x, f, r) in enumerate(zip(*seq)):
         u_py = py_law.step(h, x, f, r)
         u_c = c_law.step(h, x, f, r)
-        if bits(u_c) != bits(u_py):
-            pytest.fail(f"{name} ({label}): step {k}: C u = {u_c!r}, Python u = {u_py!r}")
-        for sig, a, b in zip(SIGNALS[name], c_law.signals(), py_signals(py_law, name)):
-            if bits(a) != bits(b):
-                pytest.fail(f"{name} ({label}): step {k}: internal {sig}: C {a!r}, Python {b!r}")
+        assert_same(name, label, k, u_c, u_py, c_law, py_law)
         saturated += abs(u_py) >= values["u_max"]
     return saturated
 
@@ -289,8 +294,7 @@ def test_closed_loop_scurve(lib, name):
         r = ref.value(t)
         u_c = c_law.step(h, plant_c.x_meas, plant_c.f_meas, r)
         u_py = py_law.step(h, plant_py.x_meas, plant_py.f_meas, r)
-        if bits(u_c) != bits(u_py):
-            pytest.fail(f"{name} closed loop: step {k} (t = {t:.3f} s): C u = {u_c!r}, Python u = {u_py!r}")
+        assert_same(name, f"closed loop, t = {t:.3f} s", k, u_c, u_py, c_law, py_law)
         plant_c.step(t, h, u_c)
         plant_py.step(t, h, u_py)
     assert (plant_c.x_meas, plant_c.f_meas) == (plant_py.x_meas, plant_py.f_meas)
