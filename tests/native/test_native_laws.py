@@ -1,13 +1,17 @@
 """The C99 cores of the five controller laws (controller_fmu/c/) against the Python cores, bit for bit.
 
 The five laws and the shared parts are compiled into one shared library (one gcc call per file,
--std=c99 -O2 -fPIC -ffp-contract=off, the <L>_params.h headers generated from the Python variable
-tables by usmforce.tools.native_build.params_header) and called through ctypes:
-(a) random excitation, every u compared bit for bit (several parameter sets, varying h);
-(b) the closed loop with the Python plant core and the paper's 0.5 Hz S-curve, C and Python laws
-    in lockstep for 2 s;
-(c) every ParameterError of validate() (table ranges, check_common, check_adaptive_bounds) and
-    the check_step message: the C text equals the Python text byte for byte; repr() of floats;
+-std=c99 -O2 -fPIC -ffp-contract=off -Wall -Wextra -Werror -pedantic, the <L>_params.h headers
+generated from the Python variable tables by usmforce.tools.native_build.params_header, the probe
+tests/native/laws_probe.c for the struct sizes and the internal signals) and called through ctypes:
+(a) random excitation: every u and every internal signal (the Python law's attributes) compared
+    bit for bit at every step, for the defaults, the design values, a changed set, all zero-able
+    gains at 0 and 25 random parameter sets per law, with constant and varying h;
+(b) the closed loop with the Python plant core (default parameters) and the paper's 0.5 Hz S-curve,
+    C and Python laws in lockstep for 2 s;
+(c) every ParameterError of validate() (table ranges, check_common, check_adaptive_bounds), the
+    check_step message and repr() of floats: the C text equals the Python text byte for byte;
+    NaN where the Python step raises (invalid h, ZeroDivisionError);
 (d) the state struct is plain old data: a copy taken mid-run continues with the same u.
 """
 from __future__ import annotations
@@ -46,7 +50,7 @@ def params_header(name: str) -> str:
 
 
 _BASE = ("u", "u_unsat", "saturated", "diff.x_hat", "diff.v_hat", "diff.a_hat", "imp.e_l")
-# the Python attributes behind laws_signals_<L> (tests/native/laws_sizes.c), in its order
+# the Python attributes behind laws_signals_<L> (tests/native/laws_probe.c), in its order
 SIGNALS = {
     "BCITSMC": _BASE + ("z0", "I_s", "chi_1", "J", "X_2", "I_K", "K_s_hat", "z", "sigma_1", "sigma_2", "phi",
                         "eps", "chi_2", "eps_bar", "e_l", "e_f"),
@@ -80,7 +84,7 @@ def lib(tmp_path_factory):
     for name in NAMES:
         (d / f"{name}_params.h").write_text(params_header(name))
     sources = [C_DIR / f for f in ("common.c", "bcitsmc.c", "itsmc.c", "smcc.c", "pidc.c", "fpi.c")]
-    sources.append(HERE / "laws_sizes.c")
+    sources.append(HERE / "laws_probe.c")
     objects = []
     for src in sources:  # one compile job at a time
         obj = d / (src.stem + ".o")
