@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from usmforce.experiments.scenario import COMPONENT_TABLES, KEYS, Scenario, ScenarioError, from_dict, load_raw, resolve
+from usmforce.experiments.scenario import COMPONENT_TABLES, KEYS, Scenario, ScenarioError, from_dict, load_raw, resolve, to_table
 
 #: Columns the metrics need; always recorded.
 METRIC_COLUMNS = ("reference.f_ref", "controller.u", "plant.f", "plant.f_true")
@@ -95,23 +95,6 @@ class SimulationResult:
         return Path(path)
 
 
-def _scenario_table(sc: Scenario) -> dict:
-    """A Scenario as the table `from_dict` reads (so that changes go through the same checks)."""
-    raw = {"name": sc.name, "description": sc.description, "system": str(sc.system), "variant": sc.variant,
-           "parameter_sets": copy.deepcopy(sc.parameter_sets), "stop_time": sc.stop_time,
-           "step_size": sc.step_size, "mode": sc.mode, "command_delay": sc.command_delay,
-           "zero_start": sc.zero_start, "dropout": list(sc.dropout), "metrics_window": list(sc.metrics_window)}
-    for comp, values in sc.overrides.items():
-        raw[comp] = dict(values)
-    if sc.controller_fmu is not None:
-        raw["controller_fmu"] = str(sc.controller_fmu)
-    if sc.settle_band is not None:
-        raw["settle_band"] = sc.settle_band
-    if sc.record is not None:
-        raw["record"] = list(sc.record)
-    if sc.path is not None:
-        raw["_file"] = str(sc.path)
-    return raw
 
 
 def _apply(raw: dict, changes: dict) -> None:
@@ -162,7 +145,7 @@ def prepare(scenario_or_path, set: dict | None = None, stop_time: float | None =
     stays (or becomes min(2 s, stop/2) if it no longer fits)."""
     if isinstance(scenario_or_path, Scenario):
         base_sc = scenario_or_path
-        raw = _scenario_table(base_sc)
+        raw = to_table(base_sc)
         where = f"scenario {base_sc.name!r}" + (f" ({base_sc.path})" if base_sc.path else "")
         # from_dict checks this table again: a shape name set in Python is mapped as from TOML
         base_sc = from_dict(copy.deepcopy(raw), where)

@@ -5,23 +5,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from usmforce.fmi.fmu import FmuError
+from usmforce.errors import EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_USAGE, UsageError, UsmforceError
 from usmforce.runtime.interface import ParameterError
-from usmforce.experiments.scenario import ScenarioError
-from usmforce.ssp import SspError
-
-
-# Exit codes (docs/errors.md)
-EXIT_OK = 0
-EXIT_VERDICT = 1     # validate / check-controller: the check found a problem
-EXIT_USAGE = 2       # bad command line or bad input (refused before anything was simulated)
-EXIT_FAILED = 3      # a run failed while simulating, or some runs of a suite/batch failed
-EXIT_INTERNAL = 4    # an unexpected exception: a bug
-EXIT_INTERRUPTED = 130
-
-
-class UsageError(ValueError):
-    """A wrong command-line value found after argparse (e.g. a malformed --set)."""
 
 
 def _positive_int(text: str) -> int:
@@ -34,10 +19,6 @@ def _positive_int(text: str) -> int:
     return value
 
 
-def _user_errors():
-    from usmforce.experiments.run import RunError
-    from usmforce.tools.newcontroller import TemplateError
-    return (FmuError, ParameterError, ScenarioError, SspError, TemplateError, FileNotFoundError, UsageError)
 
 
 def _cmd_build(args) -> int:
@@ -119,7 +100,7 @@ def _write_output(csv_path: Path, dest: Path) -> None:
         shutil.copyfile(csv_path, dest)
         return
     from scipy.io import savemat
-    from usmforce.experiments.run import read_csv
+    from usmforce.files import read_csv
     names, data = read_csv(csv_path)
     keys = [n.replace(".", "_") for n in names]
     savemat(dest, {**{k: data[:, i:i + 1] for i, k in enumerate(keys)}, "names": names}, oned_as="column")
@@ -146,24 +127,20 @@ def _cmd_run(args) -> int:
 
 def _cmd_suite(args) -> int:
     from usmforce.progress import REPORTER
-    from usmforce.experiments.run import run_suite
+    from usmforce.studies.suite import run_suite
     run_suite(args.suite, Path(args.out) if args.out else None, echo=REPORTER, workers=args.workers, show=print)
     return 0
 
 
 def _cmd_batch(args) -> int:
-    from usmforce.batch.sweep import BatchError, dry_run, run_batch
+    from usmforce.batch.runner import dry_run, run_batch
     from usmforce.progress import REPORTER
     from usmforce.experiments.run import RunError
     if args.dry_run:
         print(dry_run(args.sweep, args.out, engine=args.engine))
         return 0
-    try:
-        s = run_batch(args.sweep, args.out, workers=args.workers, scheduler=args.scheduler, engine=args.engine,
-                      echo=REPORTER)
-    except BatchError as exc:
-        print(f"usmforce batch: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+    s = run_batch(args.sweep, args.out, workers=args.workers, scheduler=args.scheduler, engine=args.engine,
+                  echo=REPORTER)
     print(f"{s.done} of {s.total} runs done ({s.ran} now, {s.skipped} before), {s.failed} failed; "
           f"table {s.out / 'batch.md'}")
     if s.failed:
@@ -172,27 +149,17 @@ def _cmd_batch(args) -> int:
 
 
 def _cmd_tune(args) -> int:
-    from usmforce.batch.sweep import BatchError
+    from usmforce.progress import REPORTER
     from usmforce.tuning.tune import tune
-    try:
-        from usmforce.progress import REPORTER
-        tune(args.controller, args.scenario, args.budget, args.out, workers=args.workers, scheduler=args.scheduler,
-             seed=args.seed, start_set=args.start, cases=args.cases, echo=REPORTER)
-    except BatchError as exc:
-        print(f"usmforce tune: error: {exc}", file=sys.stderr)
-        return 2
+    tune(args.controller, args.scenario, args.budget, args.out, workers=args.workers, scheduler=args.scheduler,
+         seed=args.seed, start_set=args.start, cases=args.cases, echo=REPORTER)
     return 0
 
 
 def _cmd_robust(args) -> int:
-    from usmforce.batch.sweep import BatchError
     from usmforce.studies.robust import run_robust
-    try:
-        r = run_robust(args.controllers or None, args.cases, args.only, args.engine, args.workers,
-                       args.scheduler, args.out)
-    except BatchError as exc:
-        print(f"usmforce robust: error: {exc}", file=sys.stderr)
-        return 2
+    r = run_robust(args.controllers or None, args.cases, args.only, args.engine, args.workers, args.scheduler,
+                   args.out)
     print((r.out / "robust.md").read_text())
     print(f"results in {r.out} (robust.md, robust.json, robust.png)")
     return 0
@@ -340,7 +307,6 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     from usmforce.progress import LOG, REPORTER, configure
     configure(args.verbosity)
-    from usmforce.experiments.run import RunError
     try:
         return args.func(args)
     except KeyboardInterrupt:
@@ -350,14 +316,10 @@ def main(argv=None) -> int:
     except BrokenPipeError:  # e.g. `usmforce info X.fmu | head`
         sys.stderr.close()
         return 0
-    except RunError as exc:
+    except (UsmforceError, ParameterError) as exc:  # every error reported to the user (usmforce.errors)
         REPORTER.clear()
         print(f"usmforce {args.command}: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE if getattr(exc, "refused", False) else EXIT_FAILED
-    except _user_errors() as exc:
-        REPORTER.clear()
-        print(f"usmforce {args.command}: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+        return getattr(exc, "exit_code", EXIT_USAGE)
     except Exception as exc:  # a bug: one line (the traceback with -v)
         REPORTER.clear()
         if args.verbosity >= 1:

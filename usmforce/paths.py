@@ -60,7 +60,8 @@ def shipped_scenarios() -> Path:
         return packaged
     if CHECKOUT is not None:
         return CHECKOUT / "scenarios"
-    raise FileNotFoundError(f"{packaged}: the installed package has no scenarios (a broken install?)")
+    from usmforce.errors import MissingDataError
+    raise MissingDataError(f"{packaged}: the installed package has no scenarios (a broken install?)")
 
 
 def scenario_dirs() -> list[Path]:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import logging
 import sys
+import time
 
 LOG = logging.getLogger("usmforce")
 
@@ -94,3 +95,28 @@ class Reporter:
 
 
 REPORTER = Reporter()
+
+
+class Tally:
+    """Finished items of a known total (the runs of a suite or a batch), one line each through `echo`:
+    `[k/n] label  text | done D, failed F, remaining R, X runs/s, ETA T s`, where done counts the
+    `already` finished before too."""
+
+    def __init__(self, total: int, echo, already: int = 0, width: int = 40):
+        self.total, self.echo, self.already, self.width = total, echo, already, width
+        self.done = self.failed = 0
+        self.t0 = time.perf_counter()
+
+    def finished(self, label: str, text: str = "", error: str | None = None) -> None:
+        if error is None:
+            self.done += 1
+        else:
+            self.failed += 1
+            text = "FAILED: " + " ".join(str(error).split())[:160]
+        k = self.done + self.failed
+        elapsed = time.perf_counter() - self.t0
+        rate = k / elapsed if elapsed > 0 else 0.0
+        remaining = self.total - k
+        eta = remaining / rate if rate > 0 else float("nan")
+        self.echo(f"[{k}/{self.total}] {label:<{self.width}} {text} | done {self.done + self.already}, "
+                  f"failed {self.failed}, remaining {remaining}, {rate:.2f} runs/s, ETA {eta:.0f} s")

@@ -71,7 +71,7 @@ def test_outputs_and_out_folder(tmp_path):
     assert r.folder == tmp_path / "short"
     for f in ("timeseries.csv", "metrics.json", "provenance.json", "columns.json", "force.png"):
         assert (r.folder / f).is_file(), f
-    from usmforce.experiments.run import read_csv
+    from usmforce.files import read_csv
     names, data = read_csv(r.folder / "timeseries.csv")
     assert names == r.names and np.array_equal(data, r.data)
 

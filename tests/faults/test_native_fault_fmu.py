@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 from faultkit import ROOT, cli, leftovers, one_clear_line, scenario
-from usmforce.experiments.run import read_csv
+from usmforce.files import read_csv
 
 SRC = ROOT / "tests" / "native" / "fault_controller.c"
 GUID = "{8c4e810f-3df3-4a00-8276-176fa3c9f000}"

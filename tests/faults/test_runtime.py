@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from faultkit import DRIVE, FALSE, NAN, RAISE, ROOT, build_fault_fmu, cli, leftovers, one_clear_line, scenario
-from usmforce.experiments.run import read_csv
+from usmforce.files import read_csv
 
 T_FAULT = 0.5
 H = 1e-3

@@ -12,9 +12,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from usmforce.batch.sweep import load_sweep, run_batch
+from usmforce.batch.sweep import load_sweep
+from usmforce.batch.runner import run_batch
 from usmforce.cli import main
-from usmforce.experiments.run import read_csv, run_scenario
+from usmforce.files import read_csv
+from usmforce.experiments.run import run_scenario
 from usmforce.experiments.scenario import ScenarioError
 from usmforce.ssp.read import read_ssv
 
@@ -199,7 +201,7 @@ def test_a_cores_engine_run_records_its_provenance(tmp_path):
     """Every result folder says what made it, also on the cores engine: the resolved parameters
     the run used, the sha256 of the model sources, the master options and units of each column."""
     import hashlib
-    from usmforce.batch.sweep import run_batch
+    from usmforce.batch.runner import run_batch
     sweep = tmp_path / "s.toml"
     (tmp_path / "short.toml").write_text(f'base = "{ROOT}/scenarios/paper/base.toml"\nstop_time = 0.5\n'
                                          'metrics_window = [0.1, 0.5]\ncommand_delay = 2\n')

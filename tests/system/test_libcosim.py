@@ -25,7 +25,8 @@ from usmforce.plant.reference import ForceReference
 from usmforce.plant.stage import USMStage
 from usmforce.cosim.libcosim import annotated_algorithm, simulate_libcosim
 from usmforce.cosim.master import SimulationError, simulate
-from usmforce.experiments.run import _overrides, load_suite
+from usmforce.experiments.run import parameter_overrides
+from usmforce.studies.suite import load_suite
 from usmforce.ssp.read import SspFolder
 from conftest import SSP_ARCHIVE, SSP_DIR
 from usmforce.cosim.system import component_specs
@@ -40,7 +41,7 @@ def _table2(run_id: str):
         for rid, _, sc in runs:
             if rid == run_id:
                 with SspFolder(sc.system) as folder:
-                    return sc, _overrides(sc, folder)
+                    return sc, parameter_overrides(sc, folder)
     raise KeyError(run_id)
 
 

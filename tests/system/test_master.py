@@ -7,7 +7,7 @@ import pytest
 from usmforce.fmi.fmu import FmuInstance
 from usmforce.cosim.cores import COLUMNS, simulate_cores
 from usmforce.cosim.master import simulate
-from usmforce.experiments.run import _overrides
+from usmforce.experiments.run import parameter_overrides
 from usmforce.experiments.scenario import from_dict
 from conftest import SSP_DIR
 from usmforce.ssp.read import SspFolder
@@ -48,7 +48,7 @@ def test_parameter_sets_and_overrides_reach_the_fmus():
     sc = from_dict({"parameter_sets": {"plant": ["membrane_3layer"]}, "plant": {"seed": 7, "c": 5.5},
                     "controller": {"k_i": 12.0}, "reference": {"frequency": 1.0}}, "test")
     with SspFolder(SSP_DIR) as folder:
-        specs = component_specs(folder.ssd("BCITSMC"), _overrides(sc, folder))
+        specs = component_specs(folder.ssd("BCITSMC"), parameter_overrides(sc, folder))
     from usmforce.plant import stage
     expect = {"plant": dict(stage.membrane(3), c=5.5, x0=stage.static_position(stage.PRELOAD, 2.1e4, 1.5)),
               "controller": {"k_i": 12.0}, "reference": {"frequency": 1.0}}

@@ -15,7 +15,7 @@ import pytest
 from usmforce.controllers import LAWS
 from usmforce.plant.stage import static_position
 from usmforce.studies import robust
-from usmforce.batch.sweep import core_spec, simulate_spec
+from usmforce.batch.tasks import core_spec, simulate_spec
 from usmforce.experiments.scenario import ScenarioError, load, resolve
 from usmforce.tuning.tune import FAIL_STEP, OVERSHOOT_CAP, case_failure, task_objective
 

@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 
 from usmforce.cli import build_parser, main
-from usmforce.experiments.run import read_csv, simulate_scenario
+from usmforce.files import read_csv
+from usmforce.experiments.run import simulate_scenario
 from usmforce.experiments.scenario import load, resolve
 
 ROOT = Path(__file__).resolve().parents[2]

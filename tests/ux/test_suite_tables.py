@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from usmforce.cli import main
-from usmforce.experiments.run import read_csv, run_suite
+from usmforce.files import read_csv
+from usmforce.studies.suite import run_suite
 
 ROOT = Path(__file__).resolve().parents[2]
 # the paper's Table II values in mN (Liang et al., IROS 2020; docs/paper-results.md)
@@ -33,7 +34,7 @@ def _suite(tmp: Path) -> Path:
     return path
 
 
-def _mn(v):  # written out again here, independent of usmforce.run._mn
+def mn(v):  # written out again here, independent of usmforce.run._mn
     x = v * 1000.0
     if abs(x) >= 100:
         return str(int(round(x)))
@@ -76,7 +77,7 @@ def test_tracking_table_layout_and_values(sequential):
         want = [v]
         for metric, paper in (("e_rms", PAPER_RMS), ("e_max", PAPER_MAX)):
             for suffix in ("", "_jacobi"):
-                want.append(" / ".join(_mn(_metrics(d, f"t_{v}_{f}Hz{suffix}")["measured"][metric])
+                want.append(" / ".join(mn(_metrics(d, f"t_{v}_{f}Hz{suffix}")["measured"][metric])
                                        for f in (0.5, 1.0)))
             want.append(" / ".join(paper[v]))
         assert cells == want
@@ -95,7 +96,7 @@ def test_contact_metrics_have_their_own_table(sequential):
         cells = [c.strip() for c in lines[i + 4 + k].strip("|").split("|")]
         want = [v]
         cs = [json.loads((d / f"c_{v}{s}" / "metrics.json").read_text())["contact"] for s in ("", "_jacobi")]
-        want += [_mn(c["overshoot"]) for c in cs]
+        want += [mn(c["overshoot"]) for c in cs]
         want += ["not settled" if c["settling_time"] is None else f"{c['settling_time']:.3f}" for c in cs]
         assert cells == want
     assert "contact:" not in "\n".join(lines) and "never" not in "\n".join(lines)   # no fake rows any more
@@ -105,7 +106,7 @@ def test_progress_lines_in_mN(sequential):
     _, _, d, lines = sequential
     m = _metrics(d, "t_PIDC_1.0Hz")["measured"]
     line = next(x for x in lines if " t_PIDC_1.0Hz " in x)
-    assert f"e_rms {_mn(m['e_rms'])} mN  e_max {_mn(m['e_max'])} mN" in line
+    assert f"e_rms {mn(m['e_rms'])} mN  e_max {mn(m['e_max'])} mN" in line
     assert line.startswith("[") and "/12]" in line
 
 

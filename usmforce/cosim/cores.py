@@ -17,6 +17,8 @@ from collections import deque
 
 import numpy as np
 
+from usmforce.errors import ParameterValueError
+from usmforce.runtime.interface import ParameterError
 from usmforce.controllers import LAWS
 from usmforce.plant.reference import ForceReference
 from usmforce.plant.stage import USMStage
@@ -29,9 +31,12 @@ def simulate_cores(controller: str, plant: dict | None = None, law: dict | None 
                    stop: float = 10.0, step: float = 1e-3, start: float = 0.0, mode: str = "gauss-seidel",
                    command_delay: int = 0, zero_start: bool = False, dropout_steps=()):
     """(COLUMNS, data) of the closed loop; parameter dicts override the tables' defaults."""
-    ref = ForceReference(reference or {})
-    pl = USMStage(plant or {})
-    ctrl = LAWS[controller](law or {})
+    try:
+        ref = ForceReference(reference or {})
+        pl = USMStage(plant or {})
+        ctrl = LAWS[controller](law or {})
+    except ParameterError as exc:  # the model refuses a value: a user error on the host side
+        raise ParameterValueError(str(exc)) from None
     n = round((stop - start) / step)
     data = np.empty((n + 1, len(COLUMNS)))
     r = ref.value(start)

@@ -49,6 +49,7 @@ from lxml import etree
 from usmforce.fmi.fmu import FmuError
 from usmforce.cosim.master import JACOBI, Result, SimulationError, step_count
 from usmforce.ssp.read import SspFolder
+from usmforce.errors import UsmforceError
 from usmforce.ssp import NS, SspError
 from usmforce.cosim.system import component_specs
 
@@ -57,7 +58,7 @@ _REAL, _INTEGER = 0, 1          # libcosim variable types (CosimVariableType)
 _CAUSALITY_OUTPUT = 2
 
 
-class LibcosimError(RuntimeError):
+class LibcosimError(UsmforceError, RuntimeError):
     """libcosim (or libcosimpy) is missing or refused the system; the message says why."""
 
 

@@ -29,6 +29,8 @@ file and the key. Keys:
 """
 from __future__ import annotations
 
+import copy
+
 import math
 import sys
 from dataclasses import dataclass, field
@@ -41,11 +43,12 @@ else:  # pragma: no cover
 
 from usmforce.ssp import DEFAULT_VARIANT
 from usmforce import paths
+from usmforce.errors import UsmforceError
 
 COMPONENT_TABLES = ("reference", "plant", "controller")
 
 
-class ScenarioError(ValueError):
+class ScenarioError(UsmforceError, ValueError):
     """A scenario or suite file is wrong; the message names the file and the key."""
 
 
@@ -262,3 +265,22 @@ def resolve(name_or_path: str, folder: str = "") -> Path:
         if c.is_file():
             return c
     raise ScenarioError(f"{name_or_path}: no such file (looked in ., {', '.join(str(d) for d in dirs)})")
+
+
+def to_table(sc: Scenario) -> dict:
+    """A Scenario as the table `from_dict` reads (so that changes go through the same checks)."""
+    raw = {"name": sc.name, "description": sc.description, "system": str(sc.system), "variant": sc.variant,
+           "parameter_sets": copy.deepcopy(sc.parameter_sets), "stop_time": sc.stop_time,
+           "step_size": sc.step_size, "mode": sc.mode, "command_delay": sc.command_delay,
+           "zero_start": sc.zero_start, "dropout": list(sc.dropout), "metrics_window": list(sc.metrics_window)}
+    for comp, values in sc.overrides.items():
+        raw[comp] = dict(values)
+    if sc.controller_fmu is not None:
+        raw["controller_fmu"] = str(sc.controller_fmu)
+    if sc.settle_band is not None:
+        raw["settle_band"] = sc.settle_band
+    if sc.record is not None:
+        raw["record"] = list(sc.record)
+    if sc.path is not None:
+        raw["_file"] = str(sc.path)
+    return raw

@@ -5,6 +5,8 @@ from pathlib import Path
 
 import matplotlib
 
+from usmforce.errors import MissingDataError
+
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
@@ -88,7 +90,8 @@ def _mode_of(run_id: str, sc) -> str:
 def suite_overview(suite_dir: Path, runs, path: Path, ncols: int = 4) -> None:
     """A labelled grid, one panel per run (both master orders of a run in the same panel): the
     tracking error of the true force f_true - f_ref [mN] over time [s], from each run's CSV."""
-    from usmforce.experiments.run import MODE_SUFFIX, read_csv
+    from usmforce.reports.tables import MODE_SUFFIX
+    from usmforce.files import read_csv
     if not runs:
         return
     panels = {}
@@ -138,15 +141,15 @@ def table2_figure(suite_dir: Path, path: Path, frequency: str = "0.5Hz", t0: flo
     """The README's picture: every controller's Table II run (Gauss-Seidel) at one frequency: the
     true forces beside the reference (legend outside the data), then one error panel per controller."""
     from usmforce.controllers import LAWS
-    from usmforce.experiments.run import read_csv
+    from usmforce.files import read_csv
     suite_dir = Path(suite_dir)
     if not suite_dir.is_dir():
-        raise FileNotFoundError(f"{suite_dir}: no such results folder (run `usmforce suite table2` or "
+        raise MissingDataError(f"{suite_dir}: no such results folder (run `usmforce suite table2` or "
                                 f"`usmforce suite paper` first)")
     found = [(i, name, suite_dir / f"table2_{name}_{frequency}" / "timeseries.csv") for i, name in enumerate(LAWS)]
     found = [x for x in found if x[2].is_file()]
     if not found:
-        raise FileNotFoundError(f"{suite_dir}: no Table II run at {frequency} (table2_<controller>_{frequency}/"
+        raise MissingDataError(f"{suite_dir}: no Table II run at {frequency} (table2_<controller>_{frequency}/"
                                 "timeseries.csv); run `usmforce suite table2` into this folder first")
     n = len(found)
     fig = plt.figure(figsize=(10, 3.2 + 1.25 * n))
@@ -209,7 +212,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     try:
         print(f"wrote {table2_figure(Path(args.suite_dir), Path(args.out), args.frequency)}")
-    except FileNotFoundError as exc:
+    except MissingDataError as exc:
         print(f"python -m usmforce.reports.plots: error: {exc}", file=sys.stderr)
         return 2
     return 0

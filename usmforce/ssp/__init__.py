@@ -20,6 +20,8 @@ sets are overlays for scenarios (`parameter_sets`). A libcosim fixed-step annota
 """
 from __future__ import annotations
 
+from usmforce.errors import UsmforceError
+
 DEFAULT_VARIANT = "BCITSMC"
 STEP = 1e-3  # s, the paper's sampling time (dSPACE DS1104, section V)
 STOP = 10.0  # s, default experiment
@@ -38,7 +40,7 @@ CONNECTIONS = (
 )
 
 
-class SspError(ValueError):
+class SspError(UsmforceError, ValueError):
     """An SSD/SSV/SSP file is invalid or inconsistent; the message names the file and the element."""
 
 

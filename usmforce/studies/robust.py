@@ -39,7 +39,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from usmforce import paths
-from usmforce.batch.sweep import Axis, Run, Sweep, changed_inputs, run_sweep, table_rows
+from usmforce.batch.sweep import Axis, Run, Sweep
+from usmforce.batch.results import changed_inputs, table_rows
+from usmforce.batch.runner import run_sweep
 from usmforce.experiments.scenario import (ScenarioError, absolutize, KEYS, merge, from_dict, load_raw,
                        load_with_base)
 

@@ -52,11 +52,11 @@ def _best(fn, repeat: int) -> float:
 
 
 def _specs(sc):
-    from usmforce.experiments.run import _overrides
+    from usmforce.experiments.run import parameter_overrides
     from usmforce.ssp.read import SspFolder
     from usmforce.cosim.system import component_specs
     with SspFolder(sc.system) as folder:
-        return component_specs(folder.ssd(sc.variant), _overrides(sc, folder))
+        return component_specs(folder.ssd(sc.variant), parameter_overrides(sc, folder))
 
 
 def loop_timings(repeat: int) -> dict:
@@ -144,7 +144,7 @@ def batch_timings() -> dict:
         sweep.write_text(SWEEP.format(seeds=list(range(BATCH_RUNS))))
         for workers in (1, 2):
             res = Path(tmp) / f"out{workers}"
-            code = ("from usmforce.batch.sweep import run_batch;"
+            code = ("from usmforce.batch.runner import run_batch;"
                     f"run_batch({str(sweep)!r}, out={str(res)!r}, workers={workers}, echo=lambda *a: None, plots=False)")
             wall, rss = _child(code)
             out[f"workers_{workers}_s"] = wall

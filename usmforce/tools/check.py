@@ -115,7 +115,7 @@ def static_checks(fmu: Path, rep: Report) -> bool:
 def closed_loop(fmu: Path, rep: Report, scenario: Path | None = None, parameter_set: Path | None = None,
                 full: bool = False, workers=None, echo=None) -> None:
     from usmforce.studies.robust import build_sweep, cells, load_cases
-    from usmforce.batch.sweep import run_sweep
+    from usmforce.batch.runner import run_sweep
     cases = load_cases()
     picked = cases.cases if full else cases.pick(cases.screen if "nominal" in cases.screen
                                                  else ("nominal",) + cases.screen)

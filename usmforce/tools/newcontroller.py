@@ -12,12 +12,13 @@ import re
 from pathlib import Path
 
 from usmforce import paths
+from usmforce.errors import UsmforceError
 
 TEMPLATES = Path(__file__).resolve().parent / "templates"
 
 
-class TemplateError(ValueError):
-    pass
+class TemplateError(UsmforceError, ValueError):
+    """A controller name the template cannot take, or a file it would overwrite."""
 
 
 # FMU and SSD names the build already uses (usmforce.tools.build.specs, usmforce.ssp.variant_file)

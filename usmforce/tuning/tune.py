@@ -92,7 +92,9 @@ from pathlib import Path
 
 import numpy as np
 
-from usmforce.batch.sweep import canonical, core_spec, executor, simulate_spec
+from usmforce.batch.sweep import canonical
+from usmforce.batch.tasks import core_spec, simulate_spec
+from usmforce.batch.executors import executor
 from usmforce import paths
 from usmforce.experiments.scenario import ScenarioError
 

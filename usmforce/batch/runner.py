@@ -1,0 +1,139 @@
+"""The batch: load a sweep, run what is not done on an executor, write each result as it arrives."""
+from __future__ import annotations
+
+import json
+import shutil
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from usmforce import paths
+from usmforce.batch.bundle import make_bundle
+from usmforce.batch.executors import executor
+from usmforce.batch.results import cell, run_inputs, status, write_tables
+from usmforce.batch.sweep import ENGINES, Sweep, load_sweep, precheck
+from usmforce.batch.tasks import core_spec, cores_provenance, task_cores, task_fmu
+from usmforce.experiments.scenario import ScenarioError
+from usmforce.files import write_folder
+from usmforce.progress import Tally
+from usmforce.reports.tables import mn
+
+@dataclass
+class BatchSummary:
+    out: Path
+    total: int
+    skipped: int      # already done before this invocation
+    ran: int          # computed now
+    done: int         # done after this invocation
+    failed: int
+    missing: int
+    wall: float
+
+
+def run_line(res: dict) -> str:
+    """The progress text of a finished run: its measured-force errors and wall time."""
+    m = res["metrics"]["measured"]
+    return f"e_rms {mn(m['e_rms'])} mN  e_max {mn(m['e_max'])} mN  ({res['wall_s']:.1f} s)"
+
+
+def dry_run(sweep_path, out=None, engine=None) -> str:
+    """What `usmforce batch --dry-run` prints: every run's id, status in `out` and axis values; runs nothing."""
+    sweep = load_sweep(sweep_path)
+    if engine:
+        if engine not in ENGINES:
+            raise ScenarioError(f"engine {engine!r}: use {' or '.join(ENGINES)}")
+        sweep.engine = engine
+    out = Path(out) if out else paths.results_dir("batch", sweep.name)
+    st = status(sweep, out) if (out / "runs").is_dir() else {r.id: "missing" for r in sweep.runs}
+    keys = [a.key for a in sweep.axes]
+    lines = [f"batch {sweep.name} (dry run, nothing is run): {len(sweep.runs)} runs "
+             f"({' x '.join(f'{len(a.labels)} {a.key}' for a in sweep.axes)}), engine {sweep.engine}, "
+             f"results in {out}",
+             f"  {sum(v == 'done' for v in st.values())} done, {sum(v == 'failed' for v in st.values())} failed, "
+             f"{sum(v == 'missing' for v in st.values())} missing: a run would compute the failed and missing ones",
+             "", "\t".join(["id", "status", *keys])]
+    for run in sweep.runs:
+        lines.append("\t".join([run.id, st[run.id], *(cell(run.params[k]) if not isinstance(run.params[k], float)
+                                                      else repr(run.params[k]) for k in keys)]))
+    return "\n".join(lines)
+
+
+def run_batch(sweep_path, out=None, workers=None, scheduler=None, engine=None, echo=print, plots=True) -> BatchSummary:
+    sweep = load_sweep(sweep_path)
+    if engine:
+        if engine not in ENGINES:
+            raise ScenarioError(f"engine {engine!r}: use {' or '.join(ENGINES)}")
+        sweep.engine = engine
+    return run_sweep(sweep, Path(out) if out else paths.results_dir("batch", sweep.name), workers, scheduler, echo, plots)
+
+
+def run_sweep(sweep: Sweep, out: Path, workers=None, scheduler=None, echo=print, plots=True) -> BatchSummary:
+    """Run the sweep's runs that are not done into `out` (see the module docstring)."""
+    runs_dir = out / "runs"
+    runs_dir.mkdir(parents=True, exist_ok=True)
+    for stale in runs_dir.glob(".*.partial"):
+        shutil.rmtree(stale, ignore_errors=True)
+    for stale in runs_dir.glob(".*.old"):
+        shutil.rmtree(stale, ignore_errors=True)
+    st = status(sweep, out)
+    todo = [r for r in sweep.runs if st[r.id] != "done"]
+    skipped = len(sweep.runs) - len(todo)
+    t0 = time.perf_counter()
+    echo(f"batch {sweep.name}: {len(sweep.runs)} runs, {skipped} already done, {len(todo)} to run "
+         f"(engine {sweep.engine}); results in {out}")
+    if todo:
+        if sweep.engine == "fmu":
+            precheck(sweep)
+            digest, data, tables = make_bundle(todo)
+            payload, fn = (digest, data), task_fmu
+            items = [(r.id, (r.id, tables[r.id])) for r in todo]
+        else:
+            payload, fn = None, task_cores
+            specs_by_id = {r.id: core_spec(r.scenario) for r in todo}
+            items = [(r.id, (r.id, specs_by_id[r.id])) for r in todo]
+        by_id = {r.id: r for r in todo}
+        ex = executor(workers, scheduler, payload)
+        echo(f"  on {ex.description}")
+        tally = Tally(len(todo), echo, already=skipped)
+        last_table = 0.0
+        try:
+            for rid, res, err in ex.imap(fn, items):
+                run = by_id[rid]
+                info = {**run_inputs(run, sweep.engine)}
+                if err is None and not res["ok"]:
+                    err = res["error"]
+                if res is not None:
+                    info["computed"] = res["computed"]
+                files = dict(res["files"]) if res is not None else {}
+                if err is None:
+                    files["run.json"] = (json.dumps(info, indent=2) + "\n").encode()
+                    if sweep.engine == "cores":
+                        files.update(cores_provenance(run.scenario, specs_by_id[rid]))
+                    write_folder(runs_dir, rid, files)
+                    shutil.rmtree(runs_dir / f"{rid}.failed", ignore_errors=True)
+                else:
+                    info["error"] = err
+                    files["run.json"] = (json.dumps(info, indent=2) + "\n").encode()
+                    err_doc = {"id": rid, "axes": run.params, "error": err}
+                    if res is not None and res.get("traceback"):
+                        err_doc["traceback"] = res["traceback"]
+                    files["error.json"] = (json.dumps(err_doc, indent=2) + "\n").encode()
+                    write_folder(runs_dir, f"{rid}.failed", files)
+                tally.finished(rid, run_line(res) if err is None else "", err)
+                if time.perf_counter() - last_table > 2.0:
+                    write_tables(sweep, out)
+                    last_table = time.perf_counter()
+        finally:
+            ex.close()
+            write_tables(sweep, out)
+    rows = write_tables(sweep, out)
+    if plots:
+        from usmforce.reports.sweep_plots import sweep_plots
+        for p in sweep_plots(sweep, rows, out):
+            echo(f"  plot {p}")
+    n_done = sum(r["status"] == "done" for r in rows)
+    n_failed = sum(r["status"] == "failed" for r in rows)
+    summary = BatchSummary(out, len(rows), skipped, len(todo), n_done, n_failed, len(rows) - n_done - n_failed,
+                           time.perf_counter() - t0)
+    echo(f"batch {sweep.name}: {n_done} of {len(rows)} runs done, {n_failed} failed; table {out / 'batch.md'}")
+    return summary

@@ -1,0 +1,291 @@
+"""Suites: named lists of runs (scenarios/suites/*.toml), run one by one or in parallel, and their tables.
+
+A suite is a list of runs, each a scenario overlay on the suite's base, optionally tied to a row of
+one of the paper's tables; `includes` pulls in other suites; `modes` runs every run once per master
+order (ids suffixed `_jacobi`). A run with `variant = "*"` stands for one run per registered
+controller (`{variant}` in its id and row is replaced), so a controller added to controller_fmu/
+joins every such suite. `run_suite` writes every run (as `usmforce.experiments.run.run_scenario`
+does), then `table.md` (the project's numbers beside the paper's), `summary.json` and `overview.png`.
+"""
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+from usmforce import paths
+from usmforce.experiments import paper
+from usmforce.experiments.run import RunError, run_scenario
+from usmforce.experiments.scenario import ScenarioError, absolutize, from_dict, load_raw, load_toml, merge, resolve, to_table
+from usmforce.files import atomic_write_text, write_folder
+from usmforce.progress import Tally
+from usmforce.reports.tables import MODE_LABEL, MODE_SUFFIX, markdown_table, mn
+
+_SUITE_KEYS = {"title", "base", "paper_table", "runs", "includes", "description", "modes"}
+_RUN_KEYS = {"id", "row"}
+
+
+def _expand_variants(run: dict, where: str) -> list:
+    """`variant = "*"`: one run per registered controller, `{variant}` filled in id and row."""
+    if run.get("variant") != "*":
+        return [run]
+    from usmforce.controllers import LAWS
+    if "{variant}" not in run["id"]:
+        raise ScenarioError(f"{where}: a run with variant = \"*\" needs '{{variant}}' in its id")
+    out = []
+    for name in LAWS:
+        r = dict(run, variant=name, id=run["id"].format(variant=name))
+        if "row" in run:
+            r["row"] = run["row"].format(variant=name)
+        out.append(r)
+    return out
+
+
+def load_suite(name_or_path: str) -> list:
+    """[(suite title, paper table, [(run id, row, Scenario)])] for the suite and its includes."""
+    path = resolve(name_or_path, "suites").resolve()
+    raw = load_toml(path)
+    unknown = sorted(set(raw) - _SUITE_KEYS)
+    if unknown:
+        raise ScenarioError(f"{path}: unknown key {unknown[0]!r}; allowed: {', '.join(sorted(_SUITE_KEYS))}")
+    out = []
+    for inc in raw.get("includes", []):
+        out += load_suite(str(path.parent / f"{inc}.toml"))
+    if "runs" not in raw:
+        return out
+    base = load_raw(path.parent / raw["base"]) if "base" in raw else {"_file": str(path)}
+    modes = raw.get("modes", [None])
+    if modes != [None] and (not isinstance(modes, list) or not modes or any(m not in MODE_SUFFIX for m in modes)):
+        raise ScenarioError(f"{path}: key 'modes': a list of {', '.join(map(repr, MODE_SUFFIX))}, got {modes!r}")
+    runs = []
+    for i, run in enumerate(raw["runs"]):
+        where = f"{path}: runs[{i}]"
+        if not isinstance(run, dict) or "id" not in run:
+            raise ScenarioError(f"{where}: each run needs an 'id'")
+        expanded = []
+        for r in _expand_variants(run, where):
+            for mode in modes:  # `modes`: every run once per master order, id suffixed (_jacobi)
+                expanded.append(r if mode is None else dict(r, mode=mode, id=r["id"] + MODE_SUFFIX[mode]))
+        for run in expanded:
+            body = {k: v for k, v in run.items() if k not in _RUN_KEYS}
+            absolutize(body, path)  # paths in a run are relative to the suite file
+            merged = merge(base, body)
+            merged["name"] = run["id"]
+            merged["_file"] = str(path)  # errors and results name the suite, not its base
+            runs.append((run["id"], run.get("row"), from_dict(merged, f"{where} (id {run['id']!r})")))
+    out.append((raw.get("title", path.stem), raw.get("paper_table"), runs))
+    return out
+
+
+def run_suite(name_or_path: str, out_dir: Path | None = None, echo=print, workers: int | None = None,
+              show=None) -> Path:
+    """Run a suite into out_dir/<suite name>/: every run, then table.md, summary.json, overview.png.
+
+    echo gets one line per finished run (a usmforce.progress.Reporter also draws the progress of the
+    run in hand on a terminal); show gets the tables (default: echo). workers: run the runs in that
+    many local worker processes (usmforce.batch's executor), with the same results as one at a time.
+    Raises RunError after all runs if any failed (the table and summary are written first)."""
+    show = show or echo
+    parts = load_suite(name_or_path)
+    suite_dir = (paths.results_dir() if out_dir is None else Path(out_dir)) / Path(name_or_path).stem
+    suite_dir.mkdir(parents=True, exist_ok=True)
+    flat = [(title, table, run_id, row, sc) for title, table, runs in parts for run_id, row, sc in runs]
+    total = len(flat)
+    results = {}                       # index -> (metrics, error)
+    tally = Tally(total, echo, width=28)
+
+    def report(i, metrics, wall, err):
+        text = "" if err is not None else \
+            f"e_rms {mn(metrics['measured']['e_rms'])} mN  e_max {mn(metrics['measured']['e_max'])} mN  ({wall:.1f} s)"
+        tally.finished(flat[i][2], text, err)
+
+    if workers:
+        _suite_parallel(flat, suite_dir, workers, results, report, echo)
+    else:
+        draw = getattr(echo, "callback", None)
+        for i, (_, _, run_id, _, sc) in enumerate(flat):
+            try:
+                o = run_scenario(sc, suite_dir, progress=draw(f"[{i + 1}/{total}] {run_id}") if draw else None)
+                results[i] = (o.metrics, None)
+                report(i, o.metrics, o.wall, None)
+            except RunError as exc:
+                results[i] = (None, str(exc))
+                report(i, None, 0.0, str(exc))
+    rows = [(title, table, run_id, row, sc, *results[i]) for i, (title, table, run_id, row, sc) in enumerate(flat)]
+    failed = sum(1 for r in rows if r[5] is None)
+    md = suite_table(rows)
+    atomic_write_text(suite_dir / "table.md", md)
+    summary = [{"suite": t, "paper_table": tb, "id": i, "row": r, "metrics": m, "error": e}
+               for t, tb, i, r, _, m, e in rows]
+    atomic_write_text(suite_dir / "summary.json", json.dumps(summary, indent=2) + "\n")
+    from usmforce.reports.plots import suite_overview
+    suite_overview(suite_dir, [(i, sc) for _, _, i, _, sc, m, _ in rows if m is not None], suite_dir / "overview.png")
+    show(md)
+    echo(f"{total - failed} of {total} runs done, {failed} failed; results in {suite_dir}")
+    if failed:
+        raise RunError(f"{failed} of {total} runs failed (see the table and each run's error.json)")
+    return suite_dir
+
+
+def _suite_parallel(flat, suite_dir: Path, workers: int, results: dict, report, echo) -> None:
+    """The suite's runs through usmforce.batch's local executor; each finished run is written at once,
+    as run_scenario writes it (folder renamed into place; a failed run into <id>.failed/)."""
+    from usmforce.batch.executors import LocalExecutor
+    from usmforce.batch.tasks import task_fmu
+    items = []
+    for i, (_, _, run_id, _, sc) in enumerate(flat):
+        table = to_table(sc)
+        if from_dict(json.loads(json.dumps(table)), f"run {run_id}", name=run_id) != sc:  # pragma: no cover
+            raise RuntimeError(f"run {run_id}: its scenario does not survive the trip to a worker")
+        items.append((i, (run_id, table)))
+    ex = LocalExecutor(workers, None)
+    echo(f"  on {ex.description}")
+    try:
+        for i, res, err in ex.imap(task_fmu, items):
+            run_id = flat[i][2]
+            if err is None and not res["ok"]:
+                err = res["error"]
+            files = dict(res["files"]) if res is not None else {}
+            if err is None:
+                write_folder(suite_dir, run_id, files)
+                shutil.rmtree(suite_dir / f"{run_id}.failed", ignore_errors=True)
+                results[i] = (res["metrics"], None)
+                report(i, res["metrics"], res["wall_s"], None)
+            else:
+                files["error.json"] = (json.dumps({"scenario": run_id, "error": err}, indent=2) + "\n").encode()
+                write_folder(suite_dir, f"{run_id}.failed", files)
+                results[i] = (None, err)
+                report(i, None, 0.0, err)
+    finally:
+        ex.close()
+
+
+# -- suite tables: mN, three significant figures, controllers x frequencies, the paper beside -------
+def _paper_mn(v) -> str:
+    return "-" if v is None else f"{v * 1e3:.3g}"
+
+
+def _hz(f) -> str:
+    return f"{f:g}"
+
+
+def _base_id(run_id: str, mode: str) -> str:
+    suffix = MODE_SUFFIX.get(mode, "")
+    return run_id[:-len(suffix)] if suffix and run_id.endswith(suffix) else run_id
+
+
+def suite_table(rows) -> str:
+    """The suite's tables as markdown (rows: (title, paper table, id, row, Scenario, metrics|None, error|None)).
+
+    Per part of the suite: a tracking table, one line per row label (the paper table's row, e.g.
+    the controller; else the run id without its master-order suffix), columns e_rms and e_max [mN]
+    for each master order over the part's reference frequencies, the paper's values beside; runs
+    with a settle band (contact, Fig. 7) go to a contact table instead: overshoot [mN] and settling
+    time [s] per master order. "failed" marks a failed run, "-" a combination not run."""
+    parts = {}
+    for title, table, run_id, row, sc, m, err in rows:
+        parts.setdefault(title, (table, []))[1].append((run_id, row, sc, m, err))
+    out = []
+    for title, (table, runs) in parts.items():
+        out += ["", f"### {title}", ""]
+        tracking = [r for r in runs if r[2].settle_band is None]
+        contact = [r for r in runs if r[2].settle_band is not None]
+        if tracking:
+            out += _tracking_table(table, tracking)
+        if contact:
+            if tracking:
+                out.append("")
+            out += _contact_table(contact)
+    return "\n".join(out).lstrip() + "\n"
+
+
+def _by_variant(runs) -> bool:
+    """No paper rows, and one run id per controller: the controller names the row."""
+    if any(row is not None for _, row, _, _, _ in runs):
+        return False
+    pairs = {(_base_id(run_id, sc.mode), sc.variant if sc.controller_fmu is None else None) for run_id, _, sc, _, _ in runs}
+    ids, variants = {i for i, _ in pairs}, {v for _, v in pairs}
+    return None not in variants and len(ids) == len(variants) == len(pairs)
+
+
+def _layout(runs):
+    labels, modes, freqs, cells = [], [], [], {}
+    variant_rows = _by_variant(runs)
+    for run_id, row, sc, m, err in runs:
+        label = row or (sc.variant if variant_rows else _base_id(run_id, sc.mode))
+        f = sc.overrides.get("reference", {}).get("frequency")
+        for lst, v in ((labels, label), (modes, sc.mode), (freqs, f)):
+            if v not in lst:
+                lst.append(v)
+        cells[(label, sc.mode, f)] = (m, err)
+    modes.sort(key=lambda md: list(MODE_LABEL).index(md) if md in MODE_LABEL else 99)
+    if all(f is not None for f in freqs):
+        freqs.sort()
+    return labels, modes, freqs, cells
+
+
+def _first_col(runs) -> str:
+    rows_are_variants = all(row is not None and row == sc.variant for _, row, sc, _, _ in runs)
+    return "controller" if rows_are_variants or _by_variant(runs) else "run"
+
+
+def _tracking_table(table, runs) -> list:
+    labels, modes, freqs, cells = _layout(runs)
+    order = list({"table1": paper.TABLE1, "table2": paper.TABLE2}.get(table or "", {}))
+    labels.sort(key=lambda lab: order.index(lab) if lab in order else len(order))   # the paper's row order
+    fr = " / ".join(f"{_hz(f)}" for f in freqs if f is not None)
+    span = f" {fr} Hz" if fr and len(freqs) > 1 else (f" {fr} Hz" if fr else "")
+    has_paper = bool(table) and any(paper.lookup(table, lab, "e_rms", f) is not None for lab in labels for f in freqs)
+    head = [_first_col(runs)]
+    for metric in ("e_rms", "e_max"):
+        head += [f"{metric} {MODE_LABEL.get(md, md)}{span} [mN]" for md in modes]
+        if has_paper:
+            head.append("paper")
+    body = []
+    for lab in labels:
+        cols = [lab]
+        for metric in ("e_rms", "e_max"):
+            cols += _per_mode(cells, lab, modes, freqs, lambda m: mn(m["measured"][metric]))
+            if has_paper:
+                pv = [paper.lookup(table, lab, metric, f) for f in freqs]
+                cols.append("-" if all(v is None for v in pv) else " / ".join(_paper_mn(v) for v in pv))
+        body.append(cols)
+    return markdown_table(head, body)
+
+
+def _contact_table(runs) -> list:
+    labels, modes, freqs, cells = _layout(runs)
+    band = runs[0][2].settle_band
+    head = [_first_col(runs)]
+    head += [f"overshoot {MODE_LABEL.get(md, md)} [mN]" for md in modes]
+    head += [f"settling time {MODE_LABEL.get(md, md)} [s] (band +/-{mn(band)} mN)" for md in modes]
+    body = [[lab] + _per_mode(cells, lab, modes, freqs, _overshoot_cell) + _per_mode(cells, lab, modes, freqs, _settling_cell)
+            for lab in labels]
+    return markdown_table(head, body)
+
+
+def _per_mode(cells, lab, modes, freqs, fmt) -> list:
+    """One table cell per master order: fmt(metrics) for each frequency joined by ' / ', "failed"
+    for a failed run, "-" for a combination not run."""
+    out = []
+    for md in modes:
+        vals = []
+        for f in freqs:
+            m, err = cells.get((lab, md, f), (None, None))
+            vals.append("failed" if err is not None else "-" if m is None else fmt(m))
+        out.append(" / ".join(vals))
+    return out
+
+
+def _overshoot_cell(m) -> str:
+    c = m.get("contact")
+    if c is None:
+        return "-"
+    return "no contact" if c.get("contact_time") is None else mn(c["overshoot"])
+
+
+def _settling_cell(m) -> str:
+    c = m.get("contact")
+    if c is None:
+        return "-"
+    return "not settled" if c.get("settling_time") is None else f"{c['settling_time']:.3f}"
