@@ -36,6 +36,12 @@
 
 #include <stddef.h>
 
+/* No fused multiply-add: every product is rounded as in Python. GCC ignores the C99 pragma and
+ * needs -ffp-contract=off (the build passes it); clang honours the pragma (and fuses otherwise). */
+#if defined(__clang__)
+#pragma STDC FP_CONTRACT OFF
+#endif
+
 /* ---- elementary functions (inline: the same arithmetic wherever they are expanded) ---------- */
 
 /* sign(x) with sign(0) = 0 (and sign(NaN) = 0, as the Python comparisons give). */
