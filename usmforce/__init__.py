@@ -14,7 +14,7 @@ Everything else is in the subpackages, one per concern (docs/architecture.md): `
 `controllers` (what ships inside the FMUs), `fmi`, `ssp`, `cosim`, `reports`, `experiments`,
 `batch`, `studies`, `tuning`, `tools`; the command line is `usmforce --help`.
 """
-__version__ = "0.1.0"
+from usmforce.version import __version__  # noqa: E402
 
 __all__ = ["simulate", "prepare", "load_scenario", "run_suite", "SimulationResult", "Scenario", "ScenarioError",
            "RunError", "UsmforceError", "__version__"]

@@ -211,7 +211,7 @@ def _verbosity_options(parser, default):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from usmforce import __version__
+    from usmforce.version import __version__
     parser = argparse.ArgumentParser(prog="usmforce", description=__doc__ + " Exit codes: 0 ok, 1 a check found a "
                                      "problem, 2 usage or input error, 3 a run failed, 4 internal error.")
     parser.add_argument("--version", action="version", version=f"usmforce {__version__}")

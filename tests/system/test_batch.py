@@ -138,7 +138,8 @@ def test_a_failing_run_is_recorded_and_the_others_finish(tmp_path, capsys):
 
 
 def test_tuning_improves_on_the_starting_gains_and_the_fmus_agree(tmp_path):
-    from usmforce.tuning.tune import BOUNDS, tune
+    from usmforce.tuning.space import BOUNDS
+    from usmforce.tuning.tune import tune
     base = _short_base(tmp_path, stop=1.5)
     train = tmp_path / "train.toml"
     # start from PIDC's design values (its table holds tuned values; tuning must improve on a start)

@@ -17,7 +17,7 @@ from usmforce.plant.stage import static_position
 from usmforce.studies import robust
 from usmforce.batch.tasks import core_spec, simulate_spec
 from usmforce.experiments.scenario import ScenarioError, load, resolve
-from usmforce.tuning.tune import FAIL_STEP, OVERSHOOT_CAP, case_failure, task_objective
+from usmforce.tuning.objective import FAIL_STEP, OVERSHOOT_CAP, case_failure, task_objective
 
 
 def _metrics(e_true=1e-3, sat_tail=0.0, peak=0.15, contact=None):
@@ -147,8 +147,8 @@ def test_every_law_recovers_from_a_bad_sample_with_its_default_gains(law, mode):
 
 # -- the tuner's robust objective --------------------------------------------------------------------
 def test_the_robust_objective_counts_failures_and_takes_the_worst_case_of_the_rest():
-    from usmforce.tuning.tune import _training
-    _, specs, is_robust, _ = _training("FPI", None, None, None)
+    from usmforce.tuning.tune import training_runs
+    _, specs, is_robust, _ = training_runs("FPI", None, None, None)
     assert is_robust and len(specs) > 5
     nominal_fpi = {"K_P": 456.80640588394107, "K_I": 27859.979622932187}  # scenarios/tuned/nominal/FPI.ssv
     picked = [s for s in specs if s[0] in ("gs/gauss-seidel", "jacobi/jacobi", "jacobi_approach/jacobi")]
@@ -178,7 +178,7 @@ def test_a_contact_overshoot_above_the_cap_fails_the_robust_objective():
 
 
 def test_robust_tuning_on_a_tiny_budget_never_ends_worse_than_its_start(tmp_path):
-    from usmforce.tuning.tune import _training, tune
+    from usmforce.tuning.tune import training_runs, tune
     cases = tmp_path / "train.toml"
     cases.write_text(f'base = "{resolve("training/scurve_0.75Hz")}"\norders = ["gauss-seidel"]\n'
                      '[[case]]\nid = "gs"\nstop_time = 1.5\nmetrics_window = [0.5, 1.5]\n'
@@ -187,7 +187,7 @@ def test_robust_tuning_on_a_tiny_budget_never_ends_worse_than_its_start(tmp_path
              echo=lambda *a: None, work_dir=tmp_path, start_set="FPI_design")
     assert r.evaluations == 10 and r.best_objective <= r.start_objective
     # the objective written for the best gains, recomputed from the two runs
-    _, specs, _, _ = _training("FPI", None, cases, None)
+    _, specs, _, _ = training_runs("FPI", None, cases, None)
     scores = []
     for _, spec in specs:
         _, m = simulate_spec(spec, r.best_gains)

@@ -113,7 +113,7 @@ def git_state() -> dict | None:
 
 
 def versions() -> dict:
-    from usmforce import __version__
+    from usmforce.version import __version__
     out = {"usmforce": __version__, "python": platform.python_version(), "platform": platform.platform()}
     for mod in ("fmpy", "pythonfmu", "numpy"):
         m = sys.modules.get(mod)

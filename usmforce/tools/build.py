@@ -142,7 +142,7 @@ def _model_description(data: bytes, version: str, stamp: str) -> bytes:
 
 def _fix_fmu_binaries(fmu: Path, model: str) -> None:
     """Rewrite the FMU archive: its linux64 binary fixed, reproducible (see ZIP_DATE, content_guid)."""
-    from usmforce import __version__
+    from usmforce.version import __version__
     name = f"binaries/linux64/{model}.so"
     with zipfile.ZipFile(fmu) as zf:
         items = {info.filename: (info, zf.read(info)) for info in zf.infolist() if not info.is_dir()}

@@ -83,205 +83,19 @@ its design values (`--start <LAW>_design`) with the same budget (docs/tuning.md)
 """
 from __future__ import annotations
 
-import hashlib
 import json
-import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from usmforce.batch.sweep import canonical
-from usmforce.batch.tasks import core_spec, simulate_spec
-from usmforce.batch.executors import executor
 from usmforce import paths
+from usmforce.batch.executors import executor
+from usmforce.batch.tasks import core_spec
 from usmforce.experiments.scenario import ScenarioError
-
-PENALTY = 1.0  # N, objective of a failed or diverged run (10x the S-curve amplitude)
-OVERSHOOT_CAP = 0.025  # N, robust objective: a contact overshoot above a quarter of the 0.1 N task fails
-FAIL_STEP = 0.1  # N per failing training run (robust): any failure costs more than every e_rms of a run that tracks
-
-BOUNDS = {
-    "BCITSMC": (("k_1", 1e-3, 0.3, "log"), ("k_2", 1e-3, 1.0, "log"), ("rho", 0.1, 0.98, "lin"),
-                ("xi_1", 10.0, 1000.0, "log"), ("xi_2", 10.0, 1000.0, "log"),
-                ("lambda_1", 25.0, 25000.0, "log"), ("lambda_2", 25.0, 25000.0, "log"),
-                ("gamma", 10.0, 1e5, "log"), ("K_s_max", 1.0, 100.0, "log")),
-    "ITSMC": (("k_1", 1e-3, 0.1, "log"), ("k_2", 1e-3, 1.0, "log"), ("rho", 0.1, 0.98, "lin"),
-              ("Lambda", 0.0, 200.0, "lin"), ("gamma", 1.0, 1e4, "log"), ("K_s_max", 0.03, 1.0, "log")),
-    "SMCC": (("k_s", 0.5, 50.0, "log"), ("d", 1e-3, 0.2, "log"), ("alpha", 0.1, 80.0, "log")),
-    "PIDC": (("K_P", 2e3, 2e5, "log"), ("K_I", 2e4, 2e6, "log"), ("K_D", 5.0, 1500.0, "log")),
-}
-
-
-def _law_module(law: str):
-    import importlib
-    from usmforce.controllers import LAWS
-    if law not in LAWS:
-        raise ScenarioError(f"unknown controller {law!r}; registered: {', '.join(LAWS)}")
-    return importlib.import_module(LAWS[law].__module__)
-
-
-def law_table(law: str):
-    return _law_module(law).PARAMETERS
-
-
-def bounds_for(law: str) -> tuple:
-    """The search bounds: the table above for the paper's laws; any other law (e.g. one written
-    with `usmforce new-controller`) declares `TUNE_BOUNDS` in its module, same format."""
-    if law in BOUNDS:
-        return BOUNDS[law]
-    found = getattr(_law_module(law), "TUNE_BOUNDS", None)
-    if not found:
-        raise ScenarioError(f"controller {law!r} has no search bounds: add TUNE_BOUNDS = ((name, lo, hi, "
-                            f"'log'|'lin'), ...) to its module (see usmforce.tuning.tune)")
-    return tuple(found)
-
-
-def check_bounds(law: str) -> None:
-    """Each bound must be admissible for the law's table (raises ScenarioError)."""
-    table = {v.name: v for v in law_table(law)}
-    for name, lo, hi, scale in bounds_for(law):
-        if name not in table:
-            raise ScenarioError(f"usmforce.tune.BOUNDS[{law!r}]: {law} has no parameter {name!r}")
-        for b in (lo, hi):
-            msg = table[name].check(b)
-            if msg:
-                raise ScenarioError(f"usmforce.tune.BOUNDS[{law!r}] {name}: bound {b!r} not admissible: {msg}")
-        if not lo < hi or (scale == "log" and lo <= 0):
-            raise ScenarioError(f"usmforce.tune.BOUNDS[{law!r}] {name}: need 0 < lo < hi for log scale, lo < hi")
-
-
-def population(budget: int) -> tuple:
-    """(P, G): members and generations for a budget of N simulations: P (G + 1) <= N."""
-    if isinstance(budget, bool) or not isinstance(budget, int) or budget < 10:
-        raise ScenarioError(f"--budget {budget!r}: need a whole number of simulations >= 10")
-    p = max(5, min(20, budget // 5))
-    return p, budget // p - 1
-
-
-# -- the objective, in the workers -----------------------------------------------------------------
-def case_failure(m: dict) -> str | None:
-    """Why a completed training run fails the robust objective (None: it does not)."""
-    from usmforce.studies.robust import F_RUNAWAY, SAT_TAIL
-    lim = m["limits"]
-    if lim["f_true_peak"] > F_RUNAWAY:
-        return f"true force {lim['f_true_peak']:.3g} N beyond {F_RUNAWAY} N"
-    if lim["sat_fraction_tail"] > SAT_TAIL:
-        return f"limit cycle: {lim['sat_fraction_tail']:.0%} of the last {lim['tail_s']:g} s at the limit"
-    c = m.get("contact")
-    if c is not None and (c.get("overshoot") is None or c["overshoot"] > OVERSHOOT_CAP):
-        return f"contact overshoot {c.get('overshoot')} N above the cap {OVERSHOOT_CAP} N"
-    return None
-
-
-def task_objective(payload, key: str, specs: list, gains: dict, robust: bool = False) -> dict:
-    """Objective of one gain set over [(case id, core spec)]: nominal, the single run's e_rms
-    (PENALTY if it fails); robust, FAIL_STEP per failing run plus the worst e_rms of the others."""
-    t0 = time.perf_counter()
-    cases, failures, worst, e_max = {}, {}, 0.0, None
-    for cid, spec in specs:
-        try:
-            _, m = simulate_spec(spec, gains)
-        except Exception as exc:  # rejected gains, divergence, non-finite metrics
-            failures[cid] = f"{type(exc).__name__}: {exc}"
-            if not robust:
-                break
-            continue
-        e = m["measured"]["e_rms"]
-        cases[cid] = e
-        why = case_failure(m) if robust else None
-        if why is not None:
-            failures[cid] = why
-        elif e >= worst:
-            worst, e_max = e, m["measured"]["e_max"]
-    error = "; ".join(f"{c}: {w}" for c, w in failures.items()) or None
-    if not robust:
-        objective = PENALTY if failures else worst
-    else:
-        objective = FAIL_STEP * len(failures) + worst
-    return {"objective": objective, "e_rms": None if failures else worst, "e_max": None if failures else e_max,
-            "error": error, "failed": len(failures), "cases": cases, "wall_s": time.perf_counter() - t0}
-
-
-class Evaluator:
-    """Maps search vectors to gains, evaluates populations in parallel, caches every result."""
-
-    def __init__(self, law, spec, ex, cache: Path, echo=print, robust: bool = False):
-        self.law, self.spec, self.ex, self.cache, self.echo, self.robust = law, spec, ex, cache, echo, robust
-        self.bounds = bounds_for(law)
-        self.names = [b[0] for b in self.bounds]
-        self.spec_digest = hashlib.sha256(canonical({"specs": spec, "robust": robust}).encode()).hexdigest()
-        self.known = {}
-        if cache.is_file():
-            for line in cache.read_text().splitlines():
-                try:
-                    rec = json.loads(line)
-                except json.JSONDecodeError:  # a line cut by a kill
-                    continue
-                self.known[rec["key"]] = rec
-        self.log = []          # every evaluation the optimiser asked for, in order
-        self.reused = 0
-        self.anchors = []      # (search vector, gains) of the starting points
-        self.t0 = time.perf_counter()
-
-    def search_bounds(self):
-        return [(math.log10(lo), math.log10(hi)) if s == "log" else (lo, hi) for _, lo, hi, s in self.bounds]
-
-    def to_gains(self, x) -> dict:
-        for ax, gains in self.anchors:
-            if np.allclose(np.asarray(x, float), ax, rtol=0.0, atol=1e-12):
-                return dict(gains)  # a starting point's gains exactly (no log/exp round trip)
-        out = {}
-        for (name, lo, hi, s), v in zip(self.bounds, x):
-            g = 10.0 ** float(v) if s == "log" else float(v)
-            out[name] = min(max(g, lo), hi)
-        return out
-
-    def to_x(self, gains: dict) -> np.ndarray:
-        return np.array([math.log10(gains[n]) if s == "log" else gains[n] for n, _, _, s in self.bounds])
-
-    def _key(self, gains):
-        return hashlib.sha256(f"{self.spec_digest}:{canonical(gains)}".encode()).hexdigest()[:20]
-
-    def evaluate(self, gain_sets: list) -> list:
-        keys = [self._key(g) for g in gain_sets]
-        todo = {}
-        for k, g in zip(keys, gain_sets):
-            if k not in self.known and k not in todo:
-                todo[k] = g
-        self.reused += sum(1 for k in keys if k in self.known)
-        if todo:
-            with open(self.cache, "a") as fh:
-                for k, res, err in self.ex.imap(task_objective, [(k, (k, self.spec, g, self.robust))
-                                                                 for k, g in todo.items()]):
-                    if err is not None:
-                        res = {"objective": PENALTY, "e_rms": None, "e_max": None, "error": err}
-                    rec = {"key": k, "gains": todo[k], **res}
-                    self.known[k] = rec
-                    fh.write(json.dumps(rec) + "\n")
-                    fh.flush()
-        out = []
-        for k in keys:
-            rec = self.known[k]
-            self.log.append(rec)
-            out.append(rec["objective"])
-        return out
-
-    def map(self, func, xs):
-        """The map-like scipy's differential_evolution calls for a population (func unused:
-        the population is evaluated by the batch engine, with the same objective)."""
-        values = self.evaluate([self.to_gains(x) for x in xs])
-        best = min(r["objective"] for r in self.log)
-        el = time.perf_counter() - self.t0
-        self.echo(f"  {len(self.log)} evaluations, best {'worst-case ' if self.robust else ''}e_rms {best:.6f} N, "
-                  f"{len(self.log) / el:.1f} evaluations/s"
-                  + (f" ({self.reused} from the cache)" if self.reused else ""))
-        return values
-
-    def __call__(self, x):  # pragma: no cover - only used without workers
-        return self.evaluate([self.to_gains(x)])[0]
-
+from usmforce.tuning.objective import FAIL_STEP, OVERSHOOT_CAP, PENALTY, Evaluator
+from usmforce.tuning.space import bounds_for, check_bounds, law_table, population
 
 @dataclass
 class TuneResult:
@@ -296,7 +110,7 @@ class TuneResult:
     summary: dict
 
 
-def _write_ssv(law: str, gains: dict, path: Path) -> None:
+def write_ssv(law: str, gains: dict, path: Path) -> None:
     from lxml import etree
     from usmforce.ssp.write import ssv_tree
     tree = ssv_tree(f"{law}_tuned", law_table(law), only=gains)
@@ -306,7 +120,7 @@ def _write_ssv(law: str, gains: dict, path: Path) -> None:
     tmp.replace(path)
 
 
-def _training(law: str, scenario, cases, start_set):
+def training_runs(law: str, scenario, cases, start_set):
     """(scenario for the FMU check, [(case id, core spec)], robust?, label of the training set)."""
     from usmforce.experiments.scenario import load, resolve
     start = {"parameter_sets": {"controller": [start_set]}} if start_set is not None else {}
@@ -337,7 +151,7 @@ def _training(law: str, scenario, cases, start_set):
     return sc, [("nominal", core_spec(sc))], False, sc_path
 
 
-def _set_gains(law: str, name: str, fallback: dict) -> dict:
+def start_gains(law: str, name: str, fallback: dict) -> dict:
     """The searched gains of a controller parameter set (.ssv path or resources name), clipped into
     the bounds; gains it does not set keep `fallback`'s values."""
     from usmforce.ssp.read import read_ssv
@@ -362,7 +176,7 @@ def tune(law: str, scenario: str | None = None, budget: int = 300, out=None, wor
     check_bounds(law)
     p, g = population(budget)
     starts = [start_set] if isinstance(start_set, str) or start_set is None else list(start_set)
-    sc, specs, robust, sc_path = _training(law, scenario, cases, starts[0])
+    sc, specs, robust, sc_path = training_runs(law, scenario, cases, starts[0])
     spec = specs[0][1]
     if len(starts) > p:
         raise ScenarioError(f"--start: {len(starts)} starting sets, but the population has only {p} members")
@@ -394,7 +208,7 @@ def tune(law: str, scenario: str | None = None, budget: int = 300, out=None, wor
         init[0] = ev.to_x(start_in)
         ev.anchors = [(init[0].copy(), start_in)]
         for i, extra in enumerate(starts[1:], 1):
-            gains = _set_gains(law, extra, start_in)
+            gains = start_gains(law, extra, start_in)
             init[i] = ev.to_x(gains)
             ev.anchors.append((init[i].copy(), gains))
         res = differential_evolution(ev, lo_hi, init=init, maxiter=g, tol=0.0, atol=0.0, polish=False,
@@ -410,7 +224,7 @@ def tune(law: str, scenario: str | None = None, budget: int = 300, out=None, wor
     best = best_rec["gains"]
     if ev.to_gains(res.x) != best and res.fun < best_rec["objective"]:  # pragma: no cover - defensive
         best = ev.to_gains(res.x)
-    _write_ssv(law, best, out)
+    write_ssv(law, best, out)
     summary = {
         "law": law, ("cases" if robust else "scenario"): str(sc_path),
         "objective": ("robust: worst case of the measured e_rms [N] over the training runs that pass; each failing run "
@@ -430,7 +244,7 @@ def tune(law: str, scenario: str | None = None, budget: int = 300, out=None, wor
     }
     fmu_e = None
     if check_fmu:
-        fmu_e = _check_with_fmus(sc, out, work_stem, echo)
+        fmu_e = check_with_fmus(sc, out, work_stem, echo)
         expect = best_rec["cases"][specs[0][0]] if best_rec.get("cases") else best_rec["objective"]
         summary["fmu_check"] = {"run": specs[0][0], "e_rms": fmu_e, "equal": fmu_e == expect,
                                 "folder": f"{work_stem}.check"}
@@ -443,7 +257,7 @@ def tune(law: str, scenario: str | None = None, budget: int = 300, out=None, wor
     return TuneResult(law, out, start, start_obj, best, best_rec["objective"], len(ev.log), fmu_e, summary)
 
 
-def _check_with_fmus(sc, ssv: Path, stem: Path, echo):
+def check_with_fmus(sc, ssv: Path, stem: Path, echo):
     """Re-run the tuned gains as a co-simulation of the FMUs, from the written .ssv."""
     from usmforce.experiments.run import RunError, run_scenario
     check = Path(f"{stem}.check")

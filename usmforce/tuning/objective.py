@@ -1,0 +1,147 @@
+"""The tuner's objective: one training run scored in a worker (`task_objective`), and the client-side
+`Evaluator` that runs a gain set over every training run and combines the scores (robust: FAIL_STEP
+per failing run plus the worst e_rms; nominal: the one run's e_rms)."""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from usmforce.batch.sweep import canonical
+from usmforce.batch.tasks import simulate_spec
+from usmforce.tuning.space import bounds_for
+
+PENALTY = 1.0  # N, objective of a failed or diverged run (10x the S-curve amplitude)
+
+
+OVERSHOOT_CAP = 0.025  # N, robust objective: a contact overshoot above a quarter of the 0.1 N task fails
+
+
+FAIL_STEP = 0.1  # N per failing training run (robust): any failure costs more than every e_rms of a run that tracks
+
+
+# -- the objective, in the workers -----------------------------------------------------------------
+def case_failure(m: dict) -> str | None:
+    """Why a completed training run fails the robust objective (None: it does not)."""
+    from usmforce.studies.robust import F_RUNAWAY, SAT_TAIL
+    lim = m["limits"]
+    if lim["f_true_peak"] > F_RUNAWAY:
+        return f"true force {lim['f_true_peak']:.3g} N beyond {F_RUNAWAY} N"
+    if lim["sat_fraction_tail"] > SAT_TAIL:
+        return f"limit cycle: {lim['sat_fraction_tail']:.0%} of the last {lim['tail_s']:g} s at the limit"
+    c = m.get("contact")
+    if c is not None and (c.get("overshoot") is None or c["overshoot"] > OVERSHOOT_CAP):
+        return f"contact overshoot {c.get('overshoot')} N above the cap {OVERSHOOT_CAP} N"
+    return None
+
+
+def task_objective(payload, key: str, specs: list, gains: dict, robust: bool = False) -> dict:
+    """Objective of one gain set over [(case id, core spec)]: nominal, the single run's e_rms
+    (PENALTY if it fails); robust, FAIL_STEP per failing run plus the worst e_rms of the others."""
+    t0 = time.perf_counter()
+    cases, failures, worst, e_max = {}, {}, 0.0, None
+    for cid, spec in specs:
+        try:
+            _, m = simulate_spec(spec, gains)
+        except Exception as exc:  # rejected gains, divergence, non-finite metrics
+            failures[cid] = f"{type(exc).__name__}: {exc}"
+            if not robust:
+                break
+            continue
+        e = m["measured"]["e_rms"]
+        cases[cid] = e
+        why = case_failure(m) if robust else None
+        if why is not None:
+            failures[cid] = why
+        elif e >= worst:
+            worst, e_max = e, m["measured"]["e_max"]
+    error = "; ".join(f"{c}: {w}" for c, w in failures.items()) or None
+    if not robust:
+        objective = PENALTY if failures else worst
+    else:
+        objective = FAIL_STEP * len(failures) + worst
+    return {"objective": objective, "e_rms": None if failures else worst, "e_max": None if failures else e_max,
+            "error": error, "failed": len(failures), "cases": cases, "wall_s": time.perf_counter() - t0}
+
+
+class Evaluator:
+    """Maps search vectors to gains, evaluates populations in parallel, caches every result."""
+
+    def __init__(self, law, spec, ex, cache: Path, echo=print, robust: bool = False):
+        self.law, self.spec, self.ex, self.cache, self.echo, self.robust = law, spec, ex, cache, echo, robust
+        self.bounds = bounds_for(law)
+        self.names = [b[0] for b in self.bounds]
+        self.spec_digest = hashlib.sha256(canonical({"specs": spec, "robust": robust}).encode()).hexdigest()
+        self.known = {}
+        if cache.is_file():
+            for line in cache.read_text().splitlines():
+                try:
+                    rec = json.loads(line)
+                except json.JSONDecodeError:  # a line cut by a kill
+                    continue
+                self.known[rec["key"]] = rec
+        self.log = []          # every evaluation the optimiser asked for, in order
+        self.reused = 0
+        self.anchors = []      # (search vector, gains) of the starting points
+        self.t0 = time.perf_counter()
+
+    def search_bounds(self):
+        return [(math.log10(lo), math.log10(hi)) if s == "log" else (lo, hi) for _, lo, hi, s in self.bounds]
+
+    def to_gains(self, x) -> dict:
+        for ax, gains in self.anchors:
+            if np.allclose(np.asarray(x, float), ax, rtol=0.0, atol=1e-12):
+                return dict(gains)  # a starting point's gains exactly (no log/exp round trip)
+        out = {}
+        for (name, lo, hi, s), v in zip(self.bounds, x):
+            g = 10.0 ** float(v) if s == "log" else float(v)
+            out[name] = min(max(g, lo), hi)
+        return out
+
+    def to_x(self, gains: dict) -> np.ndarray:
+        return np.array([math.log10(gains[n]) if s == "log" else gains[n] for n, _, _, s in self.bounds])
+
+    def _key(self, gains):
+        return hashlib.sha256(f"{self.spec_digest}:{canonical(gains)}".encode()).hexdigest()[:20]
+
+    def evaluate(self, gain_sets: list) -> list:
+        keys = [self._key(g) for g in gain_sets]
+        todo = {}
+        for k, g in zip(keys, gain_sets):
+            if k not in self.known and k not in todo:
+                todo[k] = g
+        self.reused += sum(1 for k in keys if k in self.known)
+        if todo:
+            with open(self.cache, "a") as fh:
+                for k, res, err in self.ex.imap(task_objective, [(k, (k, self.spec, g, self.robust))
+                                                                 for k, g in todo.items()]):
+                    if err is not None:
+                        res = {"objective": PENALTY, "e_rms": None, "e_max": None, "error": err}
+                    rec = {"key": k, "gains": todo[k], **res}
+                    self.known[k] = rec
+                    fh.write(json.dumps(rec) + "\n")
+                    fh.flush()
+        out = []
+        for k in keys:
+            rec = self.known[k]
+            self.log.append(rec)
+            out.append(rec["objective"])
+        return out
+
+    def map(self, func, xs):
+        """The map-like scipy's differential_evolution calls for a population (func unused:
+        the population is evaluated by the batch engine, with the same objective)."""
+        values = self.evaluate([self.to_gains(x) for x in xs])
+        best = min(r["objective"] for r in self.log)
+        el = time.perf_counter() - self.t0
+        self.echo(f"  {len(self.log)} evaluations, best {'worst-case ' if self.robust else ''}e_rms {best:.6f} N, "
+                  f"{len(self.log) / el:.1f} evaluations/s"
+                  + (f" ({self.reused} from the cache)" if self.reused else ""))
+        return values
+
+    def __call__(self, x):  # pragma: no cover - only used without workers
+        return self.evaluate([self.to_gains(x)])[0]
