@@ -6,9 +6,12 @@ a file that is not a zip archive, an archive without modelDescription.xml, or in
 
 `FmuInstance` extracts the FMU safely (no entry may leave the temporary folder), instantiates it
 with a logger that keeps the FMU's messages, sets start values by name, initialises, and gives
-preallocated ctypes arrays for the per-step calls (`fmi2SetReal`, `fmi2DoStep`, `fmi2GetReal`
-called directly, without FMPy's per-call array building). Every failure raises `FmuError`
-naming the FMU instance, the call, the time and the FMU's own last messages. `free()` always
+the per-step calls as `StepCalls` (`lean_calls`): fmi2SetReal, fmi2DoStep and fmi2GetReal as
+function pointers without argtypes, each bound once to exact ctypes arguments (the component as
+c_void_p, value-reference and value arrays, c_size_t counts, the step size and a shared clock as
+c_double), so a call converts nothing (ctypes' argtypes checks cost more than a native FMU's whole
+call). Every failure raises `FmuError` naming the FMU instance, the call, the time and the FMU's
+own last messages. `free()` always
 releases the instance and removes the temporary folder; use it as a context manager.
 
 After a call returned fmi2Error, FMI 2.0 (section 2.1.3) allows only fmi2FreeInstance or fmi2Reset:
@@ -19,12 +22,15 @@ Python objects a second time if fmi2FreeInstance follows, which crashes the host
 """
 from __future__ import annotations
 
+import ctypes
 import logging
 import re
 import shutil
 import tempfile
 import zipfile
 from pathlib import Path, PurePosixPath
+
+from functools import partial
 
 from fmpy import read_model_description
 
@@ -112,6 +118,40 @@ def read_description(path):
 
 
 _FMU_LOG = logging.getLogger("usmforce.fmi.fmu")
+
+#: an FMI function returning fmi2Status, called without argtypes: ctypes passes ctypes instances
+#: as they are (arrays by address) and converts nothing, so every argument must have its exact C type
+_BARE = ctypes.CFUNCTYPE(ctypes.c_int)
+_TRUE = ctypes.c_int(1)   # fmi2Boolean fmi2True (noSetFMUStatePriorToCurrentPoint)
+
+
+class StepCalls:
+    """fmi2SetReal (inputs), fmi2DoStep and fmi2GetReal (outputs) of one instance, each a partial
+    of a bare function pointer with its exact ctypes arguments bound once: calling one returns the
+    fmi2Status as an int and converts nothing. The caller checks every status (FmuInstance.step_failed
+    names the FMU, the call and the time). Valid until the instance is freed.
+
+    inp / out: the fmi2Real arrays the calls read and write, in the order of `inputs` / `outputs`;
+    inp_view / out_view: memoryviews of the same memory (format 'd'), faster to index from Python;
+    set_inputs / get_outputs: None when there are no inputs / outputs.
+    """
+    __slots__ = ("inputs", "outputs", "inp", "out", "inp_view", "out_view", "set_inputs", "do_step",
+                 "get_outputs")
+
+    def __init__(self, inst: "FmuInstance", inputs: list, outputs: list, clock, step: float):
+        f = inst._fmu._functions
+        component = ctypes.c_void_p(inst._fmu.component)
+        set_real, do_step, get_real = (_BARE(ctypes.cast(f[n], ctypes.c_void_p).value)
+                                       for n in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal"))
+        self.inputs, self.outputs = inputs, outputs
+        self.inp, self.out = (fmi2Real * len(inputs))(), (fmi2Real * len(outputs))()
+        self.inp_view = memoryview(self.inp).cast("B").cast("d")
+        self.out_view = memoryview(self.out).cast("B").cast("d")
+        self.set_inputs = partial(set_real, component, inst.real_refs(inputs), ctypes.c_size_t(len(inputs)),
+                                  self.inp) if inputs else None
+        self.get_outputs = partial(get_real, component, inst.real_refs(outputs), ctypes.c_size_t(len(outputs)),
+                                   self.out) if outputs else None
+        self.do_step = partial(do_step, component, clock, fmi2Real(step), _TRUE)
 
 
 class FmuInstance:
@@ -262,6 +302,13 @@ class FmuInstance:
     def step_functions(self):
         """(component, fmi2DoStep, fmi2SetReal, fmi2GetReal): raw ctypes functions for the master loop."""
         return self._c, self._do_step, self._set_real, self._get_real
+
+    def lean_calls(self, inputs, outputs, clock: ctypes.c_double, step: float) -> "StepCalls":
+        """The per-step calls with every argument bound (see StepCalls); `clock` holds the
+        communication point each fmi2DoStep starts from (set clock.value before the call)."""
+        if type(clock) is not fmi2Real:
+            raise TypeError(f"clock must be a {fmi2Real.__name__} (the exact type fmi2DoStep takes)")
+        return StepCalls(self, list(inputs), list(outputs), clock, step)
 
     def step_failed(self, status: int, t: float, call: str = "fmi2DoStep") -> FmuError:
         self.fatal |= status == 4
