@@ -1,0 +1,649 @@
+"""The native (C99) FMUs against the pythonfmu FMUs, bit for bit (issue 15; docs/native.md).
+
+Both flavours run side by side through FMPy on the same inputs; every output is compared at every
+step as IEEE-754 bit patterns (no tolerance), and a mismatch names the variable and the step:
+- (a) the paper loop (ForceReference -> each law -> USMPlant, Gauss-Seidel as the native C host
+  runs it) over one S-curve period, and random excitation of every model on its own (plant with
+  every effect on and off, several seeds, sub-stepping, variable step sizes; reference shapes;
+  controllers through saturation); the outputs read in Initialization Mode too;
+- (b) invalid parameters, inputs and steps: the native FMU returns fmi2Error (the pythonfmu one
+  fmi2Fatal) and logs the same message;
+- (c) a run restored from a saved, serialised and deserialised FMU state (in the same and in a
+  fresh instance) continues bit for bit;
+- (d) fmpy's validate_fmu finds no problem; the modelDescription has the pythonfmu FMU's model,
+  variables, units and structure; the shipped sources compile on their own into an equal binary;
+- (e) the native FMUs run in the C host tests/native/fmi_host.c with no Python in its process
+  (no --libpython, an empty environment) and give the same rows.
+The native FMUs are built here (usmforce.tools.native_build) into a temporary folder; the pythonfmu
+FMUs are the built fmus/*.fmu (`usmforce build`).
+"""
+from __future__ import annotations
+
+import ctypes
+import math
+import random
+import shutil
+import subprocess
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import read_model_description
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Integer, fmi2Real,
+                       fmi2ValueReference)
+from fmpy.validation import validate_fmu
+
+ROOT = Path(__file__).resolve().parents[2]
+PY_FMUS = ROOT / "fmus"
+HOST_SRC = Path(__file__).resolve().parent / "fmi_host.c"
+H = 1e-3
+OK, ERROR, FATAL = 0, 3, 4
+STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
+
+_LIBC = ctypes.CDLL(None)
+_LIBC.calloc.restype = ctypes.c_void_p
+_LIBC.calloc.argtypes = [ctypes.c_size_t, ctypes.c_size_t]
+_LIBC.free.argtypes = [ctypes.c_void_p]
+_KEEP = []   # pythonfmu instances after fmi2Fatal: no further FMI call, never unloaded
+
+
+def laws() -> list[str]:
+    from usmforce.controllers import LAWS
+    return list(LAWS)
+
+
+MODELS = ["USMPlant", "ForceReference"] + laws()
+
+
+# ---- fixtures ------------------------------------------------------------------------------------
+@pytest.fixture(scope="session")
+def native(tmp_path_factory) -> dict:
+    """Every native FMU, built into a temporary folder: model -> path."""
+    if shutil.which("gcc") is None:
+        pytest.skip("gcc not found: the native FMUs cannot be built")
+    from usmforce.tools.native_build import build_native
+    built = {p.stem: p for p in build_native(tmp_path_factory.mktemp("native_fmus"))}
+    missing = [m for m in MODELS if m not in built]
+    assert not missing, f"native_build built no FMU for {missing} (C core missing in controller_fmu/c/?)"
+    return built
+
+
+def python_fmu(model: str) -> Path:
+    path = PY_FMUS / f"{model}.fmu"
+    if not path.is_file():
+        pytest.fail(f"{path} missing: run `usmforce build` (make test does)")
+    return path
+
+
+@pytest.fixture(scope="session")
+def host(tmp_path_factory) -> Path:
+    exe = tmp_path_factory.mktemp("host") / "fmi_host"
+    proc = subprocess.run(["gcc", "-std=c99", "-O2", "-Wall", "-Wextra", "-o", str(exe), str(HOST_SRC), "-ldl"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, f"compiling {HOST_SRC.name} failed:\n{proc.stderr}"
+    return exe
+
+
+@pytest.fixture()
+def unzip_dir(tmp_path):
+    counter = iter(range(10 ** 6))
+    return lambda: tmp_path / f"fmu{next(counter)}"
+
+
+# ---- one FMU through FMPy, raw calls (the FMU's own status, no wrapper in between) ----------------
+class Fmu:
+    def __init__(self, path: Path, where: Path, name: str = "dut"):
+        with zipfile.ZipFile(path) as zf:
+            zf.extractall(where)
+        self.path = path
+        self.md = read_model_description(str(where / "modelDescription.xml"))
+        self.vars = {v.name: v for v in self.md.modelVariables}
+        self.messages: list[tuple[str, str]] = []
+        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=str(where),
+                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(self._log)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(_LIBC.calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(_LIBC.free)
+        self._cb = cb
+        self.fmu.instantiate(callbacks=cb, loggingOn=True)
+        self.c = self.fmu.component
+        f = self.fmu._functions
+        self._set_real, self._get_real, self._set_int = f["fmi2SetReal"], f["fmi2GetReal"], f["fmi2SetInteger"]
+        self._do_step = f["fmi2DoStep"]
+        self._f = f
+        self.fatal = False
+
+    def _log(self, env, instance, status, category, message):
+        self.messages.append((STATUS[status], message.decode() if message else ""))
+
+    def errors(self) -> list[str]:
+        return [m for s, m in self.messages if s in ("error", "fatal") and "Fatal py exception" not in m]
+
+    def vr(self, names):
+        return (fmi2ValueReference * len(names))(*[self.vars[n].valueReference for n in names])
+
+    def set(self, name: str, value) -> int:
+        v = self.vars[name]
+        if v.type == "Integer":
+            s = self._set_int(self.c, self.vr([name]), 1, (fmi2Integer * 1)(int(value)))
+        else:
+            s = self._set_real(self.c, self.vr([name]), 1, (fmi2Real * 1)(float(value)))
+        self.fatal |= s == FATAL
+        return s
+
+    def set_all(self, values: dict) -> None:
+        for n, v in values.items():
+            assert self.set(n, v) == OK, (self.path.name, n, v, self.messages)
+
+    def get(self, names) -> list:
+        buf = (fmi2Real * len(names))()
+        s = self._get_real(self.c, self.vr(names), len(names), buf)
+        self.fatal |= s == FATAL
+        assert s == OK, (self.path.name, names, self.messages)
+        return list(buf)
+
+    def call(self, name: str, *args) -> int:
+        s = self._f[name](self.c, *args)
+        self.fatal |= s == FATAL
+        return s
+
+    def enter_init(self, t0: float = 0.0) -> None:
+        assert self.call("fmi2SetupExperiment", 0, 0.0, t0, 0, 0.0) == OK
+        assert self.call("fmi2EnterInitializationMode") == OK
+
+    def step(self, t: float, h: float) -> int:
+        s = self._do_step(self.c, t, h, 1)
+        self.fatal |= s == FATAL
+        return s
+
+    def free(self) -> None:
+        if self.fatal:
+            _KEEP.append(self)
+            return
+        self.call("fmi2Terminate")
+        self._f["fmi2FreeInstance"](self.c)
+        self.fmu.freeLibrary()
+
+
+def outputs(md) -> list[str]:
+    return [v.name for v in md.modelVariables if v.causality == "output"]
+
+
+def inputs(md) -> list[str]:
+    return [v.name for v in md.modelVariables if v.causality == "input"]
+
+
+def assert_bits_equal(what: str, names, py_rows, c_rows, times=None) -> None:
+    """Every value equal as a bit pattern; else name the first differing variable and step."""
+    a = np.asarray(py_rows, dtype=np.float64)
+    b = np.asarray(c_rows, dtype=np.float64)
+    assert a.shape == b.shape, f"{what}: {a.shape} rows x columns (pythonfmu) vs {b.shape} (native)"
+    diff = a.view(np.uint64) != b.view(np.uint64)
+    if diff.any():
+        k, j = (int(i) for i in np.argwhere(diff)[0])
+        when = "" if times is None else f" (t = {times[k]!r} s)"
+        pytest.fail(f"{what}: {names[j]} differs first at step {k}{when}: pythonfmu {a[k, j]!r}, native {b[k, j]!r} "
+                    f"({int(diff.sum())} values differ)")
+
+
+# ---- Gauss-Seidel loop, exactly as tests/native/fmi_host.c runs it --------------------------------
+def gauss_seidel(fmus: list, links: list[dict], series: list[dict], steps: int, h, t0: float = 0.0):
+    """fmus in order; links[i]: input -> (j, output of FMU j); series[i]: input -> values per step.
+    h: a float or one step size per step. Row 0 after initialisation, row k+1 after step k."""
+    outs = [outputs(f.md) for f in fmus]
+    latest = [f.get(o) for f, o in zip(fmus, outs)]
+    rows = [sum(latest, [])]
+    hs = [h] * steps if isinstance(h, float) else list(h)
+    t = t0
+    for k in range(steps):
+        tk = t0 + k * h if isinstance(h, float) else t
+        for i, f in enumerate(fmus):
+            for name, (j, src) in links[i].items():
+                assert f.set(name, latest[j][outs[j].index(src)]) == OK, f.messages
+            for name, values in series[i].items():
+                assert f.set(name, values[k]) == OK, f.messages
+            status = f.step(tk, hs[k])
+            assert status == OK, f"{f.path.name} step {k}: status {status}: {f.messages[-3:]}"
+            latest[i] = f.get(outs[i])
+        rows.append(sum(latest, []))
+        t = tk + hs[k]
+    return [f"{fmus[i].md.modelName}.{o}" for i in range(len(fmus)) for o in outs[i]], rows
+
+
+def open_pair(model: str, native: dict, unzip_dir, name: str = "dut"):
+    return Fmu(python_fmu(model), unzip_dir(), name), Fmu(native[model], unzip_dir(), name)
+
+
+# ---- (a) the paper loop ----------------------------------------------------------------------------
+PAPER_STEPS = 2000   # one period of the 0.5 Hz S-curve at h = 1 ms
+
+
+def paper_loop(law: str, paths: dict, unzip_dir, steps: int):
+    fmus = [Fmu(paths[law], unzip_dir(), "controller"), Fmu(paths["USMPlant"], unzip_dir(), "plant"),
+            Fmu(paths["ForceReference"], unzip_dir(), "reference")]
+    for f in fmus:
+        f.enter_init(0.0)
+        assert f.call("fmi2ExitInitializationMode") == OK, f.messages
+    links = [{"x": (1, "x"), "f": (1, "f"), "f_ref": (2, "f_ref")}, {"u": (0, "u")}, {}]
+    try:
+        return gauss_seidel(fmus, links, [{}, {}, {}], steps, H)
+    finally:
+        for f in fmus:
+            f.free()
+
+
+@pytest.mark.parametrize("law", laws())
+def test_paper_loop_is_bit_identical(law, native, unzip_dir):
+    py = {m: python_fmu(m) for m in (law, "USMPlant", "ForceReference")}
+    names, rows_py = paper_loop(law, py, unzip_dir, PAPER_STEPS)
+    _, rows_c = paper_loop(law, native, unzip_dir, PAPER_STEPS)
+    assert_bits_equal(f"paper loop {law}", names, rows_py, rows_c, [k * H for k in range(PAPER_STEPS + 1)])
+    u = np.asarray(rows_c)[:, names.index(f"{law}.u")]
+    assert np.ptp(u) > 0.1, f"{law}: the loop never moved u: not a test of the law"
+
+
+# ---- (a) random excitation, each model on its own ----------------------------------------------
+def run_single(f: Fmu, params: dict, series: dict, hs: list, t0: float = 0.0):
+    """Parameters set, outputs in Initialization Mode, after it, then after every step."""
+    f.set_all(params)
+    f.enter_init(t0)
+    names = outputs(f.md)
+    rows = [f.get(names)]                                # the preview (Initialization Mode)
+    assert f.call("fmi2ExitInitializationMode") == OK, f.messages
+    rows.append(f.get(names))
+    t = t0
+    for k, h in enumerate(hs):
+        for n, values in series.items():
+            assert f.set(n, values[k]) == OK, f.messages
+        status = f.step(t, h)
+        assert status == OK, f"{f.path.name} step {k}: status {status}: {f.messages[-3:]}"
+        rows.append(f.get(names))
+        t = t + h
+    return names, rows
+
+
+def held_random(rng: random.Random, n: int, lo: float, hi: float, hold=(1, 40)) -> list:
+    out = []
+    while len(out) < n:
+        out += [rng.uniform(lo, hi)] * rng.randint(*hold)
+    return out[:n]
+
+
+PLANT_CASES = {
+    "defaults": ({}, 0),
+    "seed7_h0.5ms_substeps": ({"seed": 7, "h_max": 1e-4, "f_d_max": 0.05, "f_d_fmax": 3.0}, 1),
+    "plain_rk4": ({"F_c": 0.0, "F_s": 0.0, "f_h_max": 0.0, "f_d_max": 0.0, "f_noise": 0.0, "adc_bits": 0,
+                   "x_resolution": 0.0}, 2),
+    "seed123456_strong_hysteresis": ({"seed": 123456, "f_h_max": 0.1, "x_h": 2e-6, "n": 2.0, "c_e": 3e3,
+                                      "adc_bits": 12, "f_noise": 5e-3}, 3),
+    "variable_steps": ({"seed": 99}, 4),
+}
+
+
+@pytest.mark.parametrize("case", list(PLANT_CASES))
+def test_plant_random_excitation_is_bit_identical(case, native, unzip_dir):
+    params, seed = PLANT_CASES[case]
+    rng = random.Random(seed)
+    n = 1500
+    hs = [H] * n if case != "variable_steps" else [rng.choice([1e-4, 3e-4, 1e-3, 2.5e-3]) for _ in range(n)]
+    u = held_random(rng, n, -1.0, 2.2)
+    runs = []
+    for path in (python_fmu("USMPlant"), native["USMPlant"]):
+        f = Fmu(path, unzip_dir())
+        try:
+            runs.append(run_single(f, params, {"u": u}, hs))
+        finally:
+            f.free()
+    (names, rows_py), (_, rows_c) = runs
+    assert_bits_equal(f"USMPlant {case}", names, rows_py, rows_c)
+    x = np.asarray(rows_c)[:, names.index("x_true")]
+    assert np.ptp(x) > 1e-5, "the stage never moved: not a test of the integrator"
+
+
+REFERENCE_CASES = {
+    "scurve_default": ({}, 0.0),
+    "scurve_1Hz_late_start_t0": ({"frequency": 1.0, "t_start": 0.3, "amplitude": -0.07}, 0.25),
+    "ramp": ({"shape": 2, "frequency": 2.0, "t_start": 0.1}, 0.0),
+    "step": ({"shape": 1, "t_start": 0.05}, 0.0),
+    "constant": ({"shape": 0, "preload": 0.2}, 0.0),
+}
+
+
+@pytest.mark.parametrize("case", list(REFERENCE_CASES))
+def test_reference_is_bit_identical(case, native, unzip_dir):
+    params, t0 = REFERENCE_CASES[case]
+    rng = random.Random(5)
+    hs = [rng.choice([1e-4, 7e-4, 1e-3, 3e-3]) for _ in range(1500)]
+    runs = []
+    for path in (python_fmu("ForceReference"), native["ForceReference"]):
+        f = Fmu(path, unzip_dir())
+        try:
+            runs.append(run_single(f, params, {}, hs, t0))
+        finally:
+            f.free()
+    (names, rows_py), (_, rows_c) = runs
+    assert_bits_equal(f"ForceReference {case}", names, rows_py, rows_c)
+
+
+@pytest.mark.parametrize("law", laws())
+def test_controller_random_excitation_is_bit_identical(law, native, unzip_dir):
+    rng = random.Random(law)
+    n = 1500
+    x0 = 3.7e-4
+    x, f, f_ref = [], [], []
+    xv = x0
+    for k in range(n):
+        xv += rng.gauss(0.0, 2e-6) + (3e-7 if rng.random() < 0.3 else 0.0)
+        x.append(round(xv / 3e-7) * 3e-7)
+        f.append(0.05 + 0.08 * math.sin(k * 7e-3) + rng.gauss(0.0, 2e-3) + (0.3 if 700 < k < 760 else 0.0))
+        f_ref.append(0.05 + 0.1 * (0.5 - 0.5 * math.cos(k * 3e-3)))
+    series = {"x": x, "f": f, "f_ref": f_ref}
+    hs = [H] * 1000 + [rng.choice([5e-4, 1e-3, 2e-3]) for _ in range(n - 1000)]
+    runs = []
+    for path in (python_fmu(law), native[law]):
+        fm = Fmu(path, unzip_dir())
+        try:
+            runs.append(run_single(fm, {}, series, hs))
+        finally:
+            fm.free()
+    (names, rows_py), (_, rows_c) = runs
+    assert_bits_equal(f"{law} random excitation", names, rows_py, rows_c)
+    u = np.asarray(rows_c)[:, 0]
+    assert np.ptp(u) > 1.0
+
+
+# ---- (b) invalid values: fmi2Error and the pythonfmu FMU's message ---------------------------------
+def bad_values(model: str) -> list:
+    """(parameter, value) pairs each violating the parameter's own range, one per kind."""
+    from usmforce.tools.native_build import specs
+    table = next(s.variables for s in specs(include_missing=True) if s.model == model)
+    params = [v for v in table if v.causality == "parameter"]
+    out = []
+    lo = next((v for v in params if v.lo is not None and v.type == "Real"), None)
+    if lo is not None:
+        out.append((lo.name, lo.lo if lo.lo_open else lo.lo - 1.5))
+    hi = next((v for v in params if v.hi is not None and v.type == "Real"), None)
+    if hi is not None:
+        out.append((hi.name, hi.hi * 2.0 + 0.25 if hi.hi else 0.125))
+    ints = [v for v in params if v.type == "Integer" and v.hi is not None]
+    if ints:
+        out.append((ints[0].name, int(ints[0].hi) + 1))
+    real = next(v for v in params if v.type == "Real")
+    out += [(real.name, math.nan), (real.name, -math.inf)]
+    return out
+
+
+BAD = [(m, name, value) for m in MODELS for name, value in bad_values(m)]
+
+
+@pytest.mark.parametrize("model,name,value", BAD, ids=[f"{m}.{n}={v!r}" for m, n, v in BAD])
+def test_invalid_parameter_gives_fmi2error_and_the_same_message(model, name, value, native, unzip_dir):
+    py, c = open_pair(model, native, unzip_dir)
+    try:
+        start = c.get([name])[0] if c.vars[name].type == "Real" else None
+        s_py, s_c = py.set(name, value), c.set(name, value)
+        assert s_py == FATAL, "pythonfmu 0.7.0 maps every exception to fmi2Fatal"
+        assert s_c == ERROR, f"native: {STATUS[s_c]}, wanted error: {c.messages}"
+        assert py.errors()[:1] == c.errors() and c.errors(), (py.messages, c.messages)
+        assert c.errors()[0].startswith("dut: invalid parameter: ")
+        if start is not None:
+            assert c.get([name])[0] == start, "the refused value was stored"
+        c.enter_init()                                        # the instance goes on with the old value
+        assert c.call("fmi2ExitInitializationMode") == OK, c.messages
+    finally:
+        py.free()
+        c.free()
+
+
+def cross_checks(model: str) -> list:
+    """Parameter sets each admissible value by value but refused by the model's validate()."""
+    if model == "USMPlant":
+        return [{"F_s": 0.01}, {"x0": 0.02}, {"x_min": 0.001, "x_max": -0.001}, {"F_c": 0.0}]
+    from usmforce.tools.native_build import specs
+    names = {v.name: v for v in next(s.variables for s in specs(include_missing=True) if s.model == model)}
+    out = []
+    if "K_s_min" in names and "K_s_max" in names:
+        out.append({"K_s_min": names["K_s_max"].start * 2.0 + 1.0})
+    if "c_i" in names and "m_i" in names:
+        out.append({"c_i": 5e-324, "m_i": 1e10})   # c_i / m_i underflows to 0 (check_common)
+    return out
+
+
+CROSS = [(m, values) for m in MODELS for values in cross_checks(m)]
+
+
+@pytest.mark.parametrize("model,values", CROSS, ids=[f"{m}-{'-'.join(v)}" for m, v in CROSS])
+def test_inconsistent_parameters_give_fmi2error_and_the_same_message(model, values, native, unzip_dir):
+    py, c = open_pair(model, native, unzip_dir)
+    try:
+        py.set_all(values)
+        c.set_all(values)
+        py.enter_init()
+        c.enter_init()
+        # the preview (an output read in Initialization Mode) fails first, in both
+        buf = (fmi2Real * 1)()
+        vr = c.vr(outputs(c.md)[:1])
+        s_py = py.call("fmi2GetReal", vr, 1, buf)
+        s_c = c.call("fmi2GetReal", vr, 1, buf)
+        assert (s_py, s_c) == (FATAL, ERROR), (py.messages, c.messages)
+        assert c.errors() and py.errors()[:1] == c.errors(), (py.messages, c.messages)
+        assert c.errors()[0].startswith("dut: invalid parameters: ")
+        assert c.call("fmi2ExitInitializationMode") == ERROR
+        assert c.errors()[-1] == c.errors()[0]
+    finally:
+        py.free()
+        c.free()
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_bad_input_and_bad_steps_give_fmi2error_and_the_same_message(model, native, unzip_dir):
+    """doStep before initialisation, a step size <= 0, a non-finite input, a step that raises."""
+    checks = []
+    for kind in ("before_init", "h0", "input", "raise"):
+        py, c = open_pair(model, native, unzip_dir)
+        try:
+            statuses = []
+            for f in (py, c):
+                if kind == "before_init":
+                    statuses.append(f.step(0.0, H))
+                    continue
+                f.enter_init()
+                assert f.call("fmi2ExitInitializationMode") == OK
+                if kind == "h0":
+                    statuses.append(f.step(0.0, -0.0))
+                elif kind == "input":
+                    ins = inputs(f.md)
+                    if not ins:
+                        statuses.append(None)
+                        continue
+                    statuses.append(f.set(ins[-1], math.inf))
+                elif kind == "raise":
+                    if model == "USMPlant":   # diverges: pushed off the stage travel
+                        f.set("u", -10.0)
+                        st = OK
+                        for k in range(200):
+                            st = f.step(k * H, H)
+                            if st != OK:
+                                break
+                        statuses.append(st)
+                    elif model == "ForceReference":   # math.fmod(inf, T): ValueError
+                        statuses.append(f.step(math.inf, H))
+                    else:                             # check_step: h = inf
+                        statuses.append(f.step(0.0, math.inf))
+            if statuses[1] is None:
+                continue
+            assert statuses == [FATAL, ERROR], (kind, statuses, py.messages, c.messages)
+            assert c.errors() and py.errors()[:1] == c.errors(), (kind, py.messages, c.messages)
+            checks.append(kind)
+        finally:
+            py.free()
+            c.free()
+    assert "h0" in checks and "raise" in checks
+
+
+# ---- (c) FMU state: save, serialise, deserialise, continue bit for bit ------------------------------
+def _state_bytes(f: Fmu) -> bytes:
+    st = f.fmu.getFMUstate()
+    data = bytes(f.fmu.serializeFMUstate(st))
+    f.fmu.freeFMUstate(st)
+    return data
+
+
+def _restore(f: Fmu, data: bytes) -> None:
+    st = f.fmu.deSerializeFMUstate(data)
+    f.fmu.setFMUstate(st)
+    f.fmu.freeFMUstate(st)
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_restored_state_continues_bit_for_bit(model, native, unzip_dir):
+    rng = random.Random(f"state-{model}")
+    n1, n2 = 400, 400
+    params = {"seed": 3, "f_d_max": 0.03} if model == "USMPlant" else {}
+    first = Fmu(native[model], unzip_dir())
+    second = Fmu(native[model], unzip_dir(), "other")
+    try:
+        first.set_all(params)
+        ins = inputs(first.md)
+        gen = {"u": lambda: rng.uniform(-0.5, 2.0), "x": lambda: 3.7e-4 + rng.gauss(0, 3e-6),
+               "f": lambda: 0.05 + rng.gauss(0, 0.01), "f_ref": lambda: 0.1 + rng.gauss(0, 0.01)}
+        series = {n: [gen[n]() for _ in range(n1 + n2)] for n in ins}
+        names = outputs(first.md)
+        first.enter_init()
+        assert first.call("fmi2ExitInitializationMode") == OK
+
+        def run(f, k0, k1):
+            rows = []
+            for k in range(k0, k1):
+                for n in ins:
+                    assert f.set(n, series[n][k]) == OK
+                assert f.step(k * H, H) == OK, f.messages
+                rows.append(f.get(names))
+            return rows
+
+        run(first, 0, n1)
+        saved = _state_bytes(first)
+        straight = run(first, n1, n1 + n2)
+        # the same instance, set back to the saved state
+        _restore(first, saved)
+        again = run(first, n1, n1 + n2)
+        # a fresh instance (no parameters set, never initialised), from the serialised bytes
+        _restore(second, saved)
+        fresh = run(second, n1, n1 + n2)
+        assert_bits_equal(f"{model} restored in the same instance", names, straight, again)
+        assert_bits_equal(f"{model} restored in a fresh instance", names, straight, fresh)
+        # the serialisation of a restored state is the saved one, byte for byte
+        assert _state_bytes(second) == _state_bytes(first)
+        assert len(saved) > 80
+        with pytest.raises(Exception):
+            _restore(second, saved[:40])       # a truncated state is refused (fmi2Error)
+        assert second.errors()[-1].startswith("other: fmi2DeSerializeFMUstate: ")
+    finally:
+        first.free()
+        second.free()
+
+
+# ---- (d) the model description and the sources ----------------------------------------------------
+@pytest.mark.parametrize("model", MODELS)
+def test_validates_and_has_the_pythonfmu_interface(model, native):
+    assert validate_fmu(str(native[model])) == []
+    c = read_model_description(str(native[model]))
+    p = read_model_description(str(python_fmu(model)))
+    assert (c.modelName, c.description, c.fmiVersion) == (p.modelName, p.description, p.fmiVersion)
+    assert c.coSimulation.modelIdentifier == p.coSimulation.modelIdentifier == model
+    assert c.coSimulation.needsExecutionTool is False
+    assert c.coSimulation.canGetAndSetFMUstate is True and c.coSimulation.canSerializeFMUstate is True
+    assert c.coSimulation.canHandleVariableCommunicationStepSize is True
+
+    def var(v):
+        return (v.name, v.valueReference, v.type, v.causality, v.variability, v.initial, v.start,
+                v.declaredType, v.unit, v.description)
+    assert [var(v) for v in c.modelVariables] == [var(v) for v in p.modelVariables]
+
+    def unit(u):
+        b = u.baseUnit
+        return (u.name, None if b is None else tuple(getattr(b, k) for k in ("kg", "m", "s", "A", "K", "mol", "cd",
+                                                                             "rad", "factor", "offset")))
+    assert [unit(u) for u in c.unitDefinitions] == [unit(u) for u in p.unitDefinitions]
+
+    def unknowns(lst):
+        return [(u.variable.name, [d.name for d in (u.dependencies or [])], u.dependenciesKind) for u in lst]
+    assert unknowns(c.outputs) == unknowns(p.outputs)
+    assert unknowns(c.initialUnknowns) == unknowns(p.initialUnknowns)
+    # the source files listed are the .c files shipped, all of them
+    with zipfile.ZipFile(native[model]) as zf:
+        shipped = sorted(n[len("sources/"):] for n in zf.namelist() if n.startswith("sources/") and n.endswith(".c"))
+        assert zf.namelist()[0] == "modelDescription.xml"
+        assert all(i.date_time == (1980, 1, 1, 0, 0, 0) for i in zf.infolist())
+    listed = c.buildConfigurations[0].sourceFileSets[0].sourceFiles
+    assert sorted(listed) == shipped and f"{model}_model.c" in listed
+
+
+def test_build_is_reproducible(native, tmp_path):
+    from usmforce.tools.native_build import build_native
+    again = build_native(tmp_path, only=["ForceReference"])
+    assert again[0].read_bytes() == native["ForceReference"].read_bytes()
+
+
+def test_shipped_sources_compile_into_an_equal_fmu(native, host, tmp_path):
+    """A tool with only the FMU: compile the listed sources/ with plain flags, run both binaries."""
+    where = tmp_path / "USMPlant"
+    with zipfile.ZipFile(native["USMPlant"]) as zf:
+        zf.extractall(where)
+    md = read_model_description(str(where / "modelDescription.xml"))
+    listed = md.buildConfigurations[0].sourceFileSets[0].sourceFiles
+    so = tmp_path / "rebuilt.so"
+    proc = subprocess.run(["gcc", "-std=c99", "-O2", "-fPIC", "-ffp-contract=off", "-shared", "-o", str(so),
+                           *[str(where / "sources" / s) for s in listed], "-lm"], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    shipped = where / "binaries" / "linux64" / "USMPlant.so"
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    out = ",".join(f"{n}={vr[n]}" for n in outputs(md))
+    u = tmp_path / "u.txt"
+    rng = random.Random(11)
+    u.write_text("".join(f"{x!r}\n" for x in held_random(rng, 500, -1.0, 2.0)))
+    runs = []
+    for binary in (shipped, so):
+        p = subprocess.run([str(host), "--steps", "500", "--h", "0.001", "--so", str(binary), "--resources",
+                            where.as_uri(), "--guid", md.guid, "--input", f"{vr['u']}@{u}", "--out", out],
+                           capture_output=True, text=True, env={})
+        assert p.returncode == 0, p.stderr
+        runs.append(p.stdout)
+    assert runs[0] == runs[1] and len(runs[0].splitlines()) == 502
+
+
+# ---- (e) the native C host, no Python in its process ----------------------------------------------
+def test_native_system_runs_in_the_c_host_without_python(native, host, tmp_path, unzip_dir):
+    law = "BCITSMC" if "BCITSMC" in native else laws()[0]
+    order = [law, "USMPlant", "ForceReference"]
+    args = ["--steps", str(PAPER_STEPS), "--h", "0.001"]
+    mds = []
+    for i, model in enumerate(order):
+        where = tmp_path / model
+        with zipfile.ZipFile(native[model]) as zf:
+            zf.extractall(where)
+        so = where / "binaries" / "linux64" / f"{model}.so"
+        assert b"libpython" not in so.read_bytes() and b"Py_Initialize" not in so.read_bytes()
+        md = read_model_description(str(where / "modelDescription.xml"))
+        mds.append(md)
+        vr = {v.name: v.valueReference for v in md.modelVariables}
+        args += ["--so", str(so), "--resources", (where / "resources").as_uri(), "--guid", md.guid,
+                 "--instance", ["controller", "plant", "reference"][i],
+                 "--out", ",".join(f"{n}={vr[n]}" for n in outputs(md))]
+        if i == 0:
+            args += ["--input", f"{vr['x']}<1.x", "--input", f"{vr['f']}<1.f", "--input", f"{vr['f_ref']}<2.f_ref"]
+        elif i == 1:
+            args += ["--input", f"{vr['u']}<0.u"]
+    proc = subprocess.run([str(host), *args], capture_output=True, text=True, env={}, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.splitlines()
+    header, body = lines[0].split(","), [[float(x) for x in ln.split(",")] for ln in lines[1:]]
+    rows_host = [r[1:] for r in body]
+    py = {m: python_fmu(m) for m in order}
+    names, rows_py = paper_loop(law, py, unzip_dir, PAPER_STEPS)
+    assert header[1:] == [n.split(".", 1)[1] for n in names]
+    assert_bits_equal(f"C host (native {law} loop) vs pythonfmu in FMPy", names, rows_py, rows_host,
+                      [r[0] for r in body])
