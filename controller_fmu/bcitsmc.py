@@ -104,9 +104,7 @@ PARAMETERS = common_parameters(
 # the design values (kept for the analytic unit tests), then the gains tuned with the same
 # optimiser and budget as every law (docs/tuning.md)
 DESIGN_PARAMETERS = PARAMETERS
-PARAMETERS = tuned(PARAMETERS, {"k_1": 0.05125607326714538, "k_2": 0.011471889336532898, "rho": 0.6862947180875629, "xi_1": 203.26022245415098, "xi_2": 13.853298585117061, "lambda_1": 156.29492469161295, "lambda_2": 113.59215914487375, "gamma": 343.0410803425366, "K_s_max": 11.001823470470216},
-                   "usmforce tune BCITSMC --budget 400 --start BCITSMC_design scenarios/tuned/nominal/BCITSMC.ssv scenarios/tuned/robust_round1/BCITSMC.ssv --out scenarios/tuned/robust/BCITSMC.ssv",
-                   0.11009887243087844, 0.0021837283591996937, objective="robust training worst-case e_rms")
+PARAMETERS = tuned(PARAMETERS, NAME)
 
 VARIABLES = io_variables() + PARAMETERS
 

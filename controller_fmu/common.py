@@ -33,7 +33,9 @@ Conventions of every law (see docs/controllers.md)
 """
 from __future__ import annotations
 
+import json
 import math
+from pathlib import Path
 
 from ..runtime.interface import INPUT, OUTPUT, PARAMETER, ParameterError, Var
 
@@ -302,20 +304,28 @@ def common_parameters(**starts) -> tuple:
     return tuple(out)
 
 
-def tuned(table: tuple, values: dict, command: str, before: float, after: float,
-          objective: str = "training e_rms") -> tuple:
-    """The table with tuned start values. Each tuned Var's source names the tuning command and the
-    training objective before and after, and keeps the design value it replaced (docs/tuning.md)."""
+#: The tuned default gains of every law (one place: tuned.json beside this module, shipped in the FMUs).
+TUNED_FILE = Path(__file__).with_name("tuned.json")
+
+
+def tuned(table: tuple, law: str) -> tuple:
+    """The table with the law's tuned start values from tuned.json (none listed: the table as it is).
+    Each tuned Var's source names the tuning command and the training objective before and after,
+    and keeps the design value it replaced (docs/tuning.md)."""
     from dataclasses import replace
+    entry = json.loads(TUNED_FILE.read_text()).get(law)
+    if entry is None:
+        return table
+    values = entry["gains"]
     unknown = set(values) - {v.name for v in table}
     if unknown:
-        raise KeyError(f"tuned values for unknown parameters {sorted(unknown)}")
+        raise KeyError(f"{TUNED_FILE.name}: tuned values for unknown parameters of {law}: {sorted(unknown)}")
     out = []
     for v in table:
         if v.name in values:
             v = replace(v, start=float(values[v.name]),
-                        source=f"tuned: `{command}` ({objective} {before * 1e3:.2f} -> {after * 1e3:.2f} mN); "
-                               f"design value {v.start:g} ({v.source})")
+                        source=f"tuned: `{entry['command']}` ({entry['objective']} {entry['before'] * 1e3:.2f} -> "
+                               f"{entry['after'] * 1e3:.2f} mN); design value {v.start:g} ({v.source})")
         out.append(v)
     return tuple(out)
 

@@ -41,9 +41,7 @@ PARAMETERS = (
 # the design values (kept for the analytic unit tests), then the gains tuned with the same
 # optimiser and budget as every law (docs/tuning.md)
 DESIGN_PARAMETERS = PARAMETERS
-PARAMETERS = tuned(PARAMETERS, {"K_P": 46.10317442173167, "K_I": 2377.9536230952094},
-                   "usmforce tune FPI --budget 400 --start FPI_design scenarios/tuned/nominal/FPI.ssv scenarios/tuned/robust_round1/FPI.ssv --out scenarios/tuned/robust/FPI.ssv",
-                   0.2077656743251094, 0.10440393686063615, objective="robust training worst-case e_rms")
+PARAMETERS = tuned(PARAMETERS, NAME)
 
 VARIABLES = io_variables() + PARAMETERS
 

@@ -69,9 +69,7 @@ PARAMETERS = common_parameters(
 # the design values (kept for the analytic unit tests), then the gains tuned with the same
 # optimiser and budget as every law (docs/tuning.md)
 DESIGN_PARAMETERS = PARAMETERS
-PARAMETERS = tuned(PARAMETERS, {"k_1": 0.0027724611466401336, "k_2": 0.004637185082207402, "rho": 0.470205088795037, "Lambda": 5.537767493189747, "gamma": 27.72209342989227, "K_s_max": 0.8540594076158173},
-                   "usmforce tune ITSMC --budget 400 --start ITSMC_design scenarios/tuned/nominal/ITSMC.ssv scenarios/tuned/robust_round1/ITSMC.ssv --out scenarios/tuned/robust/ITSMC.ssv",
-                   0.12375915479022659, 0.012690553853986647, objective="robust training worst-case e_rms")
+PARAMETERS = tuned(PARAMETERS, NAME)
 
 VARIABLES = io_variables() + PARAMETERS
 

@@ -56,9 +56,7 @@ PARAMETERS = common_parameters(
 # the design values (kept for the analytic unit tests), then the gains tuned with the same
 # optimiser and budget as every law (docs/tuning.md)
 DESIGN_PARAMETERS = PARAMETERS
-PARAMETERS = tuned(PARAMETERS, {"K_P": 5015.34658637216, "K_I": 34521.73440826139, "K_D": 154.70519160970537},
-                   "usmforce tune PIDC --budget 400 --start PIDC_design scenarios/tuned/nominal/PIDC.ssv scenarios/tuned/robust_round1/PIDC.ssv --out scenarios/tuned/robust/PIDC.ssv",
-                   0.2029572540501828, 0.002672907375380329, objective="robust training worst-case e_rms")
+PARAMETERS = tuned(PARAMETERS, NAME)
 
 VARIABLES = io_variables() + PARAMETERS
 

@@ -50,9 +50,7 @@ PARAMETERS = common_parameters(
 # the design values (kept for the analytic unit tests), then the gains tuned with the same
 # optimiser and budget as every law (docs/tuning.md)
 DESIGN_PARAMETERS = PARAMETERS
-PARAMETERS = tuned(PARAMETERS, {"k_s": 4.001401014276144, "d": 0.0010721080875080102, "alpha": 0.10495773646427352},
-                   "usmforce tune SMCC --budget 400 --start SMCC_design scenarios/tuned/nominal/SMCC.ssv scenarios/tuned/robust_round1/SMCC.ssv --out scenarios/tuned/robust/SMCC.ssv",
-                   0.40536682076405184, 0.20257898796675344, objective="robust training worst-case e_rms")
+PARAMETERS = tuned(PARAMETERS, NAME)
 
 VARIABLES = io_variables() + PARAMETERS
 

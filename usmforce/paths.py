@@ -84,5 +84,7 @@ def fmu_package_dir(package: str) -> Path:
 
 
 def fmu_sources(package: str) -> list[Path]:
-    """The Python files of an FMU-side package, as the build ships them (byte for byte)."""
-    return sorted(fmu_package_dir(package).glob("*.py"))
+    """The files of an FMU-side package the build ships (byte for byte): its Python modules and
+    their data (controller_fmu/tuned.json)."""
+    folder = fmu_package_dir(package)
+    return sorted([*folder.glob("*.py"), *folder.glob("*.json")])
