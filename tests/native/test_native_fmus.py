@@ -185,7 +185,7 @@ def assert_bits_equal(what: str, names, py_rows, c_rows, times=None) -> None:
     if diff.any():
         k, j = (int(i) for i in np.argwhere(diff)[0])
         when = "" if times is None else f" (t = {times[k]!r} s)"
-        pytest.fail(f"{what}: {names[j]} differs first at step {k}{when}: pythonfmu {a[k, j]!r}, native {b[k, j]!r} "
+        pytest.fail(f"{what}: {names[j]} differs first at step {k}{when}: pythonfmu {float(a[k, j])!r}, native {float(b[k, j])!r} "
                     f"({int(diff.sum())} values differ)")
 
 
@@ -254,6 +254,7 @@ def run_single(f: Fmu, params: dict, series: dict, hs: list, t0: float = 0.0):
     rows = [f.get(names)]                                # the preview (Initialization Mode)
     assert f.call("fmi2ExitInitializationMode") == OK, f.messages
     rows.append(f.get(names))
+    assert_bits_equal(f"{f.path.name}: outputs in Initialization Mode vs after it", names, rows[:1], rows[1:2])
     t = t0
     for k, h in enumerate(hs):
         for n, values in series.items():
@@ -647,3 +648,41 @@ def test_native_system_runs_in_the_c_host_without_python(native, host, tmp_path,
     assert header[1:] == [n.split(".", 1)[1] for n in names]
     assert_bits_equal(f"C host (native {law} loop) vs pythonfmu in FMPy", names, rows_py, rows_host,
                       [r[0] for r in body])
+
+
+PLANT_FAULTS = {   # what the Python core raises (its message is logged by both flavours)
+    "u=1e308_nan_position": ({}, 1e308, H),               # ValueError: cannot convert float NaN to integer
+    "u=1e200_pow_overflow": ({}, 1e200, H),               # OverflowError: (34, 'Numerical result out of range')
+    "u=1e30_diverged": ({}, 1e30, H),                     # DivergenceError (position)
+    "u=-1e30_diverged": ({}, -1e30, H),
+    "ideal_encoder_nan": ({"x_resolution": 0.0}, 1e308, H),   # DivergenceError with x = nan
+    "h=inf": ({}, 0.0, math.inf),                         # OverflowError: cannot convert float infinity to integer
+    "h=nan": ({}, 0.0, math.nan),                         # communication step size nan s must be > 0
+    "force_range": ({"f_range": 0.06}, 1.5, H),           # DivergenceError (contact force)
+}
+
+
+@pytest.mark.parametrize("case", list(PLANT_FAULTS))
+def test_plant_failures_give_fmi2error_and_the_same_message(case, native, unzip_dir):
+    params, u, h = PLANT_FAULTS[case]
+    py, c = open_pair("USMPlant", native, unzip_dir)
+    try:
+        got = []
+        for f in (py, c):
+            f.set_all(params)
+            f.enter_init()
+            assert f.call("fmi2ExitInitializationMode") == OK
+            assert f.set("u", u) == OK
+            k, status = 0, OK
+            while status == OK and k < 300:
+                status = f.step(k * H, h)
+                k += 1
+            got.append((status, k))
+        assert got[0][0] == FATAL and got[1] == (ERROR, got[0][1]), got
+        assert c.errors() and py.errors()[:1] == c.errors(), (py.messages, c.messages)
+        if not math.isnan(h):   # a refused argument leaves the instance usable; a failed step does not
+            assert c.step(k * H, H) == ERROR, "a failed instance must refuse further steps"
+            assert c.errors()[-1].startswith("dut: doStep after a failed step")
+    finally:
+        py.free()
+        c.free()
