@@ -40,6 +40,7 @@ PY_FMUS = ROOT / "fmus"
 HOST_SRC = Path(__file__).resolve().parent / "fmi_host.c"
 H = 1e-3
 OK, ERROR, FATAL = 0, 3, 4
+STAMP = "2026-01-02T03:04:05Z"   # one generationDateAndTime for every build of the session
 STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 
 _LIBC = ctypes.CDLL(None)
@@ -64,7 +65,7 @@ def native(tmp_path_factory) -> dict:
     if shutil.which("gcc") is None:
         pytest.skip("gcc not found: the native FMUs cannot be built")
     from usmforce.tools.native_build import build_native
-    built = {p.stem: p for p in build_native(tmp_path_factory.mktemp("native_fmus"))}
+    built = {p.stem: p for p in build_native(tmp_path_factory.mktemp("native_fmus"), stamp=STAMP)}
     missing = [m for m in MODELS if m not in built]
     assert not missing, f"native_build built no FMU for {missing} (C core missing in controller_fmu/c/?)"
     return built
@@ -585,7 +586,7 @@ def test_validates_and_has_the_pythonfmu_interface(model, native):
 
 def test_build_is_reproducible(native, tmp_path):
     from usmforce.tools.native_build import build_native
-    again = build_native(tmp_path, only=["ForceReference"])
+    again = build_native(tmp_path, only=["ForceReference"], stamp=STAMP)
     assert again[0].read_bytes() == native["ForceReference"].read_bytes()
 
 

@@ -463,11 +463,13 @@ def default_dest() -> Path:
     return Path.cwd() / "fmus" / "native"
 
 
-def build_native(dest: Optional[Path] = None, only: Optional[list[str]] = None) -> list[Path]:
+def build_native(dest: Optional[Path] = None, only: Optional[list[str]] = None, *,
+                 stamp: Optional[str] = None) -> list[Path]:
     """Build the native FMUs into `dest` (default ./fmus/native); `only`: these model names.
 
     Models: USMPlant, ForceReference and every law of usmforce.controllers.LAWS whose C core is in
-    controller_fmu/c/. Returns the FMU paths in build order.
+    controller_fmu/c/. Returns the FMU paths in build order. `stamp`: the generationDateAndTime
+    (default `build_time()`: SOURCE_DATE_EPOCH, else the time of the git commit HEAD).
     """
     dest = Path(dest) if dest is not None else default_dest()
     available = specs()
@@ -481,7 +483,7 @@ def build_native(dest: Optional[Path] = None, only: Optional[list[str]] = None) 
                              + (f" (C core missing in controller_fmu/c/: {', '.join(missing)})" if missing else "")
                              + f"; available: {', '.join(sorted(known))}")
         available = [s for s in available if s.model in only]
-    stamp = build_time()
+    stamp = stamp or build_time()
     return [build_one(s, dest, stamp) for s in available]
 
 
