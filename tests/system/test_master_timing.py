@@ -84,6 +84,20 @@ def test_master_options_equal_the_hand_written_loop_and_the_cores_engine(variant
     assert np.array_equal(res.data, cores)
 
 
+@pytest.mark.parametrize("mode", ["gauss-seidel", "jacobi"])
+def test_dropouts_at_progress_points_and_at_both_ends_equal_the_hand_written_loop(mode):
+    """The loop runs in segments cut at the progress points (every 6th step here) and around the
+    steps where inputs read 0; dropouts on those cuts, at t_0 and at the last point t_N, with a
+    delay and zero_start, give the hand-written loop's rows, and progress sees every point."""
+    dropout = (0, 5, 6, 7, 299, 300, 599, 600)
+    seen = []
+    res = simulate(_specs("PIDC"), STOP, mode=mode, delays={"plant.u": 3}, zero_start=True,
+                   zero_inputs={k: ["controller.x", "controller.f"] for k in dropout},
+                   progress=lambda k, n: seen.append(k))
+    assert np.array_equal(res.data, _hand_loop("PIDC", mode, 3, True, set(dropout)))
+    assert seen == list(range(0, 600, 6))
+
+
 def _params(variant):
     with SspFolder(SSP_DIR) as folder:
         comps = folder.ssd(variant).components
