@@ -687,3 +687,32 @@ def test_plant_failures_give_fmi2error_and_the_same_message(case, native, unzip_
     finally:
         py.free()
         c.free()
+
+
+CONTROLLER_FAULTS = [   # admissible values whose product underflows to 0: ZeroDivisionError in the Python step
+    ("PIDC", {"b_n": 1e-200, "K_I": 1e-200}),
+    ("BCITSMC", {"b_n": 1e-200, "k_1": 1e-200}),
+    ("ITSMC", {"b_n": 1e-200, "k_1": 1e-200}),
+]
+
+
+@pytest.mark.parametrize("law,params", CONTROLLER_FAULTS, ids=[c[0] for c in CONTROLLER_FAULTS])
+def test_controller_step_failure_gives_fmi2error_and_the_same_message(law, params, native, unzip_dir):
+    if law not in native:
+        pytest.skip(f"no native {law}")
+    py, c = open_pair(law, native, unzip_dir)
+    try:
+        got = []
+        for f in (py, c):
+            f.set_all(params)
+            f.enter_init()
+            assert f.call("fmi2ExitInitializationMode") == OK
+            for n, v in (("x", 3.7e-4), ("f", 0.05), ("f_ref", 0.05)):
+                assert f.set(n, v) == OK
+            got.append(f.step(0.0, H))
+        assert got == [FATAL, ERROR]
+        assert c.errors() and py.errors()[:1] == c.errors(), (py.messages, c.messages)
+        assert c.get(["u"]) == [0.0], "the failed step must not publish a NaN u"
+    finally:
+        py.free()
+        c.free()
