@@ -10,7 +10,7 @@ from pathlib import Path
 
 from usmforce.fmi.fmu import FmuError, read_description
 from usmforce.cosim.master import ComponentSpec
-from usmforce.ssp.read import SystemDescription
+from usmforce.ssp.read import SspFolder, SystemDescription
 from usmforce.ssp import SspError
 
 #: The controller interface every controller FMU must have (README, "The FMUs elsewhere"): name -> (causality, unit).
@@ -84,3 +84,22 @@ def component_specs(desc: SystemDescription, overrides: dict | None = None,
                 raise SspError(f"{desc.path}: connector {name}.{c} does not exist in {fmu.name}")
         specs.append(ComponentSpec(name, fmu, params, outputs, inputs[name]))
     return specs
+
+
+# ---- FMPy's own SSP runner (fmpy.ssp.simulation.simulate_ssp) -------------------------------------
+def fmpy_parameter_set(ssp: Path, variant: str | None = None, overrides: dict | None = None):
+    """Every value the SSD's ParameterBindings set (then `overrides`), as one fmpy ParameterSet.
+
+    fmpy 0.3.32's simulate_ssp applies no ParameterBinding of the SSD; it only sets the values of
+    its `parameter_set` argument whose names are "<component>.<variable>". Pass this:
+    simulate_ssp(ssp, ..., parameter_set=fmpy_parameter_set(ssp)). See docs/other-tools.md.
+    """
+    from fmpy.ssp.ssd import Parameter, ParameterSet
+
+    params = []
+    with SspFolder(ssp) as folder:
+        for spec in component_specs(folder.ssd(variant), overrides):
+            types = {n: v.type for n, v in model_variables(spec.fmu).items()}
+            params += [Parameter(name=f"{spec.name}.{n}", type=types[n], value=value)
+                       for n, value in spec.parameters.items()]
+    return ParameterSet(name="usmforce bindings", parameters=params)

@@ -98,24 +98,3 @@ def info(path) -> str:
         lines.append(f"  {unknown.variable.name}: {text}")
     return "\n".join(lines) + "\n"
 
-
-# ---- FMPy's own SSP runner (fmpy.ssp.simulation.simulate_ssp) -------------------------------------
-def fmpy_parameter_set(ssp: Path, variant: str | None = None, overrides: dict | None = None):
-    """Every value the SSD's ParameterBindings set (then `overrides`), as one fmpy ParameterSet.
-
-    fmpy 0.3.32's simulate_ssp applies no ParameterBinding of the SSD; it only sets the values of
-    its `parameter_set` argument whose names are "<component>.<variable>". Pass this:
-    simulate_ssp(ssp, ..., parameter_set=fmpy_parameter_set(ssp)). See docs/other-tools.md.
-    """
-    from fmpy.ssp.ssd import Parameter, ParameterSet
-
-    from usmforce.ssp.read import SspFolder
-    from usmforce.cosim.system import component_specs, model_variables
-
-    params = []
-    with SspFolder(ssp) as folder:
-        for spec in component_specs(folder.ssd(variant), overrides):
-            types = {n: v.type for n, v in model_variables(spec.fmu).items()}
-            params += [Parameter(name=f"{spec.name}.{n}", type=types[n], value=value)
-                       for n, value in spec.parameters.items()]
-    return ParameterSet(name="usmforce bindings", parameters=params)

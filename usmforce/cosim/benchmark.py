@@ -1,0 +1,144 @@
+"""The master's call path measured side by side: `python -m usmforce.cosim.benchmark [--rounds N]
+[--before COMMIT]` (docs/performance.md, "The lean call path").
+
+Scenario: the 10 s Table II loop (scenarios/paper/base.toml: BCITSMC, 0.5 Hz S-curve, Gauss-Seidel;
+the same components as usmforce.tools.bench), the built pythonfmu FMUs and SSP. Each round runs, in turn:
+- before: usmforce/cosim/master.py as of COMMIT (read with `git show`, so only in a checkout;
+  skipped without git), the master before the lean call path;
+- master: usmforce.cosim.master.simulate as it is now;
+- floor: a hand-written loop of the same eight FMI calls per step through the same bound calls
+  (usmforce.fmi.fmu.StepCalls), no recording, no finiteness checks, no schedule: what the FMU
+  calls themselves cost from Python.
+On a shared machine only ratios inside a round are worth much; the table gives each route's
+best and median wall time, the real-time factor of the best, and the ratios before / master and
+master / floor per round (min, median, max over the rounds).
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import subprocess
+import sys
+import time
+import types
+from pathlib import Path
+
+from fmpy.fmi2 import fmi2Real
+
+from usmforce import paths
+from usmforce.fmi.fmu import FmuInstance
+from usmforce.plant.reference import SHAPES
+from usmforce.ssp.read import SspFolder
+from usmforce.cosim.master import simulate
+from usmforce.cosim.system import component_specs
+
+STOP = 10.0
+BEFORE = "ddf18b3"   # the master before the restructuring and the lean call path
+
+
+#: scenarios/paper/base.toml on the built SSP: variant BCITSMC, its bindings (membrane_1layer),
+#: the paper's reference (the experiments layer is above this one, so its values are written here)
+PAPER_REFERENCE = {"shape": SHAPES["scurve"], "frequency": 0.5, "amplitude": 0.1, "preload": 0.05}
+
+
+def table_ii_specs():
+    with SspFolder(paths.ssp_dir()) as folder:
+        return component_specs(folder.ssd("BCITSMC"), {"reference": PAPER_REFERENCE})
+
+
+def master_at(commit: str):
+    """usmforce/cosim/master.py of `commit` as a module, or None (no git, no such commit)."""
+    root = Path(__file__).resolve().parents[2]
+    try:
+        src = subprocess.run(["git", "-C", str(root), "show", f"{commit}:usmforce/cosim/master.py"],
+                             capture_output=True, text=True, check=True).stdout
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    module = types.ModuleType(f"usmforce_master_{commit}")
+    sys.modules[module.__name__] = module   # dataclasses look their module up there
+    exec(compile(src, f"{commit}:usmforce/cosim/master.py", "exec"), module.__dict__)
+    return module
+
+
+def floor_loop(specs, stop: float, step: float = 1e-3) -> None:
+    """The eight FMI calls per step of the Gauss-Seidel Table II loop, nothing else."""
+    clock = fmi2Real(0.0)
+    insts, calls = {}, {}
+    try:
+        for s in specs:
+            insts[s.name] = inst = FmuInstance(s.fmu, s.name)
+            inst.set(s.parameters)
+            calls[s.name] = inst.lean_calls([i[0] for i in s.inputs], s.outputs, clock, step)
+        for inst in insts.values():
+            inst.initialize(0.0, stop)
+        ref, ctl, plant = calls["reference"], calls["controller"], calls["plant"]
+        wiring = {s.name: s.inputs for s in specs}
+        assert [i[1:] for i in wiring["controller"]] == [("reference", "f_ref"), ("plant", "x"), ("plant", "f")]
+        assert plant.outputs[:2] == ["x", "f"] and wiring["plant"] == [("u", "controller", "u")]
+        r_do, r_get, r_out = ref.do_step, ref.get_outputs, ref.out_view
+        c_set, c_do, c_get, c_in, c_out = ctl.set_inputs, ctl.do_step, ctl.get_outputs, ctl.inp_view, ctl.out_view
+        p_set, p_do, p_get, p_in, p_out = plant.set_inputs, plant.do_step, plant.get_outputs, plant.inp_view, plant.out_view
+        r_get()
+        p_get()
+        for k in range(round(stop / step)):
+            clock.value = k * step
+            c_in[0], c_in[1], c_in[2] = r_out[0], p_out[0], p_out[1]
+            c_set()
+            c_do()
+            c_get()
+            p_in[0] = c_out[0]
+            r_do()
+            r_get()
+            p_set()
+            p_do()
+            p_get()
+    finally:
+        for inst in insts.values():
+            inst.free()
+
+
+def measure(rounds: int = 7, before: str = BEFORE, echo=print) -> dict:
+    specs = table_ii_specs()
+    old = master_at(before)
+    routes = {"master": lambda: simulate(specs, STOP), "floor": lambda: floor_loop(specs, STOP)}
+    if old is not None:
+        routes = {"before": lambda: old.simulate(specs, STOP), **routes}
+    else:
+        echo(f"(no `before` route: cannot read usmforce/cosim/master.py at {before} with git)")
+    times = {name: [] for name in routes}
+    for r in range(rounds):
+        for name, run in routes.items():
+            t0 = time.perf_counter()
+            run()
+            times[name].append(time.perf_counter() - t0)
+        echo(f"round {r + 1}/{rounds}: " + ", ".join(f"{n} {v[-1]:.3f} s" for n, v in times.items()))
+    ratios = {}
+    if "before" in times:
+        ratios["before / master"] = [b / m for b, m in zip(times["before"], times["master"])]
+    ratios["master / floor"] = [m / f for m, f in zip(times["master"], times["floor"])]
+    return {"rounds": rounds, "before": before if old is not None else None, "times": times, "ratios": ratios}
+
+
+def render(d: dict) -> str:
+    lines = ["| route (10 s Table II loop, pythonfmu FMUs) | best | median | real-time factor (best) |",
+             "|---|---|---|---|"]
+    label = {"before": f"master before (`{d['before']}`)", "master": "master now", "floor": "floor: the 8 FMI calls per step only"}
+    for name, v in d["times"].items():
+        lines.append(f"| {label[name]} | {min(v):.3f} s | {statistics.median(v):.3f} s | {STOP / min(v):.1f}x |")
+    lines += ["", "| ratio, per round | min | median | max |", "|---|---|---|---|"]
+    for name, v in d["ratios"].items():
+        lines.append(f"| {name} | {min(v):.2f} | {statistics.median(v):.2f} | {max(v):.2f} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m usmforce.cosim.benchmark", description=__doc__.splitlines()[0])
+    ap.add_argument("--rounds", type=int, default=7)
+    ap.add_argument("--before", default=BEFORE, help="commit of the master to compare with (default %(default)s)")
+    args = ap.parse_args(argv)
+    print(render(measure(args.rounds, args.before)), end="")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
