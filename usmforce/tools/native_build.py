@@ -492,6 +492,18 @@ def build_native(dest: Optional[Path] = None, only: Optional[list[str]] = None, 
     return [build_one(s, dest, stamp) for s in available]
 
 
+def native_models() -> list[str]:
+    """The models with a native flavour (a C core for every law of LAWS that has one)."""
+    return [s.model for s in specs()]
+
+
+def missing_cores() -> list[str]:
+    """Laws of usmforce.controllers.LAWS without a C core in controller_fmu/c/ (no native FMU:
+    e.g. a user's own law from `usmforce new-controller`, until its <law>.[ch] is written)."""
+    have = set(native_models())
+    return [s.model for s in specs(include_missing=True) if s.model not in have]
+
+
 def write_headers(where: Path, only: Optional[list[str]] = None) -> list[Path]:
     """Write every model's `<MODEL>_params.h` into `where` (for compiling a core on its own)."""
     where.mkdir(parents=True, exist_ok=True)
@@ -510,7 +522,12 @@ def main(argv=None) -> int:
     ap.add_argument("--dest", type=Path, default=None, help="output folder (default ./fmus/native)")
     ap.add_argument("--only", nargs="+", metavar="MODEL", help="build only these models")
     ap.add_argument("--headers", type=Path, metavar="DIR", help="only write the <MODEL>_params.h headers into DIR")
+    ap.add_argument("--list", action="store_true", help="list the models with and without a native flavour")
     args = ap.parse_args(argv)
+    if args.list:
+        print("native:", " ".join(native_models()))
+        print("no C core:", " ".join(missing_cores()) or "-")
+        return 0
     if args.headers:
         for p in write_headers(args.headers, args.only):
             print(p)
