@@ -2,6 +2,7 @@
 #include "usmf_random.h"
 
 #include <math.h>
+#include <stdlib.h>
 #include <string.h>
 
 /* ---- SHA-512 (FIPS 180-4) ----------------------------------------------------------------- */
@@ -141,8 +142,9 @@ uint32_t usmf_pyrandom_genrand(usmf_PyRandom *r) {
 static void seed_big_endian(usmf_PyRandom *r, const unsigned char *num, size_t len) {
     while (len > 0 && num[0] == 0) { num++; len--; }   /* leading zero bytes: not in the bit length */
     size_t words = len == 0 ? 1 : (len + 3) / 4;       /* (bits - 1) / 32 + 1, bits >= 1 */
-    uint32_t key[64];                                  /* seeds up to 256 bytes (see below) */
-    if (words > 64) words = 64;
+    uint32_t small[64];
+    uint32_t *key = words <= 64 ? small : malloc(words * sizeof *key);
+    if (!key) { key = small; words = 64; }             /* out of memory: cannot happen for short seeds */
     for (size_t w = 0; w < words; w++) {
         uint32_t v = 0;
         for (int b = 3; b >= 0; b--) {
@@ -152,17 +154,20 @@ static void seed_big_endian(usmf_PyRandom *r, const unsigned char *num, size_t l
         key[w] = v;
     }
     init_by_array(r, key, words);
+    if (key != small) free(key);
     r->has_gauss_next = 0;
     r->gauss_next = 0.0;
 }
 
 void usmf_pyrandom_seed_bytes(usmf_PyRandom *r, const unsigned char *s, size_t len) {
-    /* a + sha512(a).digest(): at most 192 bytes of seed text here (the key holds 64 words) */
-    unsigned char buf[256];
-    if (len > sizeof buf - 64) len = sizeof buf - 64;
+    /* the integer of a + sha512(a).digest() */
+    unsigned char small[256];
+    unsigned char *buf = len + 64 <= sizeof small ? small : malloc(len + 64);
+    if (!buf) { buf = small; len = sizeof small - 64; }
     memcpy(buf, s, len);
     usmf_sha512(s, len, buf + len);
     seed_big_endian(r, buf, len + 64);
+    if (buf != small) free(buf);
 }
 
 void usmf_pyrandom_seed_str(usmf_PyRandom *r, const char *s) {

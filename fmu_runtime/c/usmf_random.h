@@ -31,7 +31,7 @@ typedef struct {
 /* SHA-512 of len bytes. */
 void usmf_sha512(const unsigned char *data, size_t len, unsigned char digest[64]);
 
-/* random.Random(bytes) / random.Random(str) (the str as its UTF-8 bytes), seed version 2. */
+/* random.Random(bytes) / random.Random(str) (the str as its UTF-8 bytes), seed version 2; any length. */
 void usmf_pyrandom_seed_bytes(usmf_PyRandom *r, const unsigned char *s, size_t len);
 void usmf_pyrandom_seed_str(usmf_PyRandom *r, const char *s);
 

@@ -23,6 +23,7 @@ import ctypes
 import math
 import random
 import shutil
+import struct
 import subprocess
 import zipfile
 from pathlib import Path
@@ -716,3 +717,90 @@ def test_controller_step_failure_gives_fmi2error_and_the_same_message(law, param
     finally:
         py.free()
         c.free()
+
+
+# ---- the Python-equal helpers of fmu_runtime/c/ on their own --------------------------------------
+def _bits(x: float) -> str:
+    return struct.pack(">d", x).hex()
+
+
+def _py(fn, *args):
+    """(value bits, exception type) of a Python float operation, as native_runtime_check prints it."""
+    try:
+        v = fn(*args)
+    except Exception as exc:   # the value does not matter then
+        return None, type(exc).__name__
+    return _bits(v), "-"
+
+
+@pytest.fixture(scope="module")
+def runtime_check(tmp_path_factory) -> Path:
+    from usmforce.tools.native_build import runtime_dir
+    exe = tmp_path_factory.mktemp("runtime_check") / "native_runtime_check"
+    src = Path(__file__).resolve().parent / "native_runtime_check.c"
+    rd = runtime_dir()
+    proc = subprocess.run(["gcc", "-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Wextra", "-I", str(rd), "-o",
+                           str(exe), str(src), str(rd / "usmf_random.c"), str(rd / "usmf_pyfmt.c"), "-lm"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0 and not proc.stderr, proc.stderr
+    return exe
+
+
+def _special_doubles(rng: random.Random, n: int) -> list:
+    xs = [0.0, -0.0, math.inf, -math.inf, math.nan, 1.0, -1.0, 0.5, -0.5, 1.5, 2.5, -2.5, 3.5, 1e16, 1e15,
+          9007199254740993.0, 5e-324, -5e-324, 2.2250738585072014e-308, 1.7976931348623157e308, 1e-5, 1e-4,
+          0.1, 0.3, 2.0 ** 52 + 0.5, 123456.5, 1e-320]
+    xs += [math.ldexp(1.0, e) for e in range(-1074, 1024, 7)]
+    xs += [struct.unpack(">d", rng.getrandbits(64).to_bytes(8, "big"))[0] for _ in range(n)]
+    xs += [rng.uniform(-1.0, 1.0) * 10.0 ** rng.randint(-30, 30) for _ in range(n)]
+    xs += [round(rng.uniform(-1e4, 1e4), rng.randint(0, 6)) for _ in range(n)]
+    return xs
+
+
+def test_runtime_helpers_equal_python(runtime_check):
+    """SHA-512 and random.Random (seeds of every length up to 300 bytes, crossing SHA-512's block
+    padding), repr and .6g of doubles, x ** y, round, math.exp/sin/fmod with Python's exceptions."""
+    import hashlib
+    rng = random.Random(2026)
+    cmds, want = [], []
+    for n in list(range(0, 40)) + [111, 112, 127, 128, 129, 200, 239, 240, 300]:
+        data = bytes(rng.getrandbits(8) for _ in range(n))
+        hx = data.hex() or "-"
+        cmds.append(f"sha {hx}")
+        want.append(hashlib.sha512(data).hexdigest())
+        r = random.Random(data)
+        vals = [r.random() for _ in range(5)] + [r.gauss(0.0, 1.0) for _ in range(5)] + [r.uniform(0.2, 1.0)
+                                                                                          for _ in range(5)]
+        cmds.append(f"seed {hx} 5")
+        want.append(" ".join(_bits(v) for v in vals))
+    for seed in ("usmforce-noise-0", "usmforce-disturbance-2147483647", "\u00e9t\u00e9 " * 40):
+        r = random.Random(seed)
+        cmds.append(f"seed {seed.encode().hex()} 3")
+        want.append(" ".join(_bits(v) for v in [r.random() for _ in range(3)] + [r.gauss(0.0, 1.0) for _ in range(3)]
+                             + [r.uniform(0.2, 1.0) for _ in range(3)]))
+    xs = _special_doubles(rng, 3000)
+    for x in xs:
+        cmds.append(f"fmt {_bits(x)}")
+        want.append(f"{x!r} {format(x, '.6g')}")
+    ops = []
+    ys = [2.0, 1.5, 0.5, -1.0, -2.0, 3.0, 0.0, -0.0, math.inf, -math.inf, math.nan, 1.0 / 3.0, 1e3, -1e3, 1.2e-3]
+    for x in xs[:1500]:
+        y = rng.choice(ys)
+        if not (x < 0 and math.isfinite(y) and y != math.floor(y)):   # Python gives a complex number there
+            ops.append((f"pow {_bits(x)} {_bits(y)}", _py(lambda a, b: a ** b, x, y)))
+        ops.append((f"round {_bits(x)}", _py(lambda a: float(round(a)), x)))
+        ops.append((f"exp {_bits(x)}", _py(math.exp, x)))
+        ops.append((f"sin {_bits(x)}", _py(math.sin, x)))
+        ops.append((f"fmod {_bits(x)} {_bits(y)}", _py(math.fmod, x, y)))
+    proc = subprocess.run([str(runtime_check)], input="\n".join(cmds + [c for c, _ in ops]) + "\n",
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    got = proc.stdout.splitlines()
+    assert len(got) == len(cmds) + len(ops)
+    for cmd, w, g in zip(cmds, want, got):
+        assert g == w, f"{cmd}: native {g!r}, Python {w!r}"
+    for (cmd, (bits, exc)), g in zip(ops, got[len(cmds):]):
+        gbits, gexc = g.split()
+        assert gexc == exc, f"{cmd}: native raises {gexc}, Python {exc}"
+        if exc == "-":
+            assert gbits == bits, f"{cmd}: native {gbits}, Python {bits}"
