@@ -17,6 +17,36 @@ SSP_ARCHIVE = SSP_DIR / "usmforce.ssp"
 SCENARIO_DIR = ROOT / "scenarios"
 
 
+SLOW_TIERS = ("system", "faults", "ux", "packaging")
+
+
+def pytest_collection_modifyitems(config, items):
+    """Mark the slow tiers (folders SLOW_TIERS) `system`, so that `pytest -m "not system"` runs the rest."""
+    for item in items:
+        parts = Path(str(item.fspath)).relative_to(ROOT / "tests").parts
+        if parts and parts[0] in SLOW_TIERS:
+            item.add_marker(pytest.mark.system)
+
+
+@pytest.fixture(scope="session")
+def built_fmus() -> dict:
+    """Model name -> path of every FMU the checkout's build made (fmus/*.fmu); fails if there are none."""
+    found = {p.stem: p for p in sorted(FMU_DIR.glob("*.fmu"))}
+    if not found:
+        pytest.fail(f"no FMUs in {FMU_DIR}: run `usmforce build` (make test does)")
+    return found
+
+
+@pytest.fixture(scope="session")
+def ssp_folder():
+    """The checkout's SSP folder (ssp/, with its FMU copies), opened once for the session."""
+    from usmforce.ssp.read import SspFolder
+    if not (SSP_DIR / "resources" / "USMPlant.fmu").is_file():
+        pytest.fail(f"{SSP_DIR}: no FMUs in resources/: run `usmforce build` (make test does)")
+    with SspFolder(SSP_DIR) as folder:
+        yield folder
+
+
 def fmu_path(model: str) -> Path:
     path = FMU_DIR / f"{model}.fmu"
     if not path.is_file():

@@ -21,6 +21,16 @@ def _positive_int(text: str) -> int:
 
 
 
+def _cmd_init(args) -> int:
+    from usmforce import paths
+    from usmforce.tools.init import copy_scenarios
+    written, kept = copy_scenarios(paths.workspace() / "scenarios", force=args.force)
+    print(f"wrote {len(written)} scenario files into {paths.workspace() / 'scenarios'}"
+          + (f"; kept {len(kept)} that exist (--force overwrites them)" if kept else ""))
+    print("next: usmforce build && usmforce run paper/base")
+    return 0
+
+
 def _cmd_build(args) -> int:
     from usmforce.tools.build import build
     from usmforce.ssp.write import build_archive
@@ -166,6 +176,10 @@ def _cmd_robust(args) -> int:
 
 
 _EXAMPLES = {
+    "init": ("Copy the shipped scenario files (the paper's experiments, suites, sweeps, robustness cases,\n"
+             "gain sets) into ./scenarios to edit them; runs look in ./scenarios first, then in the shipped ones.\n"
+             "Outputs always go to the current folder: fmus/, ssp/, results/.",
+             "usmforce init\n  usmforce init --force"),
     "build": ("Build every FMU (pythonfmu) into fmus/, the SSDs and .ssv sets into ssp/, and ssp/usmforce.ssp.\n"
               "Two builds of the same sources give byte-identical FMUs.",
               "usmforce build\n  usmforce build --only BCITSMC USMPlant --dest /tmp/fmus"),
@@ -219,6 +233,9 @@ def build_parser() -> argparse.ArgumentParser:
     common = argparse.ArgumentParser(add_help=False)
     _verbosity_options(common, argparse.SUPPRESS)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    p = _sub(sub, "init", "copy the shipped scenarios into ./scenarios (to edit them)", common)
+    p.add_argument("--force", action="store_true", help="overwrite files that exist already")
+    p.set_defaults(func=_cmd_init)
     p = _sub(sub, "build", "build every FMU into fmus/", common)
     p.add_argument("--dest", help="folder of the FMUs (default: ./fmus; the SSP goes to ./ssp)")
     p.add_argument("--only", nargs="*", help="model names to build (default: all)")

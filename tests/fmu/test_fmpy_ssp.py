@@ -6,7 +6,7 @@
 - its row i is stamped t_i but holds the values after the step [t_i, t_i+1) (the master's row i+1),
   and it has no row of the initial values;
 - it applies none of the SSD's ParameterBindings; the documented work-around is its
-  `parameter_set` argument, filled by `usmforce.fmutools.fmpy_parameter_set`.
+  `parameter_set` argument, filled by `usmforce.cosim.system.fmpy_parameter_set`.
 
 The step is 2^-10 s so that its time (time += step) and the master's (k * step) are the same
 doubles; at 1 ms they differ in the last bits (as with libcosim, docs/other-tools.md).
@@ -20,7 +20,7 @@ import pytest
 from fmpy.ssp.simulation import simulate_ssp
 
 from conftest import ROOT
-from usmforce.fmi.tools import fmpy_parameter_set
+from usmforce.cosim.system import fmpy_parameter_set
 from usmforce.cosim.master import simulate
 from usmforce.ssp.read import SspFolder
 from usmforce.cosim.system import component_specs

@@ -201,7 +201,7 @@ def run_id(params: dict) -> str:
 
 
 def load_sweep(path) -> Sweep:
-    path, raw = load_with_base(path, SWEEP_KEYS)
+    path, raw = load_with_base(path, SWEEP_KEYS, "sweeps")
     engine = raw.get("engine", "fmu")
     if engine not in ENGINES:
         raise ScenarioError(f"{path}: key 'engine': {engine!r}; use {' or '.join(map(repr, ENGINES))}")

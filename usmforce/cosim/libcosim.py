@@ -188,7 +188,7 @@ def simulate_libcosim(ssp_path, variant: str | None = None, controller_fmu=None,
         stop = desc.stop if stop is None else stop
         n_steps = step_count(start, stop, step, minimum=1)
         # libcosim takes the step from the annotation: given a step_size instead, it would step the
-        # FMUs in worker threads (see usmforce/ssp.py), so a differing step means a copy
+        # FMUs in worker threads (see usmforce/ssp/write.py), so a differing step means a copy
         unchanged = (controller_fmu is None and threads == 0 and annotated_step is not None
                      and _step_ns(annotated_step) == step_ns)
         if not unchanged:

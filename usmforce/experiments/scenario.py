@@ -89,10 +89,11 @@ def load_toml(path: Path) -> dict:
         raise ScenarioError(f"{path}: malformed TOML: {exc}") from None
 
 
-def load_with_base(path, allowed: set) -> tuple:
+def load_with_base(path, allowed: set, folder: str = "") -> tuple:
     """(absolute path, table) of a TOML file of a format built on a base scenario (a sweep, a
-    robustness case set): only `allowed` keys, and a `base` string; ScenarioError naming the key."""
-    path = Path(path).resolve()
+    robustness case set; found like a scenario, under `folder`): only `allowed` keys, and a `base`
+    string; ScenarioError naming the key."""
+    path = resolve(str(path), folder).resolve()
     raw = load_toml(path)
     unknown = sorted(set(raw) - set(allowed))
     if unknown:
@@ -256,11 +257,17 @@ def load(path: Path) -> Scenario:
 
 
 def resolve(name_or_path: str, folder: str = "") -> Path:
-    """A scenario/suite path: as given, or found under ./scenarios or the shipped scenarios (with or without .toml)."""
+    """A scenario/suite/sweep path: as given, or found in ./scenarios or the shipped scenarios
+    (under `folder`, with or without .toml; a path written from a checkout's root, such as
+    scenarios/sweeps/layers.toml, is found in the shipped scenarios from any folder)."""
     p = Path(name_or_path)
     toml = Path(f"{name_or_path}.toml")  # not with_suffix: "scurve_0.75Hz" has a dot of its own
-    dirs = [d / folder for d in paths.scenario_dirs()]
+    roots = paths.scenario_dirs()
+    dirs = [d / folder for d in roots]
     candidates = [p, toml] + [c for d in dirs for c in (d / p, d / toml)]
+    if not p.is_absolute() and len(p.parts) > 1 and p.parts[0] == "scenarios":
+        inner = Path(*p.parts[1:])
+        candidates += [c for d in roots for c in (d / inner, d / f"{inner}.toml")]
     for c in candidates:
         if c.is_file():
             return c

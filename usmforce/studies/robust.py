@@ -87,7 +87,7 @@ def default_cases() -> Path:
 
 def load_cases(path=None) -> CaseSet:
     """A perturbation set (default: the shipped scenarios/robust/cases.toml)."""
-    path, raw = load_with_base(default_cases() if path is None else path, _SUITE_KEYS)
+    path, raw = load_with_base(default_cases() if path is None else path, _SUITE_KEYS, "robust")
     orders = raw.get("orders", list(ORDERS))
     if not isinstance(orders, list) or not orders or any(o not in ORDERS for o in orders):
         raise ScenarioError(f"{path}: key 'orders': a non-empty list of {', '.join(map(repr, ORDERS))}, got {orders!r}")

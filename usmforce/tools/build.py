@@ -85,7 +85,7 @@ def fix_teardown(elf: bytes, label: str) -> bytes:
         return elf  # already fixed
     if head != _ENDBR64 + bytes([_PUSH_RBP]):
         raise RuntimeError(f"{label}: {TEARDOWN_SYMBOL.decode()} starts with {head.hex()}, not the pythonfmu 0.7.0 "
-                           "code the build knows how to fix (see usmforce/build.py)")
+                           "code the build knows how to fix (see usmforce/tools/build.py)")
     return elf[:off + 4] + bytes([_RET]) + elf[off + 5:]
 
 

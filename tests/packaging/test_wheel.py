@@ -1,0 +1,90 @@
+"""The wheel works on its own: installed into a fresh venv, from an empty folder, it builds the
+FMUs, runs a paper scenario, a suite, a batch and check-controller, and writes nothing outside
+that folder (not into the installed package, not into this checkout).
+
+The venv gets the wheel and its dependencies only (no checkout on its path; the commands run
+with the empty folder as the current directory). Python's own byte-code caches (__pycache__)
+and matplotlib's font cache (MPLCONFIGDIR, pointed into the test's folder) are not the
+project's output and are left out of the comparison.
+"""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import venv
+from pathlib import Path
+
+import pytest
+
+from conftest import ROOT
+
+
+def _tree(root: Path) -> dict:
+    out = {}
+    for p in root.rglob("*"):
+        if "__pycache__" in p.parts or not p.is_file():
+            continue
+        st = p.stat()
+        out[str(p.relative_to(root))] = (st.st_size, st.st_mtime_ns)
+    return out
+
+
+@pytest.fixture(scope="module")
+def installed(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("wheel")
+    dist = tmp / "dist"
+    p = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(dist), str(ROOT)],
+                       capture_output=True, text=True, timeout=300, cwd=tmp)
+    assert p.returncode == 0, p.stderr
+    wheel, = dist.glob("usmforce-*.whl")
+    env_dir = tmp / "venv"
+    venv.EnvBuilder(with_pip=True).create(env_dir)
+    py = env_dir / "bin" / "python"
+    p = subprocess.run([str(py), "-m", "pip", "install", "-q", str(wheel)], capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr
+    return env_dir
+
+
+def test_wheel_alone_runs_everything_from_an_empty_folder(installed, tmp_path):
+    work = tmp_path / "work"
+    work.mkdir()
+    env = {"PATH": f"{installed / 'bin'}:/usr/bin:/bin", "HOME": str(tmp_path / "home"),
+           "MPLCONFIGDIR": str(tmp_path / "mpl"), "TMPDIR": str(tmp_path / "tmp")}
+    (tmp_path / "tmp").mkdir()
+    exe = str(installed / "bin" / "usmforce")
+    checkout_outputs = {d: _tree(ROOT / d) if (ROOT / d).is_dir() else {} for d in ("fmus", "ssp", "results")}
+    venv_before = _tree(installed)
+
+    def cli(*args, timeout=300):
+        p = subprocess.run([exe, *args], capture_output=True, text=True, cwd=work, env=env, timeout=timeout)
+        assert p.returncode == 0, f"usmforce {' '.join(args)}: {p.stdout[-1500:]}{p.stderr[-1500:]}"
+        assert "Traceback" not in p.stderr
+        return p.stdout
+
+    cli("build")
+    assert sorted(f.name for f in (work / "fmus").glob("*.fmu")) == sorted(
+        ["USMPlant.fmu", "ForceReference.fmu", "BCITSMC.fmu", "ITSMC.fmu", "SMCC.fmu", "PIDC.fmu", "FPI.fmu"])
+    assert (work / "ssp" / "usmforce.ssp").is_file() and (work / "ssp" / "SystemStructure.ssd").is_file()
+    out = cli("run", "paper/base", "--stop-time", "1.5")
+    assert "e_rms" in out and (work / "results" / "base" / "metrics.json").is_file()
+    (work / "mini_suite.toml").write_text('title = "mini"\nbase = "paper/base"\nmodes = ["gauss-seidel", "jacobi"]\n'
+                                          '[[runs]]\nid = "short"\nstop_time = 1.0\nmetrics_window = [0.5, 1.0]\n')
+    cli("suite", str(work / "mini_suite.toml"))
+    assert (work / "results" / "mini_suite" / "table.md").is_file()
+    assert {p.name for p in (work / "results" / "mini_suite").iterdir() if p.is_dir()} == {"short", "short_jacobi"}
+    (work / "mini_sweep.toml").write_text('base = "paper/base"\n[axes]\nvariant = ["BCITSMC", "PIDC"]\n'
+                                          'stop_time = [1.0]\n')
+    cli("batch", "mini_sweep.toml", "--workers", "2")
+    assert "2 done" in (work / "results" / "batch" / "mini_sweep" / "batch.md").read_text()
+    out = cli("check-controller", "fmus/PIDC.fmu", "--workers", "2")
+    assert "PASS" in out
+    # the shipped scenario files are found from here, and `init` copies them for editing
+    cli("init")
+    assert (work / "scenarios" / "paper" / "base.toml").is_file()
+
+    assert _tree(installed) == venv_before, "something was written into the installed venv"
+    for d, before in checkout_outputs.items():
+        after = _tree(ROOT / d) if (ROOT / d).is_dir() else {}
+        assert after == before, f"something was written into the checkout's {d}/"
+    assert not list((tmp_path / "tmp").iterdir()), "temporary files were left behind"
