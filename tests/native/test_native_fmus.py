@@ -192,9 +192,12 @@ def assert_bits_equal(what: str, names, py_rows, c_rows, times=None) -> None:
 
 
 # ---- Gauss-Seidel loop, exactly as tests/native/fmi_host.c runs it --------------------------------
-def gauss_seidel(fmus: list, links: list[dict], series: list[dict], steps: int, h, t0: float = 0.0):
+def gauss_seidel(fmus: list, links: list[dict], series: list[dict], steps: int, h, t0: float = 0.0,
+                 jacobi: bool = False):
     """fmus in order; links[i]: input -> (j, output of FMU j); series[i]: input -> values per step.
-    h: a float or one step size per step. Row 0 after initialisation, row k+1 after step k."""
+    h: a float or one step size per step. Row 0 after initialisation, row k+1 after step k.
+    Gauss-Seidel as tests/native/fmi_host.c (each FMU reads the latest outputs), or Jacobi (every
+    FMU reads the outputs of the previous communication point)."""
     outs = [outputs(f.md) for f in fmus]
     latest = [f.get(o) for f, o in zip(fmus, outs)]
     rows = [sum(latest, [])]
@@ -202,9 +205,10 @@ def gauss_seidel(fmus: list, links: list[dict], series: list[dict], steps: int, 
     t = t0
     for k in range(steps):
         tk = t0 + k * h if isinstance(h, float) else t
+        source = [list(v) for v in latest] if jacobi else latest
         for i, f in enumerate(fmus):
             for name, (j, src) in links[i].items():
-                assert f.set(name, latest[j][outs[j].index(src)]) == OK, f.messages
+                assert f.set(name, source[j][outs[j].index(src)]) == OK, f.messages
             for name, values in series[i].items():
                 assert f.set(name, values[k]) == OK, f.messages
             status = f.step(tk, hs[k])
@@ -223,28 +227,52 @@ def open_pair(model: str, native: dict, unzip_dir, name: str = "dut"):
 PAPER_STEPS = 2000   # one period of the 0.5 Hz S-curve at h = 1 ms
 
 
-def paper_loop(law: str, paths: dict, unzip_dir, steps: int):
+def _membrane(layers: int) -> dict:
+    from usmforce.plant import stage
+    return stage.membrane(layers)
+
+
+# scenario -> (plant parameters, reference parameters, steps, Jacobi); the paper's settings
+# (scenarios/paper/base.toml, suites/table2.toml, paper/fig7_contact.toml)
+PAPER = {
+    "table2_0.5Hz_gauss_seidel": (lambda: {}, {}, PAPER_STEPS, False),
+    "table2_1Hz_3layers_jacobi": (lambda: _membrane(3), {"frequency": 1.0}, 1000, True),
+    "fig7_contact_from_free_space": (lambda: {"x0": -0.001}, {"shape": 0, "preload": 0.1, "amplitude": 0.0},
+                                     1500, False),
+}
+
+
+def paper_loop(law: str, paths: dict, unzip_dir, steps: int, plant: dict = None, ref: dict = None,
+               jacobi: bool = False):
     fmus = [Fmu(paths[law], unzip_dir(), "controller"), Fmu(paths["USMPlant"], unzip_dir(), "plant"),
             Fmu(paths["ForceReference"], unzip_dir(), "reference")]
+    fmus[1].set_all(plant or {})
+    fmus[2].set_all(ref or {})
     for f in fmus:
         f.enter_init(0.0)
         assert f.call("fmi2ExitInitializationMode") == OK, f.messages
     links = [{"x": (1, "x"), "f": (1, "f"), "f_ref": (2, "f_ref")}, {"u": (0, "u")}, {}]
     try:
-        return gauss_seidel(fmus, links, [{}, {}, {}], steps, H)
+        return gauss_seidel(fmus, links, [{}, {}, {}], steps, H, jacobi=jacobi)
     finally:
         for f in fmus:
             f.free()
 
 
+@pytest.mark.parametrize("scenario", list(PAPER))
 @pytest.mark.parametrize("law", laws())
-def test_paper_loop_is_bit_identical(law, native, unzip_dir):
+def test_paper_loop_is_bit_identical(law, scenario, native, unzip_dir):
+    plant, ref, steps, jacobi = PAPER[scenario]
+    plant = plant()
     py = {m: python_fmu(m) for m in (law, "USMPlant", "ForceReference")}
-    names, rows_py = paper_loop(law, py, unzip_dir, PAPER_STEPS)
-    _, rows_c = paper_loop(law, native, unzip_dir, PAPER_STEPS)
-    assert_bits_equal(f"paper loop {law}", names, rows_py, rows_c, [k * H for k in range(PAPER_STEPS + 1)])
-    u = np.asarray(rows_c)[:, names.index(f"{law}.u")]
-    assert np.ptp(u) > 0.1, f"{law}: the loop never moved u: not a test of the law"
+    names, rows_py = paper_loop(law, py, unzip_dir, steps, plant, ref, jacobi)
+    _, rows_c = paper_loop(law, native, unzip_dir, steps, plant, ref, jacobi)
+    assert_bits_equal(f"{scenario} {law}", names, rows_py, rows_c, [k * H for k in range(steps + 1)])
+    rows = np.asarray(rows_c)
+    assert np.ptp(rows[:, names.index(f"{law}.u")]) > 0.1, f"{law}: the loop never moved u: not a test of the law"
+    if scenario.startswith("fig7"):   # the approach: out of contact first, in contact at the end
+        f_true = rows[:, names.index("USMPlant.f_true")]
+        assert f_true[0] == 0.0 and f_true[-1] > 0.05
 
 
 # ---- (a) random excitation, each model on its own ----------------------------------------------
