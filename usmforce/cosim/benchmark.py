@@ -9,6 +9,9 @@ the same components as usmforce.tools.bench), the built pythonfmu FMUs and SSP. 
 - floor: a hand-written loop of the same eight FMI calls per step through the same bound calls
   (usmforce.fmi.fmu.StepCalls), no recording, no finiteness checks, no schedule: what the FMU
   calls themselves cost from Python.
+Then one FMI call alone (`calls`): fmi2GetReal of one value and fmi2DoStep of the reference
+FMU, through FMPy's function with argtypes as the master before called it (component as int,
+step and time as Python floats) and through the bare bound call of StepCalls, alternating.
 On a shared machine only ratios inside a round are worth much; the table gives each route's
 best and median wall time, the real-time factor of the best, and the ratios before / master and
 master / floor per round (min, median, max over the rounds).
@@ -97,6 +100,28 @@ def floor_loop(specs, stop: float, step: float = 1e-3) -> None:
             inst.free()
 
 
+def call_costs(rounds: int = 7, n: int = 20000) -> dict:
+    """Microseconds per call, best of `rounds`: the argtypes route and the bare bound route."""
+    clock = fmi2Real(0.0)
+    with FmuInstance(paths.fmu_dir() / "ForceReference.fmu", "reference") as inst:
+        inst.initialize(0.0)
+        lean = inst.lean_calls([], ["f_ref"], clock, 1e-3)
+        c, do_step, _, get_real = inst.step_functions()
+        vr, out = inst.real_refs(["f_ref"]), lean.out
+        routes = {"fmi2GetReal, argtypes": lambda: get_real(c, vr, 1, out),
+                  "fmi2GetReal, bare bound": lean.get_outputs,
+                  "fmi2DoStep, argtypes": lambda: do_step(c, 0.0, 1e-3, 1),
+                  "fmi2DoStep, bare bound": lean.do_step}
+        best = {name: float("inf") for name in routes}
+        for _ in range(rounds):
+            for name, call in routes.items():
+                t0 = time.perf_counter()
+                for _ in range(n):
+                    call()
+                best[name] = min(best[name], (time.perf_counter() - t0) / n * 1e6)
+    return best
+
+
 def measure(rounds: int = 7, before: str = BEFORE, echo=print) -> dict:
     specs = table_ii_specs()
     old = master_at(before)
@@ -116,7 +141,8 @@ def measure(rounds: int = 7, before: str = BEFORE, echo=print) -> dict:
     if "before" in times:
         ratios["before / master"] = [b / m for b, m in zip(times["before"], times["master"])]
     ratios["master / floor"] = [m / f for m, f in zip(times["master"], times["floor"])]
-    return {"rounds": rounds, "before": before if old is not None else None, "times": times, "ratios": ratios}
+    return {"rounds": rounds, "before": before if old is not None else None, "times": times, "ratios": ratios,
+            "calls_us": call_costs(rounds)}
 
 
 def render(d: dict) -> str:
@@ -128,6 +154,8 @@ def render(d: dict) -> str:
     lines += ["", "| ratio, per round | min | median | max |", "|---|---|---|---|"]
     for name, v in d["ratios"].items():
         lines.append(f"| {name} | {min(v):.2f} | {statistics.median(v):.2f} | {max(v):.2f} |")
+    lines += ["", "| one call of the reference FMU (pythonfmu) | us per call, best |", "|---|---|"]
+    lines += [f"| {name} | {us:.2f} |" for name, us in d["calls_us"].items()]
     return "\n".join(lines) + "\n"
 
 
