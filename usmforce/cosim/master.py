@@ -127,6 +127,21 @@ def _instantiate(spec: ComponentSpec, clock, step: float) -> Unit:
         raise
 
 
+def _timing_options(units: list, delays: dict, zero_inputs: dict) -> dict:
+    """Check the named inputs, give the delayed ones their FIFOs; returns k -> {unit: [input indices]}."""
+    inputs_of = {f"{u.name}.{inp}": (u, i) for u in units for i, inp in enumerate(u.calls.inputs)}
+    for name in list(delays) + [n for names_k in zero_inputs.values() for n in names_k]:
+        if name not in inputs_of:
+            raise FmuError(f"no wired input {name!r}; wired inputs: {', '.join(inputs_of) or 'none'}")
+    add_delays(delays, inputs_of)
+    zero_at = {}
+    for k, names_k in zero_inputs.items():
+        for name in names_k:
+            u, i = inputs_of[name]
+            zero_at.setdefault(k, {}).setdefault(u, []).append(i)
+    return zero_at
+
+
 def simulate(components: list, stop: float, step: float = 1e-3, start: float = 0.0, mode: str = GAUSS_SEIDEL,
              record: list | None = None, progress=None, delays: dict | None = None, zero_start: bool = False,
              zero_inputs: dict | None = None) -> Result:
@@ -146,21 +161,12 @@ def simulate(components: list, stop: float, step: float = 1e-3, start: float = 0
     _check_options(n_steps, delays, zero_inputs)
     clock = fmi2Real(start)      # the communication point every bound fmi2DoStep starts from
     units: list[Unit] = []
-    recorder, failed_at = None, 0
+    recorder = None
     try:
         for spec in components:
             units.append(_instantiate(spec, clock, step))
         wire(units)
-        inputs_of = {f"{u.name}.{inp}": (u, i) for u in units for i, inp in enumerate(u.calls.inputs)}
-        for name in list(delays) + [n for names_k in zero_inputs.values() for n in names_k]:
-            if name not in inputs_of:
-                raise FmuError(f"no wired input {name!r}; wired inputs: {', '.join(inputs_of) or 'none'}")
-        zero_at = {}   # k -> {unit: [input indices]}
-        for k, names_k in zero_inputs.items():
-            for name in names_k:
-                u, i = inputs_of[name]
-                zero_at.setdefault(k, {}).setdefault(u, []).append(i)
-        add_delays(delays, inputs_of)
+        zero_at = _timing_options(units, delays, zero_inputs)
         recorder = Recorder(units, record, n_steps)
         schedule = build_schedule(units, mode, zero_start, zero_at)
         for u in units:
@@ -168,17 +174,14 @@ def simulate(components: list, stop: float, step: float = 1e-3, start: float = 0
         for u in units:
             read_outputs(u, start)
         fill_fifos(units)
-        try:
-            run(schedule, clock, start, step, n_steps, recorder,
-                Progress(progress, n_steps) if progress is not None else None)
-        except StepFailure as exc:
-            failed_at = exc.step
-            raise FmuError(str(exc)) from None
+        run(schedule, clock, start, step, n_steps, recorder,
+            Progress(progress, n_steps) if progress is not None else None)
         meta = {"mode": mode, "step": step, "start": start, "stop": stop}
         if delays or zero_start or zero_inputs:
             meta.update(delays=delays, zero_start=zero_start, zero_inputs={k: list(v) for k, v in zero_inputs.items()})
         return Result(recorder.names, recorder.data, meta)
     except FmuError as exc:
+        failed_at = exc.step if isinstance(exc, StepFailure) else 0   # rows 0 .. failed_at-1 are complete
         names, rows = (recorder.names, recorder.rows(failed_at)) if recorder else (["time"], np.empty((0, 1)))
         raise SimulationError(str(exc), Result(names, rows, {"mode": mode, "step": step, "failed_at_row": failed_at})) from None
     finally:

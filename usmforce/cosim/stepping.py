@@ -12,7 +12,7 @@ from __future__ import annotations
 from usmforce.fmi.fmu import FmuError
 
 
-class StepFailure(RuntimeError):
+class StepFailure(FmuError):
     """An FMI call or a finiteness check failed during step `step` (rows 0 .. step-1 are complete)."""
 
     def __init__(self, message: str, step: int):
