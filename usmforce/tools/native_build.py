@@ -13,7 +13,8 @@ Per model this writes into the FMU's `sources/` (flat: every file the model need
   parameter loader and the binding of the model core to the shared FMI layer (`model_source`);
 - the shared FMI layer and helpers (fmu_runtime/c/), the FMI 2.0 headers, the model core
   (plant_fmu/c/ or controller_fmu/c/);
-then compiles `sources/*.c` (gcc -std=c99 -O2 -fPIC -ffp-contract=off, no -ffast-math) into
+then compiles `sources/*.c` (gcc -std=c99 -O2 -fPIC -ffp-contract=off, no -ffast-math; one object
+per file, shared objects reused within a build) into
 `binaries/linux64/<MODEL>.so` and zips `<dest>/<MODEL>.fmu`, reproducibly (entries sorted,
 modelDescription.xml first, dates 1980-01-01, GUID from the content). See docs/native.md.
 
@@ -411,17 +412,55 @@ def stage_sources(spec: NativeSpec, where: Path, guid: str) -> list[str]:
     return sorted(p.name for p in where.iterdir())
 
 
-def compile_model(sources: Path, out: Path, model: str) -> None:
-    """gcc -std=c99 -O2 -fPIC -ffp-contract=off ... sources/*.c -> out (run in sources' parent)."""
+_INCLUDE = re.compile(r'^\s*#\s*include\s+"([^"]+)"', re.M)
+
+
+def _compile_key(sources: Path, cfile: str, cc: str) -> str:
+    """The compiler, the flags, the file and every local header it includes (transitively)."""
+    h = hashlib.sha256("\0".join([cc, *CFLAGS, cfile]).encode())
+    seen, todo = set(), [cfile]
+    while todo:
+        name = todo.pop()
+        if name in seen or not (sources / name).is_file():
+            continue
+        seen.add(name)
+        text = (sources / name).read_bytes()
+        h.update(name.encode() + b"\0" + text + b"\0")
+        todo += _INCLUDE.findall(text.decode("utf-8", "replace"))
+    return h.hexdigest()
+
+
+def compile_model(sources: Path, out: Path, model: str, cache: Optional[dict] = None) -> None:
+    """gcc -std=c99 -O2 -fPIC -ffp-contract=off ... -c sources/<each>.c, then link into `out`.
+
+    `cache` (key -> object bytes, see _compile_key) lets the models of one build share the objects
+    of their common files (the FMI layer, the generator, a law's common.c): same input, same object.
+    """
+    cc = _gcc()
+    cache = {} if cache is None else cache
     cfiles = sorted(p.name for p in sources.glob("*.c"))
+    objdir = sources.parent / "obj"
+    objdir.mkdir(exist_ok=True)
+    objs = []
+    for c in cfiles:
+        obj = objdir / (c[:-2] + ".o")
+        key = _compile_key(sources, c, cc)
+        if key in cache:
+            obj.write_bytes(cache[key])
+        else:
+            cmd = [cc, *CFLAGS, "-I", sources.name, "-c", "-o", f"obj/{obj.name}", f"{sources.name}/{c}"]
+            proc = subprocess.run(cmd, cwd=sources.parent, capture_output=True, text=True)
+            if proc.returncode != 0:
+                raise RuntimeError(f"compiling {model} failed ({' '.join(cmd)}):\n{proc.stderr}")
+            if proc.stderr.strip():
+                raise RuntimeError(f"compiling {model}: warnings (the build is warning-free):\n{proc.stderr}")
+            cache[key] = obj.read_bytes()
+        objs.append(f"obj/{obj.name}")
     out.parent.mkdir(parents=True, exist_ok=True)
-    cmd = [_gcc(), *CFLAGS, "-I", sources.name, "-o", str(out.resolve()),
-           *[f"{sources.name}/{c}" for c in cfiles], *LDFLAGS]
+    cmd = [cc, "-o", str(out.resolve()), *objs, *LDFLAGS]
     proc = subprocess.run(cmd, cwd=sources.parent, capture_output=True, text=True)
-    if proc.returncode != 0:
-        raise RuntimeError(f"compiling {model} failed ({' '.join(cmd)}):\n{proc.stderr}")
-    if proc.stderr.strip():
-        raise RuntimeError(f"compiling {model}: warnings (the build is warning-free):\n{proc.stderr}")
+    if proc.returncode != 0 or proc.stderr.strip():
+        raise RuntimeError(f"linking {model} failed ({' '.join(cmd)}):\n{proc.stderr}")
 
 
 def content_guid(entries) -> str:
@@ -432,7 +471,7 @@ def content_guid(entries) -> str:
     return "{" + str(uuid.UUID(bytes=h.digest()[:16], version=4)) + "}"
 
 
-def build_one(spec: NativeSpec, dest: Path, stamp: Optional[str] = None) -> Path:
+def build_one(spec: NativeSpec, dest: Path, stamp: Optional[str] = None, cache: Optional[dict] = None) -> Path:
     stamp = stamp or build_time()
     with tempfile.TemporaryDirectory(prefix=f"usmforce_native_{spec.model}_") as tmp:
         tmp = Path(tmp)
@@ -445,7 +484,7 @@ def build_one(spec: NativeSpec, dest: Path, stamp: Optional[str] = None) -> Path
         names = stage_sources(spec, src, guid)
         md = model_description(spec, names, stamp, guid)
         so = tmp / "binaries" / "linux64" / f"{spec.model}.so"
-        compile_model(src, so, spec.model)
+        compile_model(src, so, spec.model, cache)
         entries = [("modelDescription.xml", md), (f"binaries/linux64/{spec.model}.so", so.read_bytes())]
         entries += [(f"sources/{n}", (src / n).read_bytes()) for n in names]
         order = [entries[0]] + sorted(entries[1:])
@@ -489,7 +528,8 @@ def build_native(dest: Optional[Path] = None, only: Optional[list[str]] = None, 
                              + f"; available: {', '.join(sorted(known))}")
         available = [s for s in available if s.model in only]
     stamp = stamp or build_time()
-    return [build_one(s, dest, stamp) for s in available]
+    cache: dict = {}
+    return [build_one(s, dest, stamp, cache) for s in available]
 
 
 def native_models() -> list[str]:
