@@ -832,3 +832,19 @@ def test_runtime_helpers_equal_python(runtime_check):
         assert gexc == exc, f"{cmd}: native raises {gexc}, Python {exc}"
         if exc == "-":
             assert gbits == bits, f"{cmd}: native {gbits}, Python {bits}"
+
+
+def test_reference_failing_publish_at_initialisation_gives_the_same_message(native, unzip_dir):
+    """S-curve at an infinite start time: math.fmod raises in the output computed at t0."""
+    py, c = open_pair("ForceReference", native, unzip_dir)
+    try:
+        statuses = []
+        for f in (py, c):
+            assert f.call("fmi2SetupExperiment", 0, 0.0, math.inf, 0, 0.0) == OK
+            assert f.call("fmi2EnterInitializationMode") == OK
+            statuses.append(f.call("fmi2ExitInitializationMode"))
+        assert statuses == [FATAL, ERROR]
+        assert c.errors() == ["dut: initialisation: ValueError: math domain error"] == py.errors()[:1]
+    finally:
+        py.free()
+        c.free()
