@@ -848,3 +848,50 @@ def test_reference_failing_publish_at_initialisation_gives_the_same_message(nati
     finally:
         py.free()
         c.free()
+
+
+def test_two_instances_in_one_library_and_reset(native, unzip_dir):
+    """canBeInstantiatedOnlyOncePerProcess="false": two instances of one loaded binary, stepped in
+    turn, give each the rows of a run alone; fmi2Reset gives a run equal to the first."""
+    rng = random.Random(21)
+    u = held_random(rng, 300, -0.5, 2.0)
+    alone = {}
+    for seed in (1, 2):
+        f = Fmu(native["USMPlant"], unzip_dir())
+        try:
+            alone[seed] = run_single(f, {"seed": seed}, {"u": u}, [H] * 300)[1]
+            # fmi2Reset: back to the start values; the same parameters give the same run
+            assert f.call("fmi2Reset") == OK
+            assert run_single(f, {"seed": seed}, {"u": u}, [H] * 300)[1] == alone[seed]
+        finally:
+            f.free()
+    f = Fmu(native["USMPlant"], unzip_dir(), "one")
+    first = f.c
+    f.fmu.instantiate(callbacks=f._cb, loggingOn=True)   # a second instance of the same library
+    comps = {1: first, 2: f.fmu.component}
+    try:
+        names = outputs(f.md)
+        rows = {1: [], 2: []}
+        for seed, comp in comps.items():
+            f.c = comp
+            f.set("seed", seed)
+            f.enter_init()
+            rows[seed].append(f.get(names))
+            assert f.call("fmi2ExitInitializationMode") == OK
+            rows[seed].append(f.get(names))
+        t = 0.0
+        for k in range(300):
+            for seed, comp in comps.items():
+                f.c = comp
+                assert f.set("u", u[k]) == OK
+                assert f.step(t, H) == OK          # t as run_single accumulates it
+                rows[seed].append(f.get(names))
+            t = t + H
+        for seed in comps:
+            assert_bits_equal(f"instance with seed {seed} beside another", names, alone[seed], rows[seed])
+        assert rows[1] != rows[2]
+    finally:
+        f.c = comps[2]
+        f.call("fmi2FreeInstance")
+        f.c = comps[1]
+        f.free()
