@@ -503,8 +503,13 @@ def build_one(spec: NativeSpec, dest: Path, stamp: Optional[str] = None, cache: 
 
 
 def default_dest() -> Path:
-    """fmus/native/ of the workspace (the current directory, like the pythonfmu build's fmus/)."""
-    return Path.cwd() / "fmus" / "native"
+    """fmus/native/ of the workspace (usmforce.paths.workspace(): the current directory), beside the
+    pythonfmu build's fmus/."""
+    try:
+        from usmforce import paths
+        return paths.workspace() / "fmus" / "native"
+    except (ImportError, AttributeError):
+        return Path.cwd() / "fmus" / "native"
 
 
 def build_native(dest: Optional[Path] = None, only: Optional[list[str]] = None, *,
