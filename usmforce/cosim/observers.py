@@ -39,15 +39,16 @@ class Recorder:
             else:
                 runs.append([c, view, j, 1])
         self._single = tuple((c, view, j) for c, view, j, n in runs if n == 1)
-        self._slices = tuple((c, c + n, view, j, j + n) for c, view, j, n in runs if n > 1)
+        # the source slice is cut once: a memoryview of the same memory, read at every step
+        self._slices = tuple((c, c + n, view[j:j + n]) for c, view, j, n in runs if n > 1)
 
     def sample(self, k: int, t: float) -> None:
         flat, base = self._flat, k * self.width
         flat[base] = t
         for c, view, j in self._single:
             flat[base + c] = view[j]
-        for c0, c1, view, j0, j1 in self._slices:
-            flat[base + c0:base + c1] = view[j0:j1]
+        for c0, c1, outputs in self._slices:
+            flat[base + c0:base + c1] = outputs
 
     def rows(self, n: int) -> np.ndarray:
         """The first n rows (a view)."""
