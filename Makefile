@@ -27,8 +27,10 @@ run: build
 	$(VENV)/bin/usmforce suite paper
 	$(PY) -m usmforce.plots results/paper results/paper/table2_0.5Hz.png
 
+# every build output: the FMUs (both flavours, also those of removed controllers), the .ssp archive and its
+# FMU copies, results, wheel builds; the committed SSD/.ssv sources stay
 clean:
-	rm -rf fmus build results
+	rm -rf fmus build dist results ssp/usmforce.ssp ssp/resources/*.fmu *.egg-info
 
 bench: build
 	$(VENV)/bin/usmforce bench

@@ -73,8 +73,8 @@ def test_wheel_alone_runs_everything_from_an_empty_folder(installed, tmp_path):
     cli("suite", str(work / "mini_suite.toml"))
     assert (work / "results" / "mini_suite" / "table.md").is_file()
     assert {p.name for p in (work / "results" / "mini_suite").iterdir() if p.is_dir()} == {"short", "short_jacobi"}
-    (work / "mini_sweep.toml").write_text('base = "paper/base"\n[axes]\nvariant = ["BCITSMC", "PIDC"]\n'
-                                          'stop_time = [1.0]\n')
+    (work / "short.toml").write_text('base = "paper/base"\nstop_time = 1.0\nmetrics_window = [0.5, 1.0]\n')
+    (work / "mini_sweep.toml").write_text('base = "short.toml"\n[axes]\nvariant = ["BCITSMC", "PIDC"]\n')
     cli("batch", "mini_sweep.toml", "--workers", "2")
     assert "2 done" in (work / "results" / "batch" / "mini_sweep" / "batch.md").read_text()
     out = cli("check-controller", "fmus/PIDC.fmu", "--workers", "2")

@@ -9,7 +9,7 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from usmforce.experiments.scenario import (COMPONENT_TABLES, KEYS, ScenarioError, absolutize, from_dict, load_raw,
+from usmforce.experiments.scenario import (base_path, COMPONENT_TABLES, KEYS, ScenarioError, absolutize, from_dict, load_raw,
                                            load_with_base, merge)
 
 SWEEP_KEYS = {"base", "description", "engine", "axes"}
@@ -211,7 +211,7 @@ def load_sweep(path) -> Sweep:
     description = raw.get("description", "")
     if not isinstance(description, str):
         raise ScenarioError(f"{path}: key 'description': expected a string")
-    base = load_raw(path.parent / raw["base"])
+    base = load_raw(base_path(path, raw["base"]))
     base.pop("name", None)
     sweep = Sweep(path, path.stem, description, engine, [_make_axis(path, k, v) for k, v in axes_raw.items()])
     seen = {}

@@ -133,10 +133,25 @@ def load_raw(path: Path, _seen=()) -> dict:
     return raw
 
 
+def base_path(path: Path, base: str) -> Path:
+    """The file a `base = "..."` of the file `path` names: relative to that file (with or without
+    .toml), else a scenario name found like any scenario (e.g. "paper/base")."""
+    near = Path(path).parent / base
+    for c in (near, Path(f"{near}.toml")):
+        if c.is_file():
+            return c.resolve()
+    try:
+        return resolve(base).resolve()
+    except ScenarioError:
+        return near.resolve()  # missing: the loader's message names it
+
+
 def absolutize(raw: dict, path: Path) -> None:
+    """Make the paths of a scenario table absolute: relative to the file `path` (a base may also be a
+    scenario name)."""
     for key in ("base", "system", "controller_fmu"):
         if isinstance(raw.get(key), str):
-            raw[key] = str((path.parent / raw[key]).resolve())
+            raw[key] = str(base_path(path, raw[key]) if key == "base" else (path.parent / raw[key]).resolve())
     sets = raw.get("parameter_sets")
     if isinstance(sets, dict):
         for comp, names in sets.items():

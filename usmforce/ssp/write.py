@@ -133,6 +133,8 @@ def build_archive(fmu_dir: Path, dest: Path | None = None) -> Path:
     dest = paths.ssp_dir() if dest is None else Path(dest)
     write_sources(dest)
     res = dest / "resources"
+    for stale in res.glob("*.fmu"):  # copies of an earlier build (a controller removed since)
+        stale.unlink()
     for fmu in sorted(Path(fmu_dir).glob("*.fmu")):
         shutil.copy2(fmu, res / fmu.name)
     archive = dest / paths.ARCHIVE

@@ -42,7 +42,7 @@ from usmforce import paths
 from usmforce.batch.sweep import Axis, Run, Sweep
 from usmforce.batch.results import changed_inputs, table_rows
 from usmforce.batch.runner import run_sweep
-from usmforce.experiments.scenario import (ScenarioError, absolutize, KEYS, merge, from_dict, load_raw,
+from usmforce.experiments.scenario import (base_path, ScenarioError, absolutize, KEYS, merge, from_dict, load_raw,
                        load_with_base)
 
 VERDICTS = ("stable", "degraded", "limit cycle", "diverged", "FMU error")
@@ -131,7 +131,7 @@ def load_cases(path=None) -> CaseSet:
     if not cases:
         raise ScenarioError(f"{path}: no [[case]] tables")
     screen = raw.get("screen", [])
-    out = CaseSet(path, (path.parent / raw["base"]).resolve(), tuple(orders), tuple(screen), cases)
+    out = CaseSet(path, base_path(path, raw["base"]), tuple(orders), tuple(screen), cases)
     out.pick(screen)
     return out
 

@@ -16,7 +16,7 @@ from pathlib import Path
 from usmforce import paths
 from usmforce.experiments import paper
 from usmforce.experiments.run import RunError, run_scenario
-from usmforce.experiments.scenario import ScenarioError, absolutize, from_dict, load_raw, load_toml, merge, resolve, to_table
+from usmforce.experiments.scenario import base_path, ScenarioError, absolutize, from_dict, load_raw, load_toml, merge, resolve, to_table
 from usmforce.files import atomic_write_text, write_folder
 from usmforce.progress import Tally
 from usmforce.reports.tables import MODE_LABEL, MODE_SUFFIX, markdown_table, mn
@@ -53,7 +53,7 @@ def load_suite(name_or_path: str) -> list:
         out += load_suite(str(path.parent / f"{inc}.toml"))
     if "runs" not in raw:
         return out
-    base = load_raw(path.parent / raw["base"]) if "base" in raw else {"_file": str(path)}
+    base = load_raw(base_path(path, raw["base"])) if "base" in raw else {"_file": str(path)}
     modes = raw.get("modes", [None])
     if modes != [None] and (not isinstance(modes, list) or not modes or any(m not in MODE_SUFFIX for m in modes)):
         raise ScenarioError(f"{path}: key 'modes': a list of {', '.join(map(repr, MODE_SUFFIX))}, got {modes!r}")

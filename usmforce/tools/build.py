@@ -220,4 +220,24 @@ def build(dest: Path | None = None, only: list[str] | None = None) -> list[Path]
                                        project_files=[where / f"_usmf_{spec.model}"])
         _fix_fmu_binaries(Path(fmu), spec.model)
         built.append(Path(fmu))
+    if not only:
+        remove_stale(dest, {p.name for p in built})
     return built
+
+
+def remove_stale(folder: Path, keep: set) -> list[Path]:
+    """Delete the project's FMUs in folder that this build did not make (a controller removed since):
+    files whose archive holds resources/_usmf_<stem>/ (this build's layout) and are not in keep."""
+    removed = []
+    for fmu in sorted(Path(folder).glob("*.fmu")):
+        if fmu.name in keep:
+            continue
+        try:
+            with zipfile.ZipFile(fmu) as zf:
+                ours = any(n.startswith(f"resources/_usmf_{fmu.stem}/") for n in zf.namelist())
+        except (OSError, zipfile.BadZipFile):
+            ours = False
+        if ours:
+            fmu.unlink()
+            removed.append(fmu)
+    return removed
