@@ -206,9 +206,12 @@ def build_schedule(units: list, mode: str, zero_start: bool = False, zero_at: di
     def lists(zeros: dict):
         def setter(u):
             return set_action(u, tuple(sorted(set(zeros.get(u, ())))))
+
+        def exchange(u):   # Gauss-Seidel: a unit reads its inputs, then steps
+            return ([setter(u)] if u.copies else []) + [advance_action(u)]
         if mode == GAUSS_SEIDEL:
-            before = [a for u in first for a in ([setter(u)] if u.copies else []) + [advance_action(u)]]
-            after = [a for u in rest for a in ([setter(u)] if u.copies else []) + [advance_action(u)]]
+            before = [a for u in first for a in exchange(u)]
+            after = [a for u in rest for a in exchange(u)]
         else:
             before = [setter(u) for u in with_inputs]
             after = [advance_action(u) for u in units]
