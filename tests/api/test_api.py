@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,8 +10,8 @@ import pytest
 import usmforce
 from usmforce.experiments.run import simulate_scenario
 from usmforce.experiments.scenario import load, resolve
+from conftest import ROOT
 
-ROOT = Path(__file__).resolve().parents[2]
 
 
 def _by_hand(stop, window, **controller):

@@ -19,7 +19,8 @@ import uuid
 import zipfile
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
+from conftest import ROOT
+
 BASE = ROOT / "scenarios" / "paper" / "base.toml"
 NAN, FALSE, RAISE, DRIVE = 0, 1, 2, 3
 
@@ -30,6 +31,7 @@ import math
 ctypes.pythonapi.Py_IncRef(ctypes.py_object(globals()))  # PythonFMU#228, see usmforce.tools.build
 
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
+from conftest import ROOT
 
 
 class {name}(Fmi2Slave):

@@ -26,7 +26,7 @@ import numpy as np
 import pytest
 from fmpy import read_model_description
 
-from conftest import FMU_DIR, fmu_path, run_fmu
+from conftest import FMU_DIR, SSP_DIR, fmu_path, run_fmu
 from usmforce.plant import stage
 from usmforce.fmi.fmu import safe_extract
 from usmforce.runtime.interface import by_name
@@ -226,7 +226,7 @@ def system(tmp_path_factory):
     """The BCITSMC system of the SSP (its bindings + Table II overrides) as native-host arguments."""
     from usmforce.ssp.read import SspFolder
     from usmforce.cosim.system import component_specs
-    with SspFolder(Path(__file__).resolve().parents[2] / "ssp") as folder:
+    with SspFolder(SSP_DIR) as folder:
         specs = {s.name: s for s in component_specs(folder.ssd("BCITSMC"), TABLE2)}
         assert set(specs) == set(ORDER)
         args, columns = [], []

@@ -9,7 +9,6 @@ project's output and are left out of the comparison.
 """
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 import venv

@@ -19,8 +19,8 @@ from usmforce.files import read_csv
 from usmforce.experiments.run import run_scenario
 from usmforce.experiments.scenario import ScenarioError
 from usmforce.ssp.read import read_ssv
+from conftest import ROOT
 
-ROOT = Path(__file__).resolve().parents[2]
 PAPER_BASE = ROOT / "scenarios" / "paper" / "base.toml"
 
 

@@ -4,14 +4,13 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from usmforce.files import read_csv
+from conftest import ROOT
 
-ROOT = Path(__file__).resolve().parents[2]
 BASE = ROOT / "scenarios" / "paper" / "base.toml"
 
 

@@ -3,14 +3,13 @@ from __future__ import annotations
 
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
 from usmforce.controllers import LAWS
 from usmforce.controllers.fpi import FPI
+from conftest import ROOT
 
-ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_registered():

@@ -9,7 +9,6 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,8 +17,8 @@ from usmforce.cli import build_parser, main
 from usmforce.files import read_csv
 from usmforce.experiments.run import simulate_scenario
 from usmforce.experiments.scenario import load, resolve
+from conftest import ROOT
 
-ROOT = Path(__file__).resolve().parents[2]
 CLI = [sys.executable, "-m", "usmforce.cli"]
 
 

@@ -12,8 +12,8 @@ import zipfile
 from pathlib import Path
 
 import tomllib
+from conftest import ROOT
 
-ROOT = Path(__file__).resolve().parents[2]
 MODELS = ["ForceReference", "PIDC"]
 
 

@@ -11,8 +11,8 @@ import pytest
 from usmforce.cli import main
 from usmforce.files import read_csv
 from usmforce.studies.suite import run_suite
+from conftest import ROOT
 
-ROOT = Path(__file__).resolve().parents[2]
 # the paper's Table II values in mN (Liang et al., IROS 2020; docs/paper-results.md)
 PAPER_RMS = {"BCITSMC": ("1.6", "1.7"), "PIDC": ("7.1", "10.8")}    # 0.5 / 1 Hz
 PAPER_MAX = {"BCITSMC": ("4.5", "5.7"), "PIDC": ("14.1", "25.7")}

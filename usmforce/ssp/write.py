@@ -1,6 +1,7 @@
 """Writing the SSP: the SSD variants and .ssv sets generated from the FMUs' variable tables, and the .ssp archive."""
 from __future__ import annotations
 
+import io
 import shutil
 import zipfile
 from pathlib import Path
@@ -8,6 +9,7 @@ from pathlib import Path
 from lxml import etree
 
 from usmforce import paths
+from usmforce.files import atomic_write_bytes
 from usmforce.runtime.interface import BASE_UNITS, INPUT, INTEGER, OUTPUT, PARAMETER
 from usmforce.ssp import CONNECTIONS, NS, STEP, STOP, qname as _q, variant_file
 
@@ -138,16 +140,15 @@ def build_archive(fmu_dir: Path, dest: Path | None = None) -> Path:
     for fmu in sorted(Path(fmu_dir).glob("*.fmu")):
         shutil.copy2(fmu, res / fmu.name)
     archive = dest / paths.ARCHIVE
-    tmp = archive.with_suffix(".ssp.tmp")
     entries = [(f, f.name) for f in sorted(dest.glob("*.ssd"))]
     entries += [(f, f"resources/{f.name}") for f in sorted(res.iterdir()) if f.suffix in (".fmu", ".ssv")]
-    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zf:
         for f, name in entries:  # fixed timestamps and modes: the same files give the same archive
             info = zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
             info.compress_type = zipfile.ZIP_DEFLATED
             info.external_attr = 0o644 << 16
             zf.writestr(info, f.read_bytes())
-    tmp.replace(archive)
-    return archive
+    return atomic_write_bytes(archive, buf.getvalue())
 
 

@@ -38,6 +38,7 @@ import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from usmforce.reports.tables import markdown_table
 from usmforce import paths
 from usmforce.batch.sweep import Axis, Run, Sweep
 from usmforce.batch.results import changed_inputs, table_rows
@@ -310,31 +311,32 @@ def markdown(cells_: list, controllers: list, cases: list, orders, title: str) -
              f"Verdicts: stable; D degraded (true-force e_rms > {DEGRADED:g}x the controller's Gauss-Seidel "
              f"nominal, or a contact that never settles); LC limit cycle (> {SAT_TAIL:.0%} of the last 2 s at "
              f"the actuator limit); DIV diverged; ERR FMU error. Numbers: true-force e_rms [mN].", "",
-             "## Summary", "", "| controller | order | " + " | ".join(VERDICTS) + " | not stable |",
-             "|---|---|" + "---|" * (len(VERDICTS) + 1)]
+             "## Summary", ""]
+    rows = []
     for label in controllers:
         for order in orders:
             mine = [c for c in cells_ if c["controller"] == label and c["mode"] == order]
             counts = [sum(c["verdict"] == v for c in mine) for v in VERDICTS]
             bad = ", ".join(c["case"] for c in mine if c["verdict"] != "stable") or "-"
-            lines.append(f"| {label} | {order} | " + " | ".join(map(str, counts)) + f" | {bad} |")
+            rows.append([label, order, *counts, bad])
+    lines += markdown_table(["controller", "order", *VERDICTS, "not stable"], rows)
     cols = [(label, order) for label in controllers for order in orders]
-    lines += ["", "## Every case", "",
-              "| case | " + " | ".join(f"{lab} {'GS' if o == 'gauss-seidel' else 'J'}" for lab, o in cols) + " |",
-              "|---|" + "---|" * len(cols)]
+    rows = []
     for case in cases:
         cells_row = []
         for lab, o in cols:
             c = by.get((lab, case, o))
             cells_row.append("" if c is None else (_mn(c.get("e_rms_true")) + short[c["verdict"]]).strip())
-        lines.append(f"| {case} | " + " | ".join(cells_row) + " |")
+        rows.append([case, *cells_row])
+    lines += ["", "## Every case", ""]
+    lines += markdown_table(["case", *(f"{lab} {'GS' if o == 'gauss-seidel' else 'J'}" for lab, o in cols)], rows)
     contact = [c for c in cells_ if c.get("overshoot") is not None or c.get("settling_time") is not None]
     if contact:
-        lines += ["", "## Contact cases", "", "| controller | order | case | overshoot [mN] | settled at [s] |",
-                  "|---|---|---|---|---|"]
-        for c in contact:
-            st = "never" if c.get("settling_time") is None else f"{c['settling_time']:.3f}"
-            lines.append(f"| {c['controller']} | {c['mode']} | {c['case']} | {_mn(c.get('overshoot'))} | {st} |")
+        lines += ["", "## Contact cases", ""]
+        lines += markdown_table(["controller", "order", "case", "overshoot [mN]", "settled at [s]"],
+                                [[c["controller"], c["mode"], c["case"], _mn(c.get("overshoot")),
+                                  "never" if c.get("settling_time") is None else f"{c['settling_time']:.3f}"]
+                                 for c in contact])
     return "\n".join(lines) + "\n"
 
 

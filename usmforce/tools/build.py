@@ -10,6 +10,7 @@ same names they have under `usmforce` when installed (`usmforce.runtime`, `usmfo
 from __future__ import annotations
 
 import hashlib
+import io
 import re
 import shutil
 import struct
@@ -19,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from usmforce import paths
+from usmforce.files import atomic_write_bytes
 
 
 
@@ -160,8 +162,8 @@ def _fix_fmu_binaries(fmu: Path, model: str) -> None:
             data = _model_description(data, __version__, build_time())
         entries.append((n, data, info.compress_type))
     guid = content_guid([(n, d) for n, d, _ in entries]).encode()
-    tmp = fmu.with_suffix(".fmu.tmp")
-    with zipfile.ZipFile(tmp, "w") as out:
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as out:
         for n, data, compress in entries:
             if n == "modelDescription.xml":
                 data = _GUID.sub(b'guid="' + guid + b'"', data, count=1)
@@ -170,7 +172,7 @@ def _fix_fmu_binaries(fmu: Path, model: str) -> None:
             info.external_attr = 0o644 << 16
             info.create_system = 3
             out.writestr(info, data)
-    tmp.replace(fmu)
+    atomic_write_bytes(fmu, buf.getvalue())
 
 
 @dataclass(frozen=True)

@@ -25,6 +25,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import importlib
+import io
 import os
 import re
 import shutil
@@ -36,6 +37,8 @@ import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Optional
+
+from usmforce.files import atomic_write_bytes
 
 INTEGER = "Integer"
 PARAMETER = "parameter"
@@ -362,7 +365,7 @@ def model_description(spec: NativeSpec, sources: list[str], stamp: str, guid: st
     from xml.dom.minidom import parseString
     from xml.etree.ElementTree import SubElement, tostring
 
-    from usmforce import __version__
+    from usmforce.version import __version__
 
     cls = spec.slave()
     root = cls(instance_name="native_build").to_xml()
@@ -490,15 +493,15 @@ def build_one(spec: NativeSpec, dest: Path, stamp: Optional[str] = None, cache: 
         order = [entries[0]] + sorted(entries[1:])
         dest.mkdir(parents=True, exist_ok=True)
         fmu = dest / f"{spec.model}.fmu"
-        part = dest / f".{spec.model}.fmu.tmp"
-        with zipfile.ZipFile(part, "w") as zf:
+        buf = io.BytesIO()
+        with zipfile.ZipFile(buf, "w") as zf:
             for name, data in order:
                 info = zipfile.ZipInfo(name, date_time=ZIP_DATE)
                 info.compress_type = zipfile.ZIP_DEFLATED
                 info.external_attr = (0o755 if name.endswith(".so") else 0o644) << 16
                 info.create_system = 3
                 zf.writestr(info, data)
-        part.replace(fmu)
+        atomic_write_bytes(fmu, buf.getvalue())
     return fmu
 
 

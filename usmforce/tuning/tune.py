@@ -91,6 +91,7 @@ from pathlib import Path
 import numpy as np
 
 from usmforce import paths
+from usmforce.files import atomic_write_bytes
 from usmforce.batch.executors import executor
 from usmforce.batch.tasks import core_spec
 from usmforce.experiments.scenario import ScenarioError
@@ -115,9 +116,7 @@ def write_ssv(law: str, gains: dict, path: Path) -> None:
     from usmforce.ssp.write import ssv_tree
     tree = ssv_tree(f"{law}_tuned", law_table(law), only=gains)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_bytes(etree.tostring(tree, pretty_print=True, xml_declaration=True, encoding="UTF-8"))
-    tmp.replace(path)
+    atomic_write_bytes(path, etree.tostring(tree, pretty_print=True, xml_declaration=True, encoding="UTF-8"))
 
 
 def training_runs(law: str, scenario, cases, start_set):
