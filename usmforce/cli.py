@@ -32,13 +32,11 @@ def _cmd_init(args) -> int:
 
 
 def _cmd_build(args) -> int:
-    from usmforce.tools.build import build
-    from usmforce.ssp.write import build_archive
     from usmforce import paths
+    from usmforce.tools.build import build_flavours
     dest = Path(args.dest) if args.dest else paths.fmu_dir()
-    for path in build(dest, args.only or None):
-        print(f"built {path}")
-    print(f"built {build_archive(dest)}")
+    for line in build_flavours(dest, args.only or None, args.flavour):
+        print(line)
     return 0
 
 
@@ -180,8 +178,9 @@ _EXAMPLES = {
              "gain sets) into ./scenarios to edit them; runs look in ./scenarios first, then in the shipped ones.\n"
              "Outputs always go to the current folder: fmus/, ssp/, results/.",
              "usmforce init\n  usmforce init --force"),
-    "build": ("Build every FMU (pythonfmu) into fmus/, the SSDs and .ssv sets into ssp/, and ssp/usmforce.ssp.\n"
-              "Two builds of the same sources give byte-identical FMUs.",
+    "build": ("Build every FMU in both flavours: pythonfmu into fmus/ (SSDs, .ssv sets and the archive in ssp/),\n"
+              "native C into fmus/native/ (the same system in ssp/native/). Two builds of the same sources\n"
+              "give byte-identical FMUs.",
               "usmforce build\n  usmforce build --only BCITSMC USMPlant --dest /tmp/fmus"),
     "validate": ("fmpy's validation of every built FMU (or of the files given); exit 1 on any problem.",
                  "usmforce validate\n  usmforce validate fmus/BCITSMC.fmu"),
@@ -239,6 +238,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = _sub(sub, "build", "build every FMU into fmus/", common)
     p.add_argument("--dest", help="folder of the FMUs (default: ./fmus; the SSP goes to ./ssp)")
     p.add_argument("--only", nargs="*", help="model names to build (default: all)")
+    p.add_argument("--flavour", choices=["both", "python", "native"], default="both",
+                   help="python: the pythonfmu FMUs (fmus/, ssp/usmforce.ssp); native: the C FMUs (fmus/native/, "
+                        "ssp/native/usmforce.ssp; needs a C compiler); both (default)")
     p.set_defaults(func=_cmd_build)
     p = _sub(sub, "validate", "run fmpy's validation on every built FMU; non-zero exit on any problem", common)
     p.add_argument("fmus", nargs="*", help="FMU files (default: fmus/*.fmu)")

@@ -31,7 +31,6 @@ import math
 ctypes.pythonapi.Py_IncRef(ctypes.py_object(globals()))  # PythonFMU#228, see usmforce.tools.build
 
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
-from conftest import ROOT
 
 
 class {name}(Fmi2Slave):

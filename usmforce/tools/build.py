@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from usmforce import paths
+from usmforce.errors import UsmforceError
 from usmforce.files import atomic_write_bytes
 
 
@@ -227,16 +228,48 @@ def build(dest: Path | None = None, only: list[str] | None = None) -> list[Path]
     return built
 
 
+def build_flavours(dest: Path, only: list[str] | None = None, flavour: str = "both") -> list[str]:
+    """`usmforce build`: the pythonfmu FMUs into dest and their SSP into ./ssp, the native FMUs into
+    dest/native and their SSP into ./ssp/native (the same SSDs and .ssv sets); one line per output.
+    With flavour "both" a missing C compiler skips the native flavour with a note."""
+    from usmforce.ssp.write import build_archive
+    lines = []
+    if flavour in ("python", "both"):
+        lines += [f"built {p}" for p in build(dest, only)]
+        lines.append(f"built {build_archive(dest)}")
+    if flavour in ("native", "both"):
+        from usmforce.tools import native_build
+        if native_build.compiler() is None:
+            if flavour == "native":
+                raise UsmforceError("the native flavour needs a C compiler: install gcc (or set CC)")
+            return lines + ["native flavour skipped: no C compiler (install gcc or set CC to build fmus/native/)"]
+        have = native_build.native_models()
+        picked = None if not only else [m for m in only if m in have]
+        if picked == []:
+            return lines
+        native = dest / "native"
+        built = native_build.build_native(native, picked)
+        lines += [f"built {p}" for p in built]
+        if not only:
+            remove_stale(native, {p.name for p in built})
+        lines.append(f"built {build_archive(native, paths.ssp_dir() / 'native')}")
+        lines += [f"no native FMU of {m}: it has no C core in controller_fmu/c/" for m in native_build.missing_cores()
+                  if not only or m in only]
+    return lines
+
+
 def remove_stale(folder: Path, keep: set) -> list[Path]:
     """Delete the project's FMUs in folder that this build did not make (a controller removed since):
-    files whose archive holds resources/_usmf_<stem>/ (this build's layout) and are not in keep."""
+    files whose archive has this project's layout (resources/_usmf_<stem>/ for the pythonfmu flavour,
+    sources/<stem>_model.c for the native one) and are not in keep."""
     removed = []
     for fmu in sorted(Path(folder).glob("*.fmu")):
         if fmu.name in keep:
             continue
         try:
             with zipfile.ZipFile(fmu) as zf:
-                ours = any(n.startswith(f"resources/_usmf_{fmu.stem}/") for n in zf.namelist())
+                ours = any(n.startswith(f"resources/_usmf_{fmu.stem}/") or n == f"sources/{fmu.stem}_model.c"
+                           for n in zf.namelist())
         except (OSError, zipfile.BadZipFile):
             ours = False
         if ours:

@@ -32,7 +32,7 @@ import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from usmforce.fmi.fmu import FmuError
+from usmforce.fmi.fmu import FmuError, read_description
 from usmforce import paths
 
 
@@ -80,16 +80,15 @@ class Report:
 
 
 def static_checks(fmu: Path, rep: Report) -> bool:
-    from fmpy import read_model_description
     from usmforce.fmi.tools import problems
     from usmforce.cosim.system import check_controller_interface
     if not rep.add("file", fmu.is_file() and zipfile.is_zipfile(fmu),
                    "a zip archive" if fmu.is_file() and zipfile.is_zipfile(fmu) else "missing or not a zip archive"):
         return False
     try:
-        md = read_model_description(str(fmu))
-    except Exception as exc:
-        rep.add("modelDescription", False, f"unreadable: {exc}")
+        md = read_description(fmu)
+    except FmuError as exc:
+        rep.add("modelDescription", False, str(exc).split(": ", 1)[-1])
         return False
     if not rep.add("FMI 2.0 co-simulation", md.fmiVersion == "2.0" and md.coSimulation is not None,
                    f"fmiVersion {md.fmiVersion}, co-simulation {'yes' if md.coSimulation else 'no'}"):

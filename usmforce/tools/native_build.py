@@ -38,6 +38,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Optional
 
+from usmforce.errors import UsmforceError
 from usmforce.files import atomic_write_bytes
 
 INTEGER = "Integer"
@@ -392,10 +393,15 @@ def model_description(spec: NativeSpec, sources: list[str], stamp: str, guid: st
 
 
 # ---- staging, compiling, zipping ----------------------------------------------------------------
+def compiler() -> str | None:
+    """The C compiler the build uses: $CC, else gcc, else cc; None if there is none."""
+    return os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
+
+
 def _gcc() -> str:
-    cc = os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
+    cc = compiler()
     if not cc:
-        raise RuntimeError("no C compiler: set CC or install gcc")
+        raise UsmforceError("no C compiler: set CC or install gcc")
     return cc
 
 
