@@ -55,7 +55,8 @@ def _cmd_check_controller(args) -> int:
     from usmforce.tools.check import check_controller
     from usmforce.experiments.scenario import resolve
     rep = check_controller(Path(args.fmu), resolve(args.scenario) if args.scenario else None,
-                           Path(args.parameter_set) if args.parameter_set else None, args.full, args.workers)
+                           Path(args.parameter_set) if args.parameter_set else None, args.full, args.workers,
+                           flavour=args.flavour)
     print(rep.text())
     if args.json:
         import json
@@ -136,7 +137,8 @@ def _cmd_run(args) -> int:
 def _cmd_suite(args) -> int:
     from usmforce.progress import REPORTER
     from usmforce.studies.suite import run_suite
-    run_suite(args.suite, Path(args.out) if args.out else None, echo=REPORTER, workers=args.workers, show=print)
+    run_suite(args.suite, Path(args.out) if args.out else None, echo=REPORTER, workers=args.workers, show=print,
+              flavour=args.flavour)
     return 0
 
 
@@ -145,10 +147,10 @@ def _cmd_batch(args) -> int:
     from usmforce.progress import REPORTER
     from usmforce.experiments.run import RunError
     if args.dry_run:
-        print(dry_run(args.sweep, args.out, engine=args.engine))
+        print(dry_run(args.sweep, args.out, engine=args.engine, flavour=args.flavour))
         return 0
     s = run_batch(args.sweep, args.out, workers=args.workers, scheduler=args.scheduler, engine=args.engine,
-                  echo=REPORTER)
+                  echo=REPORTER, flavour=args.flavour)
     print(f"{s.done} of {s.total} runs done ({s.ran} now, {s.skipped} before), {s.failed} failed; "
           f"table {s.out / 'batch.md'}")
     if s.failed:
@@ -167,7 +169,7 @@ def _cmd_tune(args) -> int:
 def _cmd_robust(args) -> int:
     from usmforce.studies.robust import run_robust
     r = run_robust(args.controllers or None, args.cases, args.only, args.engine, args.workers, args.scheduler,
-                   args.out)
+                   args.out, flavour=args.flavour)
     print((r.out / "robust.md").read_text())
     print(f"results in {r.out} (robust.md, robust.json, robust.png)")
     return 0
@@ -255,6 +257,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--full", action="store_true", help="every case of the robustness suite, not the short screen")
     p.add_argument("--json", help="also write the report as JSON to this file")
     p.add_argument("--workers", type=_positive_int, help="local worker processes (default: one per core)")
+    p.add_argument("--flavour", choices=["auto", "python", "native"], default="auto",
+                   help="the FMUs: python (pythonfmu, ./ssp), native (C, ./ssp/native), auto (native when built); "
+                        "the same numbers either way (default: auto)")
     p.set_defaults(func=_cmd_check_controller)
     p = _sub(sub, "new-controller", "write a new controller law and its test from the template", common)
     p.add_argument("name", help="model name of the new controller FMU, e.g. MYPI")
@@ -283,6 +288,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="results folder (default: results/)")
     p.add_argument("--workers", type=_positive_int,
                    help="run the runs in this many local worker processes (default: one at a time, in this process)")
+    p.add_argument("--flavour", choices=["auto", "python", "native"], default="python",
+                   help="the FMUs: python (pythonfmu, ./ssp), native (C, ./ssp/native), auto (native when built); "
+                        "the same numbers either way (default: python)")
     p.set_defaults(func=_cmd_suite)
     p = _sub(sub, "batch", "run a sweep (TOML: base scenario x axes) in parallel; resumable", common)
     p.add_argument("sweep", help="sweep file (scenarios/sweeps/*.toml)")
@@ -291,6 +299,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scheduler", help="address of a dask.distributed scheduler, e.g. tcp://host:8786")
     p.add_argument("--engine", choices=["fmu", "cores"], help="override the sweep's engine (default fmu)")
     p.add_argument("--dry-run", action="store_true", help="list the runs, their ids and status; run nothing")
+    p.add_argument("--flavour", choices=["auto", "python", "native"], default="auto",
+                   help="the FMUs: python (pythonfmu, ./ssp), native (C, ./ssp/native), auto (native when built); "
+                        "the same numbers either way (default: auto)")
     p.set_defaults(func=_cmd_batch)
     p = _sub(sub, "tune", "tune a controller's gains (differential evolution, fixed budget) -> .ssv", common)
     p.add_argument("controller", help="a registered controller (controller_fmu.LAWS), e.g. BCITSMC")
@@ -318,6 +329,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=_positive_int, help="local worker processes (default: one per core)")
     p.add_argument("--scheduler", help="address of a dask.distributed scheduler")
     p.add_argument("--out", help="results folder (default: results/robust/<engine>/)")
+    p.add_argument("--flavour", choices=["auto", "python", "native"], default="auto",
+                   help="the FMUs: python (pythonfmu, ./ssp), native (C, ./ssp/native), auto (native when built); "
+                        "the same numbers either way (default: auto)")
     p.set_defaults(func=_cmd_robust)
     return parser
 

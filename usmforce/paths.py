@@ -48,6 +48,11 @@ def ssp_dir() -> Path:
     return workspace() / "ssp"
 
 
+def native_built() -> bool:
+    """Whether ./ssp/native holds the native flavour's FMUs (`usmforce build` with a C compiler)."""
+    return (ssp_dir() / "native" / "resources" / "USMPlant.fmu").is_file()
+
+
 def results_dir(*parts: str) -> Path:
     """./results, or a folder below it."""
     return workspace().joinpath("results", *parts)
@@ -88,3 +93,10 @@ def fmu_sources(package: str) -> list[Path]:
     their data (controller_fmu/tuned.json)."""
     folder = fmu_package_dir(package)
     return sorted([*folder.glob("*.py"), *folder.glob("*.json")])
+
+
+def native_loop_library(tag: str) -> Path:
+    """The compiled stepping loop (usmforce.cosim.native_loop), built beside the native FMUs by
+    `usmforce build` (or on first use with loop="compiled"): ./fmus/native/usmforce_loop-<tag>.so,
+    `tag` a hash of its C source and compiler flags (a changed source gets a new file)."""
+    return fmu_dir() / "native" / f"usmforce_loop-{tag}.so"

@@ -14,7 +14,6 @@ import time
 import zipfile
 from pathlib import Path
 
-from usmforce import paths
 
 BUNDLE = "@bundle/"
 
@@ -58,7 +57,8 @@ def make_bundle(runs: list) -> tuple:
 
         for run in runs:
             t = json.loads(json.dumps(run.raw))
-            t["system"] = system(str(t.get("system", paths.ssp_dir())))
+            t.pop("flavour", None)   # the flavour picked the system: the bundle ships that one
+            t["system"] = system(str(run.scenario.system))
             if isinstance(t.get("controller_fmu"), str):
                 t["controller_fmu"] = single(t["controller_fmu"])
             for comp, sets in (t.get("parameter_sets") or {}).items():

@@ -30,15 +30,23 @@ class BatchSummary:
     wall: float
 
 
+def systems_note(sweep: Sweep) -> str:
+    """", FMUs of <system>" for the progress header (the fmu engine), e.g. ./ssp/native for native FMUs."""
+    if sweep.engine != "fmu":
+        return ""
+    systems = sorted({str(r.scenario.system) for r in sweep.runs})
+    return f", FMUs of {', '.join(systems[:3])}" + (f" and {len(systems) - 3} more" if len(systems) > 3 else "")
+
+
 def run_line(res: dict) -> str:
     """The progress text of a finished run: its measured-force errors and wall time."""
     m = res["metrics"]["measured"]
     return f"e_rms {mn(m['e_rms'])} mN  e_max {mn(m['e_max'])} mN  ({res['wall_s']:.1f} s)"
 
 
-def dry_run(sweep_path, out=None, engine=None) -> str:
+def dry_run(sweep_path, out=None, engine=None, flavour="auto") -> str:
     """What `usmforce batch --dry-run` prints: every run's id, status in `out` and axis values; runs nothing."""
-    sweep = load_sweep(sweep_path)
+    sweep = load_sweep(sweep_path, flavour)
     if engine:
         if engine not in ENGINES:
             raise ScenarioError(f"engine {engine!r}: use {' or '.join(ENGINES)}")
@@ -58,8 +66,11 @@ def dry_run(sweep_path, out=None, engine=None) -> str:
     return "\n".join(lines)
 
 
-def run_batch(sweep_path, out=None, workers=None, scheduler=None, engine=None, echo=print, plots=True) -> BatchSummary:
-    sweep = load_sweep(sweep_path)
+def run_batch(sweep_path, out=None, workers=None, scheduler=None, engine=None, echo=print, plots=True,
+              flavour="auto") -> BatchSummary:
+    """Run a sweep file's runs that are not done (see usmforce.batch). flavour: as load_sweep (default
+    "auto": the native FMUs when they are built and the sweep names no system of its own)."""
+    sweep = load_sweep(sweep_path, flavour)
     if engine:
         if engine not in ENGINES:
             raise ScenarioError(f"engine {engine!r}: use {' or '.join(ENGINES)}")
@@ -80,7 +91,7 @@ def run_sweep(sweep: Sweep, out: Path, workers=None, scheduler=None, echo=print,
     skipped = len(sweep.runs) - len(todo)
     t0 = time.perf_counter()
     echo(f"batch {sweep.name}: {len(sweep.runs)} runs, {skipped} already done, {len(todo)} to run "
-         f"(engine {sweep.engine}); results in {out}")
+         f"(engine {sweep.engine}{systems_note(sweep)}); results in {out}")
     if todo:
         if sweep.engine == "fmu":
             precheck(sweep)

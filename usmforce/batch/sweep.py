@@ -9,7 +9,7 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from usmforce.experiments.scenario import (base_path, COMPONENT_TABLES, KEYS, ScenarioError, absolutize, from_dict, load_raw,
+from usmforce.experiments.scenario import (base_path, with_flavour, COMPONENT_TABLES, KEYS, ScenarioError, absolutize, from_dict, load_raw,
                                            load_with_base, merge)
 
 SWEEP_KEYS = {"base", "description", "engine", "axes"}
@@ -200,7 +200,9 @@ def run_id(params: dict) -> str:
     return f"{prefix}-{digest}" if prefix else digest
 
 
-def load_sweep(path) -> Sweep:
+def load_sweep(path, flavour: str | None = None) -> Sweep:
+    """The runs of a sweep file. flavour: "python" or "native" for every run, "auto" (native when built,
+    unless the sweep sets its own system or flavour), None: as the files say."""
     path, raw = load_with_base(path, SWEEP_KEYS, "sweeps")
     engine = raw.get("engine", "fmu")
     if engine not in ENGINES:
@@ -214,6 +216,10 @@ def load_sweep(path) -> Sweep:
     base = load_raw(base_path(path, raw["base"]))
     base.pop("name", None)
     sweep = Sweep(path, path.stem, description, engine, [_make_axis(path, k, v) for k, v in axes_raw.items()])
+    sets_system = any(a.key in ("system", "flavour") or any(isinstance(v, dict) and ("system" in v or "flavour" in v)
+                                                              for v in a.values) for a in sweep.axes)
+    if not (flavour == "auto" and sets_system):
+        base = with_flavour(base, flavour, str(path))
     seen = {}
     for combo in itertools.product(*(range(len(a.values)) for a in sweep.axes)):
         params = {a.key: a.labels[i] for a, i in zip(sweep.axes, combo)}

@@ -10,7 +10,8 @@ file and the key. Keys:
 | name             | string                        | the file name without .toml              |
 | description      | string                        | ""                                       |
 | base             | string: path of a scenario    | none                                     |
-| system           | string: .ssp or SSD folder    | the project's ssp/ folder                |
+| system           | string: .ssp or SSD folder    | ./ssp (./ssp/native with flavour native) |
+| flavour          | "python" or "native": the FMUs of ./ssp or ./ssp/native (set system or flavour) | "python" |
 | variant          | string: controller variant    | "BCITSMC"                                |
 | controller_fmu   | string: path of a controller FMU (replaces the variant's FMU)           |
 | parameter_sets   | table: component -> list of .ssv names/paths, applied after the SSD's   |
@@ -73,8 +74,31 @@ class Scenario:
     record: list | None = None
 
 
-KEYS = {"name", "description", "base", "system", "variant", "controller_fmu", "parameter_sets",
+FLAVOURS = ("python", "native")   # the pythonfmu FMUs (./ssp) or the native C ones (./ssp/native), bit-identical
+
+KEYS = {"name", "description", "base", "system", "flavour", "variant", "controller_fmu", "parameter_sets",
          "stop_time", "step_size", "mode", "command_delay", "zero_start", "dropout", "metrics_window", "settle_band", "record", *COMPONENT_TABLES}
+
+
+def system_of(flavour: str) -> Path:
+    """The SSP folder of a flavour: ./ssp (pythonfmu FMUs) or ./ssp/native (native C FMUs)."""
+    return paths.ssp_dir() / "native" if flavour == "native" else paths.ssp_dir()
+
+
+def with_flavour(raw: dict, flavour: str | None, where: str) -> dict:
+    """A scenario table with `flavour` set (None: as it is). A table that names its own `system`
+    keeps it when the flavour is "auto" and is an error for an explicit flavour."""
+    if flavour is None:
+        return raw
+    if flavour == "auto":
+        if "system" in raw or "flavour" in raw:
+            return raw
+        flavour = "native" if paths.native_built() else "python"
+    elif flavour not in FLAVOURS:
+        raise ScenarioError(f"{where}: flavour {flavour!r}; use {', '.join(map(repr, FLAVOURS))} or 'auto'")
+    elif "system" in raw:
+        raise ScenarioError(f"{where}: names its own system ({raw['system']}); a flavour cannot replace it")
+    return {**raw, "flavour": flavour}
 
 
 def load_toml(path: Path) -> dict:
@@ -190,6 +214,14 @@ def from_dict(raw: dict, where: str, name: str | None = None) -> Scenario:
     sc.description = _string(where, "description", raw.get("description", ""))
     if "system" in raw:
         sc.system = Path(_string(where, "system", raw["system"]))
+    if "flavour" in raw:
+        flavour = raw["flavour"]
+        if flavour not in FLAVOURS:
+            raise ScenarioError(f"{where}: key 'flavour': {flavour!r}; use {' or '.join(map(repr, FLAVOURS))}")
+        if "system" in raw:
+            raise ScenarioError(f"{where}: keys 'system' and 'flavour' both given: 'flavour' picks the system "
+                                f"(./ssp or ./ssp/native); give one of them")
+        sc.system = system_of(flavour)
     sc.variant = _string(where, "variant", raw.get("variant", DEFAULT_VARIANT))
     if "controller_fmu" in raw:
         sc.controller_fmu = Path(_string(where, "controller_fmu", raw["controller_fmu"]))

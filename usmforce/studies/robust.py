@@ -43,8 +43,8 @@ from usmforce import paths
 from usmforce.batch.sweep import Axis, Run, Sweep
 from usmforce.batch.results import changed_inputs, table_rows
 from usmforce.batch.runner import run_sweep
-from usmforce.experiments.scenario import (base_path, ScenarioError, absolutize, KEYS, merge, from_dict, load_raw,
-                       load_with_base)
+from usmforce.experiments.scenario import (KEYS, ScenarioError, absolutize, base_path, from_dict, load_raw, load_with_base,
+                                           merge, system_of, with_flavour)
 
 VERDICTS = ("stable", "degraded", "limit cycle", "diverged", "FMU error")
 DEGRADED = 3.0      # x the controller's nominal true-force e_rms
@@ -208,11 +208,12 @@ def _rid(*parts) -> str:
 
 
 def build_sweep(cases: CaseSet, controllers: list, picked=None, base: Path | None = None, engine: str = "fmu",
-                stop_time: float | None = None) -> Sweep:
+                stop_time: float | None = None, flavour: str | None = None) -> Sweep:
     """The runs controller x case x order as a batch Sweep (axes controller, case, mode).
 
     controllers: [(label, overlay)]; picked: the cases (default all); base: another base
-    scenario for cases without their own; stop_time: shorten every run (the window follows)."""
+    scenario for cases without their own; stop_time: shorten every run (the window follows);
+    flavour: the FMUs' flavour ("python", "native", "auto"; None: as the scenarios say)."""
     picked = cases.cases if picked is None else picked
     base_raw = load_raw(base or cases.base)
     base_raw.pop("name", None)
@@ -231,7 +232,7 @@ def build_sweep(cases: CaseSet, controllers: list, picked=None, base: Path | Non
                     w = table.get("metrics_window", [2.0, table.get("stop_time", 10.0)])
                     table["stop_time"] = stop_time
                     table["metrics_window"] = [min(w[0], stop_time / 2), stop_time]
-                table = _apply_case(table, case, where, resolved)
+                table = with_flavour(_apply_case(table, case, where, resolved), flavour, where)
                 table["name"] = rid
                 system = str(table.get("system", from_dict(table, where).system))
                 if system not in digests:
@@ -389,7 +390,10 @@ class RobustResult:
 
 
 def run_robust(controllers=None, cases_file=None, only=None, engine: str = "fmu", workers=None, scheduler=None,
-               out=None, echo=print, base=None, stop_time=None, plots=True, title=None) -> RobustResult:
+               out=None, echo=print, base=None, stop_time=None, plots=True, title=None,
+               flavour: str | None = "auto") -> RobustResult:
+    """Every controller over the cases in both orders into out (default results/robust/<fmu|native|cores>/).
+    flavour: the FMUs ("python", "native", "auto" = native when built; None: as the scenarios say)."""
     from usmforce.controllers import LAWS
     cases = load_cases(cases_file)
     picked = cases.pick(only) if only else cases.cases
@@ -397,8 +401,9 @@ def run_robust(controllers=None, cases_file=None, only=None, engine: str = "fmu"
     labels = [c[0] for c in ctrl]
     if len(set(labels)) != len(labels):
         raise ScenarioError(f"controllers with the same name: {labels}")
-    sweep = build_sweep(cases, ctrl, picked, base, engine, stop_time)
-    out = Path(out) if out else paths.results_dir("robust", engine)
+    sweep = build_sweep(cases, ctrl, picked, base, engine, stop_time, flavour)
+    native = engine == "fmu" and all(Path(r.scenario.system) == system_of("native") for r in sweep.runs)
+    out = Path(out) if out else paths.results_dir("robust", "native" if native else engine)
     (out / "runs").mkdir(parents=True, exist_ok=True)
     _drop_stale(sweep, out, echo)
     summary = run_sweep(sweep, out, workers, scheduler, echo, plots=False)

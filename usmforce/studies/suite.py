@@ -16,7 +16,7 @@ from pathlib import Path
 from usmforce import paths
 from usmforce.experiments import paper
 from usmforce.experiments.run import RunError, run_scenario
-from usmforce.experiments.scenario import base_path, ScenarioError, absolutize, from_dict, load_raw, load_toml, merge, resolve, to_table
+from usmforce.experiments.scenario import ScenarioError, absolutize, base_path, from_dict, load_raw, load_toml, merge, resolve, to_table, with_flavour
 from usmforce.files import atomic_write_text, write_folder
 from usmforce.progress import Tally
 from usmforce.reports.tables import MODE_LABEL, MODE_SUFFIX, markdown_table, mn
@@ -41,7 +41,7 @@ def _expand_variants(run: dict, where: str) -> list:
     return out
 
 
-def load_suite(name_or_path: str) -> list:
+def load_suite(name_or_path: str, flavour: str | None = None) -> list:
     """[(suite title, paper table, [(run id, row, Scenario)])] for the suite and its includes."""
     path = resolve(name_or_path, "suites").resolve()
     raw = load_toml(path)
@@ -50,7 +50,7 @@ def load_suite(name_or_path: str) -> list:
         raise ScenarioError(f"{path}: unknown key {unknown[0]!r}; allowed: {', '.join(sorted(_SUITE_KEYS))}")
     out = []
     for inc in raw.get("includes", []):
-        out += load_suite(str(path.parent / f"{inc}.toml"))
+        out += load_suite(str(path.parent / f"{inc}.toml"), flavour)
     if "runs" not in raw:
         return out
     base = load_raw(base_path(path, raw["base"])) if "base" in raw else {"_file": str(path)}
@@ -72,21 +72,23 @@ def load_suite(name_or_path: str) -> list:
             merged = merge(base, body)
             merged["name"] = run["id"]
             merged["_file"] = str(path)  # errors and results name the suite, not its base
+            merged = with_flavour(merged, flavour, f"{where} (id {run['id']!r})")
             runs.append((run["id"], run.get("row"), from_dict(merged, f"{where} (id {run['id']!r})")))
     out.append((raw.get("title", path.stem), raw.get("paper_table"), runs))
     return out
 
 
 def run_suite(name_or_path: str, out_dir: Path | None = None, echo=print, workers: int | None = None,
-              show=None) -> Path:
+              show=None, flavour: str | None = None) -> Path:
     """Run a suite into out_dir/<suite name>/: every run, then table.md, summary.json, overview.png.
 
     echo gets one line per finished run (a usmforce.progress.Reporter also draws the progress of the
     run in hand on a terminal); show gets the tables (default: echo). workers: run the runs in that
     many local worker processes (usmforce.batch's executor), with the same results as one at a time.
-    Raises RunError after all runs if any failed (the table and summary are written first)."""
+    flavour: the FMUs ("python", "native", "auto"; None: as the suite says). Raises RunError after all
+    runs if any failed (the table and summary are written first)."""
     show = show or echo
-    parts = load_suite(name_or_path)
+    parts = load_suite(name_or_path, flavour)
     suite_dir = (paths.results_dir() if out_dir is None else Path(out_dir)) / Path(name_or_path).stem
     suite_dir.mkdir(parents=True, exist_ok=True)
     flat = [(title, table, run_id, row, sc) for title, table, runs in parts for run_id, row, sc in runs]

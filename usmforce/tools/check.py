@@ -112,7 +112,7 @@ def static_checks(fmu: Path, rep: Report) -> bool:
 
 
 def closed_loop(fmu: Path, rep: Report, scenario: Path | None = None, parameter_set: Path | None = None,
-                full: bool = False, workers=None, echo=None) -> None:
+                full: bool = False, workers=None, echo=None, flavour: str | None = "auto") -> None:
     from usmforce.studies.robust import build_sweep, cells, load_cases
     from usmforce.batch.runner import run_sweep
     cases = load_cases()
@@ -123,7 +123,7 @@ def closed_loop(fmu: Path, rep: Report, scenario: Path | None = None, parameter_
         over["parameter_sets"] = {"controller": [str(Path(parameter_set).resolve())]}
     label = fmu.stem
     scenario = paths.shipped_scenarios() / "check" / "standard.toml" if scenario is None else Path(scenario)
-    sweep = build_sweep(cases, [(label, over)], picked, base=scenario)
+    sweep = build_sweep(cases, [(label, over)], picked, base=scenario, flavour=flavour)
     out = Path(tempfile.mkdtemp(prefix="usmforce_check_"))
     try:
         run_sweep(sweep, out, workers=workers, echo=echo or (lambda *a: None), plots=False)
@@ -157,12 +157,14 @@ def closed_loop(fmu: Path, rep: Report, scenario: Path | None = None, parameter_
 
 
 def check_controller(fmu: Path, scenario: Path | None = None, parameter_set: Path | None = None, full: bool = False,
-                     workers=None) -> Report:
+                     workers=None, flavour: str | None = "auto") -> Report:
+    """The report on a controller FMU; the plant and reference of the loop are the `flavour`'s FMUs
+    ("auto": the native ones when built; the same numbers either way)."""
     fmu = Path(fmu)
     rep = Report(fmu)
     if parameter_set is not None and not Path(parameter_set).is_file():
         rep.add("parameter set", False, f"{parameter_set}: no such .ssv file")
         return rep
     if static_checks(fmu, rep):
-        closed_loop(fmu, rep, scenario, parameter_set, full, workers)
+        closed_loop(fmu, rep, scenario, parameter_set, full, workers, flavour=flavour)
     return rep
