@@ -22,7 +22,10 @@ order and the input wiring, decided once before the first step), the execution
 (instances, start values, wiring, initialisation), hands it to the loop and frees every FMU
 instance, also on error; on error the rows computed so far are kept in the raised
 `SimulationError`. Per step the loop makes the FMI calls through function pointers bound once
-to exact ctypes arguments (usmforce.fmi.fmu.StepCalls) and tests no mode or option.
+to exact ctypes arguments (usmforce.fmi.fmu.StepCalls) and tests no mode or option. The same
+schedule also runs in C (usmforce.cosim.native_loop, `loop="compiled"`; by default whenever its
+library is built and the calls are plain C functions), with the same rows bit for bit and the same
+errors; the Python loop stays the reference (`loop="python"`, or USMFORCE_LOOP=python).
 
 Timing options (what other hosts do, reproducible here; docs/robustness.md):
 - `delays = {"plant.u": d}`: the input receives its source's value d communication steps late
@@ -51,6 +54,7 @@ from usmforce.cosim.observers import Progress, Recorder
 from usmforce.cosim.schedule import GAUSS_SEIDEL, JACOBI, Unit, add_delays, build_schedule, fill_fifos, \
     has_feedthrough, read_outputs, wire
 from usmforce.cosim.stepping import StepFailure, run
+from usmforce.cosim import native_loop
 
 __all__ = ["GAUSS_SEIDEL", "JACOBI", "ComponentSpec", "Result", "SimulationError", "simulate", "step_count"]
 
@@ -144,13 +148,14 @@ def _timing_options(units: list, delays: dict, zero_inputs: dict) -> dict:
 
 def simulate(components: list, stop: float, step: float = 1e-3, start: float = 0.0, mode: str = GAUSS_SEIDEL,
              record: list | None = None, progress=None, delays: dict | None = None, zero_start: bool = False,
-             zero_inputs: dict | None = None) -> Result:
+             zero_inputs: dict | None = None, loop: str | None = None) -> Result:
     """Run the system from `start` to `stop` with communication step `step`.
 
     components: list of ComponentSpec; record: "<component>.<output>" names (default: every output
     read by the master). Returns a Result with rows at t_k = start + k step, k = 0 .. N.
     delays ("<component>.<input>" -> whole steps >= 0), zero_start and zero_inputs (step index
-    k -> "<component>.<input>" names): see the module docstring.
+    k -> "<component>.<input>" names): see the module docstring. loop: "auto" (default, or
+    $USMFORCE_LOOP), "python" or "compiled" (usmforce.cosim.native_loop; the same rows).
     """
     if mode not in (GAUSS_SEIDEL, JACOBI):
         raise ValueError(f"mode = {mode!r}: use {GAUSS_SEIDEL!r} or {JACOBI!r}")
@@ -159,6 +164,8 @@ def simulate(components: list, stop: float, step: float = 1e-3, start: float = 0
     n_steps = step_count(start, stop, step)
     delays, zero_inputs = dict(delays or {}), dict(zero_inputs or {})
     _check_options(n_steps, delays, zero_inputs)
+    loop = native_loop.resolve(loop)
+    lib = native_loop.library(build=loop == "compiled") if loop != "python" else None
     clock = fmi2Real(start)      # the communication point every bound fmi2DoStep starts from
     units: list[Unit] = []
     recorder = None
@@ -174,8 +181,12 @@ def simulate(components: list, stop: float, step: float = 1e-3, start: float = 0
         for u in units:
             read_outputs(u, start)
         fill_fifos(units)
-        run(schedule, clock, start, step, n_steps, recorder,
-            Progress(progress, n_steps) if progress is not None else None)
+        observer = Progress(progress, n_steps) if progress is not None else None
+        compiled = native_loop.compiled_loop(loop, lib, units, schedule, recorder, clock, start, step)
+        if compiled is None:
+            run(schedule, clock, start, step, n_steps, recorder, observer)
+        else:
+            compiled.run(n_steps, observer)
         meta = {"mode": mode, "step": step, "start": start, "stop": stop}
         if delays or zero_start or zero_inputs:
             meta.update(delays=delays, zero_start=zero_start, zero_inputs={k: list(v) for k, v in zero_inputs.items()})

@@ -20,12 +20,14 @@ class Recorder:
         by_name = {u.name: u for u in units}
         wanted = list(wanted or [f"{u.name}.{n}" for u in units for n in u.calls.outputs])
         sources = []                 # (column, output memoryview, output index)
+        self.columns = []            # (unit, output index) of columns 1 .. width-1 (for a compiled loop)
         for c, w in enumerate(wanted, 1):
             comp, _, var = w.partition(".")
             if comp not in by_name or var not in by_name[comp].calls.outputs:
                 raise FmuError(f"cannot record {w!r}: no such component output")
             u = by_name[comp]
             sources.append((c, u.calls.out_view, u.calls.outputs.index(var)))
+            self.columns.append((u, u.calls.outputs.index(var)))
         self.names = ["time"] + wanted
         self.width = len(self.names)
         self.data = np.full((n_steps + 1, self.width), np.nan)

@@ -14,7 +14,9 @@ inputs (all from the values of the last exchange), after = every unit's step. An
 "set inputs" (copy the wired outputs into the input array, apply the timing options, fmi2SetReal)
 or "advance" (fmi2DoStep, fmi2GetReal, finiteness check); each is a closure specialised at set-up,
 so the loop tests no mode or option. Steps where an input reads 0 (zero_start at k = 0, the
-zero_inputs samples) get their own action lists in `Schedule.special`.
+zero_inputs samples) get their own action lists in `Schedule.special`. The same lists as data
+(`Op`: SET or ADVANCE of one unit, with the inputs it reads as 0) are `Schedule.ops` and
+`Schedule.special_ops`: what the compiled loop (usmforce.cosim.native_loop) runs.
 """
 from __future__ import annotations
 
@@ -185,13 +187,29 @@ def advance_action(u: Unit):
     return act
 
 
+@dataclass(frozen=True, eq=False)
+class Op:
+    """One action as data (what a compiled loop runs): kind SET (unit u reads its inputs, `zeros`
+    read as 0, the delayed ones through their FIFOs, then fmi2SetReal) or ADVANCE (fmi2DoStep,
+    fmi2GetReal, finiteness check)."""
+    kind: str
+    unit: Unit
+    zeros: tuple = ()
+
+
+SET, ADVANCE = "set", "advance"
+
+
 @dataclass
 class Schedule:
-    """The actions of one communication step; `special` k -> (before, after) for steps where inputs read 0."""
+    """The actions of one communication step; `special` k -> (before, after) for steps where inputs
+    read 0. `ops` is the same as data: (before, after) Op lists, `special_ops` k -> (before, after)."""
     mode: str
     before: list
     after: list
     special: dict
+    ops: tuple = ((), ())
+    special_ops: dict = field(default_factory=dict)
 
 
 def build_schedule(units: list, mode: str, zero_start: bool = False, zero_at: dict | None = None) -> Schedule:
@@ -205,16 +223,16 @@ def build_schedule(units: list, mode: str, zero_start: bool = False, zero_at: di
 
     def lists(zeros: dict):
         def setter(u):
-            return set_action(u, tuple(sorted(set(zeros.get(u, ())))))
+            return Op(SET, u, tuple(sorted(set(zeros.get(u, ())))))
 
         def exchange(u):   # Gauss-Seidel: a unit reads its inputs, then steps
-            return ([setter(u)] if u.copies else []) + [advance_action(u)]
+            return ([setter(u)] if u.copies else []) + [Op(ADVANCE, u)]
         if mode == GAUSS_SEIDEL:
             before = [a for u in first for a in exchange(u)]
             after = [a for u in rest for a in exchange(u)]
         else:
             before = [setter(u) for u in with_inputs]
-            after = [advance_action(u) for u in units]
+            after = [Op(ADVANCE, u) for u in units]
         return before, after
 
     zeros_at = {k: {u: list(i) for u, i in z.items()} for k, z in (zero_at or {}).items()}
@@ -227,5 +245,11 @@ def build_schedule(units: list, mode: str, zero_start: bool = False, zero_at: di
         for u in rest:
             z0.setdefault(u, []).extend(c.index for c in u.copies if c.source not in stepped)
     before, after = lists({})
-    special = {k: lists(z) for k, z in sorted(zeros_at.items())}
-    return Schedule(mode, before, after, special)
+    special_ops = {k: lists(z) for k, z in sorted(zeros_at.items())}
+    special = {k: (actions(b), actions(a)) for k, (b, a) in special_ops.items()}
+    return Schedule(mode, actions(before), actions(after), special, (before, after), special_ops)
+
+
+def actions(ops: list) -> list:
+    """The closures of an Op list (set_action / advance_action)."""
+    return [set_action(op.unit, op.zeros) if op.kind == SET else advance_action(op.unit) for op in ops]

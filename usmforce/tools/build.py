@@ -230,7 +230,8 @@ def build(dest: Path | None = None, only: list[str] | None = None) -> list[Path]
 
 def build_flavours(dest: Path, only: list[str] | None = None, flavour: str = "both") -> list[str]:
     """`usmforce build`: the pythonfmu FMUs into dest and their SSP into ./ssp, the native FMUs into
-    dest/native and their SSP into ./ssp/native (the same SSDs and .ssv sets); one line per output.
+    dest/native and their SSP into ./ssp/native (the same SSDs and .ssv sets), with the master's
+    compiled stepping loop (usmforce.cosim.native_loop) beside the native FMUs; one line per output.
     With flavour "both" a missing C compiler skips the native flavour with a note."""
     from usmforce.ssp.write import build_archive
     lines = []
@@ -253,6 +254,8 @@ def build_flavours(dest: Path, only: list[str] | None = None, flavour: str = "bo
         if not only:
             remove_stale(native, {p.name for p in built})
         lines.append(f"built {build_archive(native, paths.ssp_dir() / 'native')}")
+        from usmforce.cosim import native_loop   # the compiled stepping loop of the master, beside them
+        lines.append(f"built {native_loop.build_library(native / native_loop.library_path().name)}")
         lines += [f"no native FMU of {m}: it has no C core in controller_fmu/c/" for m in native_build.missing_cores()
                   if not only or m in only]
     return lines
