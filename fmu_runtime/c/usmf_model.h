@@ -1,7 +1,7 @@
 /* usmf_model.h: what the shared FMI 2.0 layer (usmf_fmi2.c) needs of a model.
  *
  * Reference-FMUs style: the FMI glue knows nothing of the physics or the control law; each
- * model's generated <MODEL>_model.c (usmforce.tools.native_build) defines `usmf_model`: the
+ * model's generated <MODEL>_model.c (usmforce.tools.native_sources) defines `usmf_model`: the
  * variable table (value reference = index, the same as the pythonfmu FMU), the size of the
  * model's core (plain old data: no pointers, so an FMU state is a memcpy of it) and three
  * functions that bind the core to the value array.

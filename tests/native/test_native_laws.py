@@ -2,7 +2,7 @@
 
 The five laws and the shared parts are compiled into one shared library (one gcc call per file,
 -std=c99 -O2 -fPIC -ffp-contract=off -Wall -Wextra -Werror -pedantic, the <L>_params.h headers
-generated from the Python variable tables by usmforce.tools.native_build.params_header, the probe
+generated from the Python variable tables by usmforce.tools.native_sources.params_header, the probe
 tests/native/laws_probe.c for the struct sizes and the internal signals) and called through ctypes:
 (a) random excitation: every u and every internal signal (the Python law's attributes) compared
     bit for bit at every step, for the defaults, the design values, a changed set, all zero-able
@@ -45,7 +45,7 @@ def module(name: str):
 
 
 def params_header(name: str) -> str:
-    from usmforce.tools.native_build import params_header as generate
+    from usmforce.tools.native_sources import params_header as generate
     return generate(name, module(name).VARIABLES)
 
 

@@ -1,0 +1,28 @@
+"""What makes two builds of the same sources byte-identical: the zip date of every entry and the
+generationDateAndTime of every FMU (both flavours)."""
+from __future__ import annotations
+
+import datetime
+import os
+import subprocess
+
+from usmforce import paths
+
+ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+
+
+def build_time() -> str:
+    """The generationDateAndTime of every FMU of a build (FMI 2.0 form YYYY-MM-DDThh:mm:ssZ):
+    SOURCE_DATE_EPOCH if set, else the time of the checkout's git commit HEAD, else ZIP_DATE."""
+    epoch = os.environ.get("SOURCE_DATE_EPOCH")
+    if epoch is None and paths.CHECKOUT is not None:
+        try:
+            p = subprocess.run(["git", "-C", str(paths.CHECKOUT), "log", "-1", "--format=%ct"], capture_output=True,
+                               text=True, timeout=10)
+            epoch = p.stdout.strip() if p.returncode == 0 and p.stdout.strip() else None
+        except (OSError, subprocess.SubprocessError):
+            epoch = None
+    if epoch is None:
+        return "%04d-%02d-%02dT%02d:%02d:%02dZ" % ZIP_DATE
+    t = datetime.datetime.fromtimestamp(int(epoch), datetime.timezone.utc)
+    return t.strftime("%Y-%m-%dT%H:%M:%SZ")
