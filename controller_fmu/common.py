@@ -142,7 +142,9 @@ class Differentiator:
         M = ((-2.0 * w, 1.0, 0.0),
              (-3.0 * w * w, w, 1.0),
              (-w * w * w, 0.0, w))
-        M2 = tuple(tuple(sum(M[i][k] * M[k][j] for k in range(3)) for j in range(3)) for i in range(3))
+        # M^2 added left to right from 0.0: what sum() did up to Python 3.11 (3.12 compensates), and the C twin
+        M2 = tuple(tuple(0.0 + M[i][0] * M[0][j] + M[i][1] * M[1][j] + M[i][2] * M[2][j] for j in range(3))
+                   for i in range(3))
         e = math.exp(-w * h)
         phi = tuple(tuple(e * ((1.0 if i == j else 0.0) + M[i][j] * h + 0.5 * M2[i][j] * h * h)
                           for j in range(3)) for i in range(3))

@@ -223,7 +223,9 @@ class USMStage:
         rng = random.Random(f"usmforce-disturbance-{p['seed']}")
         raw = [(rng.uniform(0.2, 1.0), rng.uniform(0.05, 1.0) * p["f_d_fmax"], rng.uniform(0.0, 2.0 * math.pi))
                for _ in range(4)]
-        total = sum(a for a, _, _ in raw)
+        total = 0.0  # left to right, as sum() did up to Python 3.11 (3.12 compensates) and as the C twin does
+        for a, _, _ in raw:
+            total += a
         return tuple((p["f_d_max"] * a / total, 2.0 * math.pi * nu, phi) for a, nu, phi in raw)
 
     def contact_force(self, x: float, v: float) -> float:
