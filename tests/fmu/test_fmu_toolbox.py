@@ -38,8 +38,8 @@ def _tool(name: str) -> str:
     return str(exe) if exe.is_file() else shutil.which(name) or pytest.fail(f"{name} (fmu-manipulation-toolbox) not found")
 
 
-def test_fmutool_check_passes_every_built_fmu():
-    fmus = sorted(FMU_DIR.glob("*.fmu")) or [fmu_path("USMPlant")]
+def test_fmutool_check_passes_every_built_fmu(built_fmus):
+    fmus = list(built_fmus.values()) + sorted((FMU_DIR / "native").glob("*.fmu"))   # both flavours
     procs = {f.name: subprocess.Popen([_tool("fmutool"), "-input", str(f), "-check"], stdout=subprocess.PIPE,
                                       stderr=subprocess.STDOUT, text=True) for f in fmus}
     for name, proc in procs.items():

@@ -249,14 +249,14 @@ def system(tmp_path_factory):
         yield list(specs.values()), args, columns
 
 
-def test_binary_teardown_fix_is_one_byte_ret(tmp_path):
+def test_binary_teardown_fix_is_one_byte_ret(tmp_path, built_fmus):
     """Every FMU's linux64 binary is pythonfmu's own but for one byte: finalizePythonInterpreter
     returns at once (read back with binutils' objdump, not with the build's ELF reader)."""
     objdump = shutil.which("objdump")
     if objdump is None:
         pytest.skip("objdump (binutils) not found")
     original = ORIGINAL_BINARY.read_bytes()
-    for fmu in sorted(FMU_DIR.glob("*.fmu")) or [fmu_path("USMPlant")]:
+    for fmu in built_fmus.values():
         with zipfile.ZipFile(fmu) as zf:
             so = zf.read(f"binaries/linux64/{fmu.stem}.so")
         diff = [i for i, (a, b) in enumerate(zip(so, original)) if a != b]
