@@ -36,20 +36,7 @@
 #include <math.h>
 #include <string.h>
 
-static const usm_Range RANGES[] = {
-    USM_COMMON_RANGES(BCITSMC_Params),
-    USM_LO_OPEN(BCITSMC_Params, k_1, "s", 0.0),
-    USM_LO_OPEN(BCITSMC_Params, k_2, "(m/s)^(1-rho)", 0.0),
-    USM_OPEN(BCITSMC_Params, rho, "1", 0.0, 1.0),
-    USM_LO_OPEN(BCITSMC_Params, xi_1, "1/s", 0.0),
-    USM_LO_OPEN(BCITSMC_Params, xi_2, "1/s", 0.0),
-    USM_LO_OPEN(BCITSMC_Params, lambda_1, "1/s2", 0.0),
-    USM_LO_OPEN(BCITSMC_Params, lambda_2, "1/s2", 0.0),
-    USM_LO(BCITSMC_Params, gamma, "N.kg/(m.s2)", 0.0),
-    USM_LO(BCITSMC_Params, K_s_min, "N/s", 0.0),
-    USM_LO(BCITSMC_Params, K_s_max, "N/s", 0.0),
-    USM_LO(BCITSMC_Params, K_s0, "N/s", 0.0),
-};
+static const usm_Range RANGES[] = { BCITSMC_RANGE_ROWS };   /* generated from the table */
 
 int BCITSMC_check(const BCITSMC_Params *p, char *msg, size_t n)
 {

@@ -136,24 +136,8 @@ typedef struct {
     double hi;
 } usm_Range;
 
-#define USM_LO(P, NAME, UNIT, LO) {#NAME, offsetof(P, NAME), 0, UNIT, 1, 0, LO, 0, 0, 0.0}
-#define USM_LO_OPEN(P, NAME, UNIT, LO) {#NAME, offsetof(P, NAME), 0, UNIT, 1, 1, LO, 0, 0, 0.0}
-#define USM_FREE(P, NAME, UNIT) {#NAME, offsetof(P, NAME), 0, UNIT, 0, 0, 0.0, 0, 0, 0.0}
-#define USM_OPEN(P, NAME, UNIT, LO, HI) {#NAME, offsetof(P, NAME), 0, UNIT, 1, 1, LO, 1, 1, HI}
-
-/* The common parameter rows of every impedance law (common_parameters), in table order. */
-#define USM_COMMON_RANGES(P)                      \
-    USM_LO_OPEN(P, m_n, "kg", 0.0),               \
-    USM_LO(P, c_n, "N.s/m", 0.0),                 \
-    USM_LO(P, k_n, "N/m", 0.0),                   \
-    USM_LO_OPEN(P, b_n, "N/V", 0.0),              \
-    USM_LO_OPEN(P, m_i, "kg", 0.0),               \
-    USM_LO_OPEN(P, c_i, "N.s/m", 0.0),            \
-    USM_LO(P, k_i, "N/m", 0.0),                   \
-    USM_LO_OPEN(P, k_f, "1", 0.0),                \
-    USM_FREE(P, x_d, "m"),                        \
-    USM_LO_OPEN(P, u_max, "V", 0.0),              \
-    USM_LO_OPEN(P, omega_d, "rad/s", 0.0)
+/* The rows of each law come from its generated <L>_params.h (<L>_RANGE_ROWS): the variable table's
+ * bounds, never kept twice. */
 
 /* interface.check_values for a full parameter struct: the first row (table order) whose value is
  * not admissible writes Var.check's message; returns 0 if all are admissible. */

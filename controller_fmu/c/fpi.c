@@ -18,11 +18,7 @@
 #include <math.h>
 #include <string.h>
 
-static const usm_Range RANGES[] = {
-    USM_LO(FPI_Params, K_P, "V/N", 0.0),
-    USM_LO(FPI_Params, K_I, "V/(N.s)", 0.0),
-    USM_LO_OPEN(FPI_Params, u_max, "V", 0.0),
-};
+static const usm_Range RANGES[] = { FPI_RANGE_ROWS };   /* generated from the table */
 
 int FPI_check(const FPI_Params *p, char *msg, size_t n)
 {

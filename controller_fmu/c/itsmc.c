@@ -27,17 +27,7 @@
 #include <math.h>
 #include <string.h>
 
-static const usm_Range RANGES[] = {
-    USM_COMMON_RANGES(ITSMC_Params),
-    USM_LO_OPEN(ITSMC_Params, k_1, "s", 0.0),
-    USM_LO_OPEN(ITSMC_Params, k_2, "(m/s)^(1-rho)", 0.0),
-    USM_OPEN(ITSMC_Params, rho, "1", 0.0, 1.0),
-    USM_LO(ITSMC_Params, Lambda, "1/s", 0.0),
-    USM_LO(ITSMC_Params, gamma, "N.kg/(m.s2)", 0.0),
-    USM_LO(ITSMC_Params, K_s_min, "N", 0.0),
-    USM_LO(ITSMC_Params, K_s_max, "N", 0.0),
-    USM_LO(ITSMC_Params, K_s0, "N", 0.0),
-};
+static const usm_Range RANGES[] = { ITSMC_RANGE_ROWS };   /* generated from the table */
 
 int ITSMC_check(const ITSMC_Params *p, char *msg, size_t n)
 {

@@ -23,12 +23,7 @@
 #include <math.h>
 #include <string.h>
 
-static const usm_Range RANGES[] = {
-    USM_COMMON_RANGES(PIDC_Params),
-    USM_LO(PIDC_Params, K_P, "V/m", 0.0),
-    USM_LO(PIDC_Params, K_I, "V/(m.s)", 0.0),
-    USM_LO(PIDC_Params, K_D, "V.s/m", 0.0),
-};
+static const usm_Range RANGES[] = { PIDC_RANGE_ROWS };   /* generated from the table */
 
 int PIDC_check(const PIDC_Params *p, char *msg, size_t n)
 {

@@ -23,12 +23,7 @@
 #include <math.h>
 #include <string.h>
 
-static const usm_Range RANGES[] = {
-    USM_COMMON_RANGES(SMCC_Params),
-    USM_LO(SMCC_Params, k_s, "N.s/m", 0.0),
-    USM_LO(SMCC_Params, d, "N", 0.0),
-    USM_LO_OPEN(SMCC_Params, alpha, "1/s", 0.0),
-};
+static const usm_Range RANGES[] = { SMCC_RANGE_ROWS };   /* generated from the table */
 
 int SMCC_check(const SMCC_Params *p, char *msg, size_t n)
 {

@@ -38,7 +38,18 @@ def params_header(model: str, variables) -> str:
         lines.append(f"{decl:<{width}}/* {_comment(v.unit)}: {_comment(v.description)} */")
     if not params:
         lines.append("    int unused_;   /* the model has no parameters (C99 forbids an empty struct) */")
-    lines += [f"}} {model}_Params;", "#endif", ""]
+    lines.append(f"}} {model}_Params;")
+    # the admissible ranges, from the same table: initialiser rows of a law's range table
+    # (usm_Range in controller_fmu/c/common.h: name, offset, is_int, unit, has_lo, lo_open, lo, has_hi,
+    # hi_open, hi), so the C checks never keep a bound of their own
+    rows = [f'    {{"{v.name}", offsetof({model}_Params, {v.name}), {int(v.type == INTEGER)}, {_c_string(v.unit)}, '
+            f'{int(v.lo is not None)}, {int(v.lo_open)}, {_c_double(v.lo if v.lo is not None else 0.0)}, '
+            f'{int(v.hi is not None)}, {int(v.hi_open)}, {_c_double(v.hi if v.hi is not None else 0.0)}}}'
+            for v in params]
+    lines += ["/* the table's admissible ranges in table order (interface.Var lo, hi, lo_open, hi_open) */",
+              f"#define {model.upper()}_RANGE_ROWS \\"] + [r + (", \\" if i < len(rows) - 1 else "")
+                                                          for i, r in enumerate(rows)]
+    lines += ["#endif", ""]
     return "\n".join(lines)
 
 
