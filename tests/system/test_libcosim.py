@@ -11,11 +11,18 @@ At h = 2^-9 s = 1 953 125 ns both grids are exact, and the two masters agree bit
 libcosimpy runs in this process, next to FMPy (the project's master): the FMUs' Python modules
 go into the same interpreter; the build's unique package prefixes make that work (tested here by
 doing it, in both orders, many times).
+
+The native flavour (ssp/native/, C FMUs, issue 15) is compared the same way (the tests at the
+end): libcosim = the master's Jacobi run on the same native FMUs bit for bit at 2^-9 s, for every
+variant, from the folder and from the archive; at 1 ms the same time-grid difference as above and
+nothing else (each run is the cores' Jacobi loop on its own grid); and in libcosim the native and
+the pythonfmu flavour give the same rows bit for bit (same grid, same arithmetic).
 """
 from __future__ import annotations
 
 import itertools
 import os
+import zipfile
 
 import numpy as np
 import pytest
@@ -165,3 +172,67 @@ def test_every_controller_variant_tracks_the_s_curve_in_libcosim_without_saturat
     w = t >= 2.0
     assert np.max(np.abs(e[w])) < 0.015
     assert np.max(np.abs(u[w])) < 10.0 - 1e-9
+
+
+# ---- the native flavour (ssp/native: C FMUs, no Python in them) ------------------------------------
+NATIVE_DIR = SSP_DIR / "native"
+NATIVE_ARCHIVE = NATIVE_DIR / "usmforce.ssp"
+NATIVE_SYSTEMS = {"folder": NATIVE_DIR, "archive": NATIVE_ARCHIVE}
+
+
+@pytest.fixture(scope="module")
+def native_built():
+    if not (NATIVE_DIR / "resources" / "USMPlant.fmu").is_file() or not NATIVE_ARCHIVE.is_file():
+        pytest.fail(f"{NATIVE_DIR}: no native FMUs or archive: run `usmforce build` (make test does)")
+    with SspFolder(NATIVE_ARCHIVE) as folder:   # the archive's variants are the native FMUs
+        assert set(folder.variants()) == set(LAWS)
+        for fmu in (folder.root / "resources").glob("*.fmu"):
+            with zipfile.ZipFile(fmu) as zf:
+                assert 'needsExecutionTool="false"' in zf.read("modelDescription.xml").decode(), fmu.name
+
+
+@pytest.mark.parametrize("system", sorted(NATIVE_SYSTEMS))
+@pytest.mark.parametrize("law", sorted(LAWS))
+def test_native_variants_in_libcosim_equal_the_jacobi_master_bit_for_bit(native_built, law, system):
+    """Every variant of the native SSP (folder and archive), Table II parameters, at 2^-9 s (both
+    masters' time grids exact): libcosim = the master in Jacobi order on the same native FMUs."""
+    _, ov = _table2(f"table2_{law}_1Hz")
+    lc = simulate_libcosim(NATIVE_SYSTEMS[system], variant=law, stop=1.0, step=H2, overrides=ov)
+    ma, _ = _master(ov, 1.0, H2, law, system=NATIVE_DIR)
+    assert lc.names == ma.names and lc.data.shape == ma.data.shape == (513, 8)
+    assert np.array_equal(lc.data, ma.data)
+    assert np.ptp(ma.column("plant.f_true")) > 0.01   # the loop moved
+
+
+@pytest.mark.parametrize("law", sorted(LAWS))
+def test_native_in_libcosim_at_1ms_differs_from_the_master_only_by_the_time_grid_and_equals_pythonfmu(native_built, law):
+    """At 1 ms libcosim hands fmi2DoStep t_k = k 10^6 ns / 10^9 and h_k = t_(k+1) - t_k (see the
+    top of this file), the master t_k = k h and h. Native FMUs in libcosim: identical to the master's
+    Jacobi run up to the first grid difference (k = 8), each run exactly the cores' Jacobi loop on
+    its own grid; and libcosim gives the native and the pythonfmu flavour's rows bit for bit."""
+    sc, ov = _table2(f"table2_{law}_1Hz")
+    stop, n = 2.0, 2000
+    native = simulate_libcosim(NATIVE_DIR, variant=law, stop=stop, step=1e-3, overrides=ov)
+    python = simulate_libcosim(SSP_DIR, variant=law, stop=stop, step=1e-3, overrides=ov)
+    assert native.names == python.names
+    assert np.array_equal(native.data, python.data)
+    ma, params = _master(ov, stop, 1e-3, law, system=NATIVE_DIR)
+    assert native.data.shape == ma.data.shape == (n + 1, 8)
+    assert np.array_equal(native.time, ma.time)
+    t_lc = (np.arange(n + 1) * H_NS) / 1e9
+    first = int(np.argmax((t_lc[:-1] != np.arange(n) * 1e-3) | (np.diff(t_lc) != 1e-3)))
+    assert first == 8
+    assert np.array_equal(native.data[:first + 1], ma.data[:first + 1])
+    assert not np.array_equal(native.data, ma.data)   # the grids differ, and so do the runs
+    assert np.array_equal(native.data[:, 1:], _jacobi_cores(law, params, t_lc, np.diff(t_lc))[:, 1:])
+    assert np.array_equal(ma.data, _jacobi_cores(law, params, np.arange(n + 1) * 1e-3, np.full(n, 1e-3)))
+
+
+def test_both_archives_unchanged_give_the_same_rows_in_libcosim(native_built):
+    """libcosim alone (its own SSP loader, its bindings, the annotation's 1 ms step) on the two
+    generated archives: pythonfmu and native flavour, every variant, bit for bit."""
+    for law in sorted(LAWS):
+        runs = [simulate_libcosim(a, variant=law, step=None, stop=1.0, apply_parameters=False)
+                for a in (SSP_ARCHIVE, NATIVE_ARCHIVE)]
+        assert runs[0].names == runs[1].names
+        assert np.array_equal(runs[0].data, runs[1].data), law
