@@ -14,7 +14,7 @@ import pytest
 
 from usmforce.controllers import LAWS
 from usmforce.plant.stage import static_position
-from usmforce.studies import robust
+from usmforce.studies import robust, verdicts
 from usmforce.batch.tasks import core_spec, simulate_spec
 from usmforce.experiments.scenario import ScenarioError, load, resolve
 from usmforce.tuning.objective import FAIL_STEP, OVERSHOOT_CAP, case_failure, task_objective
@@ -42,7 +42,7 @@ def _metrics(e_true=1e-3, sat_tail=0.0, peak=0.15, contact=None):
     (None, "FMU 'controller': fmi2DoStep returned fmi2Error", "FMU error"),
 ])
 def test_verdicts_follow_their_definitions(metrics, error, verdict):
-    assert robust.verdict(metrics, error, 1e-3) == verdict
+    assert verdicts.verdict(metrics, error, 1e-3) == verdict
 
 
 def test_the_shipped_case_set_covers_what_it_documents():
@@ -100,7 +100,7 @@ def test_the_suite_runs_resumes_and_recomputes_stale_runs(tmp_path):
     for c in r.cells:   # each verdict from the run's own metrics, as defined
         m = json.loads((r.out / "runs" / c["id"] / "metrics.json").read_text())
         nominal = next(x for x in r.cells if x["case"] == "nominal" and x["mode"] == "gauss-seidel")
-        assert c["verdict"] == robust.verdict(m, None, nominal["e_rms_true"])
+        assert c["verdict"] == verdicts.verdict(m, None, nominal["e_rms_true"])
     doc = json.loads((r.out / "robust.json").read_text())
     assert doc["cells"] == r.cells and (r.out / "robust.png").stat().st_size > 10_000
     md = (r.out / "robust.md").read_text()

@@ -38,18 +38,16 @@ import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from usmforce.reports.tables import markdown_table
 from usmforce import paths
+from usmforce.files import atomic_write_text
+from usmforce.studies.robust_report import heatmap, markdown
+from usmforce.studies.verdicts import DEGRADED, F_RUNAWAY, SAT_TAIL, verdict
 from usmforce.batch.sweep import Axis, Run, Sweep
 from usmforce.batch.results import changed_inputs, table_rows
 from usmforce.batch.runner import run_sweep
 from usmforce.experiments.scenario import (KEYS, ScenarioError, absolutize, base_path, from_dict, load_raw, load_with_base,
                                            merge, system_of, with_flavour)
 
-VERDICTS = ("stable", "degraded", "limit cycle", "diverged", "FMU error")
-DEGRADED = 3.0      # x the controller's nominal true-force e_rms
-SAT_TAIL = 0.05     # fraction of the last 2 s at the actuator limit that marks a limit cycle
-F_RUNAWAY = 1.0     # N, ten times the S-curve peak: a bounded force beyond it is a runaway
 ORDERS = ("gauss-seidel", "jacobi")
 _SUITE_KEYS = {"base", "orders", "screen", "case"}
 _CASE_EXTRA = {"id", "description", "scale", "start", "scenario"}
@@ -254,23 +252,6 @@ def _drop_stale(sweep: Sweep, out: Path, echo) -> None:
             shutil.rmtree(out / "runs" / run.id, ignore_errors=True)
 
 
-# -- verdicts ---------------------------------------------------------------------------------------
-def verdict(metrics: dict | None, error: str | None, nominal_true: float | None) -> str:
-    if metrics is None:
-        text = error or ""
-        return "diverged" if ("diverged" in text or "non-finite" in text) else "FMU error"
-    lim = metrics["limits"]
-    if lim["f_true_peak"] > F_RUNAWAY:
-        return "diverged"
-    if lim["sat_fraction_tail"] > SAT_TAIL:
-        return "limit cycle"
-    if nominal_true is not None and metrics["true"]["e_rms"] > DEGRADED * nominal_true:
-        return "degraded"
-    if metrics.get("contact") and metrics["contact"].get("settling_time") is None:
-        return "degraded"
-    return "stable"
-
-
 def cells(sweep: Sweep, out: Path) -> list:
     """One dict per run: controller, case, mode, verdict and the numbers it rests on."""
     rows = {r["id"]: r for r in table_rows(sweep, out)}
@@ -299,87 +280,6 @@ def cells(sweep: Sweep, out: Path) -> list:
                 cell.update(overshoot=m["contact"].get("overshoot"), settling_time=m["contact"].get("settling_time"))
         out_cells.append(cell)
     return out_cells
-
-
-def _mn(v):
-    return "-" if v is None else f"{v * 1e3:.3g}"
-
-
-def markdown(cells_: list, controllers: list, cases: list, orders, title: str) -> str:
-    by = {(c["controller"], c["case"], c["mode"]): c for c in cells_}
-    short = {"stable": "", "degraded": " D", "limit cycle": " LC", "diverged": " DIV", "FMU error": " ERR"}
-    lines = [f"# {title}", "",
-             f"Verdicts: stable; D degraded (true-force e_rms > {DEGRADED:g}x the controller's Gauss-Seidel "
-             f"nominal, or a contact that never settles); LC limit cycle (> {SAT_TAIL:.0%} of the last 2 s at "
-             f"the actuator limit); DIV diverged; ERR FMU error. Numbers: true-force e_rms [mN].", "",
-             "## Summary", ""]
-    rows = []
-    for label in controllers:
-        for order in orders:
-            mine = [c for c in cells_ if c["controller"] == label and c["mode"] == order]
-            counts = [sum(c["verdict"] == v for c in mine) for v in VERDICTS]
-            bad = ", ".join(c["case"] for c in mine if c["verdict"] != "stable") or "-"
-            rows.append([label, order, *counts, bad])
-    lines += markdown_table(["controller", "order", *VERDICTS, "not stable"], rows)
-    cols = [(label, order) for label in controllers for order in orders]
-    rows = []
-    for case in cases:
-        cells_row = []
-        for lab, o in cols:
-            c = by.get((lab, case, o))
-            cells_row.append("" if c is None else (_mn(c.get("e_rms_true")) + short[c["verdict"]]).strip())
-        rows.append([case, *cells_row])
-    lines += ["", "## Every case", ""]
-    lines += markdown_table(["case", *(f"{lab} {'GS' if o == 'gauss-seidel' else 'J'}" for lab, o in cols)], rows)
-    contact = [c for c in cells_ if c.get("overshoot") is not None or c.get("settling_time") is not None]
-    if contact:
-        lines += ["", "## Contact cases", ""]
-        lines += markdown_table(["controller", "order", "case", "overshoot [mN]", "settled at [s]"],
-                                [[c["controller"], c["mode"], c["case"], _mn(c.get("overshoot")),
-                                  "never" if c.get("settling_time") is None else f"{c['settling_time']:.3f}"]
-                                 for c in contact])
-    return "\n".join(lines) + "\n"
-
-
-def heatmap(cells_: list, controllers: list, cases: list, orders, path: Path, title: str) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
-    from matplotlib.colors import ListedColormap
-    from matplotlib.patches import Patch
-    colours = ["#4daf4a", "#ffd92f", "#ff7f00", "#e41a1c", "#7f7f7f"]
-    rows = [(lab, o) for lab in controllers for o in orders]
-    grid = np.full((len(rows), len(cases)), np.nan)
-    by = {(c["controller"], c["case"], c["mode"]): c for c in cells_}
-    fig, ax = plt.subplots(figsize=(max(8.0, 0.55 * len(cases) + 2.5), 0.42 * len(rows) + 2.6))
-    for i, (lab, o) in enumerate(rows):
-        for j, case in enumerate(cases):
-            c = by.get((lab, case, o))
-            if c is None:
-                continue
-            grid[i, j] = VERDICTS.index(c["verdict"])
-            v = c.get("e_rms_true")
-            ax.text(j, i, "" if v is None else (f"{v * 1e3:.0f}" if v >= 0.0995 else f"{v * 1e3:.2g}"), ha="center", va="center", fontsize=7,
-                    color="white" if c["verdict"] in ("diverged", "FMU error") else "black")
-    ax.imshow(np.ma.masked_invalid(grid), cmap=ListedColormap(colours), vmin=-0.5, vmax=len(VERDICTS) - 0.5,
-              aspect="auto")
-    ax.set_xticks(range(len(cases)), cases, rotation=55, ha="right", fontsize=8)
-    ax.set_yticks(range(len(rows)), [f"{lab} ({'GS' if o == 'gauss-seidel' else 'Jacobi'})" for lab, o in rows],
-                  fontsize=8)
-    ax.set_xticks(np.arange(-0.5, len(cases)), minor=True)
-    ax.set_yticks(np.arange(-0.5, len(rows)), minor=True)
-    ax.grid(which="minor", color="white", lw=1.5)
-    ax.tick_params(which="minor", length=0)
-    for i in range(len(orders), len(rows), len(orders)):
-        ax.axhline(i - 0.5, color="black", lw=1.2)
-    ax.set_xlabel("case (numbers: true-force e_rms [mN])")
-    ax.set_title(title, fontsize=10)
-    ax.legend(handles=[Patch(color=c, label=v) for c, v in zip(colours, VERDICTS)], loc="upper center",
-              bbox_to_anchor=(0.5, -0.2 if len(rows) > 4 else -0.45), ncol=len(VERDICTS), fontsize=8, frameon=False)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 @dataclass
@@ -411,8 +311,8 @@ def run_robust(controllers=None, cases_file=None, only=None, engine: str = "fmu"
     case_ids = [c.id for c in picked]
     title = title or f"Robustness: {len(labels)} controllers x {len(case_ids)} cases x {len(cases.orders)} orders"
     md = markdown(found, labels, case_ids, cases.orders, title)
-    (out / "robust.md").write_text(md)
-    (out / "robust.json").write_text(json.dumps({"cases_file": str(cases.path), "engine": engine,
+    atomic_write_text(out / "robust.md", md)
+    atomic_write_text(out / "robust.json", json.dumps({"cases_file": str(cases.path), "engine": engine,
                                                  "thresholds": {"degraded_x_nominal": DEGRADED,
                                                                 "sat_tail_fraction": SAT_TAIL,
                                                                 "f_runaway_N": F_RUNAWAY},

@@ -10,7 +10,7 @@ set (`F.ssv`, applied after the SSD's `<LAW>_gains.ssv`, e.g. with a scenario's
   case set in the format of usmforce.studies.robust, distinct from the evaluation suite
   scenarios/robust/cases.toml). Each run scores its measured-force e_rms over its metrics
   window, unless it fails: an FMU/law error, a divergence, a limit cycle (more than
-  robust.SAT_TAIL of its last 2 s at the actuator limit), a true force beyond robust.F_RUNAWAY,
+  verdicts.SAT_TAIL of its last 2 s at the actuator limit), a true force beyond verdicts.F_RUNAWAY,
   or a contact overshoot above OVERSHOOT_CAP. The objective is FAIL_STEP = 0.1 N per failing
   run plus the largest e_rms of the others: fewer failures always win, and among gain sets
   without failures the worst case decides, so the optimiser buys nominal accuracy only where no
