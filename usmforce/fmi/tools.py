@@ -14,20 +14,39 @@ def problems(fmu: Path) -> list[str]:
 
 
 def validate_all(fmus: list[Path] | None = None) -> int:
-    fmus = fmus or sorted(paths.fmu_dir().glob("*.fmu"))
+    """fmpy's validation of `fmus`, by default of both flavours the build makes: the pythonfmu FMUs
+    (./fmus/*.fmu) and the native ones (./fmus/native/*.fmu; a missing native folder is a note, not
+    an error). One line per FMU, then its problems; returns 1 if any FMU has a problem, else 0."""
     if not fmus:
-        raise FmuError(f"no FMUs found in {paths.fmu_dir()}; run `usmforce build` first")
+        python = sorted(paths.fmu_dir().glob("*.fmu"))
+        native_dir = paths.fmu_dir() / "native"
+        native = sorted(native_dir.glob("*.fmu"))
+        if not python and not native:
+            raise FmuError(f"no FMUs found in {paths.fmu_dir()}; run `usmforce build` first")
+        if not native:
+            print(f"note: no native FMUs in {native_dir} (`usmforce build` makes them with a C compiler); "
+                  f"validating the pythonfmu flavour only")
+        fmus = python + native
     missing = [str(f) for f in fmus if not f.is_file()]
     if missing:
         raise FmuError(f"no such FMU file: {', '.join(missing)}")
     bad = 0
     for fmu in fmus:
         found = problems(fmu)
-        print(f"{fmu.name}: {'OK' if not found else f'{len(found)} problem(s)'}")
+        print(f"{_label(fmu)}: {'OK' if not found else f'{len(found)} problem(s)'}")
         for msg in found:
             print(f"  - {msg}")
         bad += bool(found)
     return 1 if bad else 0
+
+
+def _label(fmu: Path) -> str:
+    """The FMU's path relative to ./fmus (native/X.fmu for the native flavour), else its name."""
+    try:
+        rel = Path(fmu).resolve().relative_to(paths.fmu_dir().resolve())
+    except ValueError:
+        return Path(fmu).name
+    return rel.as_posix()
 
 
 # ---- interface listing (`usmforce info FILE.fmu`) ------------------------------------------------
