@@ -1,11 +1,13 @@
 /*
  * Shared parts of the force-control laws: C99 twin of controller_fmu/common.py, bit for bit.
  * See common.h for the contents and the notation; the equations keep the paper's numbers.
+ * Why ~530 lines in one file: it mirrors common.py (363 lines) piece by piece, plus Python's
+ * repr() of floats and the exact ParameterError texts the Python raises, which C has to spell out.
  *
  * Correspondence with the Python (operation order kept term by term):
  * - Python float `**` with a positive base is libm pow(); math.exp is libm exp();
  * - Python's left-to-right evaluation of a + b + c is written with the same grouping;
- * - the builtin sum() of Python 3.11 over floats is a plain left-to-right sum started at 0.
+ * - sums are left to right from 0.0, as common.py writes them (and as sum() did up to Python 3.11).
  */
 #include "common.h"
 

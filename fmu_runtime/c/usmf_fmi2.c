@@ -5,6 +5,10 @@
  * functions copy that block (get/set/free) and serialise it (a short header, then the bytes).
  * The model (usmf_model.h) is linked in beside this file: one shared object per model.
  *
+ * Why one file of ~560 lines: it is every function of the FMI 2.0 co-simulation API (the standard
+ * fixes the set), each a few lines over one instance layout; split, the layout would be shared
+ * across files for no reader's gain.
+ *
  * Behaviour taken from the pythonfmu runtime (usmforce.runtime.slave.TableSlave), so that both
  * flavours log the same messages, "<instance>: <text>", category logStatusError:
  * - a parameter value is checked as it is set (Var.check); an invalid one is not stored and the
