@@ -1142,45 +1142,53 @@ static void usage(const char *fmt, const char *arg) {
 
 static int cmp_str(const void *a, const void *b) { return strcmp(*(char *const *)a, *(char *const *)b); }
 
-/* The SSD of variant LAW: the one whose component "controller" has the source <LAW>.fmu. */
+/* The stem of every component named "controller" in the tree, into *stems. */
+static void controller_stems(const XNode *x, char ***stems, size_t *n) {
+    if (xis(x, NS_SSD, "Component") && xattr(x, "name") && !strcmp(xattr(x, "name"), "controller") && xattr(x, "source")) {
+        const char *src = base_name(xattr(x, "source"));
+        const char *dot = strrchr(src, '.');   /* the stem, as pathlib's */
+        size_t len = dot && dot != src ? (size_t)(dot - src) : strlen(src);
+        char *stem = xmalloc(len + 1);
+        memcpy(stem, src, len);
+        stem[len] = '\0';
+        PUSH(*stems, *n, stem);
+    }
+    for (size_t k = 0; k < x->n_kids; k++) controller_stems(x->kids[k], stems, n);
+}
+
+/* The SSD of variant LAW: the one whose component "controller" has the source <LAW>.fmu, as
+   usmforce.ssp.read.SspFolder.variants finds it (every .ssd in name order; the last one wins). */
 static char *find_variant(const char *root, const char *law) {
     DIR *d = opendir(root);
     if (!d) die(EXIT_INPUT, "%s: cannot list: %s", root, strerror(errno));
-    char **ssds = NULL;
-    size_t n = 0;
+    char **ssds = NULL, **stems = NULL;
+    size_t n = 0, n_stems = 0;
     for (struct dirent *e; (e = readdir(d));) {
         size_t len = strlen(e->d_name);
         if (len > 4 && !strcmp(e->d_name + len - 4, ".ssd")) PUSH(ssds, n, xstrdup(e->d_name));
     }
     closedir(d);
     qsort(ssds, n, sizeof *ssds, cmp_str);
-    char *found = NULL, *available = xstrdup("");
+    char *found = NULL;
     for (size_t i = 0; i < n; i++) {
         char *path = xprintf("%s/%s", root, ssds[i]);
-        XNode *top = xml_parse(path, "system structure description (.ssd)");
-        XNode *stack[128];
-        size_t sp = 0;
-        stack[sp++] = top;
-        while (sp) {
-            XNode *x = stack[--sp];
-            if (xis(x, NS_SSD, "Component") && xattr(x, "name") && !strcmp(xattr(x, "name"), "controller") && xattr(x, "source")) {
-                const char *src = base_name(xattr(x, "source"));
-                const char *dot = strrchr(src, '.');   /* the stem, as pathlib's */
-                size_t len = dot && dot != src ? (size_t)(dot - src) : strlen(src);
-                char *stem = xmalloc(len + 1);
-                memcpy(stem, src, len);
-                stem[len] = '\0';
-                if (!strcmp(stem, law)) { free(found); found = xstrdup(path); }   /* the last one, as a dict */
-                char *more = xprintf("%s%s%s", available, available[0] ? ", " : "", stem);
-                free(available);
-                available = more;
-                free(stem);
-            }
-            for (size_t k = 0; k < x->n_kids && sp < 128; k++) stack[sp++] = x->kids[k];
-        }
+        size_t before = n_stems;
+        controller_stems(xml_parse(path, "system structure description (.ssd)"), &stems, &n_stems);
+        for (size_t j = before; j < n_stems; j++)
+            if (!strcmp(stems[j], law)) { free(found); found = xstrdup(path); }
         free(path);
     }
-    if (!found) die(EXIT_INPUT, "%s: unknown controller variant '%s'; available: %s", root, law, available[0] ? available : "none");
+    if (!found) {
+        qsort(stems, n_stems, sizeof *stems, cmp_str);
+        char *available = xstrdup("");
+        for (size_t j = 0; j < n_stems; j++) {
+            if (j && !strcmp(stems[j], stems[j - 1])) continue;
+            char *more = xprintf("%s%s%s", available, available[0] ? ", " : "", stems[j]);
+            free(available);
+            available = more;
+        }
+        die(EXIT_INPUT, "%s: unknown controller variant '%s'; available: %s", root, law, available[0] ? available : "none");
+    }
     return found;
 }
 

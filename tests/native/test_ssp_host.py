@@ -217,6 +217,15 @@ def test_an_invalid_parameter_value_is_the_fmus_reason(host):
     assert msg.startswith("FMU 'plant' (USMPlant.fmu): setting m = -1 (status Error) failed")
 
 
+def test_a_boolean_parameter_in_a_bound_ssv_is_not_supported(host, copy):
+    (copy / "extra.ssv").write_text((NATIVE / "resources" / "plant_nominal.ssv").read_text().replace(
+        '<ssv:Real value="0.05" unit="kg"/>', '<ssv:Boolean value="true"/>', 1))
+    edit(copy / "SystemStructure.ssd", 'source="resources/plant_nominal.ssv"', 'source="extra.ssv"')
+    msg = error_line(run_host(host, copy, check=False), 3)
+    assert msg.startswith(f"{copy}/extra.ssv:") and msg.endswith(
+        "parameter 'm' is <ssv:Boolean>: only Real and Integer values are supported"), msg
+
+
 def test_a_missing_fmu(host, copy):
     edit(copy / "SystemStructure.ssd", 'source="resources/USMPlant.fmu"', 'source="resources/Missing.fmu"')
     msg = error_line(run_host(host, copy, check=False), 3)
@@ -255,6 +264,9 @@ BAD_SSDS = {
     "wrong namespace": ('xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription"',
                         'xmlns:ssd="http://ssp-standard.org/SSP2/SystemStructureDescription"',
                         "the root element is <ssd:SystemStructureDescription>, not an SSP 1.0"),
+    "DTD": ("<?xml version='1.0' encoding='UTF-8'?>", "<?xml version='1.0' encoding='UTF-8'?><!DOCTYPE x>",
+            "SystemStructure.ssd:1: not well-formed XML (or not supported by this reader): a DOCTYPE (DTDs are not supported)"),
+    "unbound prefix": ("<ssd:Units>", "<ssd:Units><q:Unit/>", "element <q:Unit>: its namespace prefix is not declared"),
     "dangling connection": ('endElement="controller" endConnector="x"', 'endElement="controller" endConnector="y"',
                             "connection plant.x -> controller.y: component 'controller' has no connector 'y'"),
 }
@@ -275,7 +287,10 @@ def test_the_pythonfmu_flavour_is_refused_with_the_reason(host):
 
 
 def test_usage_errors(host):
-    assert "unknown controller variant 'NOPE'; available: " in error_line(run_host(host, "--variant", "NOPE", NATIVE, check=False), 3)
+    with SspFolder(NATIVE) as folder, pytest.raises(SspError) as err:
+        folder.ssd("NOPE")
+    assert error_line(run_host(host, "--variant", "NOPE", NATIVE, check=False), 3) == str(err.value)
+    assert str(err.value).endswith("unknown controller variant 'NOPE'; available: BCITSMC, FPI, ITSMC, PIDC, SMCC")
     assert "is not a non-negative whole number of steps of 0.001 s" in error_line(
         run_host(host, "--stop", "0.0105", NATIVE, check=False), 2)
     assert error_line(run_host(host, "/no/such/ssp", check=False), 3) == \
