@@ -22,8 +22,10 @@ from conftest import ROOT, SSP_DIR
 from usmforce.controllers import LAWS
 from usmforce.cosim.master import SimulationError, simulate
 from usmforce.cosim.system import component_specs
+from usmforce.experiments.run import parameter_overrides, simulate_scenario
 from usmforce.ssp import SspError
 from usmforce.ssp.read import SspFolder
+from usmforce.studies.suite import load_suite
 
 NATIVE = SSP_DIR / "native"
 ARCHIVE = NATIVE / "usmforce.ssp"
@@ -81,15 +83,48 @@ def test_the_native_ssp_has_every_controller_variant():
 @pytest.mark.parametrize("mode", sorted(MODES))
 @pytest.mark.parametrize("law", sorted(LAWS))
 def test_every_variant_from_the_ssp_folder_equals_the_master_bit_for_bit(host, law, mode):
-    """The whole default experiment (10 s, 10^4 steps), the SSD's own bindings."""
-    names, data = parse_csv(run_host(host, "--variant", law, *MODES[mode], NATIVE).stdout)
-    ref = master(NATIVE, law, mode)
-    assert len(ref.data) == 10_001
+    """The SSD's own bindings, nothing set: 2 s of each variant, both orders."""
+    names, data = parse_csv(run_host(host, "--variant", law, *MODES[mode], "--stop", "2", NATIVE).stdout)
+    ref = master(NATIVE, law, mode, stop=2.0)
+    assert len(ref.data) == 2001
     assert_rows_equal(names, data, ref)
     # the loop really ran: the contact force follows the reference, the command moves
     f_true, f_ref = ref.column("plant.f_true"), ref.column("reference.f_ref")
-    assert np.ptp(f_ref) > 0.05 and np.max(np.abs(f_true - f_ref)[ref.time >= 2.0]) < 0.02
+    assert np.ptp(f_ref) > 0.05 and np.max(np.abs(f_true - f_ref)[ref.time >= 1.0]) < 0.02
     assert np.ptp(ref.column("controller.u")) > 0.1
+
+
+def test_the_default_experiment_is_the_ssds(host):
+    """No --stop: the SSD's DefaultExperiment, 0 to 10 s, 10^4 steps."""
+    names, data = parse_csv(run_host(host, NATIVE).stdout)
+    with SspFolder(NATIVE) as folder:
+        assert (folder.ssd().start, folder.ssd().stop) == (0.0, 10.0)
+    assert_rows_equal(names, data, master(NATIVE, None, "gauss-seidel"))
+
+
+def test_the_paper_suite_equals_the_master_bit_for_bit(host, monkeypatch):
+    """Every run of the paper suite (Tables I-III, Fig. 7; both orders) on the native flavour, at
+    full length: the host given the scenario's variant, order, stop time and parameter values
+    (its .ssv overlays and overrides as --set) = usmforce.experiments.run.simulate_scenario."""
+    monkeypatch.chdir(ROOT)            # the scenarios' ./ssp/native is the checkout's build
+    n = 0
+    for _, _, runs in load_suite("paper", flavour="native"):
+        for run_id, _, sc in runs:
+            assert sc.system == NATIVE and sc.controller_fmu is None and sc.record is None
+            # the host has no timing options: the paper runs need none
+            assert (sc.command_delay, sc.zero_start, tuple(sc.dropout)) == (0, False, ()), run_id
+            with SspFolder(sc.system) as folder:
+                sets = [arg for comp, values in parameter_overrides(sc, folder).items()
+                        for name, value in values.items() for arg in ("--set", f"{comp}.{name}={value!r}")]
+            proc = run_host(host, "--variant", sc.variant, *MODES[sc.mode], "--stop", repr(sc.stop_time),
+                            "--step", repr(sc.step_size), *sets, sc.system)
+            names, data = parse_csv(proc.stdout)
+            ref = simulate_scenario(sc)
+            assert names == ref.names and data.shape == ref.data.shape, run_id
+            bad = np.argwhere(data != ref.data)
+            assert bad.size == 0, f"{run_id}: first difference row {bad[0][0]}, column {ref.names[bad[0][1]]}"
+            n += 1
+    assert n == 58
 
 
 @pytest.mark.parametrize("mode", sorted(MODES))
