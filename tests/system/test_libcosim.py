@@ -236,3 +236,24 @@ def test_both_archives_unchanged_give_the_same_rows_in_libcosim(native_built):
                 for a in (SSP_ARCHIVE, NATIVE_ARCHIVE)]
         assert runs[0].names == runs[1].names
         assert np.array_equal(runs[0].data, runs[1].data), law
+
+
+def test_the_paper_suites_jacobi_runs_give_the_same_rows_in_libcosim_with_either_flavour(native_built, monkeypatch):
+    """Each Jacobi run of the paper suite (Tables I-III, Fig. 7: every variant, membrane layers,
+    the approach from free space), its first 2 s at 1 ms, in libcosim with the scenario's values:
+    the native SSP and the pythonfmu SSP give the same rows bit for bit."""
+    monkeypatch.chdir(SSP_DIR.parent)
+    n = 0
+    for _, _, runs in load_suite("paper", flavour="native"):
+        for run_id, _, sc in runs:
+            if sc.mode != "jacobi":
+                continue
+            assert sc.system == NATIVE_DIR and sc.controller_fmu is None
+            with SspFolder(sc.system) as folder:
+                ov = parameter_overrides(sc, folder)
+            native = simulate_libcosim(NATIVE_DIR, variant=sc.variant, stop=2.0, step=sc.step_size, overrides=ov)
+            python = simulate_libcosim(SSP_DIR, variant=sc.variant, stop=2.0, step=sc.step_size, overrides=ov)
+            assert native.names == python.names, run_id
+            assert np.array_equal(native.data, python.data), run_id
+            n += 1
+    assert n == 29
