@@ -16,7 +16,8 @@ The native flavour (ssp/native/, C FMUs, issue 15) is compared the same way (the
 end): libcosim = the master's Jacobi run on the same native FMUs bit for bit at 2^-9 s, for every
 variant, from the folder and from the archive; at 1 ms the same time-grid difference as above and
 nothing else (each run is the cores' Jacobi loop on its own grid); and in libcosim the native and
-the pythonfmu flavour give the same rows bit for bit (same grid, same arithmetic).
+the pythonfmu flavour give the same rows bit for bit (same grid, same arithmetic), also on the
+paper suite's Jacobi runs.
 """
 from __future__ import annotations
 
