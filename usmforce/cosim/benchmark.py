@@ -5,7 +5,7 @@ Scenario: the 10 s Table II loop (scenarios/paper/base.toml: BCITSMC, 0.5 Hz S-c
 the same components as usmforce.tools.bench), the built pythonfmu FMUs and SSP. Each round runs, in turn:
 - before: usmforce/cosim/master.py as of COMMIT (read with `git show`, so only in a checkout;
   skipped without git), the master before the lean call path;
-- master: usmforce.cosim.master.simulate as it is now;
+- master: usmforce.cosim.master.simulate as it is now, its Python loop (loop="python");
 - floor: a hand-written loop of the same eight FMI calls per step through the same bound calls
   (usmforce.fmi.fmu.StepCalls), no recording, no finiteness checks, no schedule: what the FMU
   calls themselves cost from Python.
@@ -15,6 +15,9 @@ step and time as Python floats) and through the bare bound call of StepCalls, al
 On a shared machine only ratios inside a round are worth much; the table gives each route's
 best and median wall time, the real-time factor of the best, and the ratios before / master and
 master / floor per round (min, median, max over the rounds).
+
+The helpers `flavour_specs`, `alternate`, `spread`, `calls_per_step` and `bare_call_costs` also
+serve `usmforce bench`'s side-by-side routes of both flavours (usmforce.tools.bench, `routes`).
 """
 from __future__ import annotations
 
@@ -45,8 +48,7 @@ PAPER_REFERENCE = {"shape": SHAPES["scurve"], "frequency": 0.5, "amplitude": 0.1
 
 
 def table_ii_specs():
-    with SspFolder(paths.ssp_dir()) as folder:
-        return component_specs(folder.ssd("BCITSMC"), {"reference": PAPER_REFERENCE})
+    return flavour_specs("python")
 
 
 def master_at(commit: str):
@@ -100,6 +102,57 @@ def floor_loop(specs, stop: float, step: float = 1e-3) -> None:
             inst.free()
 
 
+def table_ii_system(flavour: str = "python") -> Path:
+    """The SSP folder of a flavour: ./ssp (pythonfmu FMUs) or ./ssp/native (native C FMUs)."""
+    return paths.ssp_dir() / "native" if flavour == "native" else paths.ssp_dir()
+
+
+def flavour_specs(flavour: str = "python"):
+    """table_ii_specs() on the FMUs of a flavour."""
+    with SspFolder(table_ii_system(flavour)) as folder:
+        return component_specs(folder.ssd("BCITSMC"), {"reference": PAPER_REFERENCE})
+
+
+def alternate(routes: dict, rounds: int, echo=print) -> dict:
+    """Wall times [s] of each route, the routes run in turn in every round (side by side)."""
+    times = {name: [] for name in routes}
+    for r in range(rounds):
+        for name, run in routes.items():
+            t0 = time.perf_counter()
+            run()
+            times[name].append(time.perf_counter() - t0)
+        echo(f"round {r + 1}/{rounds}: " + ", ".join(f"{n} {v[-1] * 1e3:.1f} ms" for n, v in times.items()))
+    return times
+
+
+def spread(values) -> tuple:
+    """(min, median, max)."""
+    return min(values), statistics.median(values), max(values)
+
+
+def calls_per_step(specs) -> int:
+    """FMI calls per communication step of the master: fmi2SetReal (if inputs), fmi2DoStep,
+    fmi2GetReal (if outputs) per component."""
+    return sum(bool(s.inputs) + 1 + bool(s.outputs) for s in specs)
+
+
+def bare_call_costs(fmu: Path, rounds: int = 5, n: int = 20000) -> dict:
+    """Microseconds per call from Python through the bare bound calls (StepCalls) of one FMU
+    (the reference: fmi2GetReal of one value, fmi2DoStep), best of `rounds`."""
+    clock = fmi2Real(0.0)
+    with FmuInstance(fmu, "reference") as inst:
+        inst.initialize(0.0)
+        lean = inst.lean_calls([], ["f_ref"], clock, 1e-3)
+        best = {"fmi2GetReal": float("inf"), "fmi2DoStep": float("inf")}
+        for _ in range(rounds):
+            for name, call in (("fmi2GetReal", lean.get_outputs), ("fmi2DoStep", lean.do_step)):
+                t0 = time.perf_counter()
+                for _ in range(n):
+                    call()
+                best[name] = min(best[name], (time.perf_counter() - t0) / n * 1e6)
+    return best
+
+
 def call_costs(rounds: int = 7, n: int = 20000) -> dict:
     """Microseconds per call, best of `rounds`: the argtypes route and the bare bound route."""
     clock = fmi2Real(0.0)
@@ -125,7 +178,7 @@ def call_costs(rounds: int = 7, n: int = 20000) -> dict:
 def measure(rounds: int = 7, before: str = BEFORE, echo=print) -> dict:
     specs = table_ii_specs()
     old = master_at(before)
-    routes = {"master": lambda: simulate(specs, STOP), "floor": lambda: floor_loop(specs, STOP)}
+    routes = {"master": lambda: simulate(specs, STOP, loop="python"), "floor": lambda: floor_loop(specs, STOP)}
     if old is not None:
         routes = {"before": lambda: old.simulate(specs, STOP), **routes}
     else:
