@@ -212,6 +212,30 @@ def render(d: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def render_routes(d: dict) -> str:
+    """The side-by-side table of usmforce.tools.bench.routes (markdown)."""
+    setup = min(d["times"]["native, master, compiled loop, set-up + 1 step"])
+    lines = ["| route (10 s Table II loop, BCITSMC, Gauss-Seidel unless noted) | best | median | spread (max/min) "
+             "| real-time factor (best) |", "|---|---|---|---|---|"]
+    for name, v in d["times"].items():
+        rtf = "-" if "set-up" in name else f"{STOP / min(v):.0f}x"
+        lines.append(f"| {name} | {min(v) * 1e3:.1f} ms | {statistics.median(v) * 1e3:.1f} ms | {max(v) / min(v):.2f} | {rtf} |")
+    best_c = min(d["times"]["native, master, compiled loop"])
+    lines += [f"| native, master, compiled loop: stepping only (best run - best set-up) | {(best_c - setup) * 1e3:.1f} ms | "
+              f"| | {STOP / (best_c - setup):.0f}x |"]
+    lines += ["", "| ratio, per round | min | median | max |", "|---|---|---|---|"]
+    for name, v in d["ratios"].items():
+        lines.append(f"| {name} | {min(v):.2f} | {statistics.median(v):.2f} | {max(v):.2f} |")
+    lines += ["", f"FMI calls per step (both flavours): {d['calls_per_step']}.", "",
+              "| one call of the reference FMU, from Python (bare bound StepCalls) | pythonfmu | native |", "|---|---|---|"]
+    cu = d["calls_us_from_python"]
+    for call in ("fmi2GetReal", "fmi2DoStep"):
+        lines.append(f"| {call} (us, best) | {cu['pythonfmu'][call]:.2f} | {cu['native'][call]:.2f} |")
+    lines.append(f"| a native call from the compiled loop, ((run - set-up) - floor) / (steps x calls), median (us) | | "
+                 f"{d['setup_subtracted_fmi_us_per_call_from_c']:.3f} |")
+    return "\n".join(lines) + "\n"
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m usmforce.cosim.benchmark", description=__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=7)

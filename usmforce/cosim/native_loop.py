@@ -94,7 +94,9 @@ def compiler() -> str | None:
     return os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
 
 
+@functools.lru_cache(maxsize=None)
 def tag() -> str:
+    """A hash of stepper.c and the flags (read once per process)."""
     h = hashlib.sha256(SOURCE.read_bytes())
     h.update("\0".join(CFLAGS + LDFLAGS).encode())
     return h.hexdigest()[:12]

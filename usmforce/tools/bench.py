@@ -16,6 +16,15 @@ best of `repeat` runs. Measured:
 - memory: peak resident memory of a single run and of a batch (child processes, ru_maxrss);
 - growth: wall time and result-array size for 5 s and 10 s, and for 3 vs all recorded columns.
 
+- routes (issue 15): the 10 s Table II loop side by side in alternating rounds: pythonfmu and
+  native FMUs in the master with the compiled loop and with the Python loop, the native FMUs in
+  libcosim, and the plain C loop in one process (the floor: usmforce/cosim/c/floor.c linked with
+  the three cores, no FMI); every master route's rows are first checked against the floor's, bit
+  for bit; FMI calls per step and us per call of each flavour;
+- big_batch: `usmforce batch` of 1000 10 s runs (a sweep over plant.seed) with the native FMUs on
+  2 workers (USMFORCE_BENCH_BATCH_RUNS=N changes the count, 0 skips it), and master_pool: the
+  same runs through the master alone in 2 processes (what the per-run files cost).
+
 Goals (not asserted anywhere): loop at least 50x real time, FMI overhead at most 25 %, the
 master at least as fast as libcosim, 2 workers at least 1.8x one worker.
 """
@@ -299,30 +308,6 @@ def routes(rounds: int = 7, echo=print) -> dict:
                                      "native": bm.bare_call_costs(paths.fmu_dir() / "native" / "ForceReference.fmu")}}
 
 
-def render_routes(d: dict) -> str:
-    import statistics
-    setup = min(d["times"]["native, master, compiled loop, set-up + 1 step"])
-    lines = ["| route (10 s Table II loop, BCITSMC, Gauss-Seidel unless noted) | best | median | spread (max/min) "
-             "| real-time factor (best) |", "|---|---|---|---|---|"]
-    for name, v in d["times"].items():
-        rtf = "-" if "set-up" in name else f"{STOP / min(v):.0f}x"
-        lines.append(f"| {name} | {min(v) * 1e3:.1f} ms | {statistics.median(v) * 1e3:.1f} ms | {max(v) / min(v):.2f} | {rtf} |")
-    best_c = min(d["times"]["native, master, compiled loop"])
-    lines += [f"| native, master, compiled loop: stepping only (best run - best set-up) | {(best_c - setup) * 1e3:.1f} ms | "
-              f"| | {STOP / (best_c - setup):.0f}x |"]
-    lines += ["", "| ratio, per round | min | median | max |", "|---|---|---|---|"]
-    for name, v in d["ratios"].items():
-        lines.append(f"| {name} | {min(v):.2f} | {statistics.median(v):.2f} | {max(v):.2f} |")
-    lines += ["", f"FMI calls per step (both flavours): {d['calls_per_step']}.", "",
-              "| one call of the reference FMU, from Python (bare bound StepCalls) | pythonfmu | native |", "|---|---|---|"]
-    cu = d["calls_us_from_python"]
-    for call in ("fmi2GetReal", "fmi2DoStep"):
-        lines.append(f"| {call} (us, best) | {cu['pythonfmu'][call]:.2f} | {cu['native'][call]:.2f} |")
-    lines.append(f"| a native call from the compiled loop, ((run - set-up) - floor) / (steps x calls), median (us) | | "
-                 f"{d['setup_subtracted_fmi_us_per_call_from_c']:.3f} |")
-    return "\n".join(lines) + "\n"
-
-
 def big_batch(runs: int = 1000, workers: int = 2) -> dict:
     """`usmforce batch` of `runs` 10 s Table II runs (a sweep over plant.seed) with the native FMUs
     on `workers` workers, as a child process in the workspace: wall time, runs per second."""
@@ -340,6 +325,27 @@ def big_batch(runs: int = 1000, workers: int = 2) -> dict:
             "command": f"usmforce batch <sweep of {runs} plant.seed values> --workers {workers} --flavour native"}
 
 
+def _seed_run(seed: int) -> float:
+    """One 10 s Table II run of the native FMUs with plant.seed = seed; its last force sample."""
+    from usmforce.cosim import benchmark as bm
+    from usmforce.cosim.master import simulate
+    from usmforce.cosim.system import component_specs
+    from usmforce.ssp.read import SspFolder
+    with SspFolder(bm.table_ii_system("native")) as folder:
+        specs = component_specs(folder.ssd("BCITSMC"), {"reference": bm.PAPER_REFERENCE, "plant": {"seed": seed}})
+    return float(simulate(specs, STOP).data[-1, 4])
+
+
+def master_pool(runs: int = 1000, workers: int = 2) -> dict:
+    """The same runs as big_batch through the master alone (no per-run files): `workers` processes."""
+    from concurrent.futures import ProcessPoolExecutor
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(workers) as pool:
+        list(pool.map(_seed_run, range(runs), chunksize=25))
+    wall = time.perf_counter() - t0
+    return {"runs": runs, "workers": workers, "wall_s": wall, "runs_per_s": runs / wall}
+
+
 def machine() -> dict:
     return {"python": platform.python_version(), "platform": platform.platform(), "cpus": os.cpu_count(),
             "processor": platform.processor() or platform.machine(),
@@ -348,6 +354,7 @@ def machine() -> dict:
 
 def run(repeat: int = 3, out: Path | None = None, echo=print, batch_runs: int | None = None) -> dict:
     """batch_runs: runs of the big native batch (default $USMFORCE_BENCH_BATCH_RUNS, else 1000; 0 skips it)."""
+    from usmforce.cosim.benchmark import render_routes
     if batch_runs is None:
         batch_runs = int(os.environ.get("USMFORCE_BENCH_BATCH_RUNS", "1000"))
     data = {"scenario": "Table II, BCITSMC, 0.5 Hz, 10 s simulated", "machine": machine()}
@@ -367,11 +374,15 @@ def run(repeat: int = 3, out: Path | None = None, echo=print, batch_runs: int | 
     if batch_runs:
         echo(f"batch of {batch_runs} native runs on 2 workers ...")
         data["big_batch"] = big_batch(batch_runs)
+        data["master_pool"] = master_pool(batch_runs)
     table = render(data) + "\n" + render_routes(data["routes"])
     if "big_batch" in data:
         bb = data["big_batch"]
         table += (f"\n`{bb['command']}`: {bb['wall_s']:.1f} s wall for {bb['runs']} runs "
                   f"({bb['runs_per_s']:.1f} runs/s; goal < 30 s)\n")
+        mp = data["master_pool"]
+        table += (f"\nThe same {mp['runs']} runs through the master alone (simulate() in {mp['workers']} processes, "
+                  f"no per-run files): {mp['wall_s']:.1f} s ({mp['runs_per_s']:.1f} runs/s)\n")
     echo(table)
     if out is not None:
         out.parent.mkdir(parents=True, exist_ok=True)
