@@ -154,6 +154,11 @@ def _debug_once(text: str) -> None:
 
 def library(build: bool = False):
     """The loaded loop library, or None if it is not built (build=True: build it, or LoopUnavailable)."""
+    if not SOURCE.is_file():      # an installation without the package data usmforce/cosim/c/*.c
+        if build:
+            raise LoopUnavailable(f"the compiled loop's source {SOURCE} is not installed")
+        _debug_once(f"compiled loop unavailable ({SOURCE} is not installed): the Python loop runs")
+        return None
     path = library_path()
     if not path.is_file():
         if not build:

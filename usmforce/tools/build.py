@@ -255,7 +255,10 @@ def build_flavours(dest: Path, only: list[str] | None = None, flavour: str = "bo
             remove_stale(native, {p.name for p in built})
         lines.append(f"built {build_archive(native, paths.ssp_dir() / 'native')}")
         from usmforce.cosim import native_loop   # the compiled stepping loop of the master, beside them
-        lines.append(f"built {native_loop.build_library(native / native_loop.library_path().name)}")
+        if native_loop.SOURCE.is_file():
+            lines.append(f"built {native_loop.build_library(native / native_loop.library_path().name)}")
+        else:
+            lines.append(f"compiled loop not built: {native_loop.SOURCE} is not installed (the master runs its Python loop)")
         lines += [f"no native FMU of {m}: it has no C core in controller_fmu/c/" for m in native_build.missing_cores()
                   if not only or m in only]
     return lines
