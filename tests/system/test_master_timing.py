@@ -29,9 +29,10 @@ def _specs(variant="BCITSMC"):
         return component_specs(folder.ssd(variant))
 
 
-def _run(variant="BCITSMC", mode="gauss-seidel", delay=0, zero_start=False, dropout=()):
+def _run(variant="BCITSMC", mode="gauss-seidel", delay=0, zero_start=False, dropout=(), loop=None):
     return simulate(_specs(variant), STOP, mode=mode, delays={"plant.u": delay} if delay else None,
-                    zero_start=zero_start, zero_inputs={k: ["controller.x", "controller.f"] for k in dropout})
+                    zero_start=zero_start, zero_inputs={k: ["controller.x", "controller.f"] for k in dropout},
+                    loop=loop)
 
 
 def _hand_loop(variant, mode, delay, zero_start, dropout, stop=STOP, h=1e-3):
@@ -71,11 +72,13 @@ def _hand_loop(variant, mode, delay, zero_start, dropout, stop=STOP, h=1e-3):
     return np.array(rows)
 
 
+@pytest.mark.parametrize("loop", ["python", "compiled"])   # the master's two loops (usmforce.cosim.native_loop)
 @pytest.mark.parametrize("mode", ["gauss-seidel", "jacobi"])
 @pytest.mark.parametrize("variant,delay,zero_start,dropout", [
     ("BCITSMC", 2, False, ()), ("SMCC", 0, True, ()), ("PIDC", 1, True, (300,)), ("FPI", 0, False, (0, 250))])
-def test_master_options_equal_the_hand_written_loop_and_the_cores_engine(variant, mode, delay, zero_start, dropout):
-    res = _run(variant, mode, delay, zero_start, dropout)
+def test_master_options_equal_the_hand_written_loop_and_the_cores_engine(variant, mode, delay, zero_start, dropout,
+                                                                         loop):
+    res = _run(variant, mode, delay, zero_start, dropout, loop)
     expect = _hand_loop(variant, mode, delay, zero_start, set(dropout))
     assert np.array_equal(res.data, expect)
     _, cores = simulate_cores(variant, stop=STOP, mode=mode, command_delay=delay, zero_start=zero_start,

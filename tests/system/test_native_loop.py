@@ -212,6 +212,24 @@ def test_a_failure_at_the_last_point_keeps_every_row_before_it(monkeypatch):
     assert c.result.meta["failed_at_row"] == n and np.array_equal(_bits(c.result.data), _bits(py.result.data))
 
 
+@pytest.mark.parametrize("flavour", ["native", "python"])
+def test_a_diverging_plant_gives_the_same_error_with_the_fmus_own_message(flavour):
+    """A real failure inside the FMU (no injection): the plant diverges at its 8th step and logs why
+    (the logger callback runs from inside the C loop); fmi2Error from the native FMU, fmi2Fatal
+    from the pythonfmu one, the same text and rows from both loops."""
+    with SspFolder(FLAVOURS[flavour]) as folder:
+        specs = component_specs(folder.ssd("BCITSMC"), {"plant": {"h_max": 1e-3, "c_e": 1e9}})
+    errors = {}
+    for loop in ("python", "compiled"):
+        with pytest.raises(SimulationError) as exc:
+            simulate(specs, 0.05, loop=loop)
+        errors[loop] = exc.value
+    py, c = errors["python"], errors["compiled"]
+    assert str(c) == str(py) and "DivergenceError: diverged" in str(c) and "failed at t = 0.007 s" in str(c)
+    assert c.result.meta == py.result.meta and c.result.meta["failed_at_row"] == 7
+    assert np.array_equal(_bits(c.result.data), _bits(py.result.data))
+
+
 # ---- which loop runs -----------------------------------------------------------------------------
 def _spy(monkeypatch):
     ran = []
