@@ -76,6 +76,14 @@ def test_the_compiled_loop_gives_the_python_loops_rows_and_the_cores_engines(fla
     assert np.array_equal(_bits(c.data), _bits(ref))          # independent of both loops
 
 
+@pytest.mark.parametrize("start,stop,step", [(0.5, 0.8, 1e-4), (0.0, 0.0, 1e-3), (0.25, 0.251, 1e-3)])
+def test_a_start_time_another_step_and_the_shortest_runs(start, stop, step):
+    """t_k = t0 + k h from the counter in both loops (t0 != 0, h = 0.1 ms), N = 0 and N = 1."""
+    runs = [simulate(_specs(), stop, step, start, loop=loop) for loop in ("python", "compiled")]
+    assert np.array_equal(_bits(runs[1].data), _bits(runs[0].data))
+    assert np.array_equal(_bits(runs[1].time), _bits(start + np.arange(len(runs[1].time)) * step))
+
+
 DROPOUT = (0, 5, 6, 7, 299, 300, 599, 600)     # on the progress cuts (every 6th step) and at both ends
 
 

@@ -6,6 +6,7 @@ bound fmi2DoStep reads) is set to t_k once per step. Step k: the schedule's `bef
 (t_k, t_k), the recorder's row k, the `after` actions with (t_k, t_{k+1}). The last point t_N runs
 `before` and records row N only. The steps are cut into segments at the progress points and at
 the special steps (inputs read as 0), so that inside a segment the loop tests nothing.
+This is the reference loop; usmforce.cosim.native_loop runs the same segments in C (the same rows).
 """
 from __future__ import annotations
 
