@@ -150,7 +150,7 @@ def _cmd_batch(args) -> int:
         print(dry_run(args.sweep, args.out, engine=args.engine, flavour=args.flavour))
         return 0
     s = run_batch(args.sweep, args.out, workers=args.workers, scheduler=args.scheduler, engine=args.engine,
-                  echo=REPORTER, flavour=args.flavour)
+                  echo=REPORTER, flavour=args.flavour, metrics_only=args.metrics_only)
     print(f"{s.done} of {s.total} runs done ({s.ran} now, {s.skipped} before), {s.failed} failed; "
           f"table {s.out / 'batch.md'}")
     if s.failed:
@@ -302,6 +302,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--flavour", choices=["auto", "python", "native"], default="auto",
                    help="the FMUs: python (pythonfmu, ./ssp), native (C, ./ssp/native), auto (native when built); "
                         "the same numbers either way (default: auto)")
+    p.add_argument("--metrics-only", action="store_true",
+                   help="each run keeps metrics.json, provenance.json and run.json only (no timeseries.csv, no "
+                        "force.png): for large batches")
     p.set_defaults(func=_cmd_batch)
     p = _sub(sub, "tune", "tune a controller's gains (differential evolution, fixed budget) -> .ssv", common)
     p.add_argument("controller", help="a registered controller (controller_fmu.LAWS), e.g. BCITSMC")

@@ -219,3 +219,19 @@ def test_a_cores_engine_run_records_its_provenance(tmp_path):
     assert doc["components"]["controller"]["parameters"]["k_1"] == next(v.start for v in PARAMETERS if v.name == "k_1")
     units = json.loads((run / "columns.json").read_text())
     assert units["plant.f"] == "N" and units["controller.u"] == "V" and units["time"] == "s"
+
+
+def test_metrics_only_batch_keeps_the_metrics_and_drops_series_and_plots(tmp_path):
+    (tmp_path / "short.toml").write_text(f'base = "{ROOT}/scenarios/paper/base.toml"\nstop_time = 1.0\n'
+                                         'metrics_window = [0.5, 1.0]\n')
+    (tmp_path / "sweep.toml").write_text('base = "short.toml"\n[axes]\nvariant = ["PIDC", "FPI"]\n')
+    quiet = dict(workers=2, echo=lambda *_: None, plots=False)
+    full = run_batch(tmp_path / "sweep.toml", tmp_path / "full", **quiet)
+    light = run_batch(tmp_path / "sweep.toml", tmp_path / "light", metrics_only=True, **quiet)
+    assert full.done == light.done == 2
+    drop = ("wall_time_s", "real_time_factor")
+    for run in (tmp_path / "full" / "runs").iterdir():
+        twin = tmp_path / "light" / "runs" / run.name
+        assert {p.name for p in twin.iterdir()} == {p.name for p in run.iterdir()} - {"timeseries.csv", "force.png"}
+        a, b = (json.loads((d / "metrics.json").read_text()) for d in (run, twin))
+        assert {k: v for k, v in a.items() if k not in drop} == {k: v for k, v in b.items() if k not in drop}

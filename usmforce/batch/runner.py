@@ -67,7 +67,7 @@ def dry_run(sweep_path, out=None, engine=None, flavour="auto") -> str:
 
 
 def run_batch(sweep_path, out=None, workers=None, scheduler=None, engine=None, echo=print, plots=True,
-              flavour="auto") -> BatchSummary:
+              flavour="auto", metrics_only: bool = False) -> BatchSummary:
     """Run a sweep file's runs that are not done (see usmforce.batch). flavour: as load_sweep (default
     "auto": the native FMUs when they are built and the sweep names no system of its own)."""
     sweep = load_sweep(sweep_path, flavour)
@@ -75,11 +75,14 @@ def run_batch(sweep_path, out=None, workers=None, scheduler=None, engine=None, e
         if engine not in ENGINES:
             raise ScenarioError(f"engine {engine!r}: use {' or '.join(ENGINES)}")
         sweep.engine = engine
-    return run_sweep(sweep, Path(out) if out else paths.results_dir("batch", sweep.name), workers, scheduler, echo, plots)
+    return run_sweep(sweep, Path(out) if out else paths.results_dir("batch", sweep.name), workers, scheduler, echo, plots,
+                     metrics_only)
 
 
-def run_sweep(sweep: Sweep, out: Path, workers=None, scheduler=None, echo=print, plots=True) -> BatchSummary:
-    """Run the sweep's runs that are not done into `out` (see the module docstring)."""
+def run_sweep(sweep: Sweep, out: Path, workers=None, scheduler=None, echo=print, plots=True,
+              metrics_only: bool = False) -> BatchSummary:
+    """Run the sweep's runs that are not done into `out` (see usmforce.batch). metrics_only: each run keeps
+    metrics.json, provenance and run.json, no time series and no plot (large batches)."""
     runs_dir = out / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
     for stale in runs_dir.glob(".*.partial"):
@@ -97,11 +100,11 @@ def run_sweep(sweep: Sweep, out: Path, workers=None, scheduler=None, echo=print,
             precheck(sweep)
             digest, data, tables = make_bundle(todo)
             payload, fn = (digest, data), task_fmu
-            items = [(r.id, (r.id, tables[r.id])) for r in todo]
+            items = [(r.id, (r.id, tables[r.id], metrics_only)) for r in todo]
         else:
             payload, fn = None, task_cores
             specs_by_id = {r.id: core_spec(r.scenario) for r in todo}
-            items = [(r.id, (r.id, specs_by_id[r.id])) for r in todo]
+            items = [(r.id, (r.id, specs_by_id[r.id], metrics_only)) for r in todo]
         by_id = {r.id: r for r in todo}
         ex = executor(workers, scheduler, payload)
         echo(f"  on {ex.description}")

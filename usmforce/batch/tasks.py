@@ -23,7 +23,7 @@ def stamp() -> dict:
             "time_ns": time.time_ns()}
 
 
-def task_fmu(payload, rid: str, table: dict) -> dict:
+def task_fmu(payload, rid: str, table: dict, metrics_only: bool = False) -> dict:
     """One run through the FMU co-simulation (usmforce.run.run_scenario) in a private folder."""
     from usmforce.experiments.run import RunError, run_scenario
     root = bundle_root(payload)
@@ -33,7 +33,7 @@ def task_fmu(payload, rid: str, table: dict) -> dict:
         try:
             sc = from_dict(localize(table, root), f"run {rid}", name=rid)
             sc.name = rid
-            o = run_scenario(sc, tmp)
+            o = run_scenario(sc, tmp, metrics_only=metrics_only)
             ok, error, folder, metrics = True, None, o.folder, o.metrics
         except RunError as exc:
             ok, error, folder, metrics = False, str(exc), tmp / f"{rid}.failed", None
@@ -111,7 +111,7 @@ def cores_provenance(sc, spec: dict) -> dict:
             "columns.json": (json.dumps(provenance.column_units(COLUMNS, meta), indent=2) + "\n").encode()}
 
 
-def task_cores(payload, rid: str, spec: dict) -> dict:
+def task_cores(payload, rid: str, spec: dict, metrics_only: bool = False) -> dict:
     t0 = time.perf_counter()
     try:
         result, m = simulate_spec(spec)
@@ -122,9 +122,11 @@ def task_cores(payload, rid: str, spec: dict) -> dict:
     m.update({"scenario": rid, "variant": spec["variant"], "stop_time": spec["stop"], "step_size": spec["step"],
               "mode": spec["mode"], "engine": "cores", "wall_time_s": wall,
               "real_time_factor": spec["stop"] / wall if wall > 0 else None})
-    buf = io.StringIO()
-    write_csv(buf, result.names, result.data)
-    return {"ok": True, "metrics": m, "error": None, "wall_s": wall, "computed": stamp(),
-            "files": {"timeseries.csv": buf.getvalue().encode(), "metrics.json": (json.dumps(m, indent=2) + "\n").encode()}}
+    files = {"metrics.json": (json.dumps(m, indent=2) + "\n").encode()}
+    if not metrics_only:
+        buf = io.StringIO()
+        write_csv(buf, result.names, result.data)
+        files["timeseries.csv"] = buf.getvalue().encode()
+    return {"ok": True, "metrics": m, "error": None, "wall_s": wall, "computed": stamp(), "files": files}
 
 

@@ -119,7 +119,10 @@ def timing_options(sc: Scenario, specs) -> dict:
     return {"delays": delays, "zero_start": sc.zero_start, "zero_inputs": zero}
 
 
-def run_scenario(sc: Scenario, out_dir: Path, progress=None) -> Outcome:
+def run_scenario(sc: Scenario, out_dir: Path, progress=None, metrics_only: bool = False) -> Outcome:
+    """Run a scenario into out_dir/<name>/ (timeseries.csv, metrics.json, provenance, columns.json, force.png;
+    metrics_only: no time series and no plot, for large batches). A failure raises RunError after writing
+    <name>.failed/ (the rows computed so far, error.json)."""
     out_dir = Path(out_dir)
     final = out_dir / sc.name
     failed = out_dir / f"{sc.name}.failed"
@@ -137,13 +140,15 @@ def run_scenario(sc: Scenario, out_dir: Path, progress=None) -> Outcome:
         except (FmuError, SspError, ScenarioError, ValueError) as exc:
             raise RunError(f"scenario {sc.name!r} ({sc.path}): {exc}", refused=True) from None
         wall = time.perf_counter() - t0
-        write_csv(tmp / "timeseries.csv", result.names, result.data)
+        if not metrics_only:
+            write_csv(tmp / "timeseries.csv", result.names, result.data)
         m = run_metrics(sc, result, wall)
         (tmp / "metrics.json").write_text(json.dumps(m, indent=2) + "\n")
         write_provenance(tmp, sc, result)
-        from usmforce.reports.plots import contact_zoom, force_plot
-        zoom = contact_zoom(m, sc.stop_time) if sc.settle_band is not None else None
-        force_plot(result, tmp / "force.png", title=sc.name, window=sc.metrics_window, zoom=zoom)
+        if not metrics_only:
+            from usmforce.reports.plots import contact_zoom, force_plot
+            zoom = contact_zoom(m, sc.stop_time) if sc.settle_band is not None else None
+            force_plot(result, tmp / "force.png", title=sc.name, window=sc.metrics_window, zoom=zoom)
     except RunError as exc:
         (tmp / "error.json").write_text(json.dumps({"scenario": sc.name, "error": str(exc)}, indent=2) + "\n")
         replace_folder(tmp, failed)

@@ -72,31 +72,53 @@ def check_unzip_folder(folder: Path, label: str) -> None:
                        "a folder whose path has only letters, digits, spaces and _ . ~ / -")
 
 
-def safe_extract(archive: Path, dest: Path) -> Path:
-    """Extract a zip archive (FMU or SSP) into `dest`, refusing entries that would leave it."""
+def safe_extract(archive: Path, dest: Path, skip: tuple = ()) -> Path:
+    """Extract a zip archive (FMU or SSP) into `dest`, refusing entries that would leave it;
+    entries under the folders in `skip` (e.g. an FMU's "sources/") are not extracted."""
     archive = Path(archive)
     if not archive.is_file():
         raise FmuError(f"{archive}: no such file")
     if not zipfile.is_zipfile(archive):
         raise FmuError(f"{archive}: not a zip archive (an FMU/SSP must be a zip file)")
     with zipfile.ZipFile(archive) as zf:
-        return extract_zip(zf, dest, str(archive))
+        return extract_zip(zf, dest, str(archive), skip)
 
 
-def extract_zip(zf: zipfile.ZipFile, dest: Path, label: str) -> Path:
+def extract_zip(zf: zipfile.ZipFile, dest: Path, label: str, skip: tuple = ()) -> Path:
     """Extract an open zip into `dest` after checking that no entry would be written outside it."""
     dest = Path(dest).resolve()
-    for name in zf.namelist():
+    names = zf.namelist()
+    for name in names:
         p = PurePosixPath(name.replace("\\", "/"))
         if p.is_absolute() or ".." in p.parts or ":" in name:
             raise FmuError(f"{label}: entry {name!r} would be written outside the extraction folder; refused")
-    zf.extractall(dest)
+    zf.extractall(dest, [n for n in names if not n.startswith(skip)] if skip else None)
     return dest
 
 
+_DESCRIPTIONS: dict = {}   # (path, size, mtime) -> ModelDescription: a worker runs the same FMUs many times
+
+
 def read_description(path):
-    """fmpy's ModelDescription of the FMU file `path`, or FmuError with a one-line reason."""
+    """fmpy's ModelDescription of the FMU file `path` (read once per file version; treat it as
+    read-only), or FmuError with a one-line reason."""
     path = Path(path)
+    try:
+        st = path.stat()
+        key = (str(path.resolve()), st.st_size, st.st_mtime_ns)
+    except OSError:
+        key = None
+    if key in _DESCRIPTIONS:
+        return _DESCRIPTIONS[key]
+    md = _read_description(path)
+    if key is not None:
+        if len(_DESCRIPTIONS) > 64:
+            _DESCRIPTIONS.clear()
+        _DESCRIPTIONS[key] = md
+    return md
+
+
+def _read_description(path: Path):
     if not path.exists():
         raise FmuError(f"{path}: no such file")
     if path.is_dir():
@@ -166,7 +188,7 @@ class FmuInstance:
         self._fmu = None
         try:
             self.md = read_description(self.path)
-            safe_extract(self.path, self._tmp)
+            safe_extract(self.path, self._tmp, skip=("sources/",))  # a native FMU's C sources: not run
             if (self.md.generationTool or "").startswith("PythonFMU"):
                 check_unzip_folder(self._tmp, f"FMU {name!r} ({self.path.name})")
             if self.md.coSimulation is None:

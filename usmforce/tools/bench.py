@@ -308,21 +308,23 @@ def routes(rounds: int = 7, echo=print) -> dict:
                                      "native": bm.bare_call_costs(paths.fmu_dir() / "native" / "ForceReference.fmu")}}
 
 
-def big_batch(runs: int = 1000, workers: int = 2) -> dict:
+def big_batch(runs: int = 1000, workers: int = 2, metrics_only: bool = True) -> dict:
     """`usmforce batch` of `runs` 10 s Table II runs (a sweep over plant.seed) with the native FMUs
-    on `workers` workers, as a child process in the workspace: wall time, runs per second."""
+    on `workers` workers, as a child process in the workspace: wall time, runs per second
+    (metrics_only: each run keeps its metrics and provenance, no time series or plot)."""
     with tempfile.TemporaryDirectory(prefix="usmforce_bench_batch_") as tmp:
         sweep = Path(tmp) / "seeds.toml"
         sweep.write_text(f'base = "{_scenario()}"\n[axes]\n"plant.seed" = {list(range(runs))}\n')
         cmd = [sys.executable, "-m", "usmforce.cli", "batch", str(sweep), "--workers", str(workers), "--flavour", "native",
-               "--out", str(Path(tmp) / "out")]
+               "--out", str(Path(tmp) / "out")] + (["--metrics-only"] if metrics_only else [])
         t0 = time.perf_counter()
         p = subprocess.run(cmd, capture_output=True, text=True)
         wall = time.perf_counter() - t0
         if p.returncode:
             raise RuntimeError(f"benchmark batch failed: {' '.join(cmd)}\n{p.stderr[-2000:]}")
     return {"runs": runs, "workers": workers, "wall_s": wall, "runs_per_s": runs / wall,
-            "command": f"usmforce batch <sweep of {runs} plant.seed values> --workers {workers} --flavour native"}
+            "command": f"usmforce batch <sweep of {runs} plant.seed values> --workers {workers} --flavour native"
+                       + (" --metrics-only" if metrics_only else "")}
 
 
 def _seed_run(seed: int) -> float:
