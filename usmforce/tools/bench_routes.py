@@ -1,0 +1,182 @@
+"""The routes of `usmforce bench` for the two flavours: the 10 s Table II loop through
+pythonfmu and native FMUs in the project's master (compiled and Python loop), the native FMUs in
+libcosim, the plain C loop of the three cores in one process (the floor: floor.c, no FMI), and a
+large batch of native runs (docs/performance.md)."""
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from usmforce import paths
+
+STOP = 10.0  # s, the simulated time of every benchmarked run (the paper's 10 s runs)
+
+
+def scenario_path() -> Path:
+    """The benchmarked run: the paper's base scenario (10 s, 0.5 Hz S-curve, BCITSMC)."""
+    return paths.shipped_scenarios() / "paper" / "base.toml"
+
+FLOOR_SOURCE = Path(__file__).resolve().parents[1] / "cosim" / "c" / "floor.c"
+FLOOR_MODELS = {"ForceReference": "FLOOR_REFERENCE", "BCITSMC": "FLOOR_CONTROLLER", "USMPlant": "FLOOR_PLANT"}
+
+
+def build_floor(where: Path):
+    """The plain C loop (usmforce/cosim/c/floor.c) linked with the three model cores and their
+    generated bindings (the native FMUs' sources, usmforce.tools.native_build), loaded."""
+    import ctypes
+    from usmforce.tools import native_build
+    by_model = {s.model: s for s in native_build.specs()}
+    src = Path(where) / "sources"
+    for model in FLOOR_MODELS:
+        native_build.stage_sources(by_model[model], src, "{floor}")
+    shutil.copyfile(FLOOR_SOURCE, src / "floor.c")
+    cc = native_build.compiler()
+    if not cc:
+        raise RuntimeError("the floor needs a C compiler (gcc or $CC)")
+    objs = []
+    for c in sorted(src.glob("*.c")):
+        flags = [f for f in native_build.CFLAGS if c.name != "floor.c" or f != "-fvisibility=hidden"]
+        model = c.name[:-len("_model.c")] if c.name.endswith("_model.c") else None
+        # each binding under its own name; the FMI layer is linked only for usmf_check_var (never called)
+        defs = [f"-Dusmf_model={FLOOR_MODELS[model]}"] if model else \
+            (["-Dusmf_model=FLOOR_PLANT"] if c.name == "usmf_fmi2.c" else [])
+        obj = src.parent / (c.stem + ".o")
+        cmd = [cc, *flags, *defs, "-I", str(src), "-c", "-o", str(obj), str(c)]
+        p = subprocess.run(cmd, capture_output=True, text=True)
+        if p.returncode:
+            raise RuntimeError(f"compiling the floor failed ({' '.join(cmd)}):\n{p.stderr}")
+        objs.append(str(obj))
+    so = Path(where) / "floor.so"
+    p = subprocess.run([cc, "-shared", "-o", str(so), *objs, "-lm"], capture_output=True, text=True)
+    if p.returncode:
+        raise RuntimeError(f"linking the floor failed:\n{p.stderr}")
+    lib = ctypes.CDLL(str(so))
+    lib.floor_n_vars.restype = ctypes.c_int64
+    lib.floor_vr.argtypes = [ctypes.c_int, ctypes.c_char_p]
+    return lib
+
+
+def floor_run(lib, specs, stop: float, step: float = 1e-3):
+    """Rows (usmforce.cosim.cores.COLUMNS) of the plain C loop, with each component's start values
+    and the specs' parameters (as the master sets them)."""
+    import ctypes
+    import numpy as np
+    by_name = {s.name: s for s in specs}
+    values = []
+    for m, comp in enumerate(("reference", "controller", "plant")):
+        v = (ctypes.c_double * lib.floor_n_vars(m))()
+        lib.floor_start_values(m, v)
+        for name, value in by_name[comp].parameters.items():
+            vr = lib.floor_vr(m, name.encode())
+            if vr < 0:
+                raise RuntimeError(f"floor: {comp} has no variable {name!r}")
+            v[vr] = float(value)
+        values.append(v)
+    n = round(stop / step)
+    rows = np.empty((n + 1, 8))
+    msg = ctypes.create_string_buffer(1024)
+    if lib.floor_run(*values, ctypes.c_int64(n), ctypes.c_double(0.0), ctypes.c_double(step),
+                     ctypes.c_void_p(rows.ctypes.data), msg, ctypes.c_size_t(len(msg))):
+        raise RuntimeError(f"floor: {msg.value.decode()}")
+    return rows
+
+
+def routes(rounds: int = 7, echo=print) -> dict:
+    """The 10 s Table II loop on every route, alternating in each round (docs/performance.md,
+    "Native FMUs and the compiled loop"); rows of every master route checked against the floor's."""
+    import statistics
+    import numpy as np
+    from usmforce.cosim import benchmark as bm
+    from usmforce.cosim.master import simulate
+    py, nat = bm.flavour_specs("python"), bm.flavour_specs("native")
+    with tempfile.TemporaryDirectory(prefix="usmforce_floor_") as tmp:
+        lib = build_floor(Path(tmp))
+        floor_rows = floor_run(lib, nat, STOP)
+        for name, specs in (("pythonfmu", py), ("native", nat)):
+            for loop in ("compiled", "python"):
+                rows = simulate(specs, STOP, loop=loop).data
+                if not np.array_equal(rows.view(np.uint64), floor_rows.view(np.uint64)):
+                    raise RuntimeError(f"{name} FMUs, {loop} loop: rows differ from the plain C loop's")
+        r = {"pythonfmu, master, compiled loop": lambda: simulate(py, STOP, loop="compiled"),
+             "pythonfmu, master, Python loop": lambda: simulate(py, STOP, loop="python"),
+             "native, master, compiled loop": lambda: simulate(nat, STOP, loop="compiled"),
+             "native, master, Python loop": lambda: simulate(nat, STOP, loop="python"),
+             "native, master, compiled loop, Jacobi": lambda: simulate(nat, STOP, mode="jacobi", loop="compiled"),
+             "native, master, compiled loop, set-up + 1 step": lambda: simulate(nat, 1e-3, loop="compiled"),
+             "plain C loop in one process (floor)": lambda: floor_run(lib, nat, STOP)}
+        try:
+            from usmforce.cosim.libcosim import simulate_libcosim
+            lc = bm.table_ii_system("native")
+            over = {"reference": bm.PAPER_REFERENCE}
+            r["native, libcosim (Jacobi)"] = lambda: simulate_libcosim(lc, stop=STOP, overrides=over)
+            r["native, libcosim, set-up + 1 step"] = lambda: simulate_libcosim(lc, stop=1e-3, overrides=over)
+        except ImportError as exc:   # libcosimpy is a test extra
+            echo(f"(no libcosim route: {exc})")
+        times = bm.alternate(r, rounds, echo)
+    t = times
+    per_round = {
+        "native compiled / floor": [a / b for a, b in zip(t["native, master, compiled loop"], t["plain C loop in one process (floor)"])],
+        "native Python loop / compiled loop": [a / b for a, b in zip(t["native, master, Python loop"], t["native, master, compiled loop"])],
+        "pythonfmu Python loop / compiled loop": [a / b for a, b in zip(t["pythonfmu, master, Python loop"],
+                                                                        t["pythonfmu, master, compiled loop"])],
+        "pythonfmu / native (compiled loops)": [a / b for a, b in zip(t["pythonfmu, master, compiled loop"],
+                                                                      t["native, master, compiled loop"])],
+        "native stepping only (run - set-up) / floor": [
+            (a - s) / b for a, s, b in zip(t["native, master, compiled loop"], t["native, master, compiled loop, set-up + 1 step"],
+                                           t["plain C loop in one process (floor)"])]}
+    if "native, libcosim (Jacobi)" in t:
+        per_round["libcosim / native master (Jacobi, compiled)"] = [
+            a / b for a, b in zip(t["native, libcosim (Jacobi)"], t["native, master, compiled loop, Jacobi"])]
+    steps = round(STOP / 1e-3)
+    calls = bm.calls_per_step(nat)
+    fmi_c = [(a - s - f) / (steps * calls) * 1e6 for a, s, f in zip(t["native, master, compiled loop"],
+                                                                t["native, master, compiled loop, set-up + 1 step"],
+                                                                t["plain C loop in one process (floor)"])]
+    return {"rounds": rounds, "times": times, "ratios": per_round, "calls_per_step": calls,
+            "setup_subtracted_fmi_us_per_call_from_c": statistics.median(fmi_c),
+            "calls_us_from_python": {"pythonfmu": bm.bare_call_costs(paths.fmu_dir() / "ForceReference.fmu"),
+                                     "native": bm.bare_call_costs(paths.fmu_dir() / "native" / "ForceReference.fmu")}}
+
+
+def big_batch(runs: int = 1000, workers: int = 2, metrics_only: bool = True) -> dict:
+    """`usmforce batch` of `runs` 10 s Table II runs (a sweep over plant.seed) with the native FMUs
+    on `workers` workers, as a child process in the workspace: wall time, runs per second
+    (metrics_only: each run keeps its metrics and provenance, no time series or plot)."""
+    with tempfile.TemporaryDirectory(prefix="usmforce_bench_batch_") as tmp:
+        sweep = Path(tmp) / "seeds.toml"
+        sweep.write_text(f'base = "{scenario_path()}"\n[axes]\n"plant.seed" = {list(range(runs))}\n')
+        cmd = [sys.executable, "-m", "usmforce.cli", "batch", str(sweep), "--workers", str(workers), "--flavour", "native",
+               "--out", str(Path(tmp) / "out")] + (["--metrics-only"] if metrics_only else [])
+        t0 = time.perf_counter()
+        p = subprocess.run(cmd, capture_output=True, text=True)
+        wall = time.perf_counter() - t0
+        if p.returncode:
+            raise RuntimeError(f"benchmark batch failed: {' '.join(cmd)}\n{p.stderr[-2000:]}")
+    return {"runs": runs, "workers": workers, "wall_s": wall, "runs_per_s": runs / wall,
+            "command": f"usmforce batch <sweep of {runs} plant.seed values> --workers {workers} --flavour native"
+                       + (" --metrics-only" if metrics_only else "")}
+
+
+def _seed_run(seed: int) -> float:
+    """One 10 s Table II run of the native FMUs with plant.seed = seed; its last force sample."""
+    from usmforce.cosim import benchmark as bm
+    from usmforce.cosim.master import simulate
+    from usmforce.cosim.system import component_specs
+    from usmforce.ssp.read import SspFolder
+    with SspFolder(bm.table_ii_system("native")) as folder:
+        specs = component_specs(folder.ssd("BCITSMC"), {"reference": bm.PAPER_REFERENCE, "plant": {"seed": seed}})
+    return float(simulate(specs, STOP).data[-1, 4])
+
+
+def master_pool(runs: int = 1000, workers: int = 2) -> dict:
+    """The same runs as big_batch through the master alone (no per-run files): `workers` processes."""
+    from concurrent.futures import ProcessPoolExecutor
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(workers) as pool:
+        list(pool.map(_seed_run, range(runs), chunksize=25))
+    wall = time.perf_counter() - t0
+    return {"runs": runs, "workers": workers, "wall_s": wall, "runs_per_s": runs / wall}
