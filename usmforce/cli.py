@@ -162,7 +162,7 @@ def _cmd_tune(args) -> int:
     from usmforce.progress import REPORTER
     from usmforce.tuning.tune import tune
     tune(args.controller, args.scenario, args.budget, args.out, workers=args.workers, scheduler=args.scheduler,
-         seed=args.seed, start_set=args.start, cases=args.cases, echo=REPORTER)
+         seed=args.seed, start_set=args.start, cases=args.cases, echo=REPORTER, engine=args.engine)
     return 0
 
 
@@ -321,6 +321,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--start", nargs="+", help="controller parameter set(s) with the starting gains (e.g. "
                                                "BCITSMC_design; default: the law's table); more than one: the "
                                                "others seed further members of the initial population")
+    p.add_argument("--engine", choices=["auto", "cores", "native"], default="auto",
+                   help="where the training runs run: cores (the Python cores in-process), native (the native FMUs "
+                        "in the master, several times faster), auto (native when built; the same objective)")
     p.set_defaults(func=_cmd_tune)
     p = _sub(sub, "robust", "every controller over the perturbation set, both master orders: verdict table, "
                             "heat-map, JSON", common)

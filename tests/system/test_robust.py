@@ -14,6 +14,7 @@ import pytest
 
 from usmforce.controllers import LAWS
 from usmforce.plant.stage import static_position
+from conftest import ROOT
 from usmforce.studies import robust, verdicts
 from usmforce.batch.tasks import core_spec, simulate_spec
 from usmforce.experiments.scenario import ScenarioError, load, resolve
@@ -197,3 +198,25 @@ def test_robust_tuning_on_a_tiny_budget_never_ends_worse_than_its_start(tmp_path
     summary = json.loads((tmp_path / "FPI.tune.json").read_text())
     assert summary["training_runs"] == ["gs/gauss-seidel", "jacobi/jacobi"]
     assert summary["start_sets"] == ["FPI_design"]
+
+
+def test_the_tuners_objective_is_the_same_on_the_cores_and_on_the_native_fmus(monkeypatch):
+    """task_objective over the robust training runs with three gain sets (the defaults, the design
+    values, and gains under which the runs fail): the per-run e_rms, the objective and the failures equal."""
+    monkeypatch.chdir(ROOT)     # ./ssp/native: the checkout's native build
+    from usmforce.tuning.tune import training_runs
+    from usmforce.tuning.space import bounds_for
+    _, specs, _, _ = training_runs("PIDC", None, None, None)
+    specs = specs[:6]   # full length: the dropouts and the approach lie late in the runs
+    names = [b[0] for b in bounds_for("PIDC")]
+    import importlib
+    from usmforce.controllers import LAWS
+    law = importlib.import_module(LAWS["PIDC"].__module__)
+    sets = [{}, {n: v.start for v in law.DESIGN_PARAMETERS for n in names if v.name == n},
+            {"K_P": 2e5, "K_I": 2e6, "K_D": 5.0}]
+    for gains in sets:
+        a = task_objective(None, "k", specs, gains, robust=True, engine="cores")
+        b = task_objective(None, "k", specs, gains, robust=True, engine="native")
+        a.pop("wall_s"), b.pop("wall_s")
+        assert a["cases"] == b["cases"] and a["objective"] == b["objective"], gains
+        assert (a["error"] is None) == (b["error"] is None) and a["failed"] == b["failed"], (gains, a["error"], b["error"])

@@ -86,6 +86,28 @@ def simulate_spec(spec: dict, law_overrides: dict | None = None):
     return result, metrics_mod.compute(result, spec["window"], spec["settle_band"])
 
 
+def simulate_spec_fmus(spec: dict, law_overrides: dict | None = None, system=None):
+    """(Result, metrics) of a core spec through the FMUs of `system` (default ./ssp/native) in the
+    project's master: the same parameter values, timing options and rows as `simulate_spec` (the
+    FMUs equal the cores bit for bit: tests/system/test_master.py, tests/native); raises on failure."""
+    from usmforce.cosim.master import simulate
+    from usmforce.cosim.system import component_specs
+    from usmforce.experiments import metrics as metrics_mod
+    from usmforce.experiments.run import u_limit
+    from usmforce.experiments.scenario import system_of
+    from usmforce.ssp.read import SspFolder
+    law = dict(spec["law"], **(law_overrides or {}))
+    with SspFolder(system or system_of("native")) as folder:
+        specs = component_specs(folder.ssd(spec["variant"]),
+                                {"plant": spec["plant"], "controller": law, "reference": spec["reference"]})
+        delay = spec.get("command_delay", 0)
+        result = simulate(specs, spec["stop"], spec["step"], mode=spec["mode"],
+                          delays={"plant.u": delay} if delay else None, zero_start=spec.get("zero_start", False),
+                          zero_inputs={k: ["controller.x", "controller.f"] for k in spec.get("dropout_steps", ())})
+        result.meta["u_limit"] = u_limit(specs)
+    return result, metrics_mod.compute(result, spec["window"], spec["settle_band"])
+
+
 def cores_provenance(sc, spec: dict) -> dict:
     """provenance.json and columns.json of a cores-engine run (as usmforce.experiments.provenance writes for an
     FMU run): the resolved parameters of each core and the sha256 of the model sources instead of

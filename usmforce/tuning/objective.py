@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from usmforce.batch.sweep import canonical
-from usmforce.batch.tasks import simulate_spec
+from usmforce.batch.tasks import simulate_spec, simulate_spec_fmus
 from usmforce.tuning.space import bounds_for
 
 PENALTY = 1.0  # N, objective of a failed or diverged run (10x the S-curve amplitude)
@@ -39,14 +39,20 @@ def case_failure(m: dict) -> str | None:
     return None
 
 
-def task_objective(payload, key: str, specs: list, gains: dict, robust: bool = False) -> dict:
+ENGINES = ("cores", "native")   # the in-process loop of the Python cores, or the native FMUs in the master
+
+
+def task_objective(payload, key: str, specs: list, gains: dict, robust: bool = False, engine: str = "cores") -> dict:
     """Objective of one gain set over [(case id, core spec)]: nominal, the single run's e_rms
-    (PENALTY if it fails); robust, FAIL_STEP per failing run plus the worst e_rms of the others."""
+    (PENALTY if it fails); robust, FAIL_STEP per failing run plus the worst e_rms of the others.
+    engine: "cores" (the Python cores in-process) or "native" (the native FMUs through the master's
+    compiled loop, several times faster): the same rows, so the same objective."""
+    run = simulate_spec_fmus if engine == "native" else simulate_spec
     t0 = time.perf_counter()
     cases, failures, worst, e_max = {}, {}, 0.0, None
     for cid, spec in specs:
         try:
-            _, m = simulate_spec(spec, gains)
+            _, m = run(spec, gains)
         except Exception as exc:  # rejected gains, divergence, non-finite metrics
             failures[cid] = f"{type(exc).__name__}: {exc}"
             if not robust:
@@ -71,8 +77,9 @@ def task_objective(payload, key: str, specs: list, gains: dict, robust: bool = F
 class Evaluator:
     """Maps search vectors to gains, evaluates populations in parallel, caches every result."""
 
-    def __init__(self, law, spec, ex, cache: Path, echo=print, robust: bool = False):
+    def __init__(self, law, spec, ex, cache: Path, echo=print, robust: bool = False, engine: str = "cores"):
         self.law, self.spec, self.ex, self.cache, self.echo, self.robust = law, spec, ex, cache, echo, robust
+        self.engine = engine
         self.bounds = bounds_for(law)
         self.names = [b[0] for b in self.bounds]
         self.spec_digest = hashlib.sha256(canonical({"specs": spec, "robust": robust}).encode()).hexdigest()
@@ -117,7 +124,7 @@ class Evaluator:
         self.reused += sum(1 for k in keys if k in self.known)
         if todo:
             with open(self.cache, "a") as fh:
-                for k, res, err in self.ex.imap(task_objective, [(k, (k, self.spec, g, self.robust))
+                for k, res, err in self.ex.imap(task_objective, [(k, (k, self.spec, g, self.robust, self.engine))
                                                                  for k, g in todo.items()]):
                     if err is not None:
                         res = {"objective": PENALTY, "e_rms": None, "e_max": None, "error": err}

@@ -95,7 +95,7 @@ from usmforce.files import atomic_write_bytes
 from usmforce.batch.executors import executor
 from usmforce.batch.tasks import core_spec
 from usmforce.experiments.scenario import ScenarioError
-from usmforce.tuning.objective import FAIL_STEP, OVERSHOOT_CAP, PENALTY, Evaluator
+from usmforce.tuning.objective import ENGINES, FAIL_STEP, OVERSHOOT_CAP, PENALTY, Evaluator
 from usmforce.tuning.space import bounds_for, check_bounds, law_table, population
 
 @dataclass
@@ -163,7 +163,7 @@ def start_gains(law: str, name: str, fallback: dict) -> dict:
 
 def tune(law: str, scenario: str | None = None, budget: int = 300, out=None, workers=None, scheduler=None,
          seed: int = 1, check_fmu: bool = True, echo=print, work_dir=None, start_set=None,
-         cases=None) -> TuneResult:
+         cases=None, engine: str = "auto") -> TuneResult:
     """Tune `law`: robust objective over the training case set `cases` (default), or nominal
     objective on `scenario`; writes `out` (.ssv) and `<out stem>.tune.json` beside it, the
     evaluation cache and the FMU check run into `work_dir` (default results/tuned/).
@@ -196,11 +196,16 @@ def tune(law: str, scenario: str | None = None, budget: int = 300, out=None, wor
          f"{g + 1} generations ({p * (g + 1)} evaluations, {len(specs)} simulation(s) each), seed {seed}")
     if clipped:
         echo(f"  starting gains outside the search bounds, clipped: {clipped}")
+    if engine == "auto":  # the native FMUs when built (a dask cluster gets the cores: its workers may lack them)
+        engine = "native" if paths.native_built() and not scheduler else "cores"
+    if engine not in ENGINES:
+        raise ScenarioError(f"engine {engine!r}: use {', '.join(map(repr, ENGINES))} or 'auto'")
     ex = executor(workers, scheduler)
-    echo(f"  on {ex.description}; objective: {what} (in-process cores)")
+    echo(f"  on {ex.description}; objective: {what} ("
+         + ("native FMUs in the master" if engine == "native" else "in-process cores") + ")")
     t0 = time.perf_counter()
     try:
-        ev = Evaluator(law, specs, ex, Path(f"{work_stem}.evals.jsonl"), echo, robust)
+        ev = Evaluator(law, specs, ex, Path(f"{work_stem}.evals.jsonl"), echo, robust, engine)
         lo_hi = ev.search_bounds()
         unit = qmc.LatinHypercube(d=len(lo_hi), seed=seed).random(p)
         init = np.array([lo for lo, _ in lo_hi]) + unit * np.array([hi - lo for lo, hi in lo_hi])
@@ -230,7 +235,7 @@ def tune(law: str, scenario: str | None = None, budget: int = 300, out=None, wor
                       f"adds {FAIL_STEP} N (limit cycle, divergence, error, contact overshoot > {OVERSHOOT_CAP} N)"
                       if robust else "measured e_rms [N] over the metrics window"),
         "training_runs": [cid for cid, _ in specs],
-        "window": spec["window"], "engine": "in-process cores (usmforce.cosim.cores)", "optimiser":
+        "window": spec["window"], "engine": ("native FMUs in the master (usmforce.batch.tasks.simulate_spec_fmus)" if engine == "native" else "in-process cores (usmforce.cosim.cores)"), "optimiser":
             "scipy.optimize.differential_evolution best1bin, mutation (0.5, 1), recombination 0.7, tol 0, no polish",
         "budget": budget, "population": p, "generations": g + 1, "simulations": len(ev.log),
         "reused_from_cache": ev.reused, "seed": seed, "penalty": PENALTY,
