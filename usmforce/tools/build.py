@@ -22,6 +22,7 @@ from pathlib import Path
 from usmforce import paths
 from usmforce.errors import UsmforceError
 from usmforce.files import atomic_write_bytes
+from usmforce.tools.reproducible import ZIP_DATE, build_time
 
 
 
@@ -101,28 +102,9 @@ def fix_teardown(elf: bytes, label: str) -> bytes:
 #   time of the git commit HEAD, else ZIP_DATE), version = the usmforce version, and
 #   guid = the UUID made of the first 16 bytes of the sha256 of the archive's content with the
 #   GUID left empty (every entry's name and bytes, in order; see content_guid).
-ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 _GUID = re.compile(rb'guid="[^"]*"')
 _DATE = re.compile(rb'generationDateAndTime="[^"]*"')
 
-
-def build_time() -> str:
-    """The generationDateAndTime of every FMU of a build (FMI 2.0 form YYYY-MM-DDThh:mm:ssZ)."""
-    import datetime
-    import os
-    import subprocess
-    epoch = os.environ.get("SOURCE_DATE_EPOCH")
-    if epoch is None and paths.CHECKOUT is not None:
-        try:
-            p = subprocess.run(["git", "-C", str(paths.CHECKOUT), "log", "-1", "--format=%ct"], capture_output=True, text=True,
-                               timeout=10)
-            epoch = p.stdout.strip() if p.returncode == 0 and p.stdout.strip() else None
-        except (OSError, subprocess.SubprocessError):
-            epoch = None
-    if epoch is None:
-        return "%04d-%02d-%02dT%02d:%02d:%02dZ" % ZIP_DATE
-    t = datetime.datetime.fromtimestamp(int(epoch), datetime.timezone.utc)
-    return t.strftime("%Y-%m-%dT%H:%M:%SZ")
 
 
 def content_guid(entries) -> str:
