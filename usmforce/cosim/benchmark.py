@@ -183,13 +183,7 @@ def measure(rounds: int = 7, before: str = BEFORE, echo=print) -> dict:
         routes = {"before": lambda: old.simulate(specs, STOP), **routes}
     else:
         echo(f"(no `before` route: cannot read usmforce/cosim/master.py at {before} with git)")
-    times = {name: [] for name in routes}
-    for r in range(rounds):
-        for name, run in routes.items():
-            t0 = time.perf_counter()
-            run()
-            times[name].append(time.perf_counter() - t0)
-        echo(f"round {r + 1}/{rounds}: " + ", ".join(f"{n} {v[-1]:.3f} s" for n, v in times.items()))
+    times = alternate(routes, rounds, echo)
     ratios = {}
     if "before" in times:
         ratios["before / master"] = [b / m for b, m in zip(times["before"], times["master"])]
