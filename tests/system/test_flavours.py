@@ -57,3 +57,17 @@ def test_robustness_screen_is_the_same_in_both_flavours(tmp_path):
     key = lambda c: (c["case"], c["mode"])  # noqa: E731
     strip = lambda c: {k: v for k, v in c.items() if k not in ("wall_s", "run")}  # noqa: E731
     assert [strip(c) for c in sorted(py.cells, key=key)] == [strip(c) for c in sorted(nat.cells, key=key)]
+
+
+def test_auto_keeps_a_law_without_a_native_fmu_on_the_pythonfmu_flavour(tmp_path, monkeypatch):
+    """A controller with no C core (e.g. one made by new-controller) has no FMU in ./ssp/native:
+    auto gives its runs the pythonfmu system, the others the native one."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "ssp" / "native" / "resources").mkdir(parents=True)
+    for name in ("USMPlant", "ForceReference", "PIDC"):
+        (tmp_path / "ssp" / "native" / "resources" / f"{name}.fmu").write_bytes(b"")
+    assert with_flavour({"variant": "PIDC"}, "auto", "t")["flavour"] == "native"
+    assert with_flavour({"variant": "MYPI"}, "auto", "t")["flavour"] == "python"
+    assert with_flavour({"controller_fmu": "/x/Any.fmu"}, "auto", "t")["flavour"] == "native"
+    with pytest.raises(ScenarioError, match="sets flavour 'python' itself"):
+        with_flavour({"flavour": "python"}, "native", "t")

@@ -216,10 +216,6 @@ def load_sweep(path, flavour: str | None = None) -> Sweep:
     base = load_raw(base_path(path, raw["base"]))
     base.pop("name", None)
     sweep = Sweep(path, path.stem, description, engine, [_make_axis(path, k, v) for k, v in axes_raw.items()])
-    sets_system = any(a.key in ("system", "flavour") or any(isinstance(v, dict) and ("system" in v or "flavour" in v)
-                                                              for v in a.values) for a in sweep.axes)
-    if not (flavour == "auto" and sets_system):
-        base = with_flavour(base, flavour, str(path))
     seen = {}
     for combo in itertools.product(*(range(len(a.values)) for a in sweep.axes)):
         params = {a.key: a.labels[i] for a, i in zip(sweep.axes, combo)}
@@ -233,9 +229,9 @@ def load_sweep(path, flavour: str | None = None) -> Sweep:
                 table = merge(table, a.values[i])
             else:
                 _set_dotted(table, a.key, a.values[i])
-        merged = merge(base, table)
-        merged["name"] = rid
         where = f"{path}: run {rid} ({', '.join(f'{k} = {v!r}' for k, v in params.items())})"
+        merged = with_flavour(merge(base, table), flavour, where)
+        merged["name"] = rid
         sweep.runs.append(Run(rid, params, merged, from_dict(merged, where)))
     return sweep
 

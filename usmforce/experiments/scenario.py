@@ -86,18 +86,24 @@ def system_of(flavour: str) -> Path:
 
 
 def with_flavour(raw: dict, flavour: str | None, where: str) -> dict:
-    """A scenario table with `flavour` set (None: as it is). A table that names its own `system`
-    keeps it when the flavour is "auto" and is an error for an explicit flavour."""
+    """A scenario table with `flavour` set (None: as it is). "auto": native when ./ssp/native holds
+    the plant and this run's controller (a law without a C core, e.g. a new one, stays python),
+    and a table that names its own `system` or `flavour` keeps it; an explicit flavour is an error
+    for a table with its own system or another flavour."""
     if flavour is None:
         return raw
     if flavour == "auto":
         if "system" in raw or "flavour" in raw:
             return raw
-        flavour = "native" if paths.native_built() else "python"
+        native = system_of("native") / "resources"
+        controller_ok = "controller_fmu" in raw or (native / f"{raw.get('variant', DEFAULT_VARIANT)}.fmu").is_file()
+        flavour = "native" if paths.native_built() and controller_ok else "python"
     elif flavour not in FLAVOURS:
         raise ScenarioError(f"{where}: flavour {flavour!r}; use {', '.join(map(repr, FLAVOURS))} or 'auto'")
     elif "system" in raw:
         raise ScenarioError(f"{where}: names its own system ({raw['system']}); a flavour cannot replace it")
+    elif raw.get("flavour", flavour) != flavour:
+        raise ScenarioError(f"{where}: sets flavour {raw['flavour']!r} itself; {flavour!r} cannot replace it")
     return {**raw, "flavour": flavour}
 
 
