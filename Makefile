@@ -25,7 +25,7 @@ test: build
 
 run: build
 	$(VENV)/bin/usmforce suite paper
-	$(PY) -m usmforce.plots results/paper results/paper/table2_0.5Hz.png
+	$(PY) -m usmforce.reports.plots results/paper results/paper/table2_0.5Hz.png
 
 # every build output: the FMUs (both flavours, also those of removed controllers), the .ssp archive and its
 # FMU copies, results, wheel builds; the committed SSD/.ssv sources stay

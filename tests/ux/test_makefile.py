@@ -1,0 +1,22 @@
+"""The Makefile's commands name modules and commands that exist (`make run` is the README's first command)."""
+from __future__ import annotations
+
+import importlib.util
+import re
+
+from conftest import ROOT
+
+
+def test_every_python_module_the_makefile_runs_exists():
+    text = (ROOT / "Makefile").read_text()
+    modules = re.findall(r"-m ([A-Za-z_][\w.]*)", text)
+    assert "usmforce.reports.plots" in modules
+    missing = [m for m in modules if m not in ("venv", "pip", "pytest") and importlib.util.find_spec(m) is None]
+    assert not missing, f"the Makefile runs modules that do not exist: {missing}"
+
+
+def test_every_usmforce_command_the_makefile_runs_exists():
+    from usmforce.cli import build_parser
+    commands = set(build_parser()._subparsers._group_actions[0].choices)
+    used = set(re.findall(r"/usmforce (\w[\w-]*)", (ROOT / "Makefile").read_text()))
+    assert used and used <= commands, used - commands
