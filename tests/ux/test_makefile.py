@@ -15,8 +15,12 @@ def test_every_python_module_the_makefile_runs_exists():
     assert not missing, f"the Makefile runs modules that do not exist: {missing}"
 
 
-def test_every_usmforce_command_the_makefile_runs_exists():
+def test_every_usmforce_command_the_makefile_runs_exists(capsys):
+    import pytest
     from usmforce.cli import build_parser
-    commands = set(build_parser()._subparsers._group_actions[0].choices)
-    used = set(re.findall(r"/usmforce (\w[\w-]*)", (ROOT / "Makefile").read_text()))
-    assert used and used <= commands, used - commands
+    used = sorted(set(re.findall(r"/usmforce (\w[\w-]*)", (ROOT / "Makefile").read_text())))
+    assert used
+    for command in used:  # `usmforce COMMAND --help` exits 0 for a command that exists, 2 otherwise
+        with pytest.raises(SystemExit) as exit_:
+            build_parser().parse_args([command, "--help"])
+        assert exit_.value.code == 0, command
