@@ -36,8 +36,8 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
                        fmi2ValueReference)
 from fmpy.validation import validate_fmu
 
-ROOT = Path(__file__).resolve().parents[2]
-PY_FMUS = ROOT / "fmus"
+from conftest import fmu_path
+
 HOST_SRC = Path(__file__).resolve().parent / "fmi_host.c"
 H = 1e-3
 OK, ERROR, FATAL = 0, 3, 4
@@ -70,13 +70,6 @@ def native(tmp_path_factory) -> dict:
     missing = [m for m in MODELS if m not in built]
     assert not missing, f"native_build built no FMU for {missing} (C core missing in controller_fmu/c/?)"
     return built
-
-
-def python_fmu(model: str) -> Path:
-    path = PY_FMUS / f"{model}.fmu"
-    if not path.is_file():
-        pytest.fail(f"{path} missing: run `usmforce build` (make test does)")
-    return path
 
 
 @pytest.fixture(scope="session")
@@ -220,7 +213,7 @@ def gauss_seidel(fmus: list, links: list[dict], series: list[dict], steps: int, 
 
 
 def open_pair(model: str, native: dict, unzip_dir, name: str = "dut"):
-    return Fmu(python_fmu(model), unzip_dir(), name), Fmu(native[model], unzip_dir(), name)
+    return Fmu(fmu_path(model), unzip_dir(), name), Fmu(native[model], unzip_dir(), name)
 
 
 # ---- (a) the paper loop ----------------------------------------------------------------------------
@@ -264,7 +257,7 @@ def paper_loop(law: str, paths: dict, unzip_dir, steps: int, plant: dict = None,
 def test_paper_loop_is_bit_identical(law, scenario, native, unzip_dir):
     plant, ref, steps, jacobi = PAPER[scenario]
     plant = plant()
-    py = {m: python_fmu(m) for m in (law, "USMPlant", "ForceReference")}
+    py = {m: fmu_path(m) for m in (law, "USMPlant", "ForceReference")}
     names, rows_py = paper_loop(law, py, unzip_dir, steps, plant, ref, jacobi)
     _, rows_c = paper_loop(law, native, unzip_dir, steps, plant, ref, jacobi)
     assert_bits_equal(f"{scenario} {law}", names, rows_py, rows_c, [k * H for k in range(steps + 1)])
@@ -322,7 +315,7 @@ def test_plant_random_excitation_is_bit_identical(case, native, unzip_dir):
     hs = [H] * n if case != "variable_steps" else [rng.choice([1e-4, 3e-4, 1e-3, 2.5e-3]) for _ in range(n)]
     u = held_random(rng, n, -1.0, 2.2)
     runs = []
-    for path in (python_fmu("USMPlant"), native["USMPlant"]):
+    for path in (fmu_path("USMPlant"), native["USMPlant"]):
         f = Fmu(path, unzip_dir())
         try:
             runs.append(run_single(f, params, {"u": u}, hs))
@@ -349,7 +342,7 @@ def test_reference_is_bit_identical(case, native, unzip_dir):
     rng = random.Random(5)
     hs = [rng.choice([1e-4, 7e-4, 1e-3, 3e-3]) for _ in range(1500)]
     runs = []
-    for path in (python_fmu("ForceReference"), native["ForceReference"]):
+    for path in (fmu_path("ForceReference"), native["ForceReference"]):
         f = Fmu(path, unzip_dir())
         try:
             runs.append(run_single(f, params, {}, hs, t0))
@@ -374,7 +367,7 @@ def test_controller_random_excitation_is_bit_identical(law, native, unzip_dir):
     series = {"x": x, "f": f, "f_ref": f_ref}
     hs = [H] * 1000 + [rng.choice([5e-4, 1e-3, 2e-3]) for _ in range(n - 1000)]
     runs = []
-    for path in (python_fmu(law), native[law]):
+    for path in (fmu_path(law), native[law]):
         fm = Fmu(path, unzip_dir())
         try:
             runs.append(run_single(fm, {}, series, hs))
@@ -582,7 +575,7 @@ def test_restored_state_continues_bit_for_bit(model, native, unzip_dir):
 def test_validates_and_has_the_pythonfmu_interface(model, native):
     assert validate_fmu(str(native[model])) == []
     c = read_model_description(str(native[model]))
-    p = read_model_description(str(python_fmu(model)))
+    p = read_model_description(str(fmu_path(model)))
     assert (c.modelName, c.description, c.fmiVersion) == (p.modelName, p.description, p.fmiVersion)
     assert c.coSimulation.modelIdentifier == p.coSimulation.modelIdentifier == model
     assert c.coSimulation.needsExecutionTool is False
@@ -673,7 +666,7 @@ def test_native_system_runs_in_the_c_host_without_python(native, host, tmp_path,
     lines = proc.stdout.splitlines()
     header, body = lines[0].split(","), [[float(x) for x in ln.split(",")] for ln in lines[1:]]
     rows_host = [r[1:] for r in body]
-    py = {m: python_fmu(m) for m in order}
+    py = {m: fmu_path(m) for m in order}
     names, rows_py = paper_loop(law, py, unzip_dir, PAPER_STEPS)
     assert header[1:] == [n.split(".", 1)[1] for n in names]
     assert_bits_equal(f"C host (native {law} loop) vs pythonfmu in FMPy", names, rows_py, rows_host,

@@ -32,7 +32,8 @@ from usmforce.plant.reference import ForceReference
 from usmforce.plant.stage import USMStage
 from usmforce.runtime.interface import INTEGER, PARAMETER, ParameterError, defaults
 
-ROOT = Path(__file__).resolve().parents[2]
+from conftest import ROOT
+
 C_DIR = ROOT / "controller_fmu" / "c"
 HERE = Path(__file__).resolve().parent
 NAMES = ("BCITSMC", "ITSMC", "SMCC", "PIDC", "FPI")
