@@ -9,7 +9,6 @@ same names they have under `usmforce` when installed (`usmforce.runtime`, `usmfo
 """
 from __future__ import annotations
 
-import hashlib
 import io
 import re
 import shutil
@@ -22,7 +21,7 @@ from pathlib import Path
 from usmforce import paths
 from usmforce.errors import UsmforceError
 from usmforce.files import atomic_write_bytes
-from usmforce.tools.reproducible import ZIP_DATE, build_time
+from usmforce.tools.reproducible import ZIP_DATE, build_time, content_guid
 
 
 
@@ -101,21 +100,17 @@ def fix_teardown(elf: bytes, label: str) -> bytes:
 # - modelDescription.xml: generationDateAndTime = build_time() (SOURCE_DATE_EPOCH if set, else the
 #   time of the git commit HEAD, else ZIP_DATE), version = the usmforce version, and
 #   guid = the UUID made of the first 16 bytes of the sha256 of the archive's content with the
-#   GUID left empty (every entry's name and bytes, in order; see content_guid).
+#   GUID left empty (every entry's name and bytes, in order; see fmu_guid).
 _GUID = re.compile(rb'guid="[^"]*"')
 _DATE = re.compile(rb'generationDateAndTime="[^"]*"')
 
 
 
-def content_guid(entries) -> str:
-    """The GUID of an FMU from its entries [(name, bytes)] (modelDescription.xml with guid="")."""
-    import uuid
-    h = hashlib.sha256()
-    for name, data in entries:
-        if name == "modelDescription.xml":
-            data = _GUID.sub(b'guid=""', data, count=1)
-        h.update(name.encode() + b"\0" + str(len(data)).encode() + b"\0" + data)
-    return "{" + str(uuid.UUID(bytes=h.digest()[:16], version=4)) + "}"
+def fmu_guid(entries) -> str:
+    """The GUID of a pythonfmu FMU from its entries [(name, bytes)]: content_guid with the
+    modelDescription's guid attribute left empty."""
+    return content_guid([(n, _GUID.sub(b'guid=""', d, count=1) if n == "modelDescription.xml" else d)
+                         for n, d in entries])
 
 
 def _model_description(data: bytes, version: str, stamp: str) -> bytes:
@@ -126,7 +121,7 @@ def _model_description(data: bytes, version: str, stamp: str) -> bytes:
 
 
 def _fix_fmu_binaries(fmu: Path, model: str) -> None:
-    """Rewrite the FMU archive: its linux64 binary fixed, reproducible (see ZIP_DATE, content_guid)."""
+    """Rewrite the FMU archive: its linux64 binary fixed, reproducible (see ZIP_DATE, fmu_guid)."""
     from usmforce.version import __version__
     name = f"binaries/linux64/{model}.so"
     with zipfile.ZipFile(fmu) as zf:
@@ -144,7 +139,7 @@ def _fix_fmu_binaries(fmu: Path, model: str) -> None:
         elif n == "modelDescription.xml":
             data = _model_description(data, __version__, build_time())
         entries.append((n, data, info.compress_type))
-    guid = content_guid([(n, d) for n, d, _ in entries]).encode()
+    guid = fmu_guid([(n, d) for n, d, _ in entries]).encode()
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w") as out:
         for n, data, compress in entries:

@@ -31,20 +31,18 @@ import shutil
 import subprocess
 import sys
 import tempfile
-import uuid
 import zipfile
 from pathlib import Path
 from typing import Optional
 
 from usmforce.errors import UsmforceError
 from usmforce.files import atomic_write_bytes
-from usmforce.tools.reproducible import ZIP_DATE, build_time
+from usmforce.tools.reproducible import ZIP_DATE, build_time, content_guid
 from usmforce.tools.native_sources import (FMI_HEADERS, GUID_PLACEHOLDER, RUNTIME_FILES, NativeSpec, model_description,
                                            model_source, params_header, runtime_dir, specs)
 
 CFLAGS = ["-std=c99", "-O2", "-fPIC", "-ffp-contract=off", "-fvisibility=hidden", "-Wall", "-Wextra"]
 LDFLAGS = ["-shared", "-s", "-Wl,-z,defs", "-lm"]
-_GUID = re.compile(rb'guid="[^"]*"')
 
 
 # ---- staging, compiling, zipping ----------------------------------------------------------------
@@ -125,14 +123,6 @@ def compile_model(sources: Path, out: Path, model: str, cache: Optional[dict] = 
     proc = subprocess.run(cmd, cwd=sources.parent, capture_output=True, text=True)
     if proc.returncode != 0 or proc.stderr.strip():
         raise RuntimeError(f"linking {model} failed ({' '.join(cmd)}):\n{proc.stderr}")
-
-
-def content_guid(entries) -> str:
-    """A GUID from the FMU's content (every source and the modelDescription with the GUID left out)."""
-    h = hashlib.sha256()
-    for name, data in entries:
-        h.update(name.encode() + b"\0" + str(len(data)).encode() + b"\0" + data)
-    return "{" + str(uuid.UUID(bytes=h.digest()[:16], version=4)) + "}"
 
 
 def build_one(spec: NativeSpec, dest: Path, stamp: Optional[str] = None, cache: Optional[dict] = None) -> Path:

@@ -3,8 +3,10 @@ generationDateAndTime of every FMU (both flavours)."""
 from __future__ import annotations
 
 import datetime
+import hashlib
 import os
 import subprocess
+import uuid
 
 from usmforce import paths
 
@@ -26,3 +28,12 @@ def build_time() -> str:
         return "%04d-%02d-%02dT%02d:%02d:%02dZ" % ZIP_DATE
     t = datetime.datetime.fromtimestamp(int(epoch), datetime.timezone.utc)
     return t.strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
+def content_guid(entries) -> str:
+    """A GUID from an FMU's content: the first 16 bytes of the sha256 over (name, length, bytes) of
+    each entry [(name, bytes)], in order, as a version-4 UUID in braces."""
+    h = hashlib.sha256()
+    for name, data in entries:
+        h.update(name.encode() + b"\0" + str(len(data)).encode() + b"\0" + data)
+    return "{" + str(uuid.UUID(bytes=h.digest()[:16], version=4)) + "}"
