@@ -52,10 +52,11 @@ def table_ii_specs():
 
 
 def master_at(commit: str):
-    """usmforce/cosim/master.py of `commit` as a module, or None (no git, no such commit)."""
-    root = Path(__file__).resolve().parents[2]
+    """usmforce/cosim/master.py of `commit` as a module, or None (not a checkout, no git, no such commit)."""
+    if paths.CHECKOUT is None:
+        return None
     try:
-        src = subprocess.run(["git", "-C", str(root), "show", f"{commit}:usmforce/cosim/master.py"],
+        src = subprocess.run(["git", "-C", str(paths.CHECKOUT), "show", f"{commit}:usmforce/cosim/master.py"],
                              capture_output=True, text=True, check=True).stdout
     except (OSError, subprocess.CalledProcessError):
         return None

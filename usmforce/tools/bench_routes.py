@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 from usmforce import paths
+from usmforce.cosim import native_loop
 
 STOP = 10.0  # s, the simulated time of every benchmarked run (the paper's 10 s runs)
 
@@ -20,7 +21,7 @@ def scenario_path() -> Path:
     """The benchmarked run: the paper's base scenario (10 s, 0.5 Hz S-curve, BCITSMC)."""
     return paths.shipped_scenarios() / "paper" / "base.toml"
 
-FLOOR_SOURCE = Path(__file__).resolve().parents[1] / "cosim" / "c" / "floor.c"
+FLOOR_SOURCE = native_loop.SOURCE.with_name("floor.c")   # beside the compiled loop's source
 FLOOR_MODELS = {"ForceReference": "FLOOR_REFERENCE", "BCITSMC": "FLOOR_CONTROLLER", "USMPlant": "FLOOR_PLANT"}
 
 
