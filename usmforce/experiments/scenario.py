@@ -31,7 +31,6 @@ file and the key. Keys:
 from __future__ import annotations
 
 import copy
-
 import math
 import sys
 from dataclasses import dataclass, field

@@ -33,11 +33,11 @@ from pathlib import Path, PurePosixPath
 from functools import partial
 
 from fmpy import read_model_description
-
-from usmforce.errors import UsmforceError
 from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2CallbackAllocateMemoryTYPE, \
     fmi2CallbackFreeMemoryTYPE, fmi2Integer, fmi2Real, fmi2ValueReference
 from fmpy.fmi1 import calloc, free as c_free
+
+from usmforce.errors import UsmforceError
 
 _STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
 
