@@ -19,9 +19,10 @@ build: $(STAMP)
 validate: build
 	$(VENV)/bin/usmforce validate
 
+# the tests in one worker process per core (pytest-xdist); `pytest -p no:xdist` runs them in one process
 test: build
 	$(VENV)/bin/usmforce validate
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n auto
 
 run: build
 	$(VENV)/bin/usmforce suite paper --flavour native --workers 2

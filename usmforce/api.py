@@ -236,9 +236,9 @@ def simulate(scenario_or_path, set: dict | None = None, stop_time: float | None 
         res = o.result
         return SimulationResult(sc, list(res.names), res.data, o.metrics, column_units(res.names, res.meta),
                                 res.meta, o.folder, o.wall)
-    from usmforce.fmi.fmu import FmuError
     from usmforce.cosim.master import SimulationError
-    from usmforce.ssp import SspError
+    from usmforce.errors import UsmforceError
+    from usmforce.runtime.interface import ParameterError
     t0 = time.perf_counter()
     try:
         res = simulate_scenario(sc, progress)
@@ -246,7 +246,7 @@ def simulate(scenario_or_path, set: dict | None = None, stop_time: float | None 
         rows = len(exc.result.data)
         raise RunError(f"scenario {sc.name!r} ({sc.path}): {exc} ({rows} rows computed; pass out= to keep them)",
                        refused=not rows).documented() from None
-    except (FmuError, SspError, ValueError) as exc:
+    except (UsmforceError, ParameterError) as exc:  # refused at set-up; anything else is a bug
         raise refused_error(sc, exc).documented() from None
     wall = time.perf_counter() - t0
     return SimulationResult(sc, list(res.names), res.data, run_metrics(sc, res, wall),

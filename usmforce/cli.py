@@ -5,7 +5,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from usmforce.errors import EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_USAGE, EXIT_VERDICT, UsageError, UsmforceError
+from usmforce.errors import EXIT_FAILED, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_USAGE, EXIT_VERDICT, UsageError, \
+    UsmforceError, environment_error
 from usmforce.runtime.interface import ParameterError
 
 
@@ -427,8 +428,12 @@ def main(argv=None) -> int:
         REPORTER.clear()
         print(f"usmforce {args.command}: error: {exc}", file=sys.stderr)
         return getattr(exc, "exit_code", EXIT_USAGE)
-    except Exception as exc:  # a bug: one line (the traceback with -v)
+    except Exception as exc:  # the machine's I/O answer (disk full, no permission), else a bug
         REPORTER.clear()
+        io_message = environment_error(exc)
+        if io_message is not None:
+            print(f"usmforce {args.command}: error: {io_message}", file=sys.stderr)
+            return EXIT_FAILED
         if args.verbosity >= 1:
             LOG.exception("traceback of the internal error")
         msg = " ".join(str(exc).split())

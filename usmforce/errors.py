@@ -11,12 +11,31 @@ model core (usmforce.cosim.cores).
 """
 from __future__ import annotations
 
+import errno
+
 EXIT_OK = 0
 EXIT_VERDICT = 1      # validate / check-controller: the check found a problem
 EXIT_USAGE = 2        # bad command line or bad input (refused before anything was simulated)
 EXIT_FAILED = 3       # a run failed while simulating, or some runs of a suite/batch failed
 EXIT_INTERNAL = 4     # an unexpected exception: a bug
 EXIT_INTERRUPTED = 130
+
+
+# OSError numbers that are the machine's answer, not a bug: disk full, quota, no permission, read-only file
+# system, an I/O error of the device, too many open files. The command line reports them as a failed command
+# (exit 3) naming the path; any other OSError escaping is a bug (exit 4).
+ENVIRONMENT_ERRNOS = frozenset(getattr(errno, n) for n in ("ENOSPC", "EDQUOT", "EACCES", "EPERM", "EROFS", "EIO",
+                                                           "EMFILE", "ENFILE") if hasattr(errno, n))
+
+
+def environment_error(exc: BaseException) -> str | None:
+    """The one-line message of an OSError the machine caused (ENVIRONMENT_ERRNOS), naming the path, or None."""
+    if not isinstance(exc, OSError) or exc.errno not in ENVIRONMENT_ERRNOS:
+        return None
+    where = " -> ".join(str(f) for f in (exc.filename, exc.filename2) if f is not None) or "(no path given)"
+    return (f"{where}: {exc.strerror or errno.errorcode.get(exc.errno, exc.errno)} "
+            f"[{errno.errorcode.get(exc.errno, exc.errno)}]; results finished before are kept: free space or fix "
+            f"the permission and run the same command again")
 
 
 class UsmforceError(Exception):
@@ -41,6 +60,12 @@ def close_matches(name: str, known) -> str:
 
 class UsageError(UsmforceError, ValueError):
     """A wrong command-line value found after argparse (e.g. a malformed --set)."""
+
+
+class SettingError(UsmforceError, ValueError):
+    """A simulation setting the master or an engine refuses (step size, stop time, order, a delay, the loop,
+    the metrics window), e.g. given through the Python API; a scenario file's values are refused before
+    that, with ScenarioError naming the file and the key."""
 
 
 class ParameterValueError(UsmforceError, ValueError):

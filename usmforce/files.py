@@ -5,20 +5,35 @@
 - `write_folder`: a folder of files written under a temporary name, then renamed into place
   (`replace_folder` swaps it with an existing one: the old one is removed only after the rename);
 - `write_csv` / `read_csv`: the time series format of every run (FMPy-style CSV: quoted header,
-  "time" first, %.17g, which round-trips a double exactly).
+  "time" first, %.17g, which round-trips a double exactly);
+- `named`: an OSError of a failed write (disk full) carries no file name; inside `named(path)` it gets
+  `path`, so that the message the user sees names where it happened.
 """
 from __future__ import annotations
 
+import contextlib
 import shutil
 from pathlib import Path
 
 import numpy as np
 
 
+@contextlib.contextmanager
+def named(path):
+    """Give an OSError raised inside without a file name (a write() that failed: ENOSPC, EIO) `path` as its own."""
+    try:
+        yield
+    except OSError as exc:
+        if exc.filename is None and exc.errno is not None:
+            raise OSError(exc.errno, exc.strerror, str(path)) from exc
+        raise
+
+
 def atomic_write_bytes(path: Path, data: bytes) -> Path:
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_bytes(data)
+    with named(path):
+        tmp.write_bytes(data)
     tmp.replace(path)
     return path
 
@@ -42,9 +57,14 @@ def write_folder(parent: Path, name: str, files: dict) -> Path:
     tmp = Path(parent) / f".{name}.partial"
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
-    for fname, data in files.items():
-        (tmp / Path(fname).name).write_bytes(data)
     final = Path(parent) / name
+    try:
+        with named(final):
+            for fname, data in files.items():
+                (tmp / Path(fname).name).write_bytes(data)
+    except OSError:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
     replace_folder(tmp, final)
     return final
 
@@ -52,7 +72,8 @@ def write_folder(parent: Path, name: str, files: dict) -> Path:
 def write_csv(path, names, data) -> None:
     """A run's rows as CSV (a path or an open text file)."""
     header = ",".join(f'"{n}"' for n in names)
-    np.savetxt(path, data, delimiter=",", fmt="%.17g", header=header, comments="")
+    with named(path if isinstance(path, (str, Path)) else getattr(path, "name", None)):
+        np.savetxt(path, data, delimiter=",", fmt="%.17g", header=header, comments="")
 
 
 def read_csv(path: Path):

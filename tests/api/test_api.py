@@ -120,3 +120,30 @@ def test_api_reference_page_is_built_by_pdoc_and_names_the_public_api(tmp_path):
     for method in ("to_pandas", "plot", "column", "provenance"):
         assert f'id="SimulationResult.{method}"' in page
     assert "metrics window follows" in (tmp_path / "usmforce" / "api.html").read_text()
+
+
+@pytest.mark.parametrize("where", ["memory", "out"])
+def test_a_bug_inside_a_run_is_not_reported_as_a_refused_run(monkeypatch, tmp_path, where):
+    """A plain ValueError from inside the simulation (a bug, injected here into the master) reaches the caller as
+    it is, with its traceback, and the command line calls it an internal error (exit 4); before, every
+    ValueError became RunError (exit 3) and the traceback was dropped. A setting the master refuses is a
+    UsmforceError (SettingError), still a refused run."""
+    import usmforce.experiments.run as run_mod
+    from usmforce.cli import main
+    from usmforce.errors import SettingError
+
+    def broken(*args, **kwargs):
+        raise ValueError("injected bug")
+    monkeypatch.setattr(run_mod, "simulate", broken)
+    out = {"out": tmp_path} if where == "out" else {}
+    with pytest.raises(ValueError, match="injected bug") as info:
+        usmforce.simulate("paper/base", stop_time=0.01, **out)
+    assert not isinstance(info.value, usmforce.UsmforceError)
+    assert info.traceback[-1].name == "broken"
+    assert main(["run", "paper/base", "--stop-time", "0.01", "--out", str(tmp_path / "cli")]) == 4
+
+    def refuses(*args, **kwargs):
+        raise SettingError("mode = 'x': use 'gauss-seidel' or 'jacobi'")
+    monkeypatch.setattr(run_mod, "simulate", refuses)
+    with pytest.raises(usmforce.UsmforceError, match="mode = 'x'"):
+        usmforce.simulate("paper/base", stop_time=0.01, **out)

@@ -279,3 +279,66 @@ def test_a_second_batch_on_the_same_results_folder_is_refused(tmp_path):
             run_batch(sweep, out, workers=1, echo=lambda m: None, plots=False)
         assert not (out / "runs").exists()
     assert run_batch(sweep, out, workers=1, echo=lambda m: None, plots=False).ran == 1
+
+
+def _die_once(payload, marker: str, value):
+    """A task that kills its worker process the first time (marker file absent), then returns `value`."""
+    if not os.path.exists(marker):
+        Path(marker).touch()
+        os._exit(9)
+    return value
+
+
+class _Lines(logging.Handler):
+    """The usmforce logger's messages, whatever the logger's propagation (the CLI's configure turns it off)."""
+
+    def __init__(self):
+        super().__init__(logging.WARNING)
+        self.lines = []
+
+    def emit(self, record):
+        self.lines.append(record.getMessage())
+
+
+def test_a_dead_local_worker_is_replaced_with_a_line_naming_the_runs_in_flight(tmp_path):
+    """A worker that dies is replaced and its run resubmitted (the result arrives), and a warning names the
+    runs that were in flight (before: replaced without a word)."""
+    from usmforce.batch.executors import LocalExecutor
+    from usmforce.progress import LOG
+    (tmp_path / "b.marker").touch()
+    lines = _Lines()
+    LOG.addHandler(lines)
+    ex = LocalExecutor(1)
+    try:
+        got = {k: (r, e) for k, r, e in ex.imap(_die_once, [("a", (str(tmp_path / "a.marker"), 1)),
+                                                             ("b", (str(tmp_path / "b.marker"), 2))])}
+    finally:
+        ex.close()
+        LOG.removeHandler(lines)
+    assert got == {"a": (1, None), "b": (2, None)}
+    assert len(lines.lines) == 1 and "a worker process died" in lines.lines[0], lines.lines
+    assert lines.lines[0].endswith("again: a")
+
+
+def test_losing_every_dask_worker_is_a_clear_error_that_keeps_the_finished_runs(tmp_path, monkeypatch):
+    """All workers of the cluster gone in the middle of a batch: BatchError (exit 3) naming the cluster, that no
+    worker is left and how many runs are kept, the finished runs on disk (before: FutureCancelledError, an
+    internal error, or a batch waiting forever)."""
+    distributed = pytest.importorskip("distributed")
+    from usmforce.batch.executors import ClusterLost, DaskExecutor
+    monkeypatch.setattr(DaskExecutor, "POLL_S", 0.5)
+    monkeypatch.setattr(DaskExecutor, "GRACE_S", 2.0)
+    sweep = _sweep(tmp_path, 'variant = ["BCITSMC", "PIDC", "SMCC", "ITSMC"]')
+    out = tmp_path / "out"
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, dashboard_address=None,
+                                  processes=True) as cluster:
+        def echo(line):
+            if line.startswith("[1/"):   # the first run is done: the cluster loses its only worker
+                cluster.scale(0)
+        with pytest.raises(ClusterLost) as info:
+            run_batch(sweep, out, scheduler=cluster.scheduler_address, echo=echo, plots=False)
+    kept = _metrics(out)
+    assert 1 <= len(kept) < 4
+    assert info.value.exit_code == 3
+    msg = str(info.value)
+    assert "no worker is left on the cluster" in msg and f"{len(kept)} of 4 runs are done and kept in {out}" in msg, msg

@@ -5,13 +5,23 @@ import os
 import time
 
 from usmforce.batch import BatchError
+from usmforce.errors import EXIT_FAILED
 from usmforce.batch.bundle import dask_call, local_call, worker_init
+from usmforce.progress import LOG
+
+
+class ClusterLost(BatchError):
+    """The dask cluster went away during a batch (scheduler gone, or no worker left): the runs that
+    finished are kept; the runner adds their count and how to resume."""
+
+    exit_code = EXIT_FAILED
 
 class LocalExecutor:
     """Worker processes on this machine (ProcessPoolExecutor, spawn), one task per worker at a time.
 
-    A worker that dies (killed, crashed in an FMU) breaks the pool: the pool is restarted and the
-    runs that were in flight are resubmitted; a run in flight during two such deaths is failed.
+    A worker that dies (killed, crashed in an FMU) breaks the pool: the pool is restarted, a warning
+    line names the runs that were in flight, and they are resubmitted; a run in flight during two
+    such deaths is failed.
     """
 
     def __init__(self, workers: int | None = None, payload=None):
@@ -54,6 +64,9 @@ class LocalExecutor:
                 inflight.clear()
                 self._kill()
                 self._start()
+                LOG.warning("a worker process died (killed, or crashed in an FMU); the %d worker%s restarted, "
+                            "the run%s in flight then again: %s", self.workers, "s are" if self.workers > 1 else " is",
+                            "s" if len(lost) > 1 else "", ", ".join(k for k, _ in lost))
                 for key, args in reversed(lost):
                     deaths[key] = deaths.get(key, 0) + 1
                     if deaths[key] >= 2:
@@ -109,20 +122,57 @@ class DaskExecutor:
         self._payload = self.client.scatter(payload, broadcast=True) if payload is not None else None
         self._futures = []
 
+    POLL_S = 5.0     # how often a batch waiting for results asks whether the cluster is still there
+    GRACE_S = 30.0   # how long no worker at all is taken for a restart (a nanny's), not for a lost cluster
+
     def imap(self, fn, items):
-        from distributed import as_completed
+        from concurrent.futures import CancelledError
+        from distributed import wait
         futures = {}
         for key, args in items:
             fut = self.client.submit(dask_call, fn, self._payload, *args, pure=False, key=f"usmforce-{key}-{time.time_ns()}")
             futures[fut] = key
         self._futures = list(futures)
-        for fut in as_completed(list(futures)):
-            key = futures[fut]
+        pending, lost_since = set(futures), None
+        while pending:
             try:
-                yield key, fut.result(), None
-            except Exception as exc:  # KilledWorker, lost connection, ...: this run failed
-                yield key, None, f"{type(exc).__name__}: {exc}"
-            fut.release()
+                done, pending = wait(list(pending), timeout=self.POLL_S, return_when="FIRST_COMPLETED")
+            except TimeoutError:
+                lost = self._lost()
+                lost_since = None if lost is None else lost_since or time.monotonic()
+                if lost is not None and (self.client.status != "running" or time.monotonic() - lost_since > self.GRACE_S):
+                    raise ClusterLost(f"{self.description}: {lost}") from None
+                continue
+            except CancelledError as exc:  # the scheduler forgot some of them: all workers gone, or cancelled
+                lost = self._lost()
+                if lost is not None:
+                    raise ClusterLost(f"{self.description}: {lost} ({' '.join(str(exc).split()[:6])} ...)") from None
+                done = {f for f in pending if f.status == "cancelled"}
+                pending = set(pending) - done
+                for fut in done:
+                    yield futures[fut], None, "the dask scheduler cancelled this run"
+                continue
+            pending = set(pending)
+            for fut in done:
+                key = futures[fut]
+                try:
+                    yield key, fut.result(), None
+                except Exception as exc:  # KilledWorker, ...: this run failed; cancelled with no cluster: all is lost
+                    lost = self._lost()
+                    if lost is not None and (isinstance(exc, CancelledError) or self.client.status != "running"):
+                        raise ClusterLost(f"{self.description}: {lost} ({type(exc).__name__}: {exc})") from None
+                    yield key, None, f"{type(exc).__name__}: {exc}"
+                fut.release()
+
+    def _lost(self) -> str | None:
+        """Why the cluster cannot run anything more (scheduler gone, no worker left), or None."""
+        if self.client.status not in ("running", "connecting"):
+            return f"the connection to the scheduler is {self.client.status}"
+        try:
+            workers = self.client.scheduler_info().get("workers", {})
+        except Exception as exc:  # the scheduler does not answer
+            return f"the scheduler does not answer ({type(exc).__name__})"
+        return None if workers else "no worker is left on the cluster"
 
     def close(self):
         try:

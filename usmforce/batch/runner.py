@@ -12,7 +12,7 @@ from pathlib import Path
 from usmforce import paths
 from usmforce.batch import BatchError
 from usmforce.batch.bundle import make_bundle
-from usmforce.batch.executors import executor
+from usmforce.batch.executors import ClusterLost, executor
 from usmforce.batch.results import cell, run_inputs, status, write_tables
 from usmforce.batch.sweep import ENGINES, Sweep, load_sweep, precheck
 from usmforce.batch.tasks import core_spec, cores_provenance, task_cores, task_fmu
@@ -116,6 +116,32 @@ def folder_lock(out: Path):
             fh.truncate()
 
 
+def _store(runs_dir: Path, sweep: Sweep, run, res: dict | None, err: str | None, specs_by_id: dict) -> str | None:
+    """Write a finished task's files into runs/<id>/ (or runs/<id>.failed/ with error.json); returns its error
+    (None: done)."""
+    info = {**run_inputs(run, sweep.engine)}
+    if err is None and not res["ok"]:
+        err = res["error"]
+    if res is not None:
+        info["computed"] = res["computed"]
+    files = dict(res["files"]) if res is not None else {}
+    if err is None:
+        files["run.json"] = (json.dumps(info, indent=2) + "\n").encode()
+        if sweep.engine == "cores":
+            files.update(cores_provenance(run.scenario, specs_by_id[run.id]))
+        write_folder(runs_dir, run.id, files)
+        shutil.rmtree(runs_dir / f"{run.id}.failed", ignore_errors=True)
+        return None
+    info["error"] = err
+    files["run.json"] = (json.dumps(info, indent=2) + "\n").encode()
+    err_doc = {"id": run.id, "axes": run.params, "error": err}
+    if res is not None and res.get("traceback"):
+        err_doc["traceback"] = res["traceback"]
+    files["error.json"] = (json.dumps(err_doc, indent=2) + "\n").encode()
+    write_folder(runs_dir, f"{run.id}.failed", files)
+    return err
+
+
 def run_sweep(sweep: Sweep, out: Path, workers=None, scheduler=None, echo=print, plots=True,
               metrics_only: bool = False) -> BatchSummary:
     """Run the sweep's runs that are not done into `out` (see usmforce.batch), holding the folder's lock.
@@ -143,6 +169,7 @@ def _run_unlocked(sweep: Sweep, out: Path, workers, scheduler, echo, plots, metr
             precheck(sweep)
             digest, data, tables = make_bundle(todo)
             payload, fn = (digest, data), task_fmu
+            specs_by_id = {}
             items = [(r.id, (r.id, tables[r.id], metrics_only)) for r in todo]
         else:
             payload, fn = None, task_cores
@@ -153,37 +180,24 @@ def _run_unlocked(sweep: Sweep, out: Path, workers, scheduler, echo, plots, metr
         echo(f"  on {ex.description}")
         tally = Tally(len(todo), echo, already=skipped)
         last_table = 0.0
+        lost = None
         try:
             for rid, res, err in ex.imap(fn, items):
-                run = by_id[rid]
-                info = {**run_inputs(run, sweep.engine)}
-                if err is None and not res["ok"]:
-                    err = res["error"]
-                if res is not None:
-                    info["computed"] = res["computed"]
-                files = dict(res["files"]) if res is not None else {}
-                if err is None:
-                    files["run.json"] = (json.dumps(info, indent=2) + "\n").encode()
-                    if sweep.engine == "cores":
-                        files.update(cores_provenance(run.scenario, specs_by_id[rid]))
-                    write_folder(runs_dir, rid, files)
-                    shutil.rmtree(runs_dir / f"{rid}.failed", ignore_errors=True)
-                else:
-                    info["error"] = err
-                    files["run.json"] = (json.dumps(info, indent=2) + "\n").encode()
-                    err_doc = {"id": rid, "axes": run.params, "error": err}
-                    if res is not None and res.get("traceback"):
-                        err_doc["traceback"] = res["traceback"]
-                    files["error.json"] = (json.dumps(err_doc, indent=2) + "\n").encode()
-                    write_folder(runs_dir, f"{rid}.failed", files)
+                err = _store(runs_dir, sweep, by_id[rid], res, err, specs_by_id)
                 tally.finished(rid, run_line(res) if err is None else "", err)
                 if time.perf_counter() - last_table > 2.0:
                     write_tables(sweep, out)
                     last_table = time.perf_counter()
+        except ClusterLost as exc:
+            lost = exc
         finally:
             ex.close()
             write_tables(sweep, out)
     rows = write_tables(sweep, out)
+    if lost is not None:
+        n_done = sum(r["status"] == "done" for r in rows)
+        raise ClusterLost(f"{lost}; {n_done} of {len(rows)} runs are done and kept in {out}; the same command "
+                          f"resumes with the missing ones") from None
     if plots:
         from usmforce.reports.sweep_plots import sweep_plots
         for p in sweep_plots(sweep, rows, out):

@@ -49,7 +49,7 @@ from lxml import etree
 from usmforce.fmi.fmu import FmuError
 from usmforce.cosim.master import JACOBI, Result, SimulationError, step_count
 from usmforce.ssp.read import SspFolder
-from usmforce.errors import UsmforceError
+from usmforce.errors import SettingError, UsmforceError
 from usmforce.ssp import NS, SspError
 from usmforce.cosim.system import component_specs
 
@@ -87,10 +87,10 @@ def libcosim_version() -> str:
 
 def _step_ns(step: float) -> int:
     if not (isinstance(step, (int, float)) and math.isfinite(step) and step > 0):
-        raise ValueError(f"step = {step!r} s must be a positive finite number")
+        raise SettingError(f"step = {step!r} s must be a positive finite number")
     ns = round(step * NS_PER_S)
     if ns < 1 or abs(ns - step * NS_PER_S) > 1e-6:
-        raise ValueError(f"step = {step!r} s is not a whole number of nanoseconds (libcosim's time unit)")
+        raise SettingError(f"step = {step!r} s is not a whole number of nanoseconds (libcosim's time unit)")
     return ns
 
 

@@ -49,7 +49,7 @@ from pathlib import Path
 import numpy as np
 from fmpy.fmi2 import fmi2Real
 
-from usmforce.errors import EXIT_FAILED, UsmforceError
+from usmforce.errors import EXIT_FAILED, SettingError, UsmforceError
 from usmforce.fmi.fmu import FmuError, FmuInstance
 from usmforce.cosim.observers import Progress, Recorder
 from usmforce.cosim.schedule import GAUSS_SEIDEL, JACOBI, Unit, add_delays, build_schedule, fill_fifos, \
@@ -115,21 +115,21 @@ class ComponentSpec:
 
 def step_count(start: float, stop: float, step: float, minimum: int = 0) -> int:
     """The number N of communication steps from start to stop (t_k = start + k step, k = 0 .. N);
-    ValueError unless stop - start is a whole number (>= minimum) of steps."""
+    SettingError unless stop - start is a whole number (>= minimum) of steps."""
     n = round((stop - start) / step)
     if n < minimum or abs(n * step - (stop - start)) > 1e-9 * max(1.0, abs(stop)):
         kind = "positive" if minimum > 0 else "non-negative"
-        raise ValueError(f"stop - start = {stop - start!r} s is not a {kind} whole number of steps of {step!r} s")
+        raise SettingError(f"stop - start = {stop - start!r} s is not a {kind} whole number of steps of {step!r} s")
     return n
 
 
 def _check_options(n_steps, delays, zero_inputs) -> None:
     for name, d in delays.items():
         if isinstance(d, bool) or not isinstance(d, int) or d < 0:
-            raise ValueError(f"delay of {name!r}: {d!r} must be a whole number of steps >= 0")
+            raise SettingError(f"delay of {name!r}: {d!r} must be a whole number of steps >= 0")
     for k in zero_inputs:
         if isinstance(k, bool) or not isinstance(k, int) or not 0 <= k <= n_steps:
-            raise ValueError(f"zero_inputs: step {k!r} is not a communication point 0 .. {n_steps}")
+            raise SettingError(f"zero_inputs: step {k!r} is not a communication point 0 .. {n_steps}")
 
 
 def _instantiate(spec: ComponentSpec, clock, step: float) -> Unit:
@@ -170,9 +170,9 @@ def simulate(components: list, stop: float, step: float = 1e-3, start: float = 0
     $USMFORCE_LOOP), "python" or "compiled" (usmforce.cosim.native_loop; the same rows).
     """
     if mode not in (GAUSS_SEIDEL, JACOBI):
-        raise ValueError(f"mode = {mode!r}: use {GAUSS_SEIDEL!r} or {JACOBI!r}")
+        raise SettingError(f"mode = {mode!r}: use {GAUSS_SEIDEL!r} or {JACOBI!r}")
     if not (step > 0 and math.isfinite(step)):
-        raise ValueError(f"step = {step!r} s must be a positive finite number")
+        raise SettingError(f"step = {step!r} s must be a positive finite number")
     n_steps = step_count(start, stop, step)
     delays, zero_inputs = dict(delays or {}), dict(zero_inputs or {})
     _check_options(n_steps, delays, zero_inputs)

@@ -44,7 +44,7 @@ import tempfile
 from pathlib import Path
 
 from usmforce import paths
-from usmforce.errors import UsmforceError
+from usmforce.errors import SettingError, UsmforceError
 from usmforce.fmi.fmu import FmuError
 from usmforce.cosim.schedule import SET, check_finite
 from usmforce.cosim.stepping import StepFailure, segments
@@ -84,11 +84,11 @@ class _Loop(ctypes.Structure):
 
 
 def resolve(loop: str | None) -> str:
-    """The loop to use: `loop`, else $USMFORCE_LOOP, else "auto"; ValueError for another name."""
+    """The loop to use: `loop`, else $USMFORCE_LOOP, else "auto"; SettingError for another name."""
     name = loop if loop is not None else (os.environ.get(ENV) or "auto")
     if name not in LOOPS:
         where = f"loop = {name!r}" if loop is not None else f"{ENV}={name!r}"
-        raise ValueError(f"{where}: use one of {', '.join(map(repr, LOOPS))}")
+        raise SettingError(f"{where}: use one of {', '.join(map(repr, LOOPS))}")
     return name
 
 

@@ -25,6 +25,7 @@ from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from usmforce.errors import SettingError
 from usmforce.fmi.fmu import FmuError, FmuInstance
 
 GAUSS_SEIDEL = "gauss-seidel"
@@ -216,7 +217,7 @@ def build_schedule(units: list, mode: str, zero_start: bool = False, zero_at: di
     """zero_at: step k -> {unit: [input indices]} read as 0 at k; zero_start: at k = 0 every input
     whose source has not stepped yet at that point reads 0."""
     if mode not in (GAUSS_SEIDEL, JACOBI):
-        raise ValueError(f"mode = {mode!r}: use {GAUSS_SEIDEL!r} or {JACOBI!r}")
+        raise SettingError(f"mode = {mode!r}: use {GAUSS_SEIDEL!r} or {JACOBI!r}")
     first = feedthrough_order(units) if mode == GAUSS_SEIDEL else []
     rest = [u for u in units if u not in first]
     with_inputs = [u for u in units if u.copies]

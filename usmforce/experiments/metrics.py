@@ -17,6 +17,8 @@ import math
 
 import numpy as np
 
+from usmforce.errors import SettingError
+
 
 def window_mask(t: np.ndarray, window) -> np.ndarray:
     """The samples of the metrics window [t0, t1], ends included (to 1e-12 s: times come from k h)."""
@@ -27,7 +29,7 @@ def tracking(t: np.ndarray, f: np.ndarray, f_ref: np.ndarray, window) -> dict:
     mask = window_mask(t, window)
     e = f[mask] - f_ref[mask]
     if e.size == 0:
-        raise ValueError(f"metrics window {window} contains no samples")
+        raise SettingError(f"metrics window {window} contains no samples")
     return {"e_rms": float(np.sqrt(np.mean(e * e))), "e_max": float(np.max(np.abs(e)))}
 
 

@@ -16,7 +16,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from usmforce.errors import EXIT_FAILED, EXIT_USAGE, UsmforceError
-from usmforce.files import replace_folder, write_csv
+from usmforce.runtime.interface import ParameterError
+from usmforce.files import named, replace_folder, write_csv
 from usmforce.experiments import metrics as metrics_mod, verdicts
 from usmforce.fmi.fmu import FmuError
 from usmforce.cosim.master import SimulationError, simulate
@@ -157,8 +158,13 @@ def timing_options(sc: Scenario, specs, roles: dict) -> dict:
 def run_scenario(sc: Scenario, out_dir: Path, progress=None, metrics_only: bool = False) -> Outcome:
     """Run a scenario into out_dir/<name>/ (timeseries.csv, metrics.json, provenance, columns.json, force.png;
     metrics_only: no time series and no plot, for large batches). A failure raises RunError after writing
-    <name>.failed/ (the rows computed so far, error.json)."""
-    out_dir = Path(out_dir)
+    <name>.failed/ (the rows computed so far, error.json); a write the machine refuses (disk full), an OSError
+    naming out_dir/<name>."""
+    with named(Path(out_dir) / sc.name):
+        return _run_into(sc, Path(out_dir), progress, metrics_only)
+
+
+def _run_into(sc: Scenario, out_dir: Path, progress, metrics_only: bool) -> Outcome:
     final = out_dir / sc.name
     failed = out_dir / f"{sc.name}.failed"
     tmp = out_dir / f".{sc.name}.partial"
@@ -172,7 +178,7 @@ def run_scenario(sc: Scenario, out_dir: Path, progress=None, metrics_only: bool 
             write_csv(tmp / "timeseries.csv", exc.result.names, exc.result.data)
             kept = f" ({len(exc.result.data)} rows kept in {failed})" if len(exc.result.data) else ""
             raise RunError(f"scenario {sc.name!r} ({sc.path}): {exc}{kept}", refused=not len(exc.result.data)) from None
-        except (FmuError, SspError, ScenarioError, ValueError) as exc:
+        except (UsmforceError, ParameterError) as exc:  # refused at set-up; anything else is a bug
             raise refused_error(sc, exc) from None
         wall = time.perf_counter() - t0
         if not metrics_only:
@@ -198,7 +204,8 @@ def run_scenario(sc: Scenario, out_dir: Path, progress=None, metrics_only: bool 
 
 
 def refused_error(sc: Scenario, exc: Exception) -> RunError:
-    """The RunError of a run whose set-up refused it with `exc` (a plain ValueError: a scenario value)."""
+    """The RunError of a run whose set-up refused it with `exc` (a UsmforceError, or a model's ParameterError:
+    reported as a ScenarioError, a scenario value)."""
     return RunError(f"scenario {sc.name!r} ({sc.path}): {exc}", refused=True,
                     kind=type(exc) if isinstance(exc, UsmforceError) else ScenarioError)
 

@@ -1,0 +1,44 @@
+"""The machine's I/O answers (no permission, disk full) are user errors naming the path (exit 3), not bugs
+(exit 4), and the results finished before are kept (docs/errors.md). Before: `internal error (a bug):
+OSError: [Errno 28] No space left on device`, exit 4."""
+from __future__ import annotations
+
+import json
+import subprocess
+
+import pytest
+
+from faultkit import cli, one_clear_line
+
+
+def test_a_results_folder_without_permission_is_named(tmp_path):
+    """/sys refuses every new folder, also to root (EPERM): the run names the folder it could not make."""
+    p = cli("run", "paper/base", "--stop-time", "0.05", "--out", "/sys/usmforce_results", tmpdir=tmp_path / "tmp")
+    assert p.returncode == 3, p.stderr
+    line = one_clear_line(p.stderr)
+    assert line.startswith("usmforce run: error: /sys/usmforce_results") and "[EPERM]" in line, line
+    assert "results finished before are kept" in line
+
+
+@pytest.fixture
+def full_disk(tmp_path):
+    """A 128 KiB tmpfs: room for a few short runs, not for a 2 s time series (mounting needs root)."""
+    where = tmp_path / "full"
+    where.mkdir()
+    p = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=128k", "tmpfs", str(where)], capture_output=True, text=True)
+    if p.returncode != 0:
+        pytest.skip(f"cannot mount a small tmpfs here ({p.stderr.strip() or p.returncode}): needs root")
+    yield where
+    subprocess.run(["umount", "-l", str(where)], check=True)
+
+
+def test_a_full_disk_is_named_and_the_runs_before_are_kept(tmp_path, full_disk):
+    first = cli("run", "paper/base", "--stop-time", "0.05", "--out", full_disk, tmpdir=tmp_path / "tmp")
+    assert first.returncode == 0, first.stderr
+    kept = json.loads((full_disk / "base" / "metrics.json").read_text())
+    p = cli("run", "paper/base", "--stop-time", "2", "--name", "long", "--out", full_disk, tmpdir=tmp_path / "tmp")
+    assert p.returncode == 3, p.stderr
+    line = one_clear_line(p.stderr)
+    assert line.startswith(f"usmforce run: error: {full_disk}/") and "No space left on device [ENOSPC]" in line, line
+    assert json.loads((full_disk / "base" / "metrics.json").read_text()) == kept
+    assert not (full_disk / "long").exists()
