@@ -235,6 +235,19 @@ class TableSlave(Fmi2Slave):
         self._allow("fmi2Terminate")
         self._mode = TERMINATED
 
+    # -- FMU state: not offered (canGetAndSetFMUstate="false") ------------------------------------
+    # pythonfmu's default would save the variables only, not the core (a restored instance would step from
+    # the wrong state), and its restore sets any attribute a (deserialized, crafted) state names. Its
+    # fmi2DeSerializeFMUstate only parses JSON into a state object (refusing there, in a static method,
+    # would take pythonfmu's error path without an instance to keep alive); setting that state is refused.
+    def _get_fmu_state(self):
+        self.fail("fmi2GetFMUstate is not supported by this FMU (canGetAndSetFMUstate=\"false\"; the native "
+                  "flavour supports it)")
+
+    def _set_fmu_state(self, state):
+        self.fail("fmi2SetFMUstate is not supported by this FMU (canGetAndSetFMUstate=\"false\"; the native "
+                  "flavour supports it)")
+
     # -- fast value access (pythonfmu's generic versions check every variable's type per call) --
     def get_real(self, vrs):
         self._check_vrs(vrs, "fmi2GetReal")

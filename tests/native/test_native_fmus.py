@@ -973,6 +973,75 @@ def test_misuse_gives_the_same_status_and_message_in_both_flavours(case, native,
         c.free()
 
 
+def test_fmu_state_calls_are_answered_as_each_model_description_declares(native, unzip_dir):
+    """canGetAndSetFMUstate is false in the pythonfmu flavour and true in the native one: pythonfmu's own
+    fmi2GetFMUstate answered OK (saving the variables but not the core, so a restore stepped from the wrong
+    state) and its fmi2SetFMUstate set any attribute a state names (a deserialized {"core": null} would
+    have replaced the core); now both are refused with the reason, and the instance steps on; the native
+    flavour saves the state."""
+    py, c = open_pair("FPI", native, unzip_dir)
+    try:
+        assert not py.md.coSimulation.canGetAndSetFMUstate and c.md.coSimulation.canGetAndSetFMUstate
+        for f in (py, c):
+            f.enter_init()
+            assert f.call("fmi2ExitInitializationMode") == OK
+        state = ctypes.c_void_p()
+        assert py.call("fmi2GetFMUstate", ctypes.byref(state)) == FATAL and not state
+        body = ctypes.create_string_buffer(b'{"core": null}')    # pythonfmu's state format (JSON), a crafted one
+        assert py.call("fmi2DeSerializeFMUstate", body, 14, ctypes.byref(state)) == OK and state
+        assert py.call("fmi2SetFMUstate", state) == FATAL            # refused: the core is not replaced
+        assert py.errors()[:2] == [f"dut: fmi2{op}FMUstate is not supported by this FMU (canGetAndSetFMUstate=\"false\"; "
+                                   f"the native flavour supports it)" for op in ("Get", "Set")]
+        saved = ctypes.c_void_p()
+        assert c.call("fmi2GetFMUstate", ctypes.byref(saved)) == OK and saved
+        assert c.call("fmi2FreeFMUstate", ctypes.byref(saved)) == OK
+        assert py.step(0.0, 0.001) == OK == c.step(0.0, 0.001)
+    finally:
+        py.free()
+        c.free()
+
+
+REPEATED_FAILURES = """
+import gc, sys
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+md = read_model_description(sys.argv[1])
+s = FMU2Slave(guid=md.guid, unzipDirectory=extract(sys.argv[1]), modelIdentifier=md.coSimulation.modelIdentifier,
+              instanceName="dut")
+s.instantiate()
+s.setupExperiment(startTime=0.0)
+s.enterInitializationMode()
+s.exitInitializationMode()
+failed = 0
+for _ in range(10):
+    try:
+        s.getReal([999])
+    except Exception:
+        failed += 1
+gc.collect()
+print(failed, s.getReal([0]))
+s.doStep(0.0, 0.001)
+gc.collect()
+s.terminate()
+s.freeInstance()
+print("freed")
+"""
+
+
+@pytest.mark.parametrize("model", ["FPI", "USMPlant"])
+def test_repeated_failed_calls_leave_a_pythonfmu_instance_alive(model):
+    """Ten refused calls on one pythonfmu instance, then good ones, a garbage collection and the end of the
+    instance: no crash (before: SIGSEGV in fmi2GetReal after six failed calls, because pythonfmu 0.7's
+    error path releases references it did not take; the slave now refuses through fail(), which keeps
+    them alive). In a subprocess, so that a crash fails this test and not the test run."""
+    import sys
+    p = subprocess.run([sys.executable, "-c", REPEATED_FAILURES, str(fmu_path(model))], capture_output=True, text=True,
+                       timeout=60)
+    assert p.returncode == 0, (p.returncode, p.stderr[-2000:])
+    lines = p.stdout.split("\n")
+    assert lines[0].startswith("10 [") and lines[1] == "freed", p.stdout
+
+
 def test_native_set_real_is_all_or_nothing_and_get_real_waits_for_initialisation(native, unzip_dir):
     """fmi2SetReal({0.5, NaN}) stores nothing; fmi2GetReal in Instantiated is refused (FMI 2.0
     section 4.2.4; pythonfmu reads values there itself, so only the native flavour refuses it)."""
