@@ -973,6 +973,38 @@ def test_misuse_gives_the_same_status_and_message_in_both_flavours(case, native,
         c.free()
 
 
+EXTREME_BCITSMC = {   # case -> (parameters, inputs at the first step, refused?)
+    "x=1e308": ({}, {"x": 1e308}, False),             # u saturates at the limit: a finite command
+    "f=1e308": ({}, {"f": 1e308}, True),              # u = nan
+    "m_i=5e-324": ({"m_i": 5e-324}, {}, True),        # c_i/m_i = inf: u = nan
+    "omega_d=1e308": ({"omega_d": 1e308}, {}, False),
+}
+
+
+@pytest.mark.parametrize("case", list(EXTREME_BCITSMC))
+def test_extreme_admissible_values_give_the_same_status_in_both_flavours(case, native, unzip_dir):
+    """Values inside the admissible ranges that drive BCITSMC's u to NaN: the pythonfmu flavour gave u = nan
+    with fmi2OK where the native one refused the step; now both refuse the same cases (pythonfmu: fatal,
+    native: error) and give the same finite u in the others."""
+    params, inputs, refused = EXTREME_BCITSMC[case]
+    py, c = open_pair("BCITSMC", native, unzip_dir)
+    try:
+        got = []
+        for f in (py, c):
+            f.set_all(params)
+            f.enter_init()
+            assert f.call("fmi2ExitInitializationMode") == OK
+            f.set_all(inputs)
+            got.append((f.step(0.0, 0.001), None if refused else f.get(["u"])))
+        if refused:
+            assert got == [(FATAL, None), (ERROR, None)], (py.errors(), c.errors())
+        else:
+            assert got[0] == got[1] and got[0][0] == OK and math.isfinite(got[0][1][0]), got
+    finally:
+        py.free()
+        c.free()
+
+
 def test_fmu_state_calls_are_answered_as_each_model_description_declares(native, unzip_dir):
     """canGetAndSetFMUstate is false in the pythonfmu flavour and true in the native one: pythonfmu's own
     fmi2GetFMUstate answered OK (saving the variables but not the core, so a restore stepped from the wrong
