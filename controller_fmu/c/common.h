@@ -36,6 +36,26 @@
 
 #include <stddef.h>
 
+#include "usmf_ns.h"   /* the external names are the model's: <LAW>_usm_sig (fmu_runtime/c) */
+#define usm_sig USMF_NS(usm_sig)
+#define usm_first_order_step USMF_NS(usm_first_order_step)
+#define usm_diff_init USMF_NS(usm_diff_init)
+#define usm_diff_reset USMF_NS(usm_diff_reset)
+#define usm_diff_update USMF_NS(usm_diff_update)
+#define usm_imp_init USMF_NS(usm_imp_init)
+#define usm_imp_errors USMF_NS(usm_imp_errors)
+#define usm_imp_eps_bar USMF_NS(usm_imp_eps_bar)
+#define usm_imp_advance USMF_NS(usm_imp_advance)
+#define usm_base_init USMF_NS(usm_base_init)
+#define usm_base_sample USMF_NS(usm_base_sample)
+#define usm_repr USMF_NS(usm_repr)
+#define usm_check_ranges USMF_NS(usm_check_ranges)
+#define usm_check_common USMF_NS(usm_check_common)
+#define usm_check_adaptive_bounds USMF_NS(usm_check_adaptive_bounds)
+#define usm_check_omega USMF_NS(usm_check_omega)
+#define usm_check_step USMF_NS(usm_check_step)
+#define usm_base_check_state USMF_NS(usm_base_check_state)
+
 /* No fused multiply-add: every product is rounded as in Python. GCC ignores the C99 pragma and
  * needs -ffp-contract=off (the build passes it); clang honours the pragma (and fuses otherwise). */
 #if defined(__clang__)

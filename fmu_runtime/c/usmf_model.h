@@ -14,6 +14,10 @@
 
 #include <stddef.h>
 
+#include "usmf_ns.h"   /* the external names are the model's: <MODEL>_usmf_model */
+#define usmf_model USMF_NS(usmf_model)
+#define usmf_check_var USMF_NS(usmf_check_var)
+
 enum { USMF_REAL = 0, USMF_INTEGER = 1 };
 enum { USMF_PARAMETER = 0, USMF_INPUT = 1, USMF_OUTPUT = 2 };
 

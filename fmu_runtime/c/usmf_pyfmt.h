@@ -11,6 +11,10 @@
 
 #include <stddef.h>
 
+#include "usmf_ns.h"   /* the external names are the model's: <MODEL>_usmf_repr */
+#define usmf_repr USMF_NS(usmf_repr)
+#define usmf_fmt_g USMF_NS(usmf_fmt_g)
+
 #define USMF_NUM_LEN 32   /* enough for every repr() and %.6g of a double */
 
 char *usmf_repr(double x, char *buf, size_t n);

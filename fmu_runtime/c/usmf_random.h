@@ -19,6 +19,17 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "usmf_ns.h"   /* the external names are the model's: <MODEL>_usmf_sha512 */
+#define usmf_sha512 USMF_NS(usmf_sha512)
+#define usmf_pyrandom_seed_bytes USMF_NS(usmf_pyrandom_seed_bytes)
+#define usmf_pyrandom_seed_str USMF_NS(usmf_pyrandom_seed_str)
+#define usmf_pyrandom_seed_uint64 USMF_NS(usmf_pyrandom_seed_uint64)
+#define usmf_pyrandom_genrand USMF_NS(usmf_pyrandom_genrand)
+#define usmf_pyrandom_random USMF_NS(usmf_pyrandom_random)
+#define usmf_pyrandom_uniform USMF_NS(usmf_pyrandom_uniform)
+#define usmf_pyrandom_gauss USMF_NS(usmf_pyrandom_gauss)
+#define usmf_pyrandom_check USMF_NS(usmf_pyrandom_check)
+
 #define USMF_MT_N 624
 
 typedef struct {

@@ -39,6 +39,7 @@ from usmforce.runtime.interface import INTEGER, PARAMETER, ParameterError, defau
 from conftest import ROOT
 
 C_DIR = ROOT / "controller_fmu" / "c"
+RUNTIME_DIR = ROOT / "fmu_runtime" / "c"   # usmf_ns.h, and usmf_id.h: the prefix "usmforce_" of common.c's names
 HERE = Path(__file__).resolve().parent
 NAMES = ("BCITSMC", "ITSMC", "SMCC", "PIDC", "FPI")
 CFLAGS = ["-std=c99", "-O2", "-fPIC", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror", "-pedantic"]
@@ -93,7 +94,7 @@ def lib(tmp_path_factory):
     objects = []
     for src in sources:  # one compile job at a time
         obj = d / (src.stem + ".o")
-        proc = subprocess.run([gcc, *CFLAGS, "-I", str(d), "-I", str(C_DIR), "-c", str(src), "-o", str(obj)],
+        proc = subprocess.run([gcc, *CFLAGS, "-I", str(d), "-I", str(C_DIR), "-I", str(RUNTIME_DIR), "-c", str(src), "-o", str(obj)],
                               capture_output=True, text=True)
         assert proc.returncode == 0, f"gcc {src.name}:\n{proc.stderr}"
         objects.append(str(obj))
@@ -112,8 +113,10 @@ def lib(tmp_path_factory):
         getattr(lib, f"{name}_step").restype = ctypes.c_double
         getattr(lib, f"laws_signals_{name}").argtypes = [ctypes.c_void_p, ctypes.c_void_p]
         getattr(lib, f"laws_signals_{name}").restype = ctypes.c_size_t
+    lib.usm_repr = lib.usmforce_usm_repr            # common.h's names outside an FMU (usmf_ns.h)
     lib.usm_repr.argtypes = [ctypes.c_double, ctypes.c_char_p, ctypes.c_size_t]
     lib.usm_repr.restype = None
+    lib.usm_check_step = lib.usmforce_usm_check_step
     lib.usm_check_step.argtypes = [ctypes.c_double, ctypes.c_char_p, ctypes.c_size_t]
     lib.usm_check_step.restype = ctypes.c_int
     return lib

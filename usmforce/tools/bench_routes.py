@@ -4,7 +4,6 @@ libcosim, the plain C loop of the three cores in one process (the floor: floor.c
 large batch of native runs (docs/performance.md)."""
 from __future__ import annotations
 
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -27,30 +26,34 @@ FLOOR_MODELS = {"ForceReference": "FLOOR_REFERENCE", "BCITSMC": "FLOOR_CONTROLLE
 
 def build_floor(where: Path):
     """The plain C loop (usmforce/cosim/c/floor.c) linked with the three model cores and their
-    generated bindings (the native FMUs' sources, usmforce.tools.native_build), loaded."""
+    generated bindings (the native FMUs' sources, usmforce.tools.native_build), loaded. Each model's
+    sources are compiled in a folder of their own, their fmi2 functions with FMI2_FUNCTION_PREFIX
+    <MODEL>_ (every other external name carries the model's prefix already: usmf_ns.h); floor.c
+    reads the bindings <MODEL>_usmf_model under its FLOOR_* names."""
     import ctypes
     from usmforce.tools import native_build
     by_model = {s.model: s for s in native_build.specs()}
-    src = Path(where) / "sources"
-    for model in FLOOR_MODELS:
-        native_build.stage_sources(by_model[model], src, "{floor}")
-    shutil.copyfile(FLOOR_SOURCE, src / "floor.c")
     cc = native_build.compiler()
     if not cc:
         raise RuntimeError("the floor needs a C compiler (gcc or $CC)")
-    objs = []
-    for c in sorted(src.glob("*.c")):
-        flags = [f for f in native_build.CFLAGS if c.name != "floor.c" or f != "-fvisibility=hidden"]
-        model = c.name[:-len("_model.c")] if c.name.endswith("_model.c") else None
-        # each binding under its own name; the FMI layer is linked only for usmf_check_var (never called)
-        defs = [f"-Dusmf_model={FLOOR_MODELS[model]}"] if model else \
-            (["-Dusmf_model=FLOOR_PLANT"] if c.name == "usmf_fmi2.c" else [])
-        obj = src.parent / (c.stem + ".o")
-        cmd = [cc, *flags, *defs, "-I", str(src), "-c", "-o", str(obj), str(c)]
+
+    def compile_c(c: Path, obj: Path, flags: list[str]) -> str:
+        cmd = [cc, *flags, "-c", "-o", str(obj), str(c)]
         p = subprocess.run(cmd, capture_output=True, text=True)
         if p.returncode:
             raise RuntimeError(f"compiling the floor failed ({' '.join(cmd)}):\n{p.stderr}")
-        objs.append(str(obj))
+        return str(obj)
+
+    objs = []
+    for model in FLOOR_MODELS:
+        src = Path(where) / model / "sources"
+        native_build.stage_sources(by_model[model], src, "{floor}")
+        objs += [compile_c(c, src.parent / (c.stem + ".o"),
+                           [*native_build.CFLAGS, f"-DFMI2_FUNCTION_PREFIX={model}_", "-I", str(src)])
+                 for c in sorted(src.glob("*.c"))]
+    flags = [f for f in native_build.CFLAGS if f != "-fvisibility=hidden"]
+    defs = [f"-D{name}={model}_usmf_model" for model, name in FLOOR_MODELS.items()]
+    objs.append(compile_c(FLOOR_SOURCE, Path(where) / "floor.o", [*flags, *defs, "-I", str(src)]))
     so = Path(where) / "floor.so"
     p = subprocess.run([cc, "-shared", "-o", str(so), *objs, "-lm"], capture_output=True, text=True)
     if p.returncode:

@@ -14,7 +14,7 @@ Per model this writes into the FMU's `sources/` (flat: every file the model need
 - the shared FMI layer and helpers (fmu_runtime/c/), the FMI 2.0 headers, the model core
   (plant_fmu/c/ or controller_fmu/c/);
 then compiles `sources/*.c` (gcc -std=c99 -O2 -fPIC -ffp-contract=off, no -ffast-math; one object
-per file, shared objects reused within a build) into `binaries/linux64/<MODEL>.so`, and, when the
+per file) into `binaries/linux64/<MODEL>.so`, and, when the
 mingw-w64 cross compiler x86_64-w64-mingw32-gcc is there, into `binaries/win64/<MODEL>.dll` (the
 same flags less -fPIC, linked against KERNEL32.dll and msvcrt.dll only, no PE time stamp), and zips
 `<dest>/<MODEL>.fmu`, reproducibly (entries sorted, modelDescription.xml first, dates 1980-01-01,
@@ -25,10 +25,8 @@ GUID from the content). See docs/native.md.
 from __future__ import annotations
 
 import argparse
-import hashlib
 import io
 import os
-import re
 import shutil
 import subprocess
 import sys
@@ -41,8 +39,8 @@ from typing import Optional
 from usmforce.errors import UsmforceError
 from usmforce.files import atomic_write_bytes
 from usmforce.tools.reproducible import ZIP_DATE, build_time, content_guid
-from usmforce.tools.native_sources import (FMI_HEADERS, GUID_PLACEHOLDER, RUNTIME_FILES, NativeSpec, model_description,
-                                           model_source, params_header, runtime_dir, specs)
+from usmforce.tools.native_sources import (FMI_HEADERS, GUID_PLACEHOLDER, RUNTIME_FILES, NativeSpec, id_header,
+                                           model_description, model_source, params_header, runtime_dir, specs)
 
 CFLAGS = ["-std=c99", "-O2", "-fPIC", "-ffp-contract=off", "-fvisibility=hidden", "-Wall", "-Wextra"]
 LDFLAGS = ["-shared", "-s", "-Wl,-z,defs", "-lm"]
@@ -105,38 +103,19 @@ def stage_sources(spec: NativeSpec, where: Path, guid: str) -> list[str]:
     shutil.copyfile(rdir / "fmi2" / "LICENSE.txt", where / "fmi2_LICENSE.txt")
     for name in spec.core_files:
         shutil.copyfile(spec.core_dir / name, where / name)
+    (where / "usmf_id.h").write_text(id_header(spec.model))
     (where / f"{spec.model}_params.h").write_text(params_header(spec.model, spec.variables))
     (where / f"{spec.model}_model.c").write_text(model_source(spec, guid))
     return sorted(p.name for p in where.iterdir())
 
 
-_INCLUDE = re.compile(r'^\s*#\s*include\s+"([^"]+)"', re.M)
-
-
-def _compile_key(sources: Path, cfile: str, platform: Platform) -> str:
-    """The compiler, the flags, the file and every local header it includes (transitively)."""
-    h = hashlib.sha256("\0".join([platform.cc, *platform.cflags, cfile]).encode())
-    seen, todo = set(), [cfile]
-    while todo:
-        name = todo.pop()
-        if name in seen or not (sources / name).is_file():
-            continue
-        seen.add(name)
-        text = (sources / name).read_bytes()
-        h.update(name.encode() + b"\0" + text + b"\0")
-        todo += _INCLUDE.findall(text.decode("utf-8", "replace"))
-    return h.hexdigest()
-
-
-def compile_model(sources: Path, out: Path, model: str, cache: Optional[dict] = None,
-                  platform: Optional[Platform] = None) -> None:
+def compile_model(sources: Path, out: Path, model: str, platform: Optional[Platform] = None) -> None:
     """<cc> <platform's flags> -c sources/<each>.c, then link into `out` (default platform: linux64).
 
-    `cache` (key -> object bytes, see _compile_key) lets the models of one build share the objects
-    of their common files (the FMI layer, the generator, a law's common.c): same input, same object.
+    No object is shared between models: each model's objects carry its own external names
+    (usmf_id.h, fmu_runtime/c/usmf_ns.h).
     """
     platform = platform or platforms()[0]
-    cache = {} if cache is None else cache
     cfiles = sorted(p.name for p in sources.glob("*.c"))
     objdir = sources.parent / f"obj_{platform.name}"
     objdir.mkdir(exist_ok=True)
@@ -144,18 +123,13 @@ def compile_model(sources: Path, out: Path, model: str, cache: Optional[dict] = 
     for c in cfiles:
         obj = objdir / (c[:-2] + ".o")
         rel = f"{objdir.name}/{obj.name}"
-        key = _compile_key(sources, c, platform)
-        if key in cache:
-            obj.write_bytes(cache[key])
-        else:
-            cmd = [platform.cc, *platform.cflags, "-I", sources.name, "-c", "-o", rel, f"{sources.name}/{c}"]
-            proc = subprocess.run(cmd, cwd=sources.parent, capture_output=True, text=True)
-            if proc.returncode != 0:
-                raise RuntimeError(f"compiling {model} for {platform.name} failed ({' '.join(cmd)}):\n{proc.stderr}")
-            if proc.stderr.strip():
-                raise RuntimeError(f"compiling {model} for {platform.name}: warnings (the build is warning-free):\n"
-                                   f"{proc.stderr}")
-            cache[key] = obj.read_bytes()
+        cmd = [platform.cc, *platform.cflags, "-I", sources.name, "-c", "-o", rel, f"{sources.name}/{c}"]
+        proc = subprocess.run(cmd, cwd=sources.parent, capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise RuntimeError(f"compiling {model} for {platform.name} failed ({' '.join(cmd)}):\n{proc.stderr}")
+        if proc.stderr.strip():
+            raise RuntimeError(f"compiling {model} for {platform.name}: warnings (the build is warning-free):\n"
+                               f"{proc.stderr}")
         objs.append(rel)
     out.parent.mkdir(parents=True, exist_ok=True)
     cmd = [platform.cc, "-o", str(out.resolve()), *objs, *platform.ldflags]
@@ -164,7 +138,7 @@ def compile_model(sources: Path, out: Path, model: str, cache: Optional[dict] = 
         raise RuntimeError(f"linking {model} for {platform.name} failed ({' '.join(cmd)}):\n{proc.stderr}")
 
 
-def build_one(spec: NativeSpec, dest: Path, stamp: Optional[str] = None, cache: Optional[dict] = None) -> Path:
+def build_one(spec: NativeSpec, dest: Path, stamp: Optional[str] = None) -> Path:
     stamp = stamp or build_time()
     with tempfile.TemporaryDirectory(prefix=f"usmforce_native_{spec.model}_") as tmp:
         tmp = Path(tmp)
@@ -179,7 +153,7 @@ def build_one(spec: NativeSpec, dest: Path, stamp: Optional[str] = None, cache: 
         entries = [("modelDescription.xml", md)]
         for platform in platforms():
             rel = f"binaries/{platform.name}/{spec.model}{platform.suffix}"
-            compile_model(src, tmp / rel, spec.model, cache, platform)
+            compile_model(src, tmp / rel, spec.model, platform)
             entries.append((rel, (tmp / rel).read_bytes()))
         entries += [(f"sources/{n}", (src / n).read_bytes()) for n in names]
         order = [entries[0]] + sorted(entries[1:])
@@ -228,8 +202,7 @@ def build_native(dest: Optional[Path] = None, only: Optional[list[str]] = None, 
                              + f"; available: {', '.join(sorted(known))}")
         available = [s for s in available if s.model in only]
     stamp = stamp or build_time()
-    cache: dict = {}
-    return [build_one(s, dest, stamp, cache) for s in available]
+    return [build_one(s, dest, stamp) for s in available]
 
 
 def native_models() -> list[str]:

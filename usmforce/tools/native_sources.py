@@ -74,8 +74,15 @@ def runtime_dir() -> Path:
     return _pkg_dir("usmforce.runtime") / "c"
 
 
-RUNTIME_FILES = ("usmf_fmi2.c", "usmf_model.h", "usmf_pyfmt.c", "usmf_pyfmt.h", "usmf_pymath.h",
+RUNTIME_FILES = ("usmf_fmi2.c", "usmf_model.h", "usmf_ns.h", "usmf_pyfmt.c", "usmf_pyfmt.h", "usmf_pymath.h",
                  "usmf_random.c", "usmf_random.h")
+
+
+def id_header(model: str) -> str:
+    """`usmf_id.h` of a model's sources: USMF_ID = the model identifier, the prefix of every external
+    name but the fmi2 functions (fmu_runtime/c/usmf_ns.h), so that the sources of several models link
+    into one program."""
+    return "\n".join([GENERATED, "#ifndef USMF_ID_H", "#define USMF_ID_H", f"#define USMF_ID {model}", "#endif", ""])
 FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 
 

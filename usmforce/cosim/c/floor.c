@@ -2,8 +2,8 @@
  * loop in one process, no FMI.
  *
  * The three model cores (reference, controller law, plant) are linked in through their generated
- * bindings (<MODEL>_model.c of usmforce.tools.native_build, each compiled with
- * -Dusmf_model=<its FLOOR_* name>; the FMI layer usmf_fmi2.c is not linked): init, publish and
+ * bindings (<MODEL>_usmf_model of usmforce.tools.native_build's <MODEL>_model.c, this file compiled
+ * with -DFLOOR_PLANT=USMPlant_usmf_model and so on; no FMI call is made): init, publish and
  * step on each model's value array, in the Gauss-Seidel order of usmforce.cosim.master (at t_k
  * the controller reads x(t_k), f(t_k), f_ref(t_k) and steps; row k is recorded; then the
  * reference and the plant step, the plant with u_k). Rows: time, f_ref, u, x, f, x_true, v_true,
