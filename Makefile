@@ -24,9 +24,9 @@ test: build
 	$(VENV)/bin/usmforce validate
 	$(PY) -m pytest -q -n auto
 
+# the suite writes its tables and figures (results/paper/table2_0.5Hz.png is the README's picture)
 run: build
-	$(VENV)/bin/usmforce suite paper --flavour native --workers 2
-	$(PY) -m usmforce.reports.plots results/paper results/paper/table2_0.5Hz.png
+	$(VENV)/bin/usmforce suite paper --workers 2
 
 # every build output: the FMUs (both flavours, also those of removed controllers), the .ssp archive and its
 # FMU copies, results, wheel builds; the committed SSD/.ssv sources stay

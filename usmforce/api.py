@@ -24,7 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from usmforce.experiments.scenario import COMPONENT_TABLES, KEYS, Scenario, ScenarioError, from_dict, load_raw, resolve, to_table
+from usmforce.experiments.scenario import COMPONENT_TABLES, KEYS, Scenario, ScenarioError, from_dict, load_raw, resolve, \
+    to_table, with_flavour
 
 #: Columns the metrics need; always recorded.
 METRIC_COLUMNS = ("reference.f_ref", "controller.u", "plant.f", "plant.f_true")
@@ -46,6 +47,17 @@ class SimulationResult:
     meta: dict = field(default_factory=dict)
     folder: Path | None = None
     wall_time: float = 0.0
+
+    def __repr__(self) -> str:
+        """One line: the run, its size, verdict and error (the scenario and provenance: .scenario, .provenance)."""
+        from usmforce.experiments.run import run_title
+        m = self.metrics.get("measured", {})
+        err = f", e_rms {m['e_rms'] * 1e3:.3g} mN" if "e_rms" in m else ""
+        span = f" over {self.data[0, 0]:g}..{self.data[-1, 0]:g} s" if len(self.data) else ""
+        where = f", folder {str(self.folder)!r}" if self.folder is not None else ""
+        return (f"<SimulationResult {run_title(self.scenario, self.metrics.get('flavour', '?'))}: {len(self.data)} rows "
+                f"x {len(self.names)} columns"
+                f"{span}; {self.metrics.get('verdict', '?')}{err}{where}>")
 
     @property
     def verdict(self) -> str:
@@ -145,8 +157,12 @@ def _window_for(old: tuple, old_stop: float, new_stop: float) -> list:
 
 
 def prepare(scenario_or_path, set: dict | None = None, stop_time: float | None = None, mode: str | None = None,
-             step_size: float | None = None, metrics_window=None, outputs=None, name: str | None = None) -> Scenario:
+             step_size: float | None = None, metrics_window=None, outputs=None, name: str | None = None,
+             flavour: str | None = None) -> Scenario:
     """The checked Scenario `simulate` would run (same arguments); nothing is simulated.
+
+    `flavour`: the FMUs, "python" (./ssp), "native" (./ssp/native) or "auto" (native when built and the
+    scenario names no system or flavour of its own; `usmforce run`'s default); None: as the scenario says.
 
     `set` maps dotted keys to values: "controller.k_1", "plant.seed", "reference.shape" (a name
     such as "step" or its number), "parameter_sets.plant" (a .ssv name or a list), or any
@@ -193,12 +209,13 @@ def prepare(scenario_or_path, set: dict | None = None, stop_time: float | None =
         if isinstance(outputs, str) or not all(isinstance(o, str) for o in outputs):
             raise ScenarioError(f"outputs: a list of 'component.output' names, got {outputs!r}")
         raw["record"] = list(dict.fromkeys([*METRIC_COLUMNS, *outputs]))
+    raw = with_flavour(raw, flavour, where)
     return from_dict(raw, f"{where} (with {', '.join(changes) or 'no changes'})" if changes else where)
 
 
 def simulate(scenario_or_path, set: dict | None = None, stop_time: float | None = None, mode: str | None = None,
              outputs=None, step_size: float | None = None, metrics_window=None, out=None, name: str | None = None,
-             progress=None) -> SimulationResult:
+             progress=None, flavour: str | None = None) -> SimulationResult:
     """Run a scenario with changes; return a `SimulationResult`.
 
     Args:
@@ -216,6 +233,7 @@ def simulate(scenario_or_path, set: dict | None = None, stop_time: float | None 
             metrics.json, provenance.json, columns.json, force.png) under the scenario's name.
         name: the run's name (its folder under `out`).
         progress: a callback (k, n) called during the run (e.g. usmforce.progress.REPORTER.callback()).
+        flavour: the FMUs, "python", "native" or "auto" (see `prepare`); None: as the scenario says.
 
     Raises (docs/errors.md; the command line's exit 2 for the first three, 3 for RunError):
         ScenarioError: a wrong key or value, an override naming a parameter the FMU does not have
@@ -227,7 +245,7 @@ def simulate(scenario_or_path, set: dict | None = None, stop_time: float | None 
     """
     from usmforce.experiments.run import RunError, refused_error, run_metrics, run_scenario, simulate_scenario
     from usmforce.experiments.provenance import column_units
-    sc = prepare(scenario_or_path, set, stop_time, mode, step_size, metrics_window, outputs, name)
+    sc = prepare(scenario_or_path, set, stop_time, mode, step_size, metrics_window, outputs, name, flavour)
     if out is not None:
         try:
             o = run_scenario(sc, Path(out), progress=progress)

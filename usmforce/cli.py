@@ -131,7 +131,7 @@ def _cmd_run(args) -> int:
     from usmforce.experiments.run import run_scenario
     from usmforce.reports.tables import mn
     sc = prepare(args.scenario, _changes(args.set), stop_time=args.stop_time, mode=args.mode,
-                 step_size=args.step_size, outputs=args.output_variables, name=args.name)
+                 step_size=args.step_size, outputs=args.output_variables, name=args.name, flavour=args.flavour)
     o = run_scenario(sc, Path(args.out) if args.out else paths.results_dir(), progress=REPORTER.callback(sc.name))
     REPORTER.clear()
     if args.output_file:
@@ -163,6 +163,23 @@ def _cmd_suite(args) -> int:
     from usmforce.studies.suite import run_suite
     run_suite(args.suite, Path(args.out) if args.out else None, echo=REPORTER, workers=args.workers, show=print,
               flavour=args.flavour)
+    return 0
+
+
+def _cmd_plot(args) -> int:
+    from usmforce.errors import MissingDataError
+    from usmforce.experiments.run import plot_run
+    from usmforce.studies.suite import plot_suite
+    folder = Path(args.folder)
+    if (folder / "timeseries.csv").is_file():
+        paths = [plot_run(folder, args.format)]
+    elif (folder / "summary.json").is_file():
+        paths = plot_suite(folder, args.format, args.suite)
+    else:
+        raise MissingDataError(f"{folder}: neither a run folder (timeseries.csv) nor a suite's results folder "
+                               f"(summary.json); e.g. `usmforce plot results/paper` or `usmforce plot results/base`")
+    for p in paths:
+        print(f"wrote {p}")
     return 0
 
 
@@ -238,8 +255,12 @@ _EXAMPLES = {
             "usmforce run scenarios/paper/base.toml --set controller.k_1=0.2 --stop-time 4\n"
             "  usmforce run paper/base --set reference.shape=step --mode jacobi --output-file step.csv"),
     "suite": ("Run a suite (scenarios/suites/NAME.toml), print its tables (mN, the paper's values beside) and\n"
-              "write them as OUT/NAME/table.md, with summary.json and overview.png.",
+              "write them as OUT/NAME/table.md, with summary.json and one figure per table (table2.png, fig7.png, ...;\n"
+              "`usmforce plot OUT/NAME --format svg` draws them again).",
               "usmforce suite table2 --workers 2\n  usmforce suite paper"),
+    "plot": ("Draw the figures again from the files of a results folder: a suite's (one figure per table,\n"
+             "laid out as the table) or one run's (force.png: force, error, command; batches and suites draw\n"
+             "no per-run figure).", "usmforce plot results/paper --format pdf\n  usmforce plot results/batch/layers/runs/<id>"),
     "batch": ("Run a sweep (base scenario x axes) in parallel; resumable: runs already done are kept.",
               "usmforce batch scenarios/sweeps/layers.toml --dry-run\n"
               "  usmforce batch scenarios/sweeps/layers.toml --workers 2"),
@@ -337,16 +358,24 @@ def build_parser() -> argparse.ArgumentParser:
                                           "MATLAB .mat (one vector per column, '.' written '_')")
     p.add_argument("--name", help="the run's name, i.e. its folder under --out (default: the scenario's)")
     p.add_argument("--out", help="results folder (default: results/)")
+    p.add_argument("--flavour", choices=["auto", "python", "native"], default="auto",
+                   help="the FMUs: python (pythonfmu, ./ssp), native (C, ./ssp/native), auto (native when built, "
+                        "unless the scenario names its system or flavour); the same numbers either way (default: auto)")
     p.set_defaults(func=_cmd_run)
     p = _sub(sub, "suite", "run a suite (scenarios/suites/NAME.toml) and print the table beside the paper's", common)
     p.add_argument("suite", help="suite name (table1, table2, table3, fig7, paper) or file")
     p.add_argument("--out", help="results folder (default: results/)")
     p.add_argument("--workers", type=_positive_int,
                    help="run the runs in this many local worker processes (default: one at a time, in this process)")
-    p.add_argument("--flavour", choices=["auto", "python", "native"], default="python",
+    p.add_argument("--flavour", choices=["auto", "python", "native"], default="auto",
                    help="the FMUs: python (pythonfmu, ./ssp), native (C, ./ssp/native), auto (native when built); "
-                        "the same numbers either way (default: python)")
+                        "the same numbers either way (default: auto)")
     p.set_defaults(func=_cmd_suite)
+    p = _sub(sub, "plot", "draw the figures of a suite's results folder or a run folder again (PNG, SVG, PDF)", common)
+    p.add_argument("folder", help="a suite's results folder (results/paper) or a run's (results/base)")
+    p.add_argument("--format", choices=["png", "svg", "pdf"], default="png", help="image format (default png)")
+    p.add_argument("--suite", help="the suite file or name, when the folder is not named after it")
+    p.set_defaults(func=_cmd_plot)
     p = _sub(sub, "batch", "run a sweep (TOML: base scenario x axes) in parallel; resumable", common)
     p.add_argument("sweep", help="sweep file (scenarios/sweeps/*.toml)")
     p.add_argument("--out", help="results folder (default: results/batch/<sweep name>/)")

@@ -147,3 +147,13 @@ def test_a_bug_inside_a_run_is_not_reported_as_a_refused_run(monkeypatch, tmp_pa
     monkeypatch.setattr(run_mod, "simulate", refuses)
     with pytest.raises(usmforce.UsmforceError, match="mode = 'x'"):
         usmforce.simulate("paper/base", stop_time=0.01, **out)
+
+
+def test_print_of_a_result_is_one_line_naming_the_run():
+    """print(result) was the whole dataclass (12 kB of scenario and arrays); now one line with the run's controller,
+    order, FMUs, size, verdict and error, which are the result's own values."""
+    r = usmforce.simulate("paper/base", stop_time=0.05, flavour="native")
+    line = repr(r)
+    assert "\n" not in line and len(line) < 200, line
+    assert line.startswith("<SimulationResult base: BCITSMC, gauss-seidel, native FMUs: 51 rows x 8 columns over 0..0.05 s")
+    assert f"{r.verdict}, e_rms {r.metrics['measured']['e_rms'] * 1e3:.3g} mN>" in line

@@ -342,3 +342,10 @@ def test_losing_every_dask_worker_is_a_clear_error_that_keeps_the_finished_runs(
     assert info.value.exit_code == 3
     msg = str(info.value)
     assert "no worker is left on the cluster" in msg and f"{len(kept)} of 4 runs are done and kept in {out}" in msg, msg
+
+
+def test_run_ids_keep_each_name_apart_from_its_value():
+    """k_1 = 0.03 reads `k_1=0.03`, not `k_10.03`; text values first, numbers by key; the digest names the run."""
+    from usmforce.batch.sweep import run_id
+    rid = run_id({"controller.k_1": 0.03, "reference.frequency": 0.25, "variant": "PIDC", "plant.seed": 2})
+    assert rid.startswith("PIDC_k_1=0.03_seed=2_frequency=0.25-")   # controller., plant., reference. and len(rid.rsplit("-", 1)[1]) == 10

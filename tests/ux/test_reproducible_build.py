@@ -70,3 +70,19 @@ def test_two_archives_of_the_same_files_are_byte_identical(tmp_path):
     with zipfile.ZipFile(b) as zf:
         assert {i.date_time for i in zf.infolist()} == {(1980, 1, 1, 0, 0, 0)}
         assert "SystemStructure.ssd" in zf.namelist() and "resources/USMPlant.fmu" in zf.namelist()
+
+
+def test_without_git_the_generation_date_is_that_of_the_shipped_sources(monkeypatch):
+    """An installed wheel has no git checkout: the FMUs' generationDateAndTime is the newest modification time of
+    the FMU-side sources (before: the zip epoch 1980-01-01, which `fmpy info` shows as the FMU's date)."""
+    import datetime
+    from usmforce import paths
+    from usmforce.tools.reproducible import build_time
+    monkeypatch.delenv("SOURCE_DATE_EPOCH", raising=False)
+    monkeypatch.setattr(paths, "CHECKOUT", None)
+    newest = max(f.stat().st_mtime for folder in ("fmu_runtime", "plant_fmu", "controller_fmu")
+                 for f in [*(ROOT / folder).glob("*.py"), *(ROOT / folder).glob("*.json")])
+    want = datetime.datetime.fromtimestamp(int(newest), datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+    assert build_time() == want and not want.startswith("1980")
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", "86400")
+    assert build_time() == "1970-01-02T00:00:00Z"

@@ -112,7 +112,7 @@ def test_progress_lines_in_mN(sequential):
 
 def test_suite_workers_give_the_sequential_results_and_print_table_md(sequential, tmp_path, capsys):
     tmp, suite, seq, _ = sequential
-    assert main(["suite", str(suite), "--out", str(tmp_path), "--workers", "2"]) == 0
+    assert main(["suite", str(suite), "--out", str(tmp_path), "--workers", "2", "--flavour", "python"]) == 0
     out, err = capsys.readouterr()
     par = tmp_path / "mini"
     md = (par / "table.md").read_text()
@@ -130,26 +130,73 @@ def test_suite_workers_give_the_sequential_results_and_print_table_md(sequential
         assert (par / rid / "provenance.json").is_file() and (par / rid / "columns.json").is_file()
 
 
-def test_overview_is_a_grid_with_one_labelled_panel_per_run_pair(sequential):
-    import matplotlib.image as mpimg
-    _, _, d, _ = sequential
-    img = mpimg.imread(d / "overview.png")
-    h, w = img.shape[:2]
-    # 6 run pairs (GS + Jacobi in one panel) in a 4-column grid: 2 rows, wider than high
-    assert w > h and h < 900, (w, h)
+def _parts(d: Path, suite: Path) -> dict:
+    from usmforce.studies.suite import figure_parts, load_suite
+    rows = [(title, table, rid, row, sc, json.loads((d / rid / "metrics.json").read_text()), None)
+            for title, table, runs in load_suite(str(suite)) for rid, row, sc in runs]
+    return {p.name: p for p in figure_parts(d, rows)}
 
 
-def test_plots_command_line(tmp_path):
-    import subprocess
-    import sys
-    p = subprocess.run([sys.executable, "-m", "usmforce.reports.plots", "--help"], capture_output=True, text=True, timeout=60)
-    assert p.returncode == 0 and "usage: python -m usmforce.reports.plots" in p.stdout and "Traceback" not in p.stderr
-    p = subprocess.run([sys.executable, "-m", "usmforce.reports.plots", str(tmp_path / "missing"), str(tmp_path / "x.png")],
-                       capture_output=True, text=True, timeout=60)
-    assert p.returncode == 2 and "no such results folder" in p.stderr and not (tmp_path / "x.png").exists()
-    p = subprocess.run([sys.executable, "-m", "usmforce.reports.plots", str(tmp_path), str(tmp_path / "x.png")],
-                       capture_output=True, text=True, timeout=60)
-    assert p.returncode == 2 and "no Table II run at 0.5Hz" in p.stderr and not (tmp_path / "x.png").exists()
+def test_suite_figures_are_laid_out_as_the_tables_on_shared_scales(sequential):
+    """One figure per part, written by the suite: the tracking grid has the table's rows (the paper's row
+    order) and frequency columns, one y scale for every panel that holds every drawn error, both orders in
+    each panel, x over the metrics window; the contact figure has the whole run and the contact
+    transient, with each run's overshoot inside the axes (the earlier overview clipped it away)."""
+    from usmforce.reports.suite_figures import figure
+    _, suite, d, lines = sequential
+    assert (d / "table2.png").stat().st_size > 20_000 and (d / "c.png").stat().st_size > 20_000
+    assert any(line.endswith("table2.png") for line in lines)
+    parts = _parts(d, suite)
+    fig = figure(parts["table2"])
+    axes = [ax for ax in fig.axes if ax.get_title()]
+    assert [ax.get_title() for ax in axes] == ["PIDC, 0.5 Hz", "PIDC, 1 Hz", "BCITSMC, 0.5 Hz", "BCITSMC, 1 Hz"]
+    assert len({ax.get_ylim() for ax in axes}) == 1
+    lo, hi = axes[0].get_ylim()
+    for ax in axes:
+        assert len(ax.lines) == 2 and ax.get_xlim() == (0.3, 0.6)
+        for line in ax.lines:
+            y = line.get_ydata()
+            assert lo <= y.min() and y.max() <= hi
+    # the panel's error is the measured-force error of that run, in mN, over the window
+    names, data = read_csv(d / "t_BCITSMC_1.0Hz" / "timeseries.csv")
+    w = (data[:, 0] >= 0.3 - 1e-12) & (data[:, 0] <= 0.6 + 1e-12)
+    e = (data[w, names.index("plant.f")] - data[w, names.index("reference.f_ref")]) * 1e3
+    np.testing.assert_array_equal(axes[3].lines[0].get_ydata(), e)
+    contact = figure(parts["c"])
+    top = [ax for ax in contact.axes if ax.get_title()]
+    assert [ax.get_title() for ax in top] == ["BCITSMC", "PIDC"]
+    for ax, v in zip(top, ("BCITSMC", "PIDC")):
+        peak = max(json.loads((d / f"c_{v}{s}" / "metrics.json").read_text())["limits"]["f_true_peak"]
+                   for s in ("", "_jacobi")) * 1e3
+        assert ax.get_ylim()[1] > peak and ax.get_xlim() == (0.0, 0.6)
+
+
+def test_plot_draws_a_suites_figures_again_as_svg_and_a_runs_figure(sequential, tmp_path, capsys):
+    _, suite, d, _ = sequential
+    assert main(["plot", str(d), "--format", "svg", "--suite", str(suite)]) == 0
+    out = capsys.readouterr().out
+    for name in ("table2", "c"):
+        assert f"wrote {d / name}.svg" in out and (d / f"{name}.svg").read_bytes().lstrip().startswith(b"<?xml")
+    assert not (d / "t_PIDC_0.5Hz" / "force.png").exists()       # a suite draws no per-run figure
+    assert main(["plot", str(d / "t_PIDC_0.5Hz")]) == 0
+    assert (d / "t_PIDC_0.5Hz" / "force.png").stat().st_size > 10_000
+    assert main(["plot", str(tmp_path)]) == 2
+    assert "neither a run folder (timeseries.csv) nor a suite's results folder" in capsys.readouterr().err
+
+
+def test_a_runs_flavour_comes_from_its_fmus_and_names_it_in_titles(tmp_path):
+    """metrics.json's flavour is read from the FMUs that ran (their generationTool), also for a run whose
+    system is a copy elsewhere (a worker's bundle); the per-run figure's title names it with the controller and
+    the order (before, the title was the scenario's name alone)."""
+    import shutil
+    from usmforce.api import simulate
+    from usmforce.experiments.run import run_title
+    copy = tmp_path / "elsewhere"
+    shutil.copytree(ROOT / "ssp" / "native", copy)
+    for system, want in ((str(ROOT / "ssp"), "pythonfmu"), (str(copy), "native")):
+        r = simulate("paper/base", set={"system": system, "variant": "PIDC", "mode": "jacobi"}, stop_time=0.02)
+        assert r.metrics["flavour"] == want
+        assert run_title(r.scenario, r.metrics["flavour"]) == f"base: PIDC, jacobi, {want} FMUs"
 
 
 def test_seeds_give_one_run_per_seed_and_cells_with_mean_and_spread(tmp_path):

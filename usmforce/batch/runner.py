@@ -164,6 +164,7 @@ def _run_unlocked(sweep: Sweep, out: Path, workers, scheduler, echo, plots, metr
     t0 = time.perf_counter()
     echo(f"batch {sweep.name}: {len(sweep.runs)} runs, {skipped} already done, {len(todo)} to run "
          f"(engine {sweep.engine}{systems_note(sweep)}); results in {out}")
+    lost = None
     if todo:
         if sweep.engine == "fmu":
             precheck(sweep)
@@ -180,7 +181,6 @@ def _run_unlocked(sweep: Sweep, out: Path, workers, scheduler, echo, plots, metr
         echo(f"  on {ex.description}")
         tally = Tally(len(todo), echo, already=skipped)
         last_table = 0.0
-        lost = None
         try:
             for rid, res, err in ex.imap(fn, items):
                 err = _store(runs_dir, sweep, by_id[rid], res, err, specs_by_id)

@@ -184,7 +184,8 @@ def run_id(params: dict) -> str:
     """Readable prefix of the axis values + sha256 of their canonical JSON (10 hex digits).
 
     The prefix lists text values (variant, overlay ids, parameter sets) first, then numbers as
-    <last part of the key><value>, each group sorted by key: independent of the axes' order."""
+    <last part of the key>=<value> (k_1=0.03, not k_10.03), each group sorted by key: independent of the axes'
+    order."""
     digest = hashlib.sha256(canonical(params).encode()).hexdigest()[:10]
     texts, numbers = [], []
     for key in sorted(params):
@@ -194,8 +195,8 @@ def run_id(params: dict) -> str:
         elif isinstance(value, str):
             texts.append(value)
         else:
-            numbers.append(f"{key.rsplit('.', 1)[-1]}{value:g}" if isinstance(value, float) else
-                           f"{key.rsplit('.', 1)[-1]}{value}")
+            numbers.append(f"{key.rsplit('.', 1)[-1]}={value:g}" if isinstance(value, float) else
+                           f"{key.rsplit('.', 1)[-1]}={value}")
     prefix = re.sub(r"[^A-Za-z0-9._+=-]+", "-", "_".join(texts + numbers)).strip("-_.")[:60]
     return f"{prefix}-{digest}" if prefix else digest
 

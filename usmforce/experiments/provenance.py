@@ -50,7 +50,18 @@ def _model_cached(key) -> dict:
     md = read_model_description(key[0])
     variables = {v.name: {"causality": v.causality, "type": v.type, "unit": v.unit,
                           "start": v.start} for v in md.modelVariables}
-    return {"model": md.modelName, "guid": md.guid, "version": getattr(md, "version", None), "variables": variables}
+    return {"model": md.modelName, "guid": md.guid, "version": getattr(md, "version", None), "variables": variables,
+            "flavour": flavour_of_tool(md.generationTool or "")}
+
+
+def flavour_of_tool(tool: str) -> str:
+    """The FMU flavour its generationTool names: "native" (usmforce's C build), "pythonfmu", else the tool."""
+    return "native" if tool.startswith("usmforce") else "pythonfmu" if tool.startswith("PythonFMU") else tool or "unknown"
+
+
+def flavour(components_info: dict) -> str:
+    """The flavours of a run's FMUs (components(...)), e.g. "native" or "native + pythonfmu"."""
+    return " + ".join(sorted({c.get("flavour", "unknown") for c in components_info.values()})) or "unknown"
 
 
 def model_info(fmu: Path) -> dict:
@@ -89,7 +100,7 @@ def components(specs) -> dict:
         info = model_info(s.fmu)
         params = parameters(s)
         out[s.name] = {"fmu": Path(s.fmu).name, "sha256": sha256(s.fmu), "model": info["model"],
-                       "guid": info["guid"], "version": info["version"], "parameters": params,
+                       "guid": info["guid"], "version": info["version"], "flavour": info["flavour"], "parameters": params,
                        "units": {n: v["unit"] for n, v in info["variables"].items() if v["unit"]}}
     return out
 

@@ -15,10 +15,10 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from usmforce.errors import EXIT_FAILED, EXIT_USAGE, UsmforceError
+from usmforce.errors import EXIT_FAILED, EXIT_USAGE, MissingDataError, UsmforceError
 from usmforce.runtime.interface import ParameterError
 from usmforce.files import named, replace_folder, write_csv
-from usmforce.experiments import metrics as metrics_mod, verdicts
+from usmforce.experiments import metrics as metrics_mod, provenance, verdicts
 from usmforce.fmi.fmu import FmuError
 from usmforce.cosim.master import SimulationError, simulate
 from usmforce.experiments.scenario import Scenario, ScenarioError, dropout_steps
@@ -155,16 +155,18 @@ def timing_options(sc: Scenario, specs, roles: dict) -> dict:
     return {"delays": delays, "zero_start": sc.zero_start, "zero_inputs": zero}
 
 
-def run_scenario(sc: Scenario, out_dir: Path, progress=None, metrics_only: bool = False) -> Outcome:
+def run_scenario(sc: Scenario, out_dir: Path, progress=None, metrics_only: bool = False,
+                 figure: bool = True) -> Outcome:
     """Run a scenario into out_dir/<name>/ (timeseries.csv, metrics.json, provenance, columns.json, force.png;
-    metrics_only: no time series and no plot, for large batches). A failure raises RunError after writing
+    metrics_only: no time series and no figure, for large batches; figure=False: no force.png, which costs
+    more than a native run's simulation: suites and batches draw their figures once for all runs). A failure raises RunError after writing
     <name>.failed/ (the rows computed so far, error.json); a write the machine refuses (disk full), an OSError
     naming out_dir/<name>."""
     with named(Path(out_dir) / sc.name):
-        return _run_into(sc, Path(out_dir), progress, metrics_only)
+        return _run_into(sc, Path(out_dir), progress, metrics_only, figure and not metrics_only)
 
 
-def _run_into(sc: Scenario, out_dir: Path, progress, metrics_only: bool) -> Outcome:
+def _run_into(sc: Scenario, out_dir: Path, progress, metrics_only: bool, figure: bool) -> Outcome:
     final = out_dir / sc.name
     failed = out_dir / f"{sc.name}.failed"
     tmp = out_dir / f".{sc.name}.partial"
@@ -186,10 +188,11 @@ def _run_into(sc: Scenario, out_dir: Path, progress, metrics_only: bool) -> Outc
         m = run_metrics(sc, result, wall)
         (tmp / "metrics.json").write_text(json.dumps(m, indent=2) + "\n")
         write_provenance(tmp, sc, result)
-        if not metrics_only:
+        if figure:
             from usmforce.reports.plots import contact_zoom, force_plot
             zoom = contact_zoom(m, sc.stop_time) if sc.settle_band is not None else None
-            force_plot(result, tmp / "force.png", title=sc.name, window=sc.metrics_window, zoom=zoom)
+            force_plot(result, tmp / "force.png", title=run_title(sc, m["flavour"]), window=sc.metrics_window,
+                       zoom=zoom)
     except RunError as exc:
         (tmp / "error.json").write_text(json.dumps({"scenario": sc.name, "error": str(exc)}, indent=2) + "\n")
         replace_folder(tmp, failed)
@@ -201,6 +204,40 @@ def _run_into(sc: Scenario, out_dir: Path, progress, metrics_only: bool) -> Outc
     replace_folder(tmp, final)
     shutil.rmtree(failed, ignore_errors=True)
     return Outcome(sc, final, m, wall, result, replaced)
+
+
+def read_run(folder: Path):
+    """(Result, metrics) of a run folder written by run_scenario: the time series with the component roles
+    of its provenance (so that "plant.f" finds a renamed plant's column) and metrics.json."""
+    from usmforce.cosim.master import Result
+    from usmforce.files import read_csv
+    folder = Path(folder)
+    for name in ("timeseries.csv", "metrics.json"):
+        if not (folder / name).is_file():
+            raise MissingDataError(f"{folder}: no {name} (not a run folder, or a run written with --metrics-only)")
+    names, data = read_csv(folder / "timeseries.csv")
+    prov = folder / "provenance.json"
+    roles = json.loads(prov.read_text()).get("roles", {}) if prov.is_file() else {}
+    return Result(names, data, {"roles": roles}), json.loads((folder / "metrics.json").read_text())
+
+
+def plot_run(folder: Path, fmt: str = "png") -> Path:
+    """Draw a run folder's force figure (force.<fmt>) from its files (batches and suites draw none per run)."""
+    from usmforce.reports.plots import contact_zoom, force_plot
+    result, m = read_run(folder)
+    zoom = contact_zoom(m, m["stop_time"]) if m.get("contact") else None
+    title = f"{m.get('scenario', Path(folder).name)}: {Path(str(m.get('variant'))).stem}, {m.get('mode')}, " \
+            f"{m.get('flavour', 'pythonfmu')} FMUs"
+    path = Path(folder) / f"force.{fmt}"
+    force_plot(result, path, title=title, window=m.get("window"), zoom=zoom)
+    return path
+
+
+def run_title(sc: Scenario, flavour: str) -> str:
+    """A run's figure title: its name, controller, master order and FMUs (`flavour`: metrics.json's, from the
+    FMUs that ran), so that two runs that differ only in those do not look alike."""
+    controller = sc.variant if sc.controller_fmu is None else Path(sc.controller_fmu).stem
+    return f"{sc.name}: {controller}, {sc.mode}, {flavour} FMUs"
 
 
 def refused_error(sc: Scenario, exc: Exception) -> RunError:
@@ -221,6 +258,7 @@ def run_metrics(sc: Scenario, result, wall: float) -> dict:
     m["warnings"] = verdicts.input_warnings(m, float(max(abs(result.column("reference.f_ref")))),
                                             params["plant"], params["reference"], sc.step_size)
     m.update({"scenario": sc.name, "variant": sc.variant if sc.controller_fmu is None else str(sc.controller_fmu),
+              "flavour": provenance.flavour(comps),
               "stop_time": sc.stop_time, "step_size": sc.step_size, "mode": sc.mode,
               "command_delay": sc.command_delay, "zero_start": sc.zero_start, "dropout": list(sc.dropout),
               "wall_time_s": wall,
@@ -231,7 +269,6 @@ def run_metrics(sc: Scenario, result, wall: float) -> dict:
 def write_provenance(folder: Path, sc: Scenario, result, engine: str = "fmu") -> None:
     """provenance.json (versions, commit, FMU sha256s, resolved parameters, seeds, master options)
     and columns.json (unit of every CSV column) into a run's folder (usmforce.experiments.provenance)."""
-    from usmforce.experiments import provenance
     doc = provenance.record(sc, result.meta, engine)
     (Path(folder) / "provenance.json").write_text(json.dumps(doc, indent=2, default=str) + "\n")
     units = provenance.column_units(result.names, result.meta)

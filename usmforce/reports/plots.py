@@ -1,4 +1,5 @@
-"""Plots like the paper's figures: force vs reference and the tracking error (Figs. 5-7)."""
+"""Plots like the paper's figures: a run's force vs reference, tracking error and command (Figs. 5-7), and
+the README's Table II picture. A suite's per-part figures: usmforce.reports.suite_figures."""
 from __future__ import annotations
 
 import json
@@ -85,60 +86,6 @@ def contact_zoom(metrics: dict, stop: float):
     return (max(0.0, t_c - 0.05), min(stop, end))
 
 
-def _mode_of(run_id: str, sc) -> str:
-    return getattr(sc, "mode", "gauss-seidel")
-
-
-def suite_overview(suite_dir: Path, runs, path: Path, ncols: int = 4) -> None:
-    """A labelled grid, one panel per run (both master orders of a run in the same panel): the
-    tracking error of the true force f_true - f_ref [mN] over time [s], from each run's CSV."""
-    from usmforce.reports.tables import MODE_SUFFIX
-    from usmforce.files import read_csv
-    if not runs:
-        return
-    panels = {}
-    for run_id, sc in runs:
-        mode = _mode_of(run_id, sc)
-        suffix = MODE_SUFFIX.get(mode, "")
-        base = run_id[:-len(suffix)] if suffix and run_id.endswith(suffix) else run_id
-        panels.setdefault(base, []).append((mode, run_id))
-    n = len(panels)
-    ncols = min(ncols, n)
-    nrows = -(-n // ncols)
-    fig, axes = plt.subplots(nrows, ncols, figsize=(3.6 * ncols, 2.3 * nrows + 0.9), squeeze=False, sharex=True)
-    # Gauss-Seidel on top: Jacobi's larger oscillations (where it has them) must not hide it
-    styles = {"gauss-seidel": dict(color="C0", lw=0.8, zorder=3), "jacobi": dict(color="C1", lw=0.8, alpha=0.8, zorder=2)}
-    labels = {"gauss-seidel": "Gauss-Seidel", "jacobi": "Jacobi"}
-    seen = set()
-    for ax, (base, members) in zip(axes.flat, panels.items()):
-        lim = 1.0
-        for mode, run_id in members:
-            names, data = read_csv(Path(suite_dir) / run_id / "timeseries.csv")
-            t = data[:, 0]
-            e = (data[:, names.index("plant.f_true")] - data[:, names.index("reference.f_ref")]) * 1e3
-            ax.plot(t, e, label=labels.get(mode, mode) if mode not in seen else None, **styles.get(mode, {}))
-            seen.add(mode)
-            lim = max(lim, float(np.percentile(np.abs(e[len(e) // 5:]), 99.5)) * 1.3)
-        ax.set_ylim(-lim, lim)
-        ax.set_title(base, fontsize=8)
-        ax.grid(alpha=0.3)
-        ax.tick_params(labelsize=7)
-    for ax in axes.flat[n:]:
-        ax.set_visible(False)
-    for r in range(nrows):
-        axes[r, 0].set_ylabel("f_true - f_ref [mN]", fontsize=8)
-    for c in range(ncols):
-        bottom = max(r for r in range(nrows) if r * ncols + c < n)
-        axes[bottom, c].set_xlabel("time [s]", fontsize=8)
-        axes[bottom, c].tick_params(labelbottom=True)
-    fig.suptitle(f"{Path(suite_dir).name}: tracking error of the true contact force per run "
-                 "(y range: the run after its first 20 %)", fontsize=10)
-    fig.legend(loc="upper right", fontsize=8, ncol=2, frameon=False)
-    fig.tight_layout(rect=(0, 0, 1, 0.97))
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-
-
 def table2_figure(suite_dir: Path, path: Path, frequency: str = "0.5Hz", t0: float = 6.0, t1: float = 10.0) -> Path:
     """The README's picture: every controller's Table II run (Gauss-Seidel) at one frequency: the
     true forces beside the reference (legend outside the data), then one error panel per controller."""
@@ -201,29 +148,3 @@ def table2_figure(suite_dir: Path, path: Path, frequency: str = "0.5Hz", t0: flo
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return Path(path)
-
-
-def main(argv=None) -> int:
-    """python -m usmforce.reports.plots SUITE_DIR OUT.png: the README's Table II figure from a suite's results."""
-    import argparse
-    import sys
-    parser = argparse.ArgumentParser(prog="python -m usmforce.reports.plots", description=(
-        "Draw the README's Table II figure (forces of every controller at one frequency, one error panel per "
-        "controller) from the results folder of `usmforce suite table2` or `usmforce suite paper`."),
-        epilog="example:\n  python -m usmforce.reports.plots results/paper results/paper/table2_0.5Hz.png",
-        formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("suite_dir", help="results folder of the suite, e.g. results/paper")
-    parser.add_argument("out", help="image file to write (.png, .svg or .pdf)")
-    parser.add_argument("--frequency", default="0.5Hz", help="which runs: table2_<controller>_<FREQUENCY> "
-                                                             "(default 0.5Hz)")
-    args = parser.parse_args(argv)
-    try:
-        print(f"wrote {table2_figure(Path(args.suite_dir), Path(args.out), args.frequency)}")
-    except MissingDataError as exc:
-        print(f"python -m usmforce.reports.plots: error: {exc}", file=sys.stderr)
-        return 2
-    return 0
-
-
-if __name__ == "__main__":  # python -m usmforce.reports.plots RESULTS_SUITE_DIR OUT.png
-    raise SystemExit(main())

@@ -7,7 +7,8 @@ suffixed `_seed<n>`), and the tables then give each cell as the mean and the sta
 the seeds. A run with `variant = "*"` stands for one run per registered
 controller (`{variant}` in its id and row is replaced), so a controller added to controller_fmu/
 joins every such suite. `run_suite` writes every run (as `usmforce.experiments.run.run_scenario`
-does), then `table.md` (the project's numbers beside the paper's), `summary.json` and `overview.png`.
+does), then `table.md` (the project's numbers beside the paper's), `summary.json` and one figure per
+part (`table2.png`, `fig7.png`, ...; usmforce.reports.suite_figures).
 """
 from __future__ import annotations
 
@@ -19,7 +20,7 @@ from pathlib import Path
 from usmforce import paths
 from usmforce.experiments import paper
 from usmforce.studies import observations
-from usmforce.experiments.run import RunError, run_scenario
+from usmforce.experiments.run import RunError, read_run, run_scenario
 from usmforce.experiments.verdicts import note
 from usmforce.experiments.scenario import ScenarioError, absolutize, base_path, from_dict, load_raw, load_toml, merge, resolve, to_table, with_flavour
 from usmforce.files import atomic_write_text, write_folder
@@ -98,7 +99,7 @@ def load_suite(name_or_path: str, flavour: str | None = None) -> list:
 
 def run_suite(name_or_path: str, out_dir: Path | None = None, echo=print, workers: int | None = None,
               show=None, flavour: str | None = None) -> Path:
-    """Run a suite into out_dir/<suite name>/: every run, then table.md, summary.json, overview.png.
+    """Run a suite into out_dir/<suite name>/: every run, then table.md, summary.json and its figures.
 
     echo gets one line per finished run (a usmforce.progress.Reporter also draws the progress of the
     run in hand on a terminal); show gets the tables (default: echo). workers: run the runs in that
@@ -126,7 +127,8 @@ def run_suite(name_or_path: str, out_dir: Path | None = None, echo=print, worker
         draw = getattr(echo, "callback", None)
         for i, (_, _, run_id, _, sc) in enumerate(flat):
             try:
-                o = run_scenario(sc, suite_dir, progress=draw(f"[{i + 1}/{total}] {run_id}") if draw else None)
+                o = run_scenario(sc, suite_dir, progress=draw(f"[{i + 1}/{total}] {run_id}") if draw else None,
+                                 figure=False)   # the suite's figures are drawn once, for all runs
                 results[i] = (o.metrics, None)
                 report(i, o.metrics, o.wall, None)
             except RunError as exc:
@@ -145,9 +147,8 @@ def run_suite(name_or_path: str, out_dir: Path | None = None, echo=print, worker
     summary = [{"suite": t, "paper_table": tb, "id": i, "row": r, "metrics": m, "error": e}
                for t, tb, i, r, _, m, e in rows]
     atomic_write_text(suite_dir / "summary.json", json.dumps(summary, indent=2) + "\n")
-    from usmforce.reports.plots import suite_overview
-    suite_overview(suite_dir, first_seed_runs([(i, sc) for _, _, i, _, sc, m, _ in rows if m is not None]),
-                   suite_dir / "overview.png")
+    for path in write_figures(suite_dir, rows):
+        echo(f"  figure {path}")
     show(md)
     echo(f"{total - failed} of {total} runs done, {failed} failed; results in {suite_dir}")
     if failed:
@@ -186,6 +187,86 @@ def _suite_parallel(flat, suite_dir: Path, workers: int, results: dict, report, 
                 report(i, None, 0.0, err)
     finally:
         ex.close()
+
+
+# -- suite figures: one per part, laid out as its table ------------------------------------------------
+def figure_parts(suite_dir: Path, rows) -> list:
+    """The figures of a suite's rows ((title, paper table, id, row, Scenario, metrics|None, error|None)) as
+    usmforce.reports.suite_figures Parts: one per part, its rows and columns as in the part's table, each
+    cell the first noise seed's run in every master order (failed runs are left out)."""
+    from usmforce.reports.suite_figures import Panel, Part
+    by_title = {}
+    for title, table, run_id, row, sc, m, err in rows:
+        by_title.setdefault(title, (table, []))[1].append((run_id, row, sc, m, err))
+    parts, names = [], set()
+    for title, (table, runs) in by_title.items():
+        labels, modes, freqs, _ = _layout(runs)
+        order = list({"table1": paper.TABLE1, "table2": paper.TABLE2}.get(table or "", {}))
+        labels.sort(key=lambda lab: order.index(lab) if lab in order else len(order))
+        variant_rows = _by_variant(runs)
+        panels, flavours = {}, set()
+        first = first_seed_runs([(run_id, row, m, sc) for run_id, row, sc, m, err in runs])
+        for run_id, row, m, sc in first:
+            if m is None:
+                continue
+            label = row or (sc.variant if variant_rows else _base_id(run_id, sc.mode))
+            f = sc.overrides.get("reference", {}).get("frequency")
+            key = (label, "" if f is None or len(freqs) == 1 else f"{_hz(f)} Hz")
+            panels.setdefault(key, Panel({})).runs[sc.mode] = read_run(suite_dir / run_id)
+            flavours.add(m.get("flavour", "(not recorded)"))
+        sc0 = runs[0][2]
+        name = table or _base_id(runs[0][0], sc0.mode).split("_")[0]
+        while name in names:
+            name += "_"
+        names.add(name)
+        n_seeds = len({_SEED_SUFFIX.search(r[0]).group(0) for r in runs if _SEED_SUFFIX.search(r[0])})
+        seed = sc0.overrides.get("plant", {}).get("seed")
+        note = (f"noise seed {seed:g}, the first of {n_seeds} (the tables give mean and spread)" if n_seeds > 1 else
+                f"noise seed {seed:g}" if seed is not None else "the plant's noise seed")
+        kind = "contact" if sc0.settle_band is not None else "tracking"
+        cols = [""] if len(freqs) == 1 else ["" if f is None else f"{_hz(f)} Hz" for f in freqs]
+        parts.append(Part(title, name, kind, labels, cols, panels,
+                          f"{note}; {', '.join(sorted(flavours))} FMUs",
+                          {"window": tuple(sc0.metrics_window), "band": sc0.settle_band}))
+    return parts
+
+
+def write_figures(suite_dir: Path, rows, fmt: str = "png") -> list:
+    """Every part's figure (figure_parts) and, for a suite with Table II runs at 0.5 Hz, the README's
+    picture table2_0.5Hz; returns the paths written."""
+    from usmforce.errors import MissingDataError
+    from usmforce.reports.plots import table2_figure
+    from usmforce.reports.suite_figures import draw
+    written = [draw(part, suite_dir, fmt) for part in figure_parts(suite_dir, rows) if part.panels]
+    if any(table == "table2" for _, table, *_ in rows):
+        try:
+            written.append(table2_figure(suite_dir, suite_dir / f"table2_0.5Hz.{fmt}"))
+        except MissingDataError:   # the suite's Table II has no 0.5 Hz run
+            pass
+    return written
+
+
+def plot_suite(suite_dir: Path, fmt: str = "png", suite: str | None = None) -> list:
+    """Draw a suite's figures again from its results folder (`usmforce plot`), e.g. as SVG or PDF: the runs
+    as the suite file names them (`suite`, default: the folder's name, as run_suite names the folder), each
+    run's metrics.json; runs not in the folder are left out."""
+    from usmforce.errors import MissingDataError
+    suite_dir = Path(suite_dir)
+    name = suite or suite_dir.name
+    try:
+        parts = load_suite(name)
+    except ScenarioError as exc:
+        raise MissingDataError(f"{suite_dir}: its suite {name!r} cannot be read ({exc}); name the suite file "
+                               f"with --suite") from None
+    rows = []
+    for title, table, runs in parts:
+        for run_id, row, sc in runs:
+            metrics = suite_dir / run_id / "metrics.json"
+            m = json.loads(metrics.read_text()) if metrics.is_file() else None
+            rows.append((title, table, run_id, row, sc, m, None if m else "not in the folder"))
+    if not any(r[5] for r in rows):
+        raise MissingDataError(f"{suite_dir}: no run of suite {name!r} in it; run `usmforce suite {name}` first")
+    return write_figures(suite_dir, rows, fmt)
 
 
 # -- suite tables: mN, three significant figures, controllers x frequencies, the paper beside -------

@@ -169,6 +169,18 @@ def batch_timings() -> dict:
     return out
 
 
+def suite_timings() -> dict:
+    """`usmforce suite paper --flavour native --workers 2` with every file written (time series, metrics,
+    provenance, tables, the figures), whole command in a child process, beside the simulation alone: the
+    sum of the runs' simulate() wall times (metrics.json) over the two workers."""
+    with tempfile.TemporaryDirectory(prefix="usmforce_bench_") as tmp:
+        code = ("from usmforce.studies.suite import run_suite;"
+                f"run_suite('paper', {tmp!r}, echo=lambda *a: None, workers=2, flavour='native')")
+        wall, _ = _child(code)
+        walls = [json.loads(m.read_text())["wall_time_s"] for m in Path(tmp, "paper").glob("*/metrics.json")]
+    return {"runs": len(walls), "wall_s": wall, "simulation_s": sum(walls) / 2, "per_run_s": wall / len(walls)}
+
+
 def growth(repeat: int) -> dict:
     from usmforce.cosim.master import simulate
     sc = load(scenario_path())
@@ -214,6 +226,8 @@ def run(repeat: int = 3, out: Path | None = None, echo=print, batch_runs: int | 
     data["memory"] = memory()
     echo("batch ...")
     data["batch"] = batch_timings()
+    echo("suite paper (native, 2 workers) ...")
+    data["suite"] = suite_timings()
     data["memory"]["batch_peak_rss_mib"] = data["batch"]["workers_2_peak_rss_mib"]
     if batch_runs:
         echo(f"batch of {batch_runs} native runs on 2 workers ...")
@@ -257,6 +271,9 @@ def render(d: dict) -> str:
          f"{b['workers_1_runs_per_s']:.2f} runs/s (whole command, process start included)"),
         (f"batch, {BATCH_RUNS} runs of 5 s, 2 workers", f"{b['workers_2_s']:.2f} s",
          f"{b['workers_2_runs_per_s']:.2f} runs/s, scaling {b['scaling_2_over_1']:.2f}x (goal >= 1.8)"),
+        (f"`usmforce suite paper`, {d['suite']['runs']} runs of 6-10 s, native, 2 workers, every file",
+         f"{d['suite']['wall_s']:.1f} s", f"simulation alone {d['suite']['simulation_s']:.1f} s (the runs' simulate() "
+         f"time / 2 workers); {1e3 * d['suite']['per_run_s']:.0f} ms per run in all"),
         ("peak memory, single run (process)", f"{mem['single_run_peak_rss_mib']:.0f} MiB", ""),
         ("peak memory, batch with 2 workers", f"{mem['batch_peak_rss_mib']:.0f} MiB", "largest process"),
         ("growth 5 s -> 10 s", f"time x{gr['wall_ratio_10_over_5']:.2f}",

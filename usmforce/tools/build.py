@@ -98,7 +98,7 @@ def fix_teardown(elf: bytes, label: str) -> bytes:
 # - entries in name order (modelDescription.xml first), each with the zip timestamp ZIP_DATE,
 #   permissions 0644 and the entry's own compression;
 # - modelDescription.xml: generationDateAndTime = build_time() (SOURCE_DATE_EPOCH if set, else the
-#   time of the git commit HEAD, else ZIP_DATE), version = the usmforce version, and
+#   time of the git commit HEAD, else the newest mtime of the shipped sources), version = the usmforce version, and
 #   guid = the UUID made of the first 16 bytes of the sha256 of the archive's content with the
 #   GUID left empty (every entry's name and bytes, in order; see fmu_guid).
 _GUID = re.compile(rb'guid="[^"]*"')

@@ -15,7 +15,9 @@ ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 
 def build_time() -> str:
     """The generationDateAndTime of every FMU of a build (FMI 2.0 form YYYY-MM-DDThh:mm:ssZ):
-    SOURCE_DATE_EPOCH if set, else the time of the checkout's git commit HEAD, else ZIP_DATE."""
+    SOURCE_DATE_EPOCH if set, else the time of the checkout's git commit HEAD, else (an installed wheel)
+    the newest modification time of the FMU-side sources the build ships (the release's files, not the
+    zip format's 1980-01-01 that `fmpy info` would show)."""
     epoch = os.environ.get("SOURCE_DATE_EPOCH")
     if epoch is None and paths.CHECKOUT is not None:
         try:
@@ -25,7 +27,7 @@ def build_time() -> str:
         except (OSError, subprocess.SubprocessError):
             epoch = None
     if epoch is None:
-        return "%04d-%02d-%02dT%02d:%02d:%02dZ" % ZIP_DATE
+        epoch = max(int(f.stat().st_mtime) for package in paths.FMU_PACKAGES for f in paths.fmu_sources(package))
     t = datetime.datetime.fromtimestamp(int(epoch), datetime.timezone.utc)
     return t.strftime("%Y-%m-%dT%H:%M:%SZ")
 
