@@ -3,31 +3,8 @@
 A scenario names the system and the controller, parameter sets and overrides, the reference, the
 run length and the metrics window. `base = "other.toml"` inherits another scenario (tables are
 merged key by key, the file's own values win). Every problem raises `ScenarioError` naming the
-file and the key. Keys:
-
-| key              | type                          | default                                  |
-|------------------|-------------------------------|------------------------------------------|
-| name             | string                        | the file name without .toml              |
-| description      | string                        | ""                                       |
-| base             | string: path of a scenario    | none                                     |
-| system           | string: .ssp or SSD folder    | ./ssp (./ssp/native with flavour native) |
-| flavour          | "python" or "native": the FMUs of ./ssp or ./ssp/native (set system or flavour) | "python" |
-| variant          | string: controller variant    | "BCITSMC"                                |
-| controller_fmu   | string: path of a controller FMU (replaces the variant's FMU)           |
-| parameter_sets   | table: component -> list of .ssv names/paths, applied after the SSD's   |
-| reference        | table: ForceReference parameters (shape may be "scurve", "step", ...)   |
-| plant            | table: USMPlant parameter overrides                                     |
-| controller       | table: controller parameter overrides                                   |
-| roles            | table: role (plant, controller, reference) -> SSD component name; default: the one component with the role's interface (usmforce.ssp.ROLES) |
-| stop_time        | number > 0 [s]                | 10.0                                     |
-| step_size        | number > 0 [s], divides stop  | 0.001                                    |
-| mode             | "gauss-seidel" or "jacobi"    | "gauss-seidel"                           |
-| command_delay    | whole number >= 0 [samples]: extra delay on u (FIFO) | 0                 |
-| zero_start       | true/false: inputs read 0 at the first exchange (see master) | false     |
-| dropout          | list of times [s] on the step grid: the controller reads x = f = 0 there | [] |
-| metrics_window   | [t0, t1] [s], 0 <= t0 < t1 <= stop_time | [2.0, stop_time]               |
-| settle_band      | number > 0 [N]: also report contact overshoot and settling time         |
-| record           | list of "component.output"    | every connector output                   |
+file and the key. The keys, their types and defaults: KEY_DOCS below (docs/scenarios.md is written
+from it by `python -m usmforce.tools.docs`).
 """
 from __future__ import annotations
 
@@ -76,8 +53,40 @@ class Scenario:
 
 FLAVOURS = ("python", "native")   # the pythonfmu FMUs (./ssp) or the native C ones (./ssp/native), bit-identical
 
-KEYS = {"name", "description", "base", "system", "flavour", "variant", "controller_fmu", "parameter_sets",
-         "stop_time", "step_size", "mode", "command_delay", "zero_start", "dropout", "metrics_window", "settle_band", "record", "roles", *COMPONENT_TABLES}
+#: every key of a scenario file: (what it holds, its default); the one list (docs/scenarios.md is generated from it)
+KEY_DOCS = {
+    "name": ("string: the run's name, its folder under the results folder", "the file name without .toml"),
+    "description": ("string", '""'),
+    "base": ("string: path of a scenario this one inherits (tables merged key by key, this file's values win)",
+             "none"),
+    "system": ("string: an .ssp archive or SSD folder", "./ssp (./ssp/native with flavour native)"),
+    "flavour": ('"python" or "native": the FMUs of ./ssp (pythonfmu) or ./ssp/native (C); set system or flavour, '
+                'not both. The command line\'s --flavour auto (its default) takes native when built', '"python"'),
+    "variant": ("string: the controller variant, named after the controller FMU's file in the system (a component "
+                "with the controller interface: inputs x, f, f_ref, output u), e.g. PIDC for PIDC.fmu, whatever the "
+                "SSD file or the component is called", '"BCITSMC"'),
+    "controller_fmu": ("string: path of a controller FMU that replaces the variant's controller", "none"),
+    "parameter_sets": ("table: component -> list of .ssv names (in the system's resources/) or paths, applied "
+                       "after the SSD's own", "none"),
+    "reference": ("table: ForceReference parameters (docs/parameters.md); shape also by name: \"scurve\", "
+                  "\"step\", \"ramp\", \"constant\", ...", "the FMU's defaults"),
+    "plant": ("table: USMPlant parameter overrides (docs/parameters.md)", "none"),
+    "controller": ("table: controller parameter overrides (docs/parameters.md)", "none"),
+    "roles": ("table: role (plant, controller, reference) -> SSD component name", "the one component with the "
+              "role's interface (usmforce.ssp.ROLES)"),
+    "stop_time": ("number > 0 [s]", "10.0"),
+    "step_size": ("number > 0 [s] that divides stop_time: the communication step", "0.001"),
+    "mode": ('"gauss-seidel" or "jacobi": the master order', '"gauss-seidel"'),
+    "command_delay": ("whole number >= 0 [samples]: an extra delay of u (a FIFO in the master)", "0"),
+    "zero_start": ("true/false: inputs read 0 at the first exchange", "false"),
+    "dropout": ("list of times [s] on the step grid: the controller reads x = f = 0 there (a bad sample)", "[]"),
+    "metrics_window": ("[t0, t1] [s], 0 <= t0 < t1 <= stop_time: the window of the error statistics",
+                       "[min(2, stop_time/2), stop_time]"),
+    "settle_band": ("number > 0 [N]: also report contact overshoot and settling time into this band", "none"),
+    "record": ('list of "component.output": the columns recorded (those the metrics need always are)',
+               "every connector output"),
+}
+KEYS = set(KEY_DOCS)
 
 
 def system_of(flavour: str) -> Path:
