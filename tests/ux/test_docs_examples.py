@@ -17,3 +17,20 @@ def test_the_batch_page_sweep_example_is_a_valid_sweep(tmp_path):
     assert len(sweep.runs) == 4 * 3 * 7 * 5 * 5 * 2 * 2
     assert all(type(r.params["plant.seed"]) is int for r in sweep.runs)
     precheck(sweep)
+
+
+def test_the_numbers_marked_in_the_docs_are_what_the_master_computes_now():
+    """docs/other-tools.md quotes BCITSMC's Table II error (0.5 Hz, 10 s, measured force over 2-10 s) in three
+    master settings; each quoted value, marked `<!-- docs-number: KEY -->`, must be the value the master gives
+    today to the printed digits (before, the page kept numbers of an earlier plant: 1.22 / 1.16 mN)."""
+    import re
+    import usmforce
+    text = (ROOT / "docs" / "other-tools.md").read_text()
+    quoted = dict(re.findall(r"<!-- docs-number: ([\w-]+) -->([0-9.]+) mN", text))
+    settings = {"gauss-seidel": ("gauss-seidel", False), "jacobi": ("jacobi", False),
+                "jacobi_zero_start": ("jacobi", True)}
+    assert set(quoted) == set(settings), quoted
+    for key, (mode, zero) in settings.items():
+        r = usmforce.simulate("paper/base", set={"zero_start": zero}, mode=mode, flavour="native")
+        digits = len(quoted[key].split(".")[1])
+        assert f"{r.metrics['measured']['e_rms'] * 1e3:.{digits}f}" == quoted[key], (key, r.metrics["measured"])
