@@ -111,3 +111,23 @@ def fmi_host_loop_args(dirs, instances=None) -> list[str]:
         elif i == 1:
             args += ["--input", f"{vr['u']}<0.u"]
     return args
+
+
+def paper_suite_ssp_host_runs() -> list:
+    """(run id, scenario, arguments) of tests/native/ssp_host.c for every run of the paper suite
+    (Tables I-III, Fig. 7; both orders) on the native flavour, for its first noise seed: the
+    scenario's variant, order, stop time, step and parameter values (its .ssv overlays and
+    overrides as --set); the SSP folder (scenario.system) is the caller's to add. Scenarios are
+    looked up from the current folder: run it in ROOT (its ./ssp/native is the checkout's build)."""
+    from usmforce.experiments.run import parameter_overrides
+    from usmforce.ssp.read import SspFolder
+    from usmforce.studies.suite import first_seed_runs, load_suite
+    out = []
+    for _, _, runs in load_suite("paper", flavour="native"):
+        for run_id, _, sc in first_seed_runs(runs):
+            with SspFolder(sc.system) as folder:
+                sets = [arg for comp, values in parameter_overrides(sc, folder).items()
+                        for name, value in values.items() for arg in ("--set", f"{comp}.{name}={value!r}")]
+            out.append((run_id, sc, ["--variant", sc.variant, *(["--jacobi"] if sc.mode == "jacobi" else []),
+                                     "--stop", repr(sc.stop_time), "--step", repr(sc.step_size), *sets]))
+    return out

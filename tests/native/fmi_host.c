@@ -38,6 +38,8 @@
  * Exit status: 0 ok; 2 usage error; 3 load error (dlopen/dlsym); 4 an FMI call failed.
  * Every error is one line on stderr naming the call; the FMU's log messages go to stderr too.
  */
+#include "host_platform.h"   /* first: dlopen/dlsym: POSIX, or LoadLibraryExA/GetProcAddress on Windows */
+
 #include <errno.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -45,7 +47,6 @@
 #include <string.h>
 
 #include "fmi2_host.h"       /* the FMI 2.0 types, shared with ssp_host.c */
-#include "host_platform.h"   /* dlopen/dlsym: POSIX, or LoadLibraryExA/GetProcAddress on Windows */
 
 static const char *STATUS[] = {"OK", "Warning", "Discard", "Error", "Fatal", "Pending"};
 

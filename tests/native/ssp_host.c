@@ -1,8 +1,10 @@
 /*
  * ssp_host: a native FMI 2.0 co-simulation host that runs a whole system FROM ITS SSP, with no
- * Python anywhere in its process (C99, libc + libdl + libm; the FMUs are unzipped by an `unzip`
- * child process). Used by tests/native/test_ssp_host.py on the native flavour (ssp/native/),
- * compared with the project's master (usmforce.cosim.master) bit for bit.
+ * Python anywhere in its process (C99, libc + libdl + libm + zlib: the archives are read here, their
+ * entries inflated by zlib). Used by tests/native/test_ssp_host.py on the native flavour
+ * (ssp/native/), compared with the project's master (usmforce.cosim.master) bit for bit. The same
+ * source builds for Windows (host_platform.h: the loader, folders, the platform's binaries/win64
+ * DLLs); tests/native/test_win64.py runs it under Wine on the whole paper suite.
  *
  * Usage:
  *   ssp_host [options] SSP          SSP: an SSP folder (its SystemStructure.ssd or a variant
@@ -30,7 +32,8 @@
  *   - reads every bound .ssv (Real and Integer values; a later binding overrides an earlier one),
  *     then applies --set; every name must be a variable of the FMU (--set: a parameter);
  *   - per component: unzips the FMU, reads its modelDescription.xml (GUID, model identifier,
- *     value references by name, output dependencies), dlopen()s binaries/linux64/<id>.so,
+ *     value references by name, output dependencies), dlopen()s binaries/linux64/<id>.so (win64:
+ *     binaries/win64/<id>.dll),
  *     fmi2Instantiate (instance name = component name, loggingOn), sets the parameters (Integer
  *     variables with fmi2SetInteger), then every instance fmi2SetupExperiment(start, stop defined),
  *     fmi2EnterInitializationMode, fmi2ExitInitializationMode, fmi2GetReal of its outputs;
@@ -48,14 +51,15 @@
  * Exit status: 0 ok; 2 usage error; 3 the SSP, an SSD, an .ssv or an FMU is missing, unreadable
  * or not supported; 4 an FMI call failed. Every error is one line on stderr, "ssp_host: ...".
  *
- * Build: gcc -std=c99 -O2 -ffp-contract=off -Wall -Wextra -o ssp_host ssp_host.c -ldl -lm
- * (-ffp-contract=off: t_k = start + k h must not become a fused multiply-add.)
+ * Build: gcc -std=c99 -O2 -ffp-contract=off -Wall -Wextra -o ssp_host ssp_host.c -ldl -lm -lz
+ *        x86_64-w64-mingw32-gcc -std=c99 -O2 -ffp-contract=off -Wall -Wextra -o ssp_host.exe ssp_host.c -l:libz.a
+ * (-ffp-contract=off: t_k = start + k h must not become a fused multiply-add; zlib: Debian's
+ * zlib1g-dev, libz-mingw-w64-dev, linked statically into the .exe so that it needs no zlib1.dll.)
  */
-#define _XOPEN_SOURCE 700
+#include "host_platform.h"   /* first: dlopen/dlsym, folders, the platform's FMU binaries */
+
 #include <dirent.h>
-#include <dlfcn.h>
 #include <errno.h>
-#include <ftw.h>
 #include <limits.h>
 #include <math.h>
 #include <stdarg.h>
@@ -65,8 +69,7 @@
 #include <strings.h>
 #include <sys/stat.h>
 #include <sys/types.h>
-#include <sys/wait.h>
-#include <unistd.h>
+#include <zlib.h>
 
 #include "fmi2_host.h"   /* the FMI 2.0 types, shared with fmi_host.c */
 
@@ -804,10 +807,23 @@ static void read_ssd(const char *ssd) {
 }
 
 /* ---- temporary folder, unzip, clean-up -------------------------------------------------------- */
-static int rm_entry(const char *path, const struct stat *st, int flag, struct FTW *ftw) {
-    (void)st; (void)flag; (void)ftw;
-    remove(path);
-    return 0;
+/* Remove `path` and, for a folder, everything in it (what this host wrote: files and folders). */
+static void remove_tree(const char *path) {
+    struct stat st;
+    if (stat(path, &st)) return;
+    if (S_ISDIR(st.st_mode)) {
+        DIR *d = opendir(path);
+        for (struct dirent *e; d && (e = readdir(d));) {
+            if (!strcmp(e->d_name, ".") || !strcmp(e->d_name, "..")) continue;
+            char *sub = xprintf("%s/%s", path, e->d_name);
+            remove_tree(sub);
+            free(sub);
+        }
+        if (d) closedir(d);
+        host_rmdir(path);
+    } else {
+        remove(path);
+    }
 }
 
 static void cleanup(void) {
@@ -816,42 +832,111 @@ static void cleanup(void) {
         if (u->state == 1 && u->Terminate) u->Terminate(u->c);
         if ((u->state == 1 || u->state == 2) && u->FreeInstance) u->FreeInstance(u->c);
         u->state = 0;                       /* after fmi2Fatal: no call at all (FMI 2.0) */
+        if (u->lib) dlclose(u->lib);        /* before its file is removed (Windows keeps a loaded DLL's file) */
+        u->lib = NULL;
     }
     if (tmp_root) {
-        nftw(tmp_root, rm_entry, 16, FTW_DEPTH | FTW_PHYS);
+        remove_tree(tmp_root);
         tmp_root = NULL;
     }
 }
 
+static unsigned rd16(const unsigned char *p) { return (unsigned)p[0] | (unsigned)p[1] << 8; }
+static unsigned long rd32(const unsigned char *p) { return rd16(p) | (unsigned long)rd16(p + 2) << 16; }
+
+/* An entry's name is written below the destination only: relative, '/'-separated, no "..". */
+static int safe_name(const char *name) {
+    if (!name[0] || name[0] == '/' || strchr(name, '\\') || strchr(name, ':')) return 0;
+    for (const char *p = name; *p;) {
+        size_t n = strcspn(p, "/");
+        if (n == 2 && p[0] == '.' && p[1] == '.') return 0;
+        p += n + (p[n] == '/');
+    }
+    return 1;
+}
+
+/* Every entry of the zip archive (APPNOTE.TXT: the end of central directory record, the central
+   directory, each entry's local header; stored or deflated, CRC-32 checked) into `dest`. An error
+   names the archive and what is wrong; ZIP64, encryption and other methods are not supported. */
 static void unzip_to(const char *archive, const char *dest, const char *what) {
-    char head[4] = {0};
     FILE *fp = fopen(archive, "rb");
     if (!fp) die(EXIT_INPUT, "%s: cannot open %s: %s", archive, what, strerror(errno));
-    size_t got = fread(head, 1, 4, fp);
-    fclose(fp);
-    if (got != 4 || memcmp(head, "PK\x03\x04", 4)) die(EXIT_INPUT, "%s: not a zip archive, so not an %s", archive, what);
-    if (mkdir(dest, 0700) && errno != EEXIST) die(EXIT_INPUT, "%s: cannot create: %s", dest, strerror(errno));
-    fflush(NULL);
-    pid_t pid = fork();
-    if (pid < 0) die(EXIT_INPUT, "fork failed: %s", strerror(errno));
-    if (pid == 0) {
-        FILE *null = freopen("/dev/null", "w", stdout);
-        (void)null;
-        null = freopen("/dev/null", "w", stderr);
-        (void)null;
-        /* -qq quiet, -o overwrite, -d folder; unzip skips "../" and makes absolute names relative */
-        char *argv[] = {"unzip", "-qq", "-o", (char *)archive, "-d", (char *)dest, NULL};
-        execvp("unzip", argv);              /* no PATH (an empty environment): glibc tries /bin:/usr/bin */
-        _exit(127);
+    unsigned char *data = NULL;
+    size_t size = 0, got;
+    unsigned char chunk[65536];
+    while ((got = fread(chunk, 1, sizeof chunk, fp)) > 0) {
+        data = xrealloc(data, size + got);
+        memcpy(data + size, chunk, got);
+        size += got;
     }
-    int status;
-    while (waitpid(pid, &status, 0) < 0)
-        if (errno != EINTR) die(EXIT_INPUT, "waitpid failed: %s", strerror(errno));
-    if (WIFEXITED(status) && WEXITSTATUS(status) == 127)
-        die(EXIT_INPUT, "cannot run unzip (it extracts the %s %s): install unzip", what, archive);
-    if (!WIFEXITED(status) || WEXITSTATUS(status) > 1)   /* 1: warnings only */
-        die(EXIT_INPUT, "%s: unzip failed (exit status %d): a broken %s", archive,
-            WIFEXITED(status) ? WEXITSTATUS(status) : -1, what);
+    int read_error = ferror(fp);
+    fclose(fp);
+    if (read_error) die(EXIT_INPUT, "%s: cannot read %s", archive, what);
+    if (size < 4 || memcmp(data, "PK\x03\x04", 4)) die(EXIT_INPUT, "%s: not a zip archive, so not an %s", archive, what);
+#define BROKEN(why) die(EXIT_INPUT, "%s: a broken %s: %s", archive, what, why)
+    size_t eocd = size >= 22 ? size - 22 : 0;   /* the record, searched backwards over its comment */
+    while (eocd > 0 && memcmp(data + eocd, "PK\x05\x06", 4) && size - eocd < 22 + 65535) eocd--;
+    if (size < 22 || memcmp(data + eocd, "PK\x05\x06", 4)) BROKEN("no end of central directory record");
+    unsigned n_entries = rd16(data + eocd + 10);
+    unsigned long cd_size = rd32(data + eocd + 12), cd_off = rd32(data + eocd + 16);
+    if (n_entries == 0xFFFF || cd_off == 0xFFFFFFFFul) BROKEN("a ZIP64 archive (not supported)");
+    if (cd_off > eocd || cd_size > eocd - cd_off) BROKEN("the central directory lies outside the file");
+    if (host_mkdir(dest) && errno != EEXIST) die(EXIT_INPUT, "%s: cannot create: %s", dest, strerror(errno));
+    const unsigned char *p = data + cd_off, *cd_end = data + cd_off + cd_size;
+    for (unsigned i = 0; i < n_entries; i++) {
+        if (cd_end - p < 46 || memcmp(p, "PK\x01\x02", 4)) BROKEN("a bad central directory entry");
+        unsigned flags = rd16(p + 8), method = rd16(p + 10), nlen = rd16(p + 28);
+        unsigned long crc = rd32(p + 16), csize = rd32(p + 20), usize = rd32(p + 24), lho = rd32(p + 42);
+        size_t skip = 46 + (size_t)nlen + rd16(p + 30) + rd16(p + 32);
+        if ((size_t)(cd_end - p) < skip) BROKEN("a bad central directory entry");
+        char *name = xmalloc(nlen + 1);
+        memcpy(name, p + 46, nlen);
+        name[nlen] = '\0';
+        p += skip;
+        if (strlen(name) != nlen || !safe_name(name)) BROKEN(xprintf("an entry named '%s' outside the folder", name));
+        if (flags & 1) BROKEN(xprintf("%s is encrypted (not supported)", name));
+        if (lho > cd_off || cd_off - lho < 30 || memcmp(data + lho, "PK\x03\x04", 4))
+            BROKEN(xprintf("%s: no local header", name));
+        size_t at = lho + 30 + (size_t)rd16(data + lho + 26) + rd16(data + lho + 28);
+        if (at > cd_off || csize > cd_off - at) BROKEN(xprintf("%s: its data lie outside the file", name));
+        for (char *q = name; (q = strchr(q, '/')); q++) {   /* the folders of the entry */
+            *q = '\0';
+            char *sub = xprintf("%s/%s", dest, name);
+            if (host_mkdir(sub) && errno != EEXIST) die(EXIT_INPUT, "%s: cannot create: %s", sub, strerror(errno));
+            free(sub);
+            *q = '/';
+        }
+        if (name[nlen - 1] == '/') { free(name); continue; }
+        unsigned char *out = xmalloc(usize);
+        if (method == 0) {
+            if (csize != usize) BROKEN(xprintf("%s: stored with two sizes", name));
+            memcpy(out, data + at, usize);
+        } else if (method == 8) {
+            z_stream z;
+            memset(&z, 0, sizeof z);
+            if (inflateInit2(&z, -MAX_WBITS) != Z_OK) die(EXIT_INPUT, "zlib: inflateInit2 failed");
+            z.next_in = data + at;
+            z.avail_in = (uInt)csize;
+            z.next_out = out;
+            z.avail_out = (uInt)usize;
+            int rc = inflate(&z, Z_FINISH);
+            unsigned long total = z.total_out;
+            inflateEnd(&z);
+            if (rc != Z_STREAM_END || total != usize) BROKEN(xprintf("%s: its deflated data do not inflate", name));
+        } else {
+            BROKEN(xprintf("%s: compression method %u (only stored and deflated are supported)", name, method));
+        }
+        if (crc32(0L, out, (uInt)usize) != crc) BROKEN(xprintf("%s: CRC-32 mismatch", name));
+        char *path = xprintf("%s/%s", dest, name);
+        FILE *w = fopen(path, "wb");
+        if (!w || fwrite(out, 1, usize, w) != usize || fclose(w))
+            die(EXIT_INPUT, "%s: cannot write: %s", path, strerror(errno));
+        free(path);
+        free(out);
+        free(name);
+    }
+#undef BROKEN
+    free(data);
 }
 
 /* ---- the FMUs ----------------------------------------------------------------------------------- */
@@ -916,12 +1001,12 @@ static void read_model_description(Unit *u) {
         XNode *sv = vars->kids[i];
         if (!xis(sv, "", "ScalarVariable")) continue;
         MVar v = {xstrdup(need_attr(label, sv, "name")), 0, C_LOCAL, T_NONE};
-        long vr;
+        long long vr;   /* not long: 32 bits on win64 */
         const char *vrs = need_attr(label, sv, "valueReference");
         char *end;
         errno = 0;
-        vr = strtol(vrs, &end, 10);
-        if (*end || end == vrs || errno || vr < 0 || vr > (long)UINT_MAX)
+        vr = strtoll(vrs, &end, 10);
+        if (*end || end == vrs || errno || vr < 0 || vr > (long long)UINT_MAX)
             die(EXIT_INPUT, "%s:%d: valueReference %s of %s is not an unsigned integer", label, sv->line, vrs, v.name);
         v.vr = (fmi2ValueReference)vr;
         const char *c = xattr(sv, "causality");
@@ -966,12 +1051,15 @@ static void *sym(Unit *u, const char *name) {
     return f;
 }
 
-/* file:// URI of a folder, every byte but [A-Za-z0-9/_.~-] percent-encoded */
+/* file:// URI of an absolute folder, every byte but [A-Za-z0-9/_.~-] percent-encoded; a Windows
+   path (C:\\x\\y) as file:///C:/x/y */
 static char *file_uri(const char *path) {
-    char *s = xmalloc(3 * strlen(path) + 8), *o = s;
-    o += sprintf(o, "file://");
+    char *s = xmalloc(3 * strlen(path) + 9), *o = s;
+    o += sprintf(o, path[0] == '/' ? "file://" : "file:///");
     for (const unsigned char *p = (const unsigned char *)path; *p; p++) {
-        if (is_alpha(*p) || is_digit(*p) || strchr("/_.~-", *p)) *o++ = (char)*p;
+        if (*p == '\\') *o++ = '/';
+        else if (is_alpha(*p) || is_digit(*p) || strchr("/_.~-", *p) || (*p == ':' && p == (const unsigned char *)path + 1))
+            *o++ = (char)*p;
         else o += sprintf(o, "%%%02X", *p);
     }
     *o = '\0';
@@ -982,8 +1070,10 @@ static void load(Unit *u, size_t index) {
     u->dir = xprintf("%s/fmu%zu", tmp_root, index);
     unzip_to(u->fmu_path, u->dir, "FMU");
     read_model_description(u);
-    char *so = xprintf("%s/binaries/linux64/%s.so", u->dir, u->model_id);
-    if (!is_file(so)) die(EXIT_INPUT, "%s: has no binary for this platform (binaries/linux64/%s.so missing)", u->fmu_path, u->model_id);
+    char *so = xprintf("%s/binaries/" HOST_FMI_PLATFORM "/%s" HOST_BINARY_SUFFIX, u->dir, u->model_id);
+    if (!is_file(so))
+        die(EXIT_INPUT, "%s: has no binary for this platform (binaries/" HOST_FMI_PLATFORM "/%s" HOST_BINARY_SUFFIX " missing)",
+            u->fmu_path, u->model_id);
     u->lib = dlopen(so, RTLD_NOW | RTLD_LOCAL);
     if (!u->lib) die(EXIT_INPUT, "%s: cannot load its binary: %s", u->fmu_path, dlerror());
     free(so);
@@ -1163,6 +1253,7 @@ int main(int argc, char **argv) {
     int jacobi = 0, pause_at_end = 0;
     char **sets = NULL;
     size_t n_sets = 0;
+    host_platform_init();
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i];
         if (!strcmp(a, "--help") || !strcmp(a, "-h")) {
@@ -1189,10 +1280,8 @@ int main(int argc, char **argv) {
     if (!ssp) usage("no SSP given%s", "");
     if (!(step > 0.0 && isfinite(step))) die(EXIT_USAGE, "--step %.17g s must be a positive finite number", step);
     atexit(cleanup);
-    const char *tmpdir = getenv("TMPDIR");
-    char *tmpl = xprintf("%s/ssp_host_XXXXXX", tmpdir && tmpdir[0] ? tmpdir : "/tmp");
-    if (!mkdtemp(tmpl)) die(EXIT_INPUT, "cannot create a temporary folder %s: %s", tmpl, strerror(errno));
-    tmp_root = tmpl;
+    if (!(tmp_root = host_make_temp_dir("ssp_host_")))
+        die(EXIT_INPUT, "cannot create a temporary folder: %s", strerror(errno));
 
     /* the SSD */
     char *root = NULL, *ssd = NULL;
@@ -1308,7 +1397,7 @@ int main(int argc, char **argv) {
     }
     if (fflush(stdout) || ferror(stdout)) die(EXIT_INPUT, "cannot write the results: %s", strerror(errno));
     if (pause_at_end) {
-        fprintf(stderr, "ssp_host: paused (pid %ld); a line on stdin goes on\n", (long)getpid());
+        fprintf(stderr, "ssp_host: paused (pid %ld); a line on stdin goes on\n", host_pid());
         fflush(stderr);
         int ch;
         while ((ch = getchar()) != EOF && ch != '\n') {}

@@ -1,7 +1,7 @@
 """The native system run from its SSP by a host with no Python in its process (issue 15).
 
 tests/native/ssp_host.c reads the SSD, the bound .ssv sets and each FMU's modelDescription.xml
-with its own small XML reader, unzips the FMUs (an `unzip` child process), dlopen()s the native
+with its own small XML reader, unzips the FMUs (its own zip reader, zlib's inflate), dlopen()s the native
 binaries and runs the master's Gauss-Seidel or Jacobi schedule; it shares no code with the
 project. Each run here is compared, every row and every column bit for bit, with the project's
 master (usmforce.cosim.master.simulate on usmforce.cosim.system.component_specs of the same SSP
@@ -12,21 +12,23 @@ loaded, holds no libpython.
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import subprocess
+import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from conftest import ROOT, SSP_DIR
+from conftest import ROOT, SSP_DIR, paper_suite_ssp_host_runs
 from usmforce.controllers import LAWS
 from usmforce.cosim.master import SimulationError, simulate
 from usmforce.cosim.system import component_specs
-from usmforce.experiments.run import parameter_overrides, simulate_scenario
+from usmforce.experiments.run import simulate_scenario
 from usmforce.errors import ScenarioError
 from usmforce.ssp import SspError
 from usmforce.ssp.read import SspFolder
-from usmforce.studies.suite import first_seed_runs, load_suite
 
 NATIVE = SSP_DIR / "native"
 ARCHIVE = NATIVE / "usmforce.ssp"
@@ -44,7 +46,7 @@ def host(tmp_path_factory):
         pytest.fail(f"{NATIVE}: no native FMUs: run `usmforce build` (make test does)")
     exe = tmp_path_factory.mktemp("ssp_host") / "ssp_host"
     proc = subprocess.run([gcc, "-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror",
-                           "-o", str(exe), str(SOURCE), "-ldl", "-lm"], capture_output=True, text=True)
+                           "-o", str(exe), str(SOURCE), "-ldl", "-lm", "-lz"], capture_output=True, text=True)
     assert proc.returncode == 0, f"compiling {SOURCE.name} failed:\n{proc.stderr}"
     return exe
 
@@ -110,22 +112,16 @@ def test_the_paper_suite_equals_the_master_bit_for_bit(host, monkeypatch):
     and overrides as --set) = usmforce.experiments.run.simulate_scenario."""
     monkeypatch.chdir(ROOT)            # the scenarios' ./ssp/native is the checkout's build
     n = 0
-    for _, _, runs in load_suite("paper", flavour="native"):
-        for run_id, _, sc in first_seed_runs(runs):
-            assert sc.system == NATIVE and sc.controller_fmu is None and sc.record is None
-            # the host has no timing options: the paper runs need none
-            assert (sc.command_delay, sc.zero_start, tuple(sc.dropout)) == (0, False, ()), run_id
-            with SspFolder(sc.system) as folder:
-                sets = [arg for comp, values in parameter_overrides(sc, folder).items()
-                        for name, value in values.items() for arg in ("--set", f"{comp}.{name}={value!r}")]
-            proc = run_host(host, "--variant", sc.variant, *MODES[sc.mode], "--stop", repr(sc.stop_time),
-                            "--step", repr(sc.step_size), *sets, sc.system)
-            names, data = parse_csv(proc.stdout)
-            ref = simulate_scenario(sc)
-            assert names == ref.names and data.shape == ref.data.shape, run_id
-            bad = np.argwhere(data != ref.data)
-            assert bad.size == 0, f"{run_id}: first difference row {bad[0][0]}, column {ref.names[bad[0][1]]}"
-            n += 1
+    for run_id, sc, args in paper_suite_ssp_host_runs():
+        assert sc.system == NATIVE and sc.controller_fmu is None and sc.record is None
+        # the host has no timing options: the paper runs need none
+        assert (sc.command_delay, sc.zero_start, tuple(sc.dropout)) == (0, False, ()), run_id
+        names, data = parse_csv(run_host(host, *args, sc.system).stdout)
+        ref = simulate_scenario(sc)
+        assert names == ref.names and data.shape == ref.data.shape, run_id
+        bad = np.argwhere(data != ref.data)
+        assert bad.size == 0, f"{run_id}: first difference row {bad[0][0]}, column {ref.names[bad[0][1]]}"
+        n += 1
     assert n == 58
 
 
@@ -278,6 +274,35 @@ def test_a_file_that_is_not_an_fmu(host, copy):
     (copy / "Broken.fmu").write_bytes(b"not a zip")
     edit(copy / "SystemStructure.ssd", 'source="resources/USMPlant.fmu"', 'source="Broken.fmu"')
     assert error_line(run_host(host, copy, check=False), 3) == f"{copy}/Broken.fmu: not a zip archive, so not an FMU"
+
+
+def corrupted(fmu: Path, where: Path) -> Path:
+    """The FMU with one byte of its first entry's deflated data (modelDescription.xml) changed."""
+    data = bytearray(fmu.read_bytes())
+    with zipfile.ZipFile(fmu) as zf:
+        first = zf.infolist()[0]
+    at = first.header_offset + 30 + len(first.filename.encode()) + len(first.extra)
+    data[at + first.compress_size // 2] ^= 0x55
+    where.write_bytes(bytes(data))
+    return where
+
+
+def escaping(where: Path) -> Path:
+    """A zip archive with an entry named ../escaped.txt."""
+    with zipfile.ZipFile(where, "w") as zf:
+        zf.writestr("modelDescription.xml", "<fmiModelDescription/>")
+        zf.writestr("../escaped.txt", "outside")
+    return where
+
+
+@pytest.mark.parametrize("case, expected", [
+    ("corrupted", r"a broken FMU: modelDescription\.xml: (its deflated data do not inflate|CRC-32 mismatch)"),
+    ("escaping", r"a broken FMU: an entry named '\.\./escaped\.txt' outside the folder")])
+def test_a_broken_fmu_archive_is_refused_by_the_zip_reader(host, copy, case, expected):
+    bad = corrupted(NATIVE / "resources" / "USMPlant.fmu", copy / "Bad.fmu") if case == "corrupted" else escaping(copy / "Bad.fmu")
+    edit(copy / "SystemStructure.ssd", 'source="resources/USMPlant.fmu"', 'source="Bad.fmu"')
+    msg = error_line(run_host(host, copy, check=False), 3)
+    assert re.fullmatch(re.escape(f"{bad}: ") + expected, msg), msg
 
 
 BAD_SSDS = {

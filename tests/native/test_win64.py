@@ -1,6 +1,8 @@
 """The win64 binaries of the native FMUs (issue 24): what the DLLs link against and export, read
 from the PE file itself (parsed here, not by a tool of the build), and the build without the
-cross compiler.
+cross compiler; the project's C hosts (fmi_host.c, ssp_host.c) built for win64 from their one
+source and run under Wine against their linux64 runs (the paper loop of every law; the whole paper
+suite through the SSP host).
 
 The win64 tests need x86_64-w64-mingw32-gcc (Debian: gcc-mingw-w64-x86-64); without it they skip,
 unless USMF_REQUIRE_WIN64=1 (set by .ci/run), where a missing compiler is a failure.
@@ -19,7 +21,7 @@ import numpy as np
 import pytest
 from fmpy import read_model_description
 
-from conftest import FMU_DIR, ROOT
+from conftest import FMU_DIR, ROOT, paper_suite_ssp_host_runs
 
 NATIVE_DIR = FMU_DIR / "native"
 FMI2_HEADER = ROOT / "fmu_runtime" / "c" / "fmi2" / "fmi2Functions.h"
@@ -182,6 +184,21 @@ def run_to_file(cmd, out: Path, env=None, timeout=300) -> subprocess.CompletedPr
     return proc
 
 
+# the libraries each host links beyond libc (and libdl, libm on linux64): (linux64, win64). The SSP
+# host's zlib (Debian zlib1g-dev, libz-mingw-w64-dev) is linked statically into the .exe: it
+# imports no zlib1.dll, only KERNEL32.dll and msvcrt.dll
+HOST_LIBS = {"fmi_host": ([], []), "ssp_host": (["-lz"], ["-l:libz.a"])}
+
+
+def need_mingw_zlib():
+    from usmforce.tools.native_build import win64_compiler
+    found = subprocess.run([win64_compiler(), "-print-file-name=libz.a"], capture_output=True, text=True).stdout.strip()
+    if not os.path.isabs(found):
+        if os.environ.get("USMF_REQUIRE_WIN64") == "1":
+            pytest.fail("USMF_REQUIRE_WIN64=1 but mingw-w64's zlib is not installed (libz-mingw-w64-dev)")
+        pytest.skip("mingw-w64's zlib not found (Debian: libz-mingw-w64-dev): the win64 SSP host cannot be built")
+
+
 @pytest.fixture(scope="session")
 def hosts(tmp_path_factory):
     """hosts(name, platform): tests/native/<name>.c built from the same source by gcc (linux64) or
@@ -193,8 +210,9 @@ def hosts(tmp_path_factory):
 
     def build(name: str, platform: str) -> Path:
         if (name, platform) not in built:
-            cc, exe, libs = ((compiler(), where / name, ["-ldl", "-lm"]) if platform == "linux64"
-                             else (win64_compiler(), where / f"{name}.exe", []))
+            linux_libs, win_libs = HOST_LIBS[name]
+            cc, exe, libs = ((compiler(), where / name, [*linux_libs, "-ldl", "-lm"]) if platform == "linux64"
+                             else (win64_compiler(), where / f"{name}.exe", win_libs))
             cmd = [cc, "-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror", "-o", str(exe),
                    str(HERE / f"{name}.c"), *libs]
             proc = subprocess.run(cmd, capture_output=True, text=True)
@@ -319,3 +337,43 @@ def test_the_paper_loop_in_the_win64_fmi_host_equals_linux64_within_the_bound(la
     print(f"{what}: first difference {report['first']}; largest relative "
           + ", ".join(f"{n} {r:.2g}" for n, r in report["rel"].items())
           + f"; e_rms f {metrics['f']['e_rms'] * 1e3:.4f} mN, f_true {metrics['f_true']['e_rms'] * 1e3:.4f} mN")
+
+
+SSP_QUANTISED = {"time", "reference.f_ref", "plant.x", "plant.f"}   # ssp_host's names of QUANTISED
+
+
+def test_the_paper_suite_in_the_win64_ssp_host_equals_linux64_within_the_bound(hosts, wine_env, tmp_path, monkeypatch):
+    """The whole paper suite (58 runs: every cell's first noise seed, both orders, as
+    tests/native/test_ssp_host.py runs it against the master) through ssp_host.exe under Wine, with
+    the FMUs' win64 DLLs, against ssp_host with the linux64 .so files: per run the quantised outputs
+    equal, the true variables within REL_BOUND of their peak, the metrics on the scenario's window
+    close (assert_metrics_close); x87 at mingw's start-up precision (64 bits; the FMI host's test
+    covers 53 bits too). Prints each run's first differing step and variable and the largest
+    relative differences."""
+    need_mingw_zlib()
+    cmd, env = wine_env
+    monkeypatch.chdir(ROOT)            # the scenarios' ./ssp/native is the checkout's build
+    linux_host, win_host = hosts("ssp_host", "linux64"), hosts("ssp_host", "win64")
+    assert PE(win_host.read_bytes()).imported_dlls() == ["KERNEL32.dll", "msvcrt.dll"]   # zlib linked in
+    worst, n = {}, 0
+    for run_id, sc, args in paper_suite_ssp_host_runs():
+        lin, win = tmp_path / "linux64.csv", tmp_path / "win64.csv"
+        # the Wine run and the linux64 run side by side: two processes, one per core
+        with open(win, "w") as out, open(win.with_suffix(".err"), "w") as err:
+            proc = subprocess.Popen([*cmd, winpath(win_host), *args, winpath(sc.system)], stdout=out, stderr=err, env=env)
+            done = run_to_file([str(linux_host), *args, str(sc.system)], lin, env={})
+            assert proc.wait(timeout=300) == 0, f"{run_id}: " + win.with_suffix(".err").read_text()
+        assert done.returncode == 0, f"{run_id}: {done.stderr}"
+        names, ref = read_csv(lin)
+        names_w, other = read_csv(win)
+        assert names_w == names and ref.shape == other.shape, run_id
+        report = compare_runs(run_id, names, ref, other, SSP_QUANTISED)
+        metrics = assert_metrics_close(run_id, names, ref, other, sc.metrics_window)
+        for name, r in report["rel"].items():
+            worst[name] = max(worst.get(name, 0.0), r)
+        print(f"{run_id}: first difference {report['first']}; largest relative "
+              + ", ".join(f"{k} {r:.2g}" for k, r in report["rel"].items())
+              + f"; e_rms f {metrics['f']['e_rms'] * 1e3:.4f} mN, f_true {metrics['f_true']['e_rms'] * 1e3:.4f} mN")
+        n += 1
+    assert n == 58
+    print("largest relative difference over the suite: " + ", ".join(f"{k} {r:.2g}" for k, r in worst.items()))
