@@ -342,6 +342,7 @@ def test_the_paper_loop_in_the_win64_fmi_host_equals_linux64_within_the_bound(la
 SSP_QUANTISED = {"time", "reference.f_ref", "plant.x", "plant.f"}   # ssp_host's names of QUANTISED
 
 
+@pytest.mark.system   # the slow tier: 58 runs of 10 s under Wine, about 55 s of CPU (docs/native.md)
 def test_the_paper_suite_in_the_win64_ssp_host_equals_linux64_within_the_bound(hosts, wine_env, tmp_path, monkeypatch):
     """The whole paper suite (58 runs: every cell's first noise seed, both orders, as
     tests/native/test_ssp_host.py runs it against the master) through ssp_host.exe under Wine, with
