@@ -9,6 +9,7 @@ InitialUnknowns, output dependencies), with the native capabilities and the sour
 
 Per model this writes into the FMU's `sources/` (flat: every file the model needs)
 - `<MODEL>_params.h`: the struct of the model's parameters (`params_header`);
+- `usmf_id.h`: the model identifier, the prefix of every external name (`id_header`);
 - `<MODEL>_model.c`: the variable table (value reference, start, bounds, check texts), the
   parameter loader and the binding of the model core to the shared FMI layer (`model_source`);
 - the shared FMI layer and helpers (fmu_runtime/c/), the FMI 2.0 headers, the model core

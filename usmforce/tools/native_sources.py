@@ -1,7 +1,8 @@
 """The native flavour's generated C: from the SAME variable tables as the pythonfmu FMUs (the plant's
 and the reference's `VARIABLES`, each law module's `VARIABLES`), per model: `<MODEL>_params.h`,
 `<MODEL>_model.c` (the variable table, the parameter loader, the binding of the core to the shared
-FMI layer) and the modelDescription (the pythonfmu slave's own writer, made native). Nothing of a
+FMI layer), `usmf_id.h` (the model's prefix of every external name: fmu_runtime/c/usmf_ns.h) and the
+modelDescription (the pythonfmu slave's own writer, made native). Nothing of a
 model's interface is kept twice. The build (compile, zip) is usmforce.tools.native_build.
 """
 from __future__ import annotations
