@@ -15,7 +15,9 @@
  * standard headers, fmi2TypesPlatform.h / fmi2FunctionTypes.h), shared with ssp_host.c. The same
  * source builds for Windows (host_platform.h maps dlopen/dlsym to LoadLibraryExA/GetProcAddress):
  *   x86_64-w64-mingw32-gcc -std=c99 -O2 -ffp-contract=off -o fmi_host.exe fmi_host.c
- * (tests/native/test_win64.py runs it under Wine with the FMUs' binaries/win64 DLLs).
+ * (tests/native/test_win64.py runs it under Wine with the FMUs' binaries/win64 DLLs), and, with
+ * -DUSMF_HOST_LINKED, into a host the FMUs' sources are linked into (`--so <MODEL>` then names a
+ * linked model; tests/native/test_linked_sources.py).
  *
  * Usage:
  *   fmi_host [--libpython PATH] [--jacobi] --steps N --h H [--t0 T0]  FMU [FMU...]
