@@ -15,7 +15,9 @@
  * standard headers, fmi2TypesPlatform.h / fmi2FunctionTypes.h), shared with ssp_host.c. The same
  * source builds for Windows (host_platform.h maps dlopen/dlsym to LoadLibraryExA/GetProcAddress):
  *   x86_64-w64-mingw32-gcc -std=c99 -O2 -ffp-contract=off -o fmi_host.exe fmi_host.c
- * (tests/native/test_win64.py runs it under Wine with the FMUs' binaries/win64 DLLs).
+ * (tests/native/test_win64.py runs it under Wine with the FMUs' binaries/win64 DLLs), and, with
+ * -DUSMF_HOST_LINKED, into a host the FMUs' sources are linked into (`--so <MODEL>` then names a
+ * linked model; tests/native/test_linked_sources.py).
  *
  * Usage:
  *   fmi_host [--libpython PATH] [--jacobi] --steps N --h H [--t0 T0]  FMU [FMU...]
@@ -38,6 +40,8 @@
  * Exit status: 0 ok; 2 usage error; 3 load error (dlopen/dlsym); 4 an FMI call failed.
  * Every error is one line on stderr naming the call; the FMU's log messages go to stderr too.
  */
+#include "host_platform.h"   /* first: dlopen/dlsym: POSIX, or LoadLibraryExA/GetProcAddress on Windows */
+
 #include <errno.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -45,7 +49,6 @@
 #include <string.h>
 
 #include "fmi2_host.h"       /* the FMI 2.0 types, shared with ssp_host.c */
-#include "host_platform.h"   /* dlopen/dlsym: POSIX, or LoadLibraryExA/GetProcAddress on Windows */
 
 static const char *STATUS[] = {"OK", "Warning", "Discard", "Error", "Fatal", "Pending"};
 
