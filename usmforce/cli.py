@@ -217,8 +217,8 @@ _EXAMPLES = {
              "Outputs always go to the current folder: fmus/, ssp/, results/.",
              "usmforce init\n  usmforce init --force"),
     "build": ("Build every FMU in both flavours: pythonfmu into fmus/ (SSDs, .ssv sets and the archive in ssp/),\n"
-              "native C into fmus/native/ (the same system in ssp/native/). Two builds of the same sources\n"
-              "give byte-identical FMUs.",
+              "native C into fmus/native/ (the same system in ssp/native/) and, as FMI 3.0 FMUs, into fmus/fmi3/\n"
+              "(ssp/fmi3/). Two builds of the same sources give byte-identical FMUs.",
               "usmforce build\n  usmforce build --only BCITSMC USMPlant --dest /tmp/fmus"),
     "validate": ("fmpy's validation of every built FMU (or of the files given); exit 1 on any problem.",
                  "usmforce validate\n  usmforce validate fmus/BCITSMC.fmu"),
@@ -293,7 +293,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--only", nargs="*", help="model names to build (default: all)")
     p.add_argument("--flavour", choices=["both", "python", "native"], default="both",
                    help="python: the pythonfmu FMUs (fmus/, ssp/usmforce.ssp); native: the C FMUs (fmus/native/, "
-                        "ssp/native/usmforce.ssp; needs a C compiler); both (default)")
+                        "ssp/native/usmforce.ssp, FMI 3.0: fmus/fmi3/, ssp/fmi3/; needs a C compiler); both (default)")
     p.set_defaults(func=_cmd_build)
     p = _sub(sub, "validate", "run fmpy's validation on every built FMU; non-zero exit on any problem", common)
     p.add_argument("fmus", nargs="*", help="FMU files (default: fmus/*.fmu)")

@@ -255,6 +255,8 @@ class CompiledLoop:
 
     @staticmethod
     def _bind_unit(cu, u, clock, step: float, keep: list) -> None:
+        if u.inst.fmi != 2:   # stepper.c calls fmi2SetReal, fmi2DoStep, fmi2GetReal with their arguments
+            raise NotCompilable(f"{u.name}: an FMI 3.0 FMU; the compiled loop calls FMI 2.0's functions")
         calls = u.calls
         do = calls.do_step
         cu.do_step = _pointer(do, "fmi2DoStep", u.name)
@@ -323,11 +325,11 @@ class CompiledLoop:
         u, t, status, call = self.units[L.fail_unit], L.fail_t, L.fail_status, L.fail_call
         self.clock.value = t
         if call == _CALL_SET:
-            exc = u.inst.step_failed(status, t, "fmi2SetReal")
+            exc = u.inst.step_failed(status, t, u.inst.calls["set_real"])
         elif call == _CALL_DOSTEP:
             exc = u.inst.step_failed(status, t)
         elif call == _CALL_GET:
-            exc = u.inst.step_failed(status, t, f"fmi2GetReal({', '.join(u.calls.outputs)})")
+            exc = u.inst.step_failed(status, t, f"{u.inst.calls['get_real']}({', '.join(u.calls.outputs)})")
         else:
             try:
                 check_finite(u, t)

@@ -105,7 +105,7 @@ def read_outputs(u: Unit, t: float) -> None:
         return
     status = calls.get_outputs()
     if status > 1:
-        raise u.inst.step_failed(status, t, f"fmi2GetReal({', '.join(calls.outputs)})")
+        raise u.inst.step_failed(status, t, f"{u.inst.calls['get_real']}({', '.join(calls.outputs)})")
     check_finite(u, t)
 
 
@@ -137,7 +137,7 @@ def fill_fifos(units: list) -> None:
 def set_action(u: Unit, zeros: tuple = ()):
     """Copy the wired outputs into u's inputs, zero `zeros`, pass the delayed ones through their
     FIFOs (a zeroed value enters the FIFO like any exchanged value), then fmi2SetReal."""
-    calls, failed = u.calls, u.inst.step_failed
+    calls, failed, set_call = u.calls, u.inst.step_failed, u.inst.calls["set_real"]
     inp, set_inputs = calls.inp_view, calls.set_inputs
     copies = tuple((c.index, c.source.calls.out_view, c.out_index) for c in u.copies)
     fifos = tuple((i, q) for i, q, _ in u.fifos)
@@ -147,7 +147,7 @@ def set_action(u: Unit, zeros: tuple = ()):
                 inp[i] = src[j]
             status = set_inputs()
             if status > 1:
-                raise failed(status, t, "fmi2SetReal")
+                raise failed(status, t, set_call)
     else:
         def act(t, t_out):
             for i, src, j in copies:
@@ -159,7 +159,7 @@ def set_action(u: Unit, zeros: tuple = ()):
                 inp[i] = q.popleft()
             status = set_inputs()
             if status > 1:
-                raise failed(status, t, "fmi2SetReal")
+                raise failed(status, t, set_call)
     return act
 
 
@@ -167,7 +167,7 @@ def advance_action(u: Unit):
     """fmi2DoStep from t (the shared clock), then fmi2GetReal of the outputs, which belong to t_out."""
     calls, failed = u.calls, u.inst.step_failed
     do_step, get_outputs, out = calls.do_step, calls.get_outputs, calls.out_view
-    get_call = f"fmi2GetReal({', '.join(calls.outputs)})"
+    get_call = f"{u.inst.calls['get_real']}({', '.join(calls.outputs)})"
     isfinite = math.isfinite
     if get_outputs is None:
         def act(t, t_out):

@@ -1,4 +1,4 @@
-"""One FMI 2.0 co-simulation FMU instance driven through FMPy, with a fast per-step path.
+"""One FMI 2.0 or FMI 3.0 co-simulation FMU instance driven through FMPy, with a fast per-step path.
 
 `read_description(path)` is the one way to open an FMU file and read its modelDescription.xml
 (every other module uses it): an `FmuError` with a one-line reason for a missing file, a folder,
@@ -13,6 +13,12 @@ c_double), so a call converts nothing (ctypes' argtypes checks cost more than a 
 call). Every failure raises `FmuError` naming the FMU instance, the call, the time and the FMU's
 own last messages. `free()` always
 releases the instance and removes the temporary folder; use it as a context manager.
+
+An FMI 3.0 FMU (fmiVersion="3.0", e.g. the native flavour's fmus/fmi3/) runs through FMPy's
+FMU3Slave with the same calls in FMI 3.0's form: fmi3SetFloat64/fmi3SetInt32 for start values,
+fmi3EnterInitializationMode with the start and stop time, fmi3GetFloat64, and fmi3DoStep bound
+with its four output arguments; its Float64 and Int32 variables are the Real and Integer ones
+here. The names of the calls in the messages are FMI 3.0's.
 
 After a call returned fmi2Error, FMI 2.0 (section 2.1.3) allows only fmi2FreeInstance or fmi2Reset:
 `free()` then skips fmi2Terminate. After fmi2Fatal it allows no further call on the instance,
@@ -36,10 +42,20 @@ from fmpy import read_model_description
 from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2CallbackAllocateMemoryTYPE, \
     fmi2CallbackFreeMemoryTYPE, fmi2Integer, fmi2Real, fmi2ValueReference
 from fmpy.fmi1 import calloc, free as c_free
+from fmpy.fmi3 import FMU3Slave, fmi3Boolean, fmi3Float64, fmi3Int32, fmi3LogMessageCallback
 
 from usmforce.errors import UsmforceError
 
 _STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
+#: the variable types that are Real / Integer here: FMI 2.0's names and FMI 3.0's
+REAL_TYPES = ("Real", "Float64")
+INTEGER_TYPES = ("Integer", "Int32")
+#: the per-step calls of each FMI version
+_CALLS = {2: {"set_real": "fmi2SetReal", "do_step": "fmi2DoStep", "get_real": "fmi2GetReal",
+              "set_integer": "fmi2SetInteger", "get_integer": "fmi2GetInteger", "instantiate": "fmi2Instantiate"},
+          3: {"set_real": "fmi3SetFloat64", "do_step": "fmi3DoStep", "get_real": "fmi3GetFloat64",
+              "set_integer": "fmi3SetInt32", "get_integer": "fmi3GetInt32",
+              "instantiate": "fmi3InstantiateCoSimulation"}}
 
 
 #: instances that answered fmi2Fatal, kept (with their callbacks) for the life of the process
@@ -158,22 +174,31 @@ class StepCalls:
     set_inputs / get_outputs: None when there are no inputs / outputs.
     """
     __slots__ = ("inputs", "outputs", "inp", "out", "inp_view", "out_view", "set_inputs", "do_step",
-                 "get_outputs")
+                 "get_outputs", "_flags")
 
     def __init__(self, inst: "FmuInstance", inputs: list, outputs: list, clock, step: float):
-        f = inst._fmu._functions
+        names = _CALLS[inst.fmi]
         component = ctypes.c_void_p(inst._fmu.component)
-        set_real, do_step, get_real = (_BARE(ctypes.cast(f[n], ctypes.c_void_p).value)
-                                       for n in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal"))
+        set_real, do_step, get_real = (_BARE(ctypes.cast(inst._function(names[n]), ctypes.c_void_p).value)
+                                       for n in ("set_real", "do_step", "get_real"))
         self.inputs, self.outputs = inputs, outputs
         self.inp, self.out = (fmi2Real * len(inputs))(), (fmi2Real * len(outputs))()
         self.inp_view = memoryview(self.inp).cast("B").cast("d")
         self.out_view = memoryview(self.out).cast("B").cast("d")
+        # FMI 3.0's get/set take the number of values after the values (= the count: scalars only)
+        tail = lambda n: (ctypes.c_size_t(n),) if inst.fmi == 3 else ()   # noqa: E731
         self.set_inputs = partial(set_real, component, inst.real_refs(inputs), ctypes.c_size_t(len(inputs)),
-                                  self.inp) if inputs else None
+                                  self.inp, *tail(len(inputs))) if inputs else None
         self.get_outputs = partial(get_real, component, inst.real_refs(outputs), ctypes.c_size_t(len(outputs)),
-                                   self.out) if outputs else None
-        self.do_step = partial(do_step, component, clock, fmi2Real(step), _TRUE)
+                                   self.out, *tail(len(outputs))) if outputs else None
+        if inst.fmi == 3:
+            # eventHandlingNeeded, terminateSimulation, earlyReturn, lastSuccessfulTime: written by the FMU
+            self._flags = (fmi3Boolean(), fmi3Boolean(), fmi3Boolean(), fmi3Float64())
+            self.do_step = partial(do_step, component, clock, fmi3Float64(step), fmi3Boolean(True),
+                                   *(ctypes.byref(x) for x in self._flags))
+        else:
+            self._flags = ()
+            self.do_step = partial(do_step, component, clock, fmi2Real(step), _TRUE)
 
 
 class FmuInstance:
@@ -200,30 +225,50 @@ class FmuInstance:
                 have = sorted(p.name for p in (self._tmp / "binaries").iterdir()) if (self._tmp / "binaries").is_dir() else []
                 raise FmuError(f"{self.path}: has no binary for this platform ({binary.as_posix()} missing; "
                                f"binaries for: {', '.join(have) or 'none'})")
+            self.fmi = 3 if self.md.fmiVersion.startswith("3.") else 2
+            self.calls = _CALLS[self.fmi]
+            slave = FMU3Slave if self.fmi == 3 else FMU2Slave
             try:
-                self._fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=str(self._tmp),
-                                      modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+                self._fmu = slave(guid=self.md.guid, unzipDirectory=str(self._tmp),
+                                  modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
             except Exception as exc:
                 raise FmuError(f"{self.path}: cannot load its binary for this platform: {exc}") from None
-            self._callbacks = fmi2CallbackFunctions()
-            self._callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
-            self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-            self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(c_free)
             try:
-                self._fmu.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
+                if self.fmi == 3:   # FMI 3.0's logger has no instance name
+                    self._callbacks = None
+                    self._fmu.instantiate(loggingOn=logging_on,
+                                          logMessage=lambda env, status, category, message:
+                                          self._log(env, None, status, category, message))
+                else:
+                    self._callbacks = fmi2CallbackFunctions()
+                    self._callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
+                    self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+                    self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(c_free)
+                    self._fmu.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
             except Exception:
                 self._fmu.freeLibrary()
                 self._fmu = None
-                raise FmuError(self._explain("fmi2Instantiate", None)) from None
+                raise FmuError(self._explain(self.calls["instantiate"], None)) from None
             self._instantiated = True
-            f = self._fmu._functions
             self._c = self._fmu.component
-            self._do_step = f["fmi2DoStep"]
-            self._set_real = f["fmi2SetReal"]
-            self._get_real = f["fmi2GetReal"]
+            self._do_step = self._function(self.calls["do_step"])
+            self._set_real = self._function(self.calls["set_real"])
+            self._get_real = self._function(self.calls["get_real"])
         except BaseException:
             self.free()
             raise
+
+    def _function(self, name: str):
+        """The FMU's ctypes function `name` (FMPy resolves FMI 3.0's on first use)."""
+        f = self._fmu._functions
+        if name not in f:
+            getattr(self._fmu, name)   # FMPy binds it with its argtypes
+        return f[name]
+
+    def _values(self, name: str, vr, n: int, buf):
+        """fmi2Get/Set<type>(c, vr, n, buf) or FMI 3.0's (c, vr, n, buf, n): the status."""
+        args = (self._c, vr, n, buf) + ((n,) if self.fmi == 3 else ())
+        return self._function(name)(*args)
 
     # -- logging and errors ---------------------------------------------------------------------
     def _log(self, env, instance, status, category, message):
@@ -260,12 +305,12 @@ class FmuInstance:
             v = self.var(name)
             vr = (fmi2ValueReference * 1)(v.valueReference)
             try:
-                if v.type == "Integer":
+                if v.type in INTEGER_TYPES:
                     if float(value) != int(value):
                         raise FmuError(f"FMU {self.name!r}: {name} is an Integer; got {value!r}")
-                    status = self._fmu.fmi2SetInteger(self._c, vr, 1, (fmi2Integer * 1)(int(value)))
-                elif v.type == "Real":
-                    status = self._fmu.fmi2SetReal(self._c, vr, 1, (fmi2Real * 1)(float(value)))
+                    status = self._values(self.calls["set_integer"], vr, 1, (fmi2Integer * 1)(int(value)))
+                elif v.type in REAL_TYPES:
+                    status = self._values(self.calls["set_real"], vr, 1, (fmi2Real * 1)(float(value)))
                 else:
                     raise FmuError(f"FMU {self.name!r}: {name} has type {v.type}; only Real and Integer can be set")
             except FmuError:
@@ -277,6 +322,17 @@ class FmuInstance:
             self._check(status, f"setting {name} = {value!r}")
 
     def initialize(self, t0: float = 0.0, stop_time: float | None = None) -> None:
+        if self.fmi == 3:   # no setupExperiment: the times go to fmi3EnterInitializationMode
+            for call, args in (("fmi3EnterInitializationMode", dict(startTime=t0, stopTime=stop_time)),
+                               ("fmi3ExitInitializationMode", {})):
+                try:
+                    {"fmi3EnterInitializationMode": self._fmu.enterInitializationMode,
+                     "fmi3ExitInitializationMode": self._fmu.exitInitializationMode}[call](**args)
+                except Exception as exc:
+                    self.fatal |= getattr(exc, "status", None) == 4
+                    self.error |= getattr(exc, "status", None) == 3
+                    raise FmuError(self._explain(call, t0)) from None
+            return
         for call, args in (("fmi2SetupExperiment", dict(startTime=t0, stopTime=stop_time)),
                            ("fmi2EnterInitializationMode", {}), ("fmi2ExitInitializationMode", {})):
             try:
@@ -294,12 +350,9 @@ class FmuInstance:
         for n in names:
             v = self.var(n)
             vr = (fmi2ValueReference * 1)(v.valueReference)
-            if v.type == "Integer":
-                buf = (fmi2Integer * 1)()
-                self._check(self._fmu.fmi2GetInteger(self._c, vr, 1, buf), f"fmi2GetInteger({n})")
-            else:
-                buf = (fmi2Real * 1)()
-                self._check(self._get_real(self._c, vr, 1, buf), f"fmi2GetReal({n})")
+            kind = "get_integer" if v.type in INTEGER_TYPES else "get_real"
+            buf = ((fmi2Integer if kind == "get_integer" else fmi2Real) * 1)()
+            self._check(self._values(self.calls[kind], vr, 1, buf), f"{self.calls[kind]}({n})")
             out.append(buf[0])
         return out
 
@@ -307,22 +360,30 @@ class FmuInstance:
         """Write Real inputs by name (slow path; the master uses `step_functions`)."""
         vrs = self.real_refs(names)
         buf = (fmi2Real * len(names))(*values)
-        self._check(self._set_real(self._c, vrs, len(names), buf), "fmi2SetReal")
+        self._check(self._values(self.calls["set_real"], vrs, len(names), buf), self.calls["set_real"])
 
     def do_step(self, t: float, h: float) -> None:
-        status = self._do_step(self._c, t, h, 1)
+        if self.fmi == 3:
+            event, terminate, early, last = fmi3Boolean(), fmi3Boolean(), fmi3Boolean(), fmi3Float64()
+            status = self._do_step(self._c, t, h, True, ctypes.byref(event), ctypes.byref(terminate),
+                                   ctypes.byref(early), ctypes.byref(last))
+        else:
+            status = self._do_step(self._c, t, h, 1)
         if status > 1:
             raise self.step_failed(status, t)
 
     # -- fast path ----------------------------------------------------------------------------------
     def real_refs(self, names):
         for n in names:
-            if self.var(n).type != "Real":
+            if self.var(n).type not in REAL_TYPES:
                 raise FmuError(f"FMU {self.name!r}: {n} is not a Real variable")
         return (fmi2ValueReference * len(names))(*[self.var(n).valueReference for n in names])
 
     def step_functions(self):
-        """(component, fmi2DoStep, fmi2SetReal, fmi2GetReal): raw ctypes functions for the master loop."""
+        """(component, fmi2DoStep, fmi2SetReal, fmi2GetReal): raw ctypes functions (FMI 2.0 only: the
+        benchmark's routes call them with FMI 2.0's arguments)."""
+        if self.fmi != 2:
+            raise FmuError(f"FMU {self.name!r} ({self.path.name}): step_functions are FMI 2.0's; this FMU is FMI 3.0")
         return self._c, self._do_step, self._set_real, self._get_real
 
     def lean_calls(self, inputs, outputs, clock: ctypes.c_double, step: float) -> "StepCalls":
@@ -332,7 +393,8 @@ class FmuInstance:
             raise TypeError(f"clock must be a {fmi2Real.__name__} (the exact type fmi2DoStep takes)")
         return StepCalls(self, list(inputs), list(outputs), clock, step)
 
-    def step_failed(self, status: int, t: float, call: str = "fmi2DoStep") -> FmuError:
+    def step_failed(self, status: int, t: float, call: str | None = None) -> FmuError:
+        call = call or self.calls["do_step"]
         self.fatal |= status == 4
         self.error |= status == 3
         return FmuError(self._explain(f"{call} (status {_STATUS[status] if 0 <= status < 6 else status})", t))
@@ -343,13 +405,14 @@ class FmuInstance:
         if fmu is not None and self.fatal:
             _AFTER_FATAL.append((fmu, self._callbacks))  # no FMI call after fmi2Fatal; stays loaded (see above)
         elif fmu is not None:
-            if not self.error:  # after fmi2Error: straight to fmi2FreeInstance (FMI 2.0 2.1.3)
+            version = self.fmi
+            if not self.error:  # after an error: straight to FreeInstance (FMI 2.0 2.1.3)
                 try:
-                    fmu.fmi2Terminate(fmu.component)
+                    getattr(fmu, f"fmi{version}Terminate")(fmu.component)
                 except Exception:
                     pass
             try:
-                fmu.fmi2FreeInstance(fmu.component)
+                getattr(fmu, f"fmi{version}FreeInstance")(fmu.component)
             finally:
                 fmu.freeLibrary()
         if self._tmp is not None:

@@ -42,9 +42,10 @@ def build_floor(where: Path):
     for c in sorted(src.glob("*.c")):
         flags = [f for f in native_build.CFLAGS if c.name != "floor.c" or f != "-fvisibility=hidden"]
         model = c.name[:-len("_model.c")] if c.name.endswith("_model.c") else None
-        # each binding under its own name; the FMI layer is linked only for usmf_check_var (never called)
+        # each binding under its own name; the FMI layer and its core are linked only for usmf_check_var
+        # (in usmf_core.c; never called)
         defs = [f"-Dusmf_model={FLOOR_MODELS[model]}"] if model else \
-            (["-Dusmf_model=FLOOR_PLANT"] if c.name == "usmf_fmi2.c" else [])
+            (["-Dusmf_model=FLOOR_PLANT"] if c.name in ("usmf_core.c", "usmf_fmi2.c") else [])
         obj = src.parent / (c.stem + ".o")
         cmd = [cc, *flags, *defs, "-I", str(src), "-c", "-o", str(obj), str(c)]
         p = subprocess.run(cmd, capture_output=True, text=True)

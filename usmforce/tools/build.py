@@ -207,7 +207,8 @@ def build(dest: Path | None = None, only: list[str] | None = None) -> list[Path]
 
 def build_flavours(dest: Path, only: list[str] | None = None, flavour: str = "both") -> list[str]:
     """`usmforce build`: the pythonfmu FMUs into dest and their SSP into ./ssp, the native FMUs into
-    dest/native and their SSP into ./ssp/native (the same SSDs and .ssv sets), with the master's
+    dest/native and their SSP into ./ssp/native (the same SSDs and .ssv sets), their FMI 3.0 twins
+    into dest/fmi3 and ./ssp/fmi3 (build_fmi3_flavour), with the master's
     compiled stepping loop (usmforce.cosim.native_loop) beside the native FMUs; one line per output.
     With flavour "both" a missing C compiler skips the native flavour with a note."""
     from usmforce.ssp.write import build_archive
@@ -233,6 +234,7 @@ def build_flavours(dest: Path, only: list[str] | None = None, flavour: str = "bo
         if not only:
             remove_stale(native, {p.name for p in built})
         lines.append(f"built {build_archive(native, paths.ssp_dir() / 'native')}")
+        lines += build_fmi3_flavour(dest, picked, bool(only))
         from usmforce.cosim import native_loop   # the compiled stepping loop of the master, in the user's cache
         if native_loop.SOURCE.is_file():
             lines.append(f"built {native_loop.build_library()}")
@@ -240,6 +242,21 @@ def build_flavours(dest: Path, only: list[str] | None = None, flavour: str = "bo
             lines.append(f"compiled loop not built: {native_loop.SOURCE} is not installed (the master runs its Python loop)")
         lines += [f"no native FMU of {m}: it has no C core in controller_fmu/c/" for m in native_build.missing_cores()
                   if not only or m in only]
+    return lines
+
+
+def build_fmi3_flavour(dest: Path, picked: list[str] | None, partial: bool) -> list[str]:
+    """The FMI 3.0 FMUs of the native models into dest/fmi3 and their SSP into ./ssp/fmi3 (the same
+    SSDs and .ssv sets as ssp/native, components the FMI 3.0 FMUs); one line per output, and one per
+    FMI 3.0 platform whose cross compiler is missing (its binaries skipped)."""
+    from usmforce.ssp.write import build_archive
+    from usmforce.tools import native_build
+    fmi3 = dest / "fmi3"
+    built = native_build.build_fmi3(fmi3, picked)
+    lines = [f"built {p}" for p in built] + native_build.fmi3_missing()
+    if not partial:
+        remove_stale(fmi3, {p.name for p in built})
+    lines.append(f"built {build_archive(fmi3, paths.ssp_dir() / 'fmi3')}")
     return lines
 
 

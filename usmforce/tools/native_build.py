@@ -41,7 +41,8 @@ from typing import Optional
 from usmforce.errors import UsmforceError
 from usmforce.files import atomic_write_bytes
 from usmforce.tools.reproducible import ZIP_DATE, build_time, content_guid
-from usmforce.tools.native_sources import (FMI_HEADERS, GUID_PLACEHOLDER, RUNTIME_FILES, NativeSpec, model_description,
+from usmforce.tools.native_sources import (FMI2, FMI3, GUID_PLACEHOLDER, RUNTIME_FILES, FmiLayer, NativeSpec,
+                                           build_description, model_description, model_description_fmi3,
                                            model_source, params_header, runtime_dir, specs)
 
 CFLAGS = ["-std=c99", "-O2", "-fPIC", "-ffp-contract=off", "-fvisibility=hidden", "-Wall", "-Wextra"]
@@ -94,15 +95,17 @@ WIN64_MISSING = (f"win64 binaries not built: {WIN64_CC} not found (Debian: apt-g
                  "or set USMF_WIN64_CC); the native FMUs carry binaries/linux64 only")
 
 
-def stage_sources(spec: NativeSpec, where: Path, guid: str) -> list[str]:
-    """Write every C file the model needs into `where` (flat); return their names, sorted."""
+def stage_sources(spec: NativeSpec, where: Path, guid: str, layer: FmiLayer = FMI2) -> list[str]:
+    """Write every C file the model needs for the FMI version of `layer` into `where` (flat); return
+    their names, sorted."""
     where.mkdir(parents=True, exist_ok=True)
     rdir = runtime_dir()
-    for name in RUNTIME_FILES:
+    for name in RUNTIME_FILES + (layer.source,):
         shutil.copyfile(rdir / name, where / name)
-    for name in FMI_HEADERS:
-        shutil.copyfile(rdir / "fmi2" / name, where / name)
-    shutil.copyfile(rdir / "fmi2" / "LICENSE.txt", where / "fmi2_LICENSE.txt")
+    for name in layer.headers:
+        shutil.copyfile(rdir / layer.folder / name, where / name)
+    if layer.licence:
+        shutil.copyfile(rdir / layer.folder / layer.licence[0], where / layer.licence[1])
     for name in spec.core_files:
         shutil.copyfile(spec.core_dir / name, where / name)
     (where / f"{spec.model}_params.h").write_text(params_header(spec.model, spec.variables))
@@ -165,19 +168,34 @@ def compile_model(sources: Path, out: Path, model: str, cache: Optional[dict] = 
 
 
 def build_one(spec: NativeSpec, dest: Path, stamp: Optional[str] = None, cache: Optional[dict] = None) -> Path:
+    """The FMI 2.0 native FMU of `spec` into dest/<MODEL>.fmu."""
+    return _build_fmu(spec, dest, stamp, cache, FMI2, platforms())
+
+
+def _build_fmu(spec: NativeSpec, dest: Path, stamp: Optional[str], cache: Optional[dict], layer: FmiLayer,
+               targets: list[Platform]) -> Path:
+    """Stage the sources of `layer`'s FMI version, describe, compile for `targets`, zip reproducibly."""
     stamp = stamp or build_time()
+    describe = model_description if layer is FMI2 else model_description_fmi3
     with tempfile.TemporaryDirectory(prefix=f"usmforce_native_{spec.model}_") as tmp:
         tmp = Path(tmp)
         src = tmp / "sources"
+        def stage(guid: str) -> list[str]:
+            names = stage_sources(spec, src, guid, layer)
+            if layer is FMI3:   # FMI 3.0 ships sources with their build description
+                (src / "buildDescription.xml").write_bytes(build_description(spec, names))
+                names = sorted(names + ["buildDescription.xml"])
+            return names
+
         # the GUID: from the sources and the modelDescription, both with the placeholder GUID
-        names = stage_sources(spec, src, GUID_PLACEHOLDER)
-        md = model_description(spec, names, stamp)
+        names = stage(GUID_PLACEHOLDER)
+        md = describe(spec, names, stamp)
         guid = content_guid([("modelDescription.xml", md)] + [(f"sources/{n}", (src / n).read_bytes()) for n in names])
         shutil.rmtree(src)
-        names = stage_sources(spec, src, guid)
-        md = model_description(spec, names, stamp, guid)
+        names = stage(guid)
+        md = describe(spec, names, stamp, guid)
         entries = [("modelDescription.xml", md)]
-        for platform in platforms():
+        for platform in targets:
             rel = f"binaries/{platform.name}/{spec.model}{platform.suffix}"
             compile_model(src, tmp / rel, spec.model, cache, platform)
             entries.append((rel, (tmp / rel).read_bytes()))
@@ -230,6 +248,61 @@ def build_native(dest: Optional[Path] = None, only: Optional[list[str]] = None, 
     stamp = stamp or build_time()
     cache: dict = {}
     return [build_one(s, dest, stamp, cache) for s in available]
+
+
+# ---- FMI 3.0: the same models, the same sources but the FMI 3.0 layer, FMI 3.0's platform names ------
+AARCH64_CC = "aarch64-linux-gnu-gcc"
+
+
+def aarch64_compiler() -> str | None:
+    """The cross compiler for binaries/aarch64-linux: $USMF_AARCH64_CC, else aarch64-linux-gnu-gcc on
+    PATH; None if there is none."""
+    return os.environ.get("USMF_AARCH64_CC") or shutil.which(AARCH64_CC)
+
+
+AARCH64_MISSING = (f"aarch64-linux binaries not built: {AARCH64_CC} not found (Debian: apt-get install "
+                   "gcc-aarch64-linux-gnu libc6-dev-arm64-cross; or set USMF_AARCH64_CC)")
+WIN64_MISSING_FMI3 = (f"x86_64-windows binaries not built: {WIN64_CC} not found (Debian: apt-get install "
+                      "gcc-mingw-w64-x86-64; or set USMF_WIN64_CC)")
+
+
+def platforms_fmi3() -> list[Platform]:
+    """FMI 3.0's platforms this machine builds: x86_64-linux (the C compiler, with the linux64 flags),
+    aarch64-linux and x86_64-windows when their cross compilers are there (the same flags as
+    linux64 and win64: -ffp-contract=off matters most on aarch64, where gcc fuses a*b+c by default)."""
+    linux, *rest = platforms()
+    out = [Platform("x86_64-linux", linux.cc, linux.cflags, linux.ldflags, linux.suffix)]
+    arm = aarch64_compiler()
+    if arm:
+        out.append(Platform("aarch64-linux", arm, linux.cflags, linux.ldflags, linux.suffix))
+    out += [Platform("x86_64-windows", p.cc, p.cflags, p.ldflags, p.suffix) for p in rest if p.name == "win64"]
+    return out
+
+
+def fmi3_missing() -> list[str]:
+    """One line per FMI 3.0 platform whose cross compiler is missing (its binaries are not built)."""
+    return ([] if aarch64_compiler() else [AARCH64_MISSING]) + ([] if win64_compiler() else [WIN64_MISSING_FMI3])
+
+
+def default_dest_fmi3() -> Path:
+    """fmus/fmi3/ of the workspace, beside fmus/native/."""
+    return default_dest().parent / "fmi3"
+
+
+def build_fmi3(dest: Optional[Path] = None, only: Optional[list[str]] = None, *,
+               stamp: Optional[str] = None) -> list[Path]:
+    """Build the FMI 3.0 co-simulation FMUs of the native models into `dest` (default ./fmus/fmi3):
+    the FMI 2.0 native FMUs' models, C sources and variable tables with the FMI 3.0 layer
+    (usmf_fmi3.c), binaries for platforms_fmi3(), sources/buildDescription.xml. Returns the paths."""
+    dest = Path(dest) if dest is not None else default_dest_fmi3()
+    picked = [s for s in specs() if not only or s.model in only]
+    unknown = sorted(set(only or ()) - {s.model for s in picked})
+    if unknown:
+        raise ValueError(f"no native model {', '.join(unknown)}; available: {', '.join(native_models())}")
+    stamp = stamp or build_time()
+    cache: dict = {}
+    targets = platforms_fmi3()
+    return [_build_fmu(s, dest, stamp, cache, FMI3, targets) for s in picked]
 
 
 def native_models() -> list[str]:

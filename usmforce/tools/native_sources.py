@@ -70,13 +70,29 @@ def _pkg_dir(module: str) -> Path:
 
 
 def runtime_dir() -> Path:
-    """fmu_runtime/c/: the shared FMI 2.0 layer, the FMI headers, random generator, formatting."""
+    """fmu_runtime/c/: the FMI layers and their shared core, the FMI headers, random generator, formatting."""
     return _pkg_dir("usmforce.runtime") / "c"
 
 
-RUNTIME_FILES = ("usmf_fmi2.c", "usmf_model.h", "usmf_pyfmt.c", "usmf_pyfmt.h", "usmf_pymath.h",
+# the files every native FMU ships, whichever FMI version (the core the two FMI layers share)
+RUNTIME_FILES = ("usmf_core.c", "usmf_core.h", "usmf_model.h", "usmf_pyfmt.c", "usmf_pyfmt.h", "usmf_pymath.h",
                  "usmf_random.c", "usmf_random.h")
-FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+
+
+@dataclass(frozen=True)
+class FmiLayer:
+    """One FMI version's layer in fmu_runtime/c/: its C file and the standard's headers (in `folder`)."""
+    version: str        # fmiVersion
+    source: str         # the layer, e.g. usmf_fmi2.c
+    folder: str         # fmu_runtime/c/<folder>/ holds the headers
+    headers: tuple
+    licence: tuple = ()   # (file in folder, name in sources/): the headers' licence when it is a file of its own
+
+
+FMI2 = FmiLayer("2.0", "usmf_fmi2.c", "fmi2", ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
+                ("LICENSE.txt", "fmi2_LICENSE.txt"))
+# the FMI 3.0 headers carry their BSD 2-clause licence in each file
+FMI3 = FmiLayer("3.0", "usmf_fmi3.c", "fmi3", ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h"))
 
 
 def _c_string(s: str) -> str:
@@ -125,7 +141,7 @@ def model_source(spec: NativeSpec, guid: str) -> str:
     includes = "\n".join(f'#include "{h}"' for h in spec.includes)
     return f"""{GENERATED}
 /* {m}: the variable table of the pythonfmu FMU (the same names, value references, start values,
-   ranges and check messages) and the binding of the model core to the FMI layer usmf_fmi2.c. */
+   ranges and check messages) and the binding of the model core to the FMI layers (usmf_core.h). */
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
@@ -381,3 +397,82 @@ def model_description(spec: NativeSpec, sources: list[str], stamp: str, guid: st
     text = parseString(tostring(root, "UTF-8")).toprettyxml(encoding="UTF-8")
     # attribute order as written (minidom keeps insertion order); version first like the pythonfmu build
     return text
+
+
+# ---- FMI 3.0: modelDescription.xml and buildDescription.xml --------------------------------------
+FMI3_TIME = "time"   # the independent variable; its value reference is the first after the table's
+
+
+def model_description_fmi3(spec: NativeSpec, sources: list[str], stamp: str, guid: str = GUID_PLACEHOLDER) -> bytes:
+    """The FMI 3.0 modelDescription of the native FMU, from the same table-driven writer as the FMI 2.0
+    one (`model_description`: names, value references, descriptions, units, start values,
+    causality, variability, initial, output dependencies) in FMI 3.0's form: Float64 (Real) and
+    Int32 (Integer) variables, the independent variable `time` at value reference len(table),
+    <ModelStructure> of <Output> and <InitialUnknown> by value reference, the co-simulation
+    capabilities (FMU state get/set/serialise, no event mode), instantiationToken = the GUID.
+    `sources`: the file names in sources/ (their list is buildDescription.xml's, see build_description)."""
+    from xml.dom.minidom import parseString
+    from xml.etree.ElementTree import Element, SubElement, fromstring, tostring
+
+    fmi2 = fromstring(model_description(spec, sources, stamp, guid))
+    for element in fmi2.iter():   # drop the FMI 2.0 writer's indentation: written anew below
+        element.tail = None
+        if element.text is not None and not element.text.strip():
+            element.text = None
+    n = len(spec.variables)
+    attrs = {"fmiVersion": FMI3.version}
+    for key in ("modelName", "description", "author", "version", "license", "generationTool",
+                "generationDateAndTime", "variableNamingConvention"):
+        if fmi2.get(key) is not None:
+            attrs[key] = fmi2.get(key)
+    attrs["instantiationToken"] = guid
+    root = Element("fmiModelDescription", attrs)
+    SubElement(root, "CoSimulation", {
+        "modelIdentifier": spec.model, "needsExecutionTool": "false", "canBeInstantiatedOnlyOncePerProcess": "false",
+        "canGetAndSetFMUState": "true", "canSerializeFMUState": "true",
+        "canHandleVariableCommunicationStepSize": "true", "hasEventMode": "false"})
+    units = fmi2.find("UnitDefinitions")
+    if units is not None:
+        root.append(units)
+    cats = SubElement(root, "LogCategories")
+    SubElement(cats, "Category", {"name": "logStatusError", "description": "Log messages with fmi3Error status."})
+    variables = SubElement(root, "ModelVariables")
+    SubElement(variables, "Float64", {"name": FMI3_TIME, "valueReference": str(n), "causality": "independent",
+                                      "variability": "continuous", "description": "simulation time"})
+    for sv, var in zip(fmi2.iter("ScalarVariable"), spec.variables):
+        typed = sv[0]
+        tag = "Int32" if typed.tag == "Integer" else "Float64"
+        out = {k: sv.get(k) for k in ("name", "valueReference", "description", "causality", "variability", "initial")
+               if sv.get(k) is not None}
+        out.update({k: typed.get(k) for k in ("unit", "start") if typed.get(k) is not None})
+        SubElement(variables, tag, out)
+    structure = SubElement(root, "ModelStructure")
+    fmi2_structure = fmi2.find("ModelStructure")
+    vr_of_index = {str(i + 1): str(i) for i in range(n)}   # FMI 2.0 refers by 1-based index, FMI 3.0 by vr
+    for group, tag in (("Outputs", "Output"), ("InitialUnknowns", "InitialUnknown")):
+        node = fmi2_structure.find(group)
+        for unknown in (node if node is not None else []):
+            out = {"valueReference": vr_of_index[unknown.get("index")]}
+            if unknown.get("dependencies") is not None:
+                out["dependencies"] = " ".join(vr_of_index[i] for i in unknown.get("dependencies").split())
+            if unknown.get("dependenciesKind") is not None:
+                out["dependenciesKind"] = unknown.get("dependenciesKind")
+            SubElement(structure, tag, out)
+    return parseString(tostring(root, "UTF-8")).toprettyxml(encoding="UTF-8")
+
+
+def build_description(spec: NativeSpec, sources: list[str]) -> bytes:
+    """sources/buildDescription.xml of the FMI 3.0 FMU: every .c file of sources/ in one C99 source
+    file set, linked with libm (the flags the binaries are built with: docs/native.md)."""
+    from xml.dom.minidom import parseString
+    from xml.etree.ElementTree import Element, SubElement, tostring
+
+    root = Element("fmiBuildDescription", {"fmiVersion": FMI3.version})
+    config = SubElement(root, "BuildConfiguration", {"modelIdentifier": spec.model})
+    files = SubElement(config, "SourceFileSet", {"language": "C99", "compilerOptions": "-ffp-contract=off"})
+    for name in sources:
+        if name.endswith(".c"):
+            SubElement(files, "SourceFile", {"name": name})
+    SubElement(config, "Library", {"name": "m", "external": "true",
+                                   "description": "the C math library (libm; a part of the C runtime on Windows)"})
+    return parseString(tostring(root, "UTF-8")).toprettyxml(encoding="UTF-8")

@@ -1,0 +1,457 @@
+/* usmf_core.c: the part of the native FMI layers that does not depend on the FMI version
+ * (usmf_core.h): the instance block, Var.check, the value setters, the preview of outputs in
+ * Initialization Mode, the checked publish and step, the FMU state and its serialisation.
+ *
+ * Behaviour taken from the pythonfmu runtime (usmforce.runtime.slave.TableSlave), so that every
+ * flavour logs the same messages, "<instance>: <text>", category logStatusError:
+ * - a parameter value is checked as it is set (Var.check); an invalid one is not stored and the
+ *   call fails ("invalid parameter: ..."); a non-finite input is refused likewise;
+ * - outputs read in Initialization Mode are those the FMU will have at the start time: they
+ *   come from a throwaway core built from the current parameters (a "preview"), dropped again;
+ * - the exit from Initialization Mode builds the core (table checks, model checks: "invalid
+ *   parameters: ...") and publishes its outputs;
+ * - a step refuses a step size that is not > 0, and reports a failing core step
+ *   ("step at t = ...: <Type>: ...").
+ * Every failure is an error status, never fatal: the instance stays usable for a state restore,
+ * a reset, terminate and free (a step is refused until a state is restored or the instance is reset).
+ *
+ * C99, libm only.
+ */
+#include <math.h>
+#include <stdarg.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "usmf_core.h"
+#include "usmf_pyfmt.h"
+
+#define ALIGN16(n) (((n) + 15u) & ~(size_t)15u)
+
+usmf_Head *usmf_head(const usmf_Instance *c) { return (usmf_Head *)c->block; }
+double *usmf_values(const usmf_Instance *c) { return (double *)(c->block + c->values_offset); }
+static void *core(const usmf_Instance *c) { return c->block + c->core_offset; }
+
+int usmf_fail(usmf_Instance *c, const char *fmt, ...) {
+    char text[USMF_MSG_LEN], full[USMF_MSG_LEN + 256];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(text, sizeof text, fmt, ap);
+    va_end(ap);
+    snprintf(full, sizeof full, "%s: %s", c->name, text);
+    if (c->log_error) c->log_error(c, full);
+    return 1;
+}
+
+/* ---- Var.check ------------------------------------------------------------------------------- */
+int usmf_check_var(const usmf_Var *var, double v, char *msg, size_t n) {
+    char b[USMF_NUM_LEN];
+    if (!isfinite(v)) {
+        snprintf(msg, n, "%s = %s is not finite", var->name, usmf_repr(v, b, sizeof b));
+        return 1;
+    }
+    if (var->type == USMF_INTEGER && v != trunc(v)) {
+        snprintf(msg, n, "%s = %s must be an integer", var->name, usmf_repr(v, b, sizeof b));
+        return 1;
+    }
+    int bad_lo = var->has_lo && (v < var->lo || (var->lo_open && v == var->lo));
+    int bad_hi = var->has_hi && (v > var->hi || (var->hi_open && v == var->hi));
+    if (bad_lo || bad_hi) {
+        snprintf(msg, n, "%s = %s%s is outside its admissible range %s", var->name,
+                 usmf_repr(v, b, sizeof b), var->unit_suffix, var->admissible);
+        return 1;
+    }
+    return 0;
+}
+
+/* ---- the instance ------------------------------------------------------------------------------ */
+static const char *MODE_NAME[] = {"Instantiated", "Initialization Mode", "Step Mode", "Terminated"};
+
+const char *usmf_mode_name(int mode) { return MODE_NAME[mode]; }
+
+static void start_values(usmf_Instance *c) {
+    double *v = usmf_values(c);
+    for (size_t i = 0; i < usmf_model.n_vars; i++) v[i] = usmf_model.vars[i].start;
+}
+
+int usmf_new_block(usmf_Instance *c, const char *name) {
+    c->name = malloc(strlen(name) + 1);
+    c->values_offset = ALIGN16(sizeof(usmf_Head));
+    c->core_offset = ALIGN16(c->values_offset + usmf_model.n_vars * sizeof(double));
+    c->block_size = ALIGN16(c->core_offset + usmf_model.core_size);
+    c->block = calloc(1, c->block_size);
+    if (!c->name || !c->block) {
+        usmf_free_block(c);
+        return 1;
+    }
+    strcpy(c->name, name);
+    usmf_head(c)->mode = USMF_INSTANTIATED;
+    start_values(c);
+    return 0;
+}
+
+void usmf_free_block(usmf_Instance *c) {
+    free(c->block);
+    free(c->name);
+    c->block = NULL;
+    c->name = NULL;
+}
+
+int usmf_allowed(usmf_Instance *c, int mask, const char *fn) {
+    if (mask & (1 << usmf_head(c)->mode)) return 1;
+    usmf_fail(c, "%s is not allowed in state %s", fn, MODE_NAME[usmf_head(c)->mode]);
+    return 0;
+}
+
+/* the outputs of `v` finite (no NaN is ever given with an OK status); else the message, with `when` */
+static int outputs_finite(const double *v, const char *when, char *msg, size_t n) {
+    char b[USMF_NUM_LEN];
+    for (size_t i = 0; i < usmf_model.n_vars; i++)
+        if (usmf_model.vars[i].causality == USMF_OUTPUT && !isfinite(v[i])) {
+            snprintf(msg, n, "%s: output %s = %s is not finite", when, usmf_model.vars[i].name,
+                     usmf_repr(v[i], b, sizeof b));
+            return 0;
+        }
+    return 1;
+}
+
+/* publish (or step, h > 0) into a copy of the values; they are kept only if every output is finite */
+static int publish_checked(usmf_Instance *c, void *core_, double t, double h, char *msg, size_t n) {
+    size_t bytes = usmf_model.n_vars * sizeof(double);
+    double *scratch = malloc(bytes ? bytes : 1);
+    char g[USMF_NUM_LEN], when[64];
+    if (!scratch) { snprintf(msg, n, "out of memory"); return 1; }
+    memcpy(scratch, usmf_values(c), bytes);
+    int rc = h > 0.0 ? usmf_model.step(core_, scratch, t, h, msg, n) : usmf_model.publish(core_, scratch, msg, n);
+    if (h > 0.0) snprintf(when, sizeof when, "step at t = %s s", usmf_fmt_g(t, 6, g, sizeof g));
+    else snprintf(when, sizeof when, "initialisation");
+    if (!rc && !outputs_finite(scratch, when, msg, n)) rc = 1;
+    if (!rc) memcpy(usmf_values(c), scratch, bytes);
+    free(scratch);
+    return rc;
+}
+
+static int preview(usmf_Instance *c) {
+    char msg[USMF_MSG_LEN];
+    void *tmp = calloc(1, usmf_model.core_size ? usmf_model.core_size : 1);
+    if (!tmp) return usmf_fail(c, "out of memory");
+    int rc = usmf_model.init(tmp, usmf_values(c), usmf_head(c)->start_time, msg, sizeof msg);
+    if (!rc) rc = publish_checked(c, tmp, usmf_head(c)->start_time, 0.0, msg, sizeof msg);
+    free(tmp);
+    if (rc) return usmf_fail(c, "%s", msg);
+    usmf_head(c)->previewed = 1;
+    return 0;
+}
+
+static int is_time(const usmf_Instance *c, unsigned int vr) {
+    return c->api->time_vr && vr == usmf_model.n_vars;
+}
+
+static int check_vrs(usmf_Instance *c, const unsigned int vr[], size_t nvr, int type, const char *fn) {
+    for (size_t i = 0; i < nvr; i++) {
+        if (is_time(c, vr[i]) && type == USMF_REAL) continue;
+        if (vr[i] >= usmf_model.n_vars && !is_time(c, vr[i])) {
+            usmf_fail(c, "%s: no variable has value reference %u", fn, vr[i]);
+            return 0;
+        }
+        const char *name = is_time(c, vr[i]) ? "time" : usmf_model.vars[vr[i]].name;
+        if (is_time(c, vr[i]) || usmf_model.vars[vr[i]].type != type) {
+            usmf_fail(c, "%s: variable %s (value reference %u) is not %s", fn, name, vr[i], c->api->type_name[type]);
+            return 0;
+        }
+    }
+    return 1;
+}
+
+/* check one value as the pythonfmu setters check it (nothing is stored) */
+static int check_value(usmf_Instance *c, unsigned int vr, double value, const char *fn) {
+    char msg[USMF_MSG_LEN], b[USMF_NUM_LEN];
+    if (is_time(c, vr)) return usmf_fail(c, "%s: time is the independent variable: it cannot be set", fn);
+    const usmf_Var *var = &usmf_model.vars[vr];
+    usmf_Head *h = usmf_head(c);
+    if (var->causality == USMF_PARAMETER) {
+        if (h->mode != USMF_INSTANTIATED && h->mode != USMF_INIT)
+            return usmf_fail(c, "%s: parameter %s is fixed: it can only be set before the end of initialisation",
+                             fn, var->name);
+        if (usmf_check_var(var, value, msg, sizeof msg)) return usmf_fail(c, "invalid parameter: %s", msg);
+        return 0;
+    }
+    if (var->causality == USMF_INPUT) {
+        if (!isfinite(value))
+            return usmf_fail(c, "input %s = %s is not finite; refused (last finite value kept)", var->name,
+                             usmf_repr(value, b, sizeof b));
+        return 0;
+    }
+    return usmf_fail(c, "%s: %s is an output: it cannot be set", fn, var->name);
+}
+
+const double *usmf_read(usmf_Instance *c, const char *fn, const unsigned int vr[], size_t nvr, int type) {
+    if (!check_vrs(c, vr, nvr, type, fn)) return NULL;
+    if (usmf_head(c)->mode == USMF_INIT && !usmf_head(c)->previewed && preview(c)) return NULL;
+    return usmf_values(c);
+}
+
+double usmf_value_of(const usmf_Instance *c, const double *v, unsigned int vr) {
+    return is_time(c, vr) ? usmf_head(c)->time : v[vr];
+}
+
+int usmf_set(usmf_Instance *c, const char *fn, const unsigned int vr[], size_t nvr, int type, const double *value,
+             const int *ivalue) {
+    if (!check_vrs(c, vr, nvr, type, fn)) return 1;
+    for (size_t i = 0; i < nvr; i++)
+        if (check_value(c, vr[i], value ? value[i] : (double)ivalue[i], fn)) return 1;
+    for (size_t i = 0; i < nvr; i++) {
+        usmf_values(c)[vr[i]] = value ? value[i] : (double)ivalue[i];
+        if (usmf_model.vars[vr[i]].causality == USMF_PARAMETER)
+            usmf_head(c)->previewed = 0;   /* outputs read in Initialization Mode are computed again */
+    }
+    return 0;
+}
+
+/* ---- the life cycle ------------------------------------------------------------------------------ */
+int usmf_setup(usmf_Instance *c, const char *fn, int tolerance_defined, double tolerance, double start_time,
+               int stop_time_defined, double stop_time) {
+    char a[USMF_NUM_LEN], b[USMF_NUM_LEN];
+    if (!isfinite(start_time))
+        return usmf_fail(c, "%s: start time %s s is not finite", fn, usmf_repr(start_time, a, sizeof a));
+    if (stop_time_defined && !(isfinite(stop_time) && stop_time >= start_time))
+        return usmf_fail(c, "%s: stop time %s s is not finite and >= the start time %s s", fn,
+                         usmf_repr(stop_time, a, sizeof a), usmf_repr(start_time, b, sizeof b));
+    if (tolerance_defined && !(isfinite(tolerance) && tolerance > 0.0))
+        return usmf_fail(c, "%s: tolerance %s is not finite and > 0", fn, usmf_repr(tolerance, a, sizeof a));
+    usmf_head(c)->start_time = start_time;
+    usmf_head(c)->time = start_time;
+    usmf_head(c)->previewed = 0;
+    return 0;
+}
+
+void usmf_enter_init(usmf_Instance *c) {
+    usmf_head(c)->mode = USMF_INIT;
+    usmf_head(c)->previewed = 0;
+}
+
+int usmf_exit_init(usmf_Instance *c) {
+    char msg[USMF_MSG_LEN];
+    usmf_Head *h = usmf_head(c);
+    memset(core(c), 0, usmf_model.core_size);
+    if (usmf_model.init(core(c), usmf_values(c), h->start_time, msg, sizeof msg)) return usmf_fail(c, "%s", msg);
+    if (publish_checked(c, core(c), h->start_time, 0.0, msg, sizeof msg)) return usmf_fail(c, "%s", msg);
+    h->mode = USMF_STEP;
+    h->built = 1;
+    h->failed = 0;
+    h->time = h->start_time;
+    return 0;
+}
+
+void usmf_terminate(usmf_Instance *c) { usmf_head(c)->mode = USMF_TERMINATED; }
+
+void usmf_reset(usmf_Instance *c) {
+    memset(c->block, 0, c->block_size);
+    usmf_head(c)->mode = USMF_INSTANTIATED;
+    start_values(c);
+}
+
+/* Communication point continuity: a step must start where the last one ended, within
+   STEP_TOLERANCE relative to the larger of that time and the step (the rounding of a master that
+   computes t_k = t0 + k h instead of summing); going back, jumping ahead, NaN or inf are refused
+   (an FMU state restores an earlier point). */
+#define STEP_TOLERANCE 1e-9
+
+int usmf_do_step(usmf_Instance *c, double t, double h) {
+    char msg[USMF_MSG_LEN], b[USMF_NUM_LEN], g[USMF_NUM_LEN];
+    usmf_Head *hd = usmf_head(c);
+    if (!(h > 0.0)) return usmf_fail(c, "communication step size %s s must be > 0", usmf_repr(h, b, sizeof b));
+    if (hd->failed)
+        return usmf_fail(c, "doStep after a failed step: restore an FMU state (%s) or reset the instance",
+                         c->api->set_state);
+    if (!(fabs(t - hd->time) <= STEP_TOLERANCE * fmax(fabs(hd->time), h)))
+        return usmf_fail(c, "doStep at t = %s s: the last communication point is %s s (a step starts where the last "
+                         "one ended)", usmf_repr(t, b, sizeof b), usmf_repr(hd->time, g, sizeof g));
+    if (publish_checked(c, core(c), t, h, msg, sizeof msg)) {
+        hd->failed = 1;
+        return usmf_fail(c, "%s", msg);
+    }
+    hd->time = t + h;
+    return 0;
+}
+
+/* ---- FMU state: a copy of the instance's block ----------------------------------------------- */
+#define STATE_MAGIC 0x55534d46u   /* "USMF" */
+#define GUID_LEN 64               /* GUID field of a state and of its serialisation (NUL padded) */
+
+typedef struct {
+    uint32_t magic;
+    char guid[GUID_LEN];          /* the model whose instance made it (compared as text: a state is
+                                     one of the same binary, whichever copy of it is loaded) */
+    char identifier[GUID_LEN];    /* its modelIdentifier, for the messages */
+    size_t size;
+    unsigned char *data;
+} State;
+
+static int is_state(const State *s) { return s && s->magic == STATE_MAGIC; }
+
+static int ours(const State *s, const usmf_Instance *c) {
+    return strncmp(s->guid, usmf_model.guid, GUID_LEN) == 0 && s->size == c->block_size;
+}
+
+/* A block (head, values, core) from a state, checked before anything uses it: every field of the
+   head, every value as the setters check it (parameters: Var.check; inputs: finite), and the core
+   through the model's check_core. Hostile or corrupted bytes give a reason, never a read outside
+   the instance or a step that does not end. 0 if valid, else 1 and the reason. */
+static int check_block(const usmf_Instance *c, const unsigned char *block, char *msg, size_t n) {
+    usmf_Head h;
+    char m[USMF_MSG_LEN - 64];   /* room for the prefixes below */
+    memcpy(&h, block, sizeof h);
+    if (h.mode < USMF_INSTANTIATED || h.mode > USMF_TERMINATED) {
+        snprintf(msg, n, "mode %d is not one of the four states", h.mode);
+        return 1;
+    }
+    if ((h.previewed | h.built | h.failed) & ~1) {
+        snprintf(msg, n, "a flag is neither 0 nor 1 (previewed %d, built %d, failed %d)", h.previewed, h.built, h.failed);
+        return 1;
+    }
+    if ((h.mode >= USMF_STEP) != h.built || (h.failed && !h.built)) {   /* built: after the exit from Initialization Mode */
+        snprintf(msg, n, "mode %s with built %d and failed %d is not a state an instance can be in",
+                 MODE_NAME[h.mode], h.built, h.failed);
+        return 1;
+    }
+    if (!isfinite(h.start_time) || !isfinite(h.time) || h.time < h.start_time) {
+        char a[USMF_NUM_LEN], b[USMF_NUM_LEN];
+        snprintf(msg, n, "time %s s and start time %s s are not finite and in order", usmf_repr(h.time, a, sizeof a),
+                 usmf_repr(h.start_time, b, sizeof b));
+        return 1;
+    }
+    const double *v = (const double *)(block + c->values_offset);
+    for (size_t i = 0; i < usmf_model.n_vars; i++) {
+        const usmf_Var *var = &usmf_model.vars[i];
+        if (var->causality == USMF_PARAMETER && usmf_check_var(var, v[i], m, sizeof m)) {
+            snprintf(msg, n, "invalid parameter: %s", m);
+            return 1;
+        }
+        if (var->causality == USMF_INPUT && !isfinite(v[i])) {
+            snprintf(msg, n, "input %s = %s is not finite", var->name, usmf_repr(v[i], m, sizeof m));
+            return 1;
+        }
+    }
+    if (h.built && usmf_model.check_core(block + c->core_offset, v, !h.failed, m, sizeof m)) {
+        snprintf(msg, n, "core: %s", m);
+        return 1;
+    }
+    return 0;
+}
+
+static State *new_state(usmf_Instance *c, unsigned char *data) {
+    State *s = calloc(1, sizeof *s);
+    if (!s) return NULL;
+    s->magic = STATE_MAGIC;
+    strncpy(s->guid, usmf_model.guid, GUID_LEN - 1);
+    strncpy(s->identifier, usmf_model.identifier, GUID_LEN - 1);
+    s->size = c->block_size;
+    s->data = data;
+    return s;
+}
+
+static int not_ours(usmf_Instance *c, const char *fn, const State *s) {
+    if (!is_state(s)) return usmf_fail(c, "%s: not an FMU state", fn);
+    return usmf_fail(c, "%s: the state is one of %.63s (GUID %.63s, %lu bytes), not of this %s (GUID %s, %lu bytes)",
+                     fn, s->identifier, s->guid, (unsigned long)s->size, usmf_model.identifier, usmf_model.guid,
+                     (unsigned long)c->block_size);
+}
+
+int usmf_get_state(usmf_Instance *c, const char *fn, void **state) {
+    char what[128];
+    if (!state) return usmf_fail(c, "%s: NULL argument", fn);
+    State *s = *state;
+    snprintf(what, sizeof what, "%s (the state given to overwrite)", fn);
+    if (s && !(is_state(s) && ours(s, c))) return not_ours(c, what, s);
+    if (!s) {
+        unsigned char *data = malloc(c->block_size);
+        s = data ? new_state(c, data) : NULL;
+        if (!s) { free(data); return usmf_fail(c, "out of memory"); }
+    }
+    memcpy(s->data, c->block, c->block_size);
+    *state = s;
+    return 0;
+}
+
+int usmf_set_state(usmf_Instance *c, const char *fn, void *state) {
+    State *s = state;
+    char msg[USMF_MSG_LEN];
+    if (!(is_state(s) && ours(s, c))) return not_ours(c, fn, s);
+    if (check_block(c, s->data, msg, sizeof msg)) return usmf_fail(c, "%s: invalid state: %s", fn, msg);
+    memcpy(c->block, s->data, c->block_size);
+    return 0;
+}
+
+void usmf_free_state(void **state) {
+    if (!state || !*state) return;
+    State *s = *state;
+    s->magic = 0;
+    free(s->data);
+    free(s);
+    *state = NULL;
+}
+
+/* serialised: 8 bytes "USMFSTAT", 8 bytes block size (little-endian), 64 bytes the GUID (NUL
+   padded), then the block (host byte order and layout: the same binary reads it back) */
+#define SER_HEADER (16 + GUID_LEN)
+
+int usmf_serialized_size(usmf_Instance *c, const char *fn, void *state, size_t *size) {
+    State *s = state;
+    if (!size) return usmf_fail(c, "%s: NULL argument", fn);
+    if (!(is_state(s) && ours(s, c))) return not_ours(c, fn, s);
+    *size = SER_HEADER + s->size;
+    return 0;
+}
+
+int usmf_serialize(usmf_Instance *c, const char *fn, void *state, unsigned char *out, size_t size) {
+    State *s = state;
+    if (!out) return usmf_fail(c, "%s: NULL argument", fn);
+    if (!(is_state(s) && ours(s, c))) return not_ours(c, fn, s);
+    if (size < SER_HEADER + s->size) return usmf_fail(c, "%s: buffer of %lu bytes is too small", fn, (unsigned long)size);
+    memset(out, 0, SER_HEADER);
+    memcpy(out, "USMFSTAT", 8);
+    uint64_t n = s->size;
+    for (int b = 0; b < 8; b++) out[8 + b] = (unsigned char)(n >> (8 * b));
+    strncpy((char *)out + 16, usmf_model.guid, GUID_LEN - 1);
+    memcpy(out + SER_HEADER, s->data, s->size);
+    return 0;
+}
+
+/* The bytes are user input (a file): the header must be exactly this model's (GUID, its padding,
+   the size), the block passes check_block; else an error and nothing changes (neither the
+   instance nor a state given to overwrite). */
+int usmf_deserialize(usmf_Instance *c, const char *fn, const unsigned char *in, size_t size, void **state) {
+    char msg[USMF_MSG_LEN], what[128];
+    if (!in || !state || size < SER_HEADER || memcmp(in, "USMFSTAT", 8) != 0)
+        return usmf_fail(c, "%s: not a serialised state of a usmforce FMU", fn);
+    uint64_t n = 0;
+    for (int b = 7; b >= 0; b--) n = (n << 8) | in[8 + b];
+    char guid[GUID_LEN], expect[GUID_LEN] = {0};
+    memcpy(guid, in + 16, GUID_LEN - 1);
+    guid[GUID_LEN - 1] = '\0';
+    strncpy(expect, usmf_model.guid, GUID_LEN - 1);
+    if (memcmp(in + 16, expect, GUID_LEN) != 0 || n != c->block_size || size != SER_HEADER + n)
+        return usmf_fail(c, "%s: the state is not one of this %s (GUID %s, %lu bytes in %lu)", fn,
+                         usmf_model.identifier, guid, (unsigned long)n, (unsigned long)size);
+    State *s = *state;
+    snprintf(what, sizeof what, "%s (the state given to overwrite)", fn);
+    if (s && !(is_state(s) && ours(s, c))) return not_ours(c, what, s);
+    unsigned char *data = malloc(c->block_size);   /* aligned, and the old state kept until the new one is valid */
+    if (!data) return usmf_fail(c, "out of memory");
+    memcpy(data, in + SER_HEADER, c->block_size);
+    if (check_block(c, data, msg, sizeof msg)) {
+        free(data);
+        return usmf_fail(c, "%s: invalid state: %s", fn, msg);
+    }
+    if (s) {
+        free(s->data);
+        s->data = data;
+    } else if (!(s = new_state(c, data))) {
+        free(data);
+        return usmf_fail(c, "out of memory");
+    }
+    *state = s;
+    return 0;
+}
