@@ -10,7 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from usmforce.errors import ScenarioError, close_matches
-from usmforce.fmi.fmu import FmuError, read_description
+from usmforce.fmi.fmu import REAL_TYPES, FmuError, read_description
 from usmforce.cosim.master import ComponentSpec
 from usmforce.ssp.read import SspFolder, SystemDescription
 from usmforce.ssp import SspError
@@ -34,7 +34,7 @@ def check_controller_interface(fmu: Path) -> None:
             problems.append(f"missing {causality} {name!r} [{unit}]")
         elif v.causality != causality:
             problems.append(f"{name!r} is {v.causality}, must be {causality}")
-        elif v.type != "Real":
+        elif v.type not in REAL_TYPES:   # FMI 2.0 Real, FMI 3.0 Float64
             problems.append(f"{name!r} is {v.type}, must be Real")
         elif v.unit not in (None, unit):
             problems.append(f"{name!r} has unit {v.unit!r}, must be {unit!r}")

@@ -14,6 +14,7 @@ with `out=`) holds:
 from __future__ import annotations
 
 from usmforce import paths
+from usmforce.fmi.fmu import INTEGER_TYPES, REAL_TYPES
 
 import functools
 import hashlib
@@ -62,9 +63,9 @@ def _start(v: dict):
     s = v["start"]
     if s is None:
         return None
-    if v["type"] == "Real":
+    if v["type"] in REAL_TYPES:
         return float(s)
-    if v["type"] in ("Integer", "Enumeration"):
+    if v["type"] in INTEGER_TYPES + ("Enumeration",):
         return int(s)
     if v["type"] == "Boolean":
         return s in ("true", "1", True)
@@ -77,7 +78,7 @@ def parameters(spec) -> dict:
     info = model_info(spec.fmu)
     params = {n: _start(v) for n, v in info["variables"].items() if v["causality"] == "parameter"}
     params.update({n: (float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) and
-                       info["variables"].get(n, {}).get("type") == "Real" else v)
+                       info["variables"].get(n, {}).get("type") in REAL_TYPES else v)
                    for n, v in spec.parameters.items()})
     return params
 
