@@ -219,14 +219,15 @@ class FmuInstance:
             if self.md.coSimulation is None:
                 raise FmuError(f"{self.path}: not a co-simulation FMU")
             self.variables = {v.name: v for v in self.md.modelVariables}
-            from fmpy import platform, sharedLibraryExtension
-            binary = Path("binaries", platform, self.md.coSimulation.modelIdentifier + sharedLibraryExtension)
+            self.fmi = 3 if self.md.fmiVersion.startswith("3.") else 2
+            self.calls = _CALLS[self.fmi]
+            from fmpy import platform, platform_tuple, sharedLibraryExtension   # linux64 / FMI 3.0's x86_64-linux
+            binary = Path("binaries", platform_tuple if self.fmi == 3 else platform,
+                          self.md.coSimulation.modelIdentifier + sharedLibraryExtension)
             if not (self._tmp / binary).is_file():
                 have = sorted(p.name for p in (self._tmp / "binaries").iterdir()) if (self._tmp / "binaries").is_dir() else []
                 raise FmuError(f"{self.path}: has no binary for this platform ({binary.as_posix()} missing; "
                                f"binaries for: {', '.join(have) or 'none'})")
-            self.fmi = 3 if self.md.fmiVersion.startswith("3.") else 2
-            self.calls = _CALLS[self.fmi]
             slave = FMU3Slave if self.fmi == 3 else FMU2Slave
             try:
                 self._fmu = slave(guid=self.md.guid, unzipDirectory=str(self._tmp),

@@ -1,0 +1,307 @@
+"""The FMI 3.0 FMUs of the native models (fmus/fmi3/, ssp/fmi3/; docs/native.md "FMI 3.0") against
+the FMI 2.0 native FMUs (fmus/native/, ssp/native/) and FMPy's FMI 3.0 validator.
+
+- fmpy.validation.validate_fmu finds no problem in any FMI 3.0 FMU (the modelDescription and
+  sources/buildDescription.xml against the FMI 3.0 schemas, the model structure, the units);
+  fmpy.simulate_fmu runs each one and gives the rows of the FMI 2.0 FMU, bit for bit;
+- each modelDescription has the FMI 2.0 one's variables (names, value references, descriptions,
+  causality, variability, initial, units, start values), outputs and initial unknowns, and `time`;
+- the project's master runs the paper loop of every law (one period of the 0.5 Hz S-curve, 2 s)
+  on ssp/fmi3 with the rows of ssp/native, every output at every step as IEEE-754 bit patterns, in
+  both master orders; the compiled loop refuses FMI 3.0 FMUs (the master falls back to its Python loop);
+- a restored FMU state (get, serialise, deserialise into a fresh instance) continues bit for bit,
+  and an FMI 2.0 FMU's state is refused; invalid values give the FMI 2.0 FMU's messages;
+- two builds are byte-identical, and a missing cross compiler skips its platform with a note;
+- the aarch64-linux binaries run under qemu-user in the C host tests/native/fmi3_host.c and give
+  the rows of the x86_64-linux binaries, which give those of the FMI 2.0 FMUs in fmi_host.c. This
+  test skips when the cross tools are missing, and fails instead when USMF_REQUIRE_AARCH64=1 (CI).
+The FMUs are the checkout's build (`usmforce build`); the reproducibility test builds its own.
+"""
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import read_model_description, simulate_fmu
+from fmpy.validation import validate_fmu
+
+from conftest import FMU_DIR, ROOT, SSP_DIR, fmi_host_loop_args
+from usmforce.cosim import native_loop
+from usmforce.cosim.master import simulate
+from usmforce.cosim.system import component_specs
+from usmforce.fmi.fmu import FmuError, FmuInstance
+from usmforce.ssp.read import SspFolder
+from usmforce.tools import native_build
+
+HERE = Path(__file__).resolve().parent
+HEADERS = ROOT / "fmu_runtime" / "c" / "fmi3"
+STEPS, H = 2000, 1e-3        # the paper loop: one 2 s period of the 0.5 Hz S-curve
+MODES = ("gauss-seidel", "jacobi")
+REQUIRE_AARCH64 = os.environ.get("USMF_REQUIRE_AARCH64") == "1"
+
+
+def models() -> list[str]:
+    return native_build.native_models()
+
+
+def laws() -> list[str]:
+    return [m for m in models() if m not in ("USMPlant", "ForceReference")]
+
+
+def built(version: str, model: str) -> Path:
+    path = FMU_DIR / version / f"{model}.fmu"
+    if not path.is_file():
+        pytest.fail(f"{path} missing: run `usmforce build` (make test does)")
+    return path
+
+
+def _bits(a) -> np.ndarray:
+    return np.ascontiguousarray(np.asarray(a, dtype=np.float64)).view(np.uint64)
+
+
+def assert_bits_equal(what: str, names, expected, got) -> None:
+    expected, got = np.asarray(expected, dtype=np.float64), np.asarray(got, dtype=np.float64)
+    assert expected.shape == got.shape, f"{what}: {expected.shape} rows x columns, FMI 3.0 {got.shape}"
+    diff = np.argwhere(_bits(expected) != _bits(got))
+    if diff.size:
+        k, j = diff[0]
+        pytest.fail(f"{what}: {len(diff)} values differ; first at row {k}, {names[j]}: FMI 2.0 {expected[k, j]!r}, "
+                    f"FMI 3.0 {got[k, j]!r}")
+
+
+# ---- validation and the model description ------------------------------------------------------
+@pytest.mark.parametrize("model", models())
+def test_validates_and_simulates_like_the_fmi2_fmu(model):
+    fmi3, fmi2 = built("fmi3", model), built("native", model)
+    assert validate_fmu(str(fmi3)) == [], f"{fmi3.name}: fmpy's validation"
+    runs = [simulate_fmu(str(f), fmi_type="CoSimulation", stop_time=0.2, output_interval=H, validate=True)
+            for f in (fmi2, fmi3)]
+    names = runs[0].dtype.names
+    assert runs[1].dtype.names == names and len(names) > 1
+    assert_bits_equal(f"{model}: fmpy.simulate_fmu", names, [list(r) for r in runs[0]], [list(r) for r in runs[1]])
+
+
+@pytest.mark.parametrize("model", models())
+def test_model_description_has_the_fmi2_interface(model):
+    md2, md3 = (read_model_description(str(built(v, model))) for v in ("native", "fmi3"))
+    assert md3.fmiVersion == "3.0" and md3.guid != md2.guid
+    cs = md3.coSimulation
+    assert (cs.modelIdentifier, cs.canGetAndSetFMUstate, cs.canSerializeFMUstate, cs.needsExecutionTool) == \
+        (model, True, True, False)
+    time, *variables = md3.modelVariables
+    assert (time.name, time.causality, time.valueReference) == ("time", "independent", len(md2.modelVariables))
+    kind = {"Real": "Float64", "Integer": "Int32"}
+    key = ("name", "valueReference", "description", "causality", "variability", "initial", "unit", "start")
+    assert [(kind[v.type],) + tuple(getattr(v, k) for k in key) for v in md2.modelVariables] == \
+        [(v.type,) + tuple(getattr(v, k) for k in key) for v in variables]
+    for group in ("outputs", "initialUnknowns"):
+        as_vrs = [(u.variable.valueReference, None if u.dependencies is None else
+                   [d.valueReference for d in u.dependencies], u.dependenciesKind)
+                  for u in getattr(md2, group)]
+        assert as_vrs == [(u.variable.valueReference, None if u.dependencies is None else
+                           [d.valueReference for d in u.dependencies], u.dependenciesKind)
+                          for u in getattr(md3, group)], group
+    exponents = ("kg", "m", "s", "A", "K", "mol", "cd", "rad", "factor", "offset")
+    units = [[(u.name, u.baseUnit and [getattr(u.baseUnit, e) for e in exponents]) for u in md.unitDefinitions]
+             for md in (md2, md3)]
+    assert units[0] == units[1] and units[0]
+
+
+# ---- the master: ssp/fmi3 against ssp/native ------------------------------------------------------
+def _specs(version: str, law: str):
+    folder = SSP_DIR / version
+    if not (folder / "resources" / "USMPlant.fmu").is_file():
+        pytest.fail(f"{folder}: not built: run `usmforce build`")
+    with SspFolder(folder) as ssp:
+        return component_specs(ssp.ssd(law))
+
+
+@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize("law", laws())
+def test_the_master_runs_the_fmi3_system_equal_to_the_fmi2_one(law, mode, monkeypatch):
+    monkeypatch.chdir(ROOT)
+    monkeypatch.delenv(native_loop.ENV, raising=False)
+    stop = STEPS * H
+    fmi2 = simulate(_specs("native", law), stop, H, mode=mode)              # the compiled loop when it is built
+    fmi3 = simulate(_specs("fmi3", law), stop, H, mode=mode)                # the Python loop (FMI 3.0)
+    assert fmi3.names == fmi2.names and fmi2.data.shape == (STEPS + 1, len(fmi2.names))
+    assert {"controller.u", "plant.x", "plant.f", "plant.f_true", "reference.f_ref"} <= set(fmi2.names)
+    assert_bits_equal(f"{law} {mode}", fmi2.names, fmi2.data, fmi3.data)
+
+
+def test_the_compiled_loop_refuses_fmi3_fmus(monkeypatch):
+    monkeypatch.chdir(ROOT)
+    native_loop.library(build=True)
+    with pytest.raises(native_loop.LoopUnavailable,
+                       match="loop='compiled' cannot run this system: reference: an FMI 3.0 FMU; the compiled loop "
+                             "calls FMI 2.0's functions"):
+        simulate(_specs("fmi3", laws()[0]), 0.01, H, loop="compiled")
+
+
+# ---- FMU state and messages, through usmforce.fmi.fmu.FmuInstance on both versions -------------------
+def _drive(inst: FmuInstance, model: str, k: int):
+    """Inputs at step k: a drive for the plant, moving measurements and reference for a law."""
+    md = inst.md
+    inputs = [v.name for v in md.modelVariables if v.causality == "input"]
+    values = {"u": 2.0 * np.sin(0.01 * k), "x": 1e-4 * np.sin(0.02 * k), "f": 0.05 + 0.01 * np.cos(0.03 * k),
+              "f_ref": 0.05}
+    if inputs:
+        inst.set_inputs(inputs, [values[n] for n in inputs])
+
+
+def _outputs(inst: FmuInstance) -> list:
+    return inst.get([v.name for v in inst.md.modelVariables if v.causality == "output"])
+
+
+@pytest.mark.parametrize("model", models())
+def test_a_restored_state_continues_bit_for_bit_and_a_fmi2_state_is_refused(model):
+    with FmuInstance(built("fmi3", model), "dut") as a, FmuInstance(built("fmi3", model), "fresh") as b, \
+            FmuInstance(built("native", model), "fmi2") as c:
+        for inst in (a, b, c):
+            inst.initialize(0.0, 1.0)
+        for k in range(200):
+            _drive(a, model, k)
+            a.do_step(k * H, H)
+        data = a._fmu.serializeFMUState(a._fmu.getFMUState())
+        rows_a = []
+        for k in range(200, 400):
+            _drive(a, model, k)
+            a.do_step(k * H, H)
+            rows_a.append(_outputs(a))
+        b._fmu.setFMUState(b._fmu.deserializeFMUState(data))
+        rows_b = []
+        for k in range(200, 400):
+            _drive(b, model, k)
+            b.do_step(k * H, H)
+            rows_b.append(_outputs(b))
+        assert_bits_equal(f"{model}: restored state", ["output"] * len(rows_a[0]), rows_a, rows_b)
+        fmi2_state = c._fmu.serializeFMUState(c._fmu.getFMUState())
+        with pytest.raises(Exception):
+            b._fmu.deserializeFMUState(fmi2_state)
+        assert b.messages[-1][1].startswith(f"fresh: fmi3DeserializeFMUState: the state is not one of this {model}")
+
+
+def _below_the_first_bound(model: str):
+    """(name, value) of the model's first parameter with a lower bound, below it."""
+    from usmforce.tools.native_sources import specs
+    spec = next(s for s in specs() if s.model == model)
+    var = next(v for v in spec.variables if v.causality == "parameter" and v.lo is not None)
+    return var.name, var.lo - 1.0 if var.type != "Integer" else int(var.lo) - 1
+
+
+@pytest.mark.parametrize("model", models())
+def test_invalid_values_and_calls_give_the_fmi2_fmus_messages(model):
+    name, bad = _below_the_first_bound(model)
+    said = {}
+    for version in ("native", "fmi3"):
+        with FmuInstance(built(version, model), "dut") as inst:
+            with pytest.raises(FmuError):
+                inst.set({name: bad})
+            with pytest.raises(FmuError):
+                inst.do_step(0.0, H)          # before initialisation
+            inst.initialize(0.0)
+            with pytest.raises(FmuError):
+                inst.do_step(0.0, -H)
+            with pytest.raises(FmuError):
+                inst.do_step(0.5, H)          # not the last communication point
+            said[version] = [m for s, m in inst.messages if s == "error"]
+    assert len(said["fmi3"]) == 4 and said["fmi3"] == said["native"]
+    assert said["fmi3"][0].startswith(f"dut: invalid parameter: {name} = ")
+
+
+# ---- the build ---------------------------------------------------------------------------------------
+def test_two_builds_are_byte_identical_and_a_missing_cross_compiler_is_skipped(tmp_path, monkeypatch):
+    stamp = "2026-01-02T03:04:05Z"
+    one, two = (native_build.build_fmi3(tmp_path / d, ["PIDC"], stamp=stamp)[0] for d in ("a", "b"))
+    assert one.read_bytes() == two.read_bytes()
+    with zipfile.ZipFile(one) as zf:
+        names = zf.namelist()
+    assert names[0] == "modelDescription.xml" and "sources/buildDescription.xml" in names
+    assert "binaries/x86_64-linux/PIDC.so" in names
+    monkeypatch.setattr(native_build, "aarch64_compiler", lambda: None)
+    monkeypatch.setattr(native_build, "win64_compiler", lambda: None)
+    assert [p.name for p in native_build.platforms_fmi3()] == ["x86_64-linux"]
+    assert native_build.fmi3_missing() == [native_build.AARCH64_MISSING, native_build.WIN64_MISSING_FMI3]
+    assert "aarch64-linux-gnu-gcc not found" in native_build.AARCH64_MISSING
+    with zipfile.ZipFile(native_build.build_fmi3(tmp_path / "c", ["PIDC"], stamp=stamp)[0]) as zf:
+        assert sorted({n.split("/")[1] for n in zf.namelist() if n.startswith("binaries/")}) == ["x86_64-linux"]
+
+
+# ---- aarch64-linux under qemu-user: the C host --------------------------------------------------------
+def _cross_tools() -> tuple:
+    cc, qemu = native_build.aarch64_compiler(), shutil.which("qemu-aarch64-static")
+    sysroot = Path("/usr/aarch64-linux-gnu")
+    missing = [what for what, ok in (("aarch64-linux-gnu-gcc (gcc-aarch64-linux-gnu)", cc),
+                                     ("qemu-aarch64-static (qemu-user-static)", qemu),
+                                     ("the sysroot /usr/aarch64-linux-gnu (libc6-dev-arm64-cross)",
+                                      (sysroot / "lib").is_dir())) if not ok]
+    if missing:
+        reason = "aarch64 host test needs " + ", ".join(missing) + " (Debian: apt-get install gcc-aarch64-linux-gnu " \
+                 "libc6-dev-arm64-cross qemu-user-static)"
+        if REQUIRE_AARCH64:
+            pytest.fail(reason + "; USMF_REQUIRE_AARCH64=1")
+        pytest.skip(reason)
+    return cc, qemu, sysroot
+
+
+@pytest.fixture(scope="module")
+def hosts(tmp_path_factory) -> dict:
+    """fmi3_host built for x86_64-linux and for aarch64-linux (run under qemu), fmi_host (FMI 2.0)."""
+    cc, qemu, sysroot = _cross_tools()
+    where = tmp_path_factory.mktemp("fmi3_hosts")
+    flags = ["-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Wextra", "-I", str(HEADERS), "-I", str(HERE)]
+    out = {}
+    for name, compiler, src in (("x86_64", native_build.compiler(), "fmi3_host.c"), ("aarch64", cc, "fmi3_host.c"),
+                                ("fmi2", native_build.compiler(), "fmi_host.c")):
+        exe = where / f"{src[:-2]}_{name}"
+        proc = subprocess.run([compiler, *flags, "-o", str(exe), str(HERE / src), "-ldl"], capture_output=True, text=True)
+        assert proc.returncode == 0 and not proc.stderr.strip(), proc.stderr
+        out[name] = [qemu, "-L", str(sysroot), str(exe)] if name == "aarch64" else [str(exe)]
+    return out
+
+
+def _unzip(fmu: Path, where: Path) -> Path:
+    where.mkdir(parents=True, exist_ok=True)
+    with zipfile.ZipFile(fmu) as zf:
+        zf.extractall(where)
+    return where
+
+
+def fmi3_loop_args(dirs, platform: str) -> list[str]:
+    """fmi3_host's arguments for the closed loop controller, plant, reference (as fmi_host_loop_args)."""
+    args = []
+    for i, where in enumerate(dirs):
+        md = read_model_description(str(where / "modelDescription.xml"))
+        vr = {v.name: v.valueReference for v in md.modelVariables}
+        args += ["--so", str(where / "binaries" / platform / f"{md.modelName}.so"), "--token", md.guid,
+                 "--instance", md.modelName,
+                 "--out", ",".join(f"{v.name}={v.valueReference}" for v in md.modelVariables if v.causality == "output")]
+        if i == 0:
+            args += ["--input", f"{vr['x']}<1.x", "--input", f"{vr['f']}<1.f", "--input", f"{vr['f_ref']}<2.f_ref"]
+        elif i == 1:
+            args += ["--input", f"{vr['u']}<0.u"]
+    return args
+
+
+@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize("law", laws())
+def test_aarch64_binaries_under_qemu_give_the_x86_64_rows(law, mode, hosts, tmp_path):
+    loop = [law, "USMPlant", "ForceReference"]
+    dirs3 = [_unzip(built("fmi3", m), tmp_path / "fmi3" / m) for m in loop]
+    dirs2 = [_unzip(built("native", m), tmp_path / "fmi2" / m) for m in loop]
+    common = ["--steps", str(STEPS), "--h", repr(H)] + (["--jacobi"] if mode == "jacobi" else [])
+    rows = {}
+    for name, cmd in (("x86_64", hosts["x86_64"] + fmi3_loop_args(dirs3, "x86_64-linux")),
+                      ("aarch64", hosts["aarch64"] + fmi3_loop_args(dirs3, "aarch64-linux")),
+                      ("fmi2", hosts["fmi2"] + fmi_host_loop_args(dirs2))):
+        proc = subprocess.run(cmd + common, capture_output=True, text=True, timeout=300)
+        assert proc.returncode == 0, f"{name}: {proc.stderr[-2000:]}"
+        rows[name] = proc.stdout.splitlines()
+    assert len(rows["x86_64"]) == STEPS + 2
+    assert rows["aarch64"] == rows["x86_64"], "aarch64-linux (qemu) differs from x86_64-linux"
+    assert rows["x86_64"][1:] == rows["fmi2"][1:], "the FMI 3.0 loop differs from the FMI 2.0 one"
