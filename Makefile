@@ -30,7 +30,7 @@ run: build
 # every build output: the FMUs (both flavours, also those of removed controllers), the .ssp archive and its
 # FMU copies, results, wheel builds; the committed SSD/.ssv sources stay
 clean:
-	rm -rf fmus build dist results ssp/usmforce.ssp ssp/resources/*.fmu ssp/native *.egg-info
+	rm -rf fmus build dist results ssp/usmforce.ssp ssp/resources/*.fmu ssp/native ssp/fmi3 *.egg-info
 
 bench: build
 	$(VENV)/bin/usmforce bench
