@@ -1,6 +1,6 @@
 """`usmforce validate` (usmforce.fmi.tools.validate_all) checks both flavours the build makes:
-fmus/*.fmu (pythonfmu) and fmus/native/*.fmu (C), each with fmpy's validation; a missing native
-folder is a note, not an error (issue 15)."""
+fmus/*.fmu (pythonfmu) and fmus/native/*.fmu (C) with their FMI 3.0 twins fmus/fmi3/*.fmu, each with
+fmpy's validation; a missing native folder is a note, not an error (issue 15)."""
 from __future__ import annotations
 
 import shutil
@@ -44,9 +44,13 @@ def test_the_built_fmus_of_both_flavours_validate(both_built, monkeypatch, capsy
     monkeypatch.chdir(FMU_DIR.parent)
     assert validate_all() == 0
     lines = capsys.readouterr().out.splitlines()
-    assert lines == [f"{n}: OK" for n in both_built] + [f"native/{n}: OK" for n in both_built]
+    fmi3 = sorted(p.name for p in (FMU_DIR / "fmi3").glob("*.fmu"))
+    assert fmi3 == both_built    # the FMI 3.0 FMUs of the native models
+    assert lines == [f"{n}: OK" for n in both_built] + [f"native/{n}: OK" for n in both_built] + \
+        [f"fmi3/{n}: OK" for n in fmi3]
     for n in both_built:    # what fmpy's own validator says of each file, independently
         assert validate_fmu(str(FMU_DIR / n)) == [] and validate_fmu(str(NATIVE_DIR / n)) == []
+        assert validate_fmu(str(FMU_DIR / "fmi3" / n)) == []
 
 
 def test_a_problem_in_a_native_fmu_is_reported_and_fails(both_built, tmp_path, monkeypatch, capsys):

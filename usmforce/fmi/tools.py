@@ -15,12 +15,13 @@ def problems(fmu: Path) -> list[str]:
 
 def validate_all(fmus: list[Path] | None = None) -> int:
     """fmpy's validation of `fmus`, by default of both flavours the build makes: the pythonfmu FMUs
-    (./fmus/*.fmu) and the native ones (./fmus/native/*.fmu; a missing native folder is a note, not
-    an error). One line per FMU, then its problems; returns 1 if any FMU has a problem, else 0."""
+    (./fmus/*.fmu) and the native ones (./fmus/native/*.fmu and their FMI 3.0 twins ./fmus/fmi3/*.fmu;
+    a missing native folder is a note, not an error). One line per FMU, then its problems; returns 1
+    if any FMU has a problem, else 0."""
     if not fmus:
         python = sorted(paths.fmu_dir().glob("*.fmu"))
         native_dir = paths.fmu_dir() / "native"
-        native = sorted(native_dir.glob("*.fmu"))
+        native = sorted(native_dir.glob("*.fmu")) + sorted((paths.fmu_dir() / "fmi3").glob("*.fmu"))
         if not python and not native:
             raise FmuError(f"no FMUs found in {paths.fmu_dir()}; run `usmforce build` first")
         if not native:
@@ -41,7 +42,7 @@ def validate_all(fmus: list[Path] | None = None) -> int:
 
 
 def _label(fmu: Path) -> str:
-    """The FMU's path relative to ./fmus (native/X.fmu for the native flavour), else its name."""
+    """The FMU's path relative to ./fmus (native/X.fmu, fmi3/X.fmu for the native flavour), else its name."""
     try:
         rel = Path(fmu).resolve().relative_to(paths.fmu_dir().resolve())
     except ValueError:
