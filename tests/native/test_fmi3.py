@@ -14,7 +14,9 @@ the FMI 2.0 native FMUs (fmus/native/, ssp/native/) and FMPy's FMI 3.0 validator
 - two builds are byte-identical, and a missing cross compiler skips its platform with a note;
 - the aarch64-linux binaries run under qemu-user in the C host tests/native/fmi3_host.c and give
   the rows of the x86_64-linux binaries, which give those of the FMI 2.0 FMUs in fmi_host.c. This
-  test skips when the cross tools are missing, and fails instead when USMF_REQUIRE_AARCH64=1 (CI).
+  test skips when the cross tools are missing, and fails instead when USMF_REQUIRE_AARCH64=1 (CI);
+- the x86_64-windows DLLs in fmi3_host.exe under Wine give the rows of the FMI 2.0 win64 DLLs in
+  fmi_host.exe (skipped without mingw-w64 or Wine unless USMF_REQUIRE_WIN64=1).
 The FMUs are the checkout's build (`usmforce build`); the reproducibility test builds its own.
 """
 from __future__ import annotations
@@ -272,13 +274,15 @@ def _unzip(fmu: Path, where: Path) -> Path:
     return where
 
 
-def fmi3_loop_args(dirs, platform: str) -> list[str]:
-    """fmi3_host's arguments for the closed loop controller, plant, reference (as fmi_host_loop_args)."""
+def fmi3_loop_args(dirs, platform: str, path=str) -> list[str]:
+    """fmi3_host's arguments for the closed loop controller, plant, reference (as fmi_host_loop_args);
+    `path`: how the host names a file (winpath under Wine)."""
     args = []
+    suffix = ".dll" if platform.endswith("-windows") else ".so"
     for i, where in enumerate(dirs):
         md = read_model_description(str(where / "modelDescription.xml"))
         vr = {v.name: v.valueReference for v in md.modelVariables}
-        args += ["--so", str(where / "binaries" / platform / f"{md.modelName}.so"), "--token", md.guid,
+        args += ["--so", path(where / "binaries" / platform / f"{md.modelName}{suffix}"), "--token", md.guid,
                  "--instance", md.modelName,
                  "--out", ",".join(f"{v.name}={v.valueReference}" for v in md.modelVariables if v.causality == "output")]
         if i == 0:
@@ -305,3 +309,36 @@ def test_aarch64_binaries_under_qemu_give_the_x86_64_rows(law, mode, hosts, tmp_
     assert len(rows["x86_64"]) == STEPS + 2
     assert rows["aarch64"] == rows["x86_64"], "aarch64-linux (qemu) differs from x86_64-linux"
     assert rows["x86_64"][1:] == rows["fmi2"][1:], "the FMI 3.0 loop differs from the FMI 2.0 one"
+
+
+# ---- x86_64-windows under Wine: the FMI 3.0 DLLs give the FMI 2.0 DLLs' rows -------------------------
+@pytest.mark.parametrize("law", laws())
+def test_x86_64_windows_dlls_under_wine_give_the_win64_fmi2_rows(law, tmp_path):
+    """fmi3_host.exe on the x86_64-windows DLLs and fmi_host.exe on the FMI 2.0 win64 DLLs, both under
+    Wine (mingw-w64's libm in both: bit equality holds; against linux64 it does not, docs/native.md),
+    the paper loop, Gauss-Seidel. Skips without mingw-w64 or Wine unless USMF_REQUIRE_WIN64=1."""
+    from test_win64 import need_win64, run_to_file, wine, winpath
+    need_win64()
+    cmd, env = wine(), dict(os.environ, WINEDEBUG="-all")
+    exes = {}
+    for src in ("fmi3_host", "fmi_host"):
+        exes[src] = tmp_path / f"{src}.exe"
+        proc = subprocess.run([native_build.win64_compiler(), "-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Wextra",
+                               "-Werror", "-I", str(HEADERS), "-I", str(HERE), "-o", str(exes[src]), str(HERE / f"{src}.c")],
+                              capture_output=True, text=True)
+        assert proc.returncode == 0, proc.stderr
+    loop = [law, "USMPlant", "ForceReference"]
+    dirs3 = [_unzip(built("fmi3", m), tmp_path / "fmi3" / m) for m in loop]
+    dirs2 = [_unzip(built("native", m), tmp_path / "fmi2" / m) for m in loop]
+    # fmi_host's --so arguments name the linux64 .so files: the win64 DLLs beside them instead
+    args2 = [winpath(Path(a).parent.parent / "win64" / (Path(a).stem + ".dll")) if a.endswith(".so") else a
+             for a in fmi_host_loop_args(dirs2)]
+    common = ["--steps", str(STEPS), "--h", repr(H)]
+    rows = {}
+    for name, argv in (("fmi3", [winpath(exes["fmi3_host"]), *fmi3_loop_args(dirs3, "x86_64-windows", winpath)]),
+                       ("fmi2", [winpath(exes["fmi_host"]), *args2])):
+        proc = run_to_file([*cmd, *argv, *common], tmp_path / f"{name}.csv", env=env)
+        assert proc.returncode == 0, f"{name}: {proc.stderr[-2000:]}"
+        rows[name] = (tmp_path / f"{name}.csv").read_text().splitlines()
+    assert len(rows["fmi3"]) == STEPS + 2
+    assert rows["fmi3"][1:] == rows["fmi2"][1:], "the FMI 3.0 DLLs differ from the FMI 2.0 DLLs under Wine"
