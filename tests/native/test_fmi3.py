@@ -12,6 +12,7 @@ the FMI 2.0 native FMUs (fmus/native/, ssp/native/) and FMPy's FMI 3.0 validator
 - a restored FMU state (get, serialise, deserialise into a fresh instance) continues bit for bit,
   and an FMI 2.0 FMU's state is refused; invalid values give the FMI 2.0 FMU's messages;
 - two builds are byte-identical, and a missing cross compiler skips its platform with a note;
+  FMPy's builder compiles sources/ from buildDescription.xml alone into a binary with the same rows;
 - the aarch64-linux binaries run under qemu-user in the C host tests/native/fmi3_host.c and give
   the rows of the x86_64-linux binaries, which give those of the FMI 2.0 FMUs in fmi_host.c. This
   test skips when the cross tools are missing, and fails instead when USMF_REQUIRE_AARCH64=1 (CI);
@@ -232,6 +233,25 @@ def test_two_builds_are_byte_identical_and_a_missing_cross_compiler_is_skipped(t
     assert "aarch64-linux-gnu-gcc not found" in native_build.AARCH64_MISSING
     with zipfile.ZipFile(native_build.build_fmi3(tmp_path / "c", ["PIDC"], stamp=stamp)[0]) as zf:
         assert sorted({n.split("/")[1] for n in zf.namelist() if n.startswith("binaries/")}) == ["x86_64-linux"]
+
+
+def test_fmpy_builds_the_binary_from_the_build_description_and_it_gives_the_shipped_rows(tmp_path):
+    """sources/buildDescription.xml is what a tool on another platform compiles: FMPy's builder
+    (fmpy.build.build_platform_binary, CMake over the build description) makes binaries/x86_64-linux
+    of the plant from it alone, and fmpy.simulate_fmu gives the shipped binary's rows, bit for bit
+    (the same compiler and libm; gcc emits no FMA for x86-64 by default, so -ffp-contract=off, which
+    FMPy's builder does not pass, changes nothing here)."""
+    if shutil.which("cmake") is None or native_build.compiler() is None:
+        pytest.skip("cmake and a C compiler are needed by fmpy.build")
+    from fmpy.build import build_platform_binary
+    fmu = built("fmi3", "USMPlant")
+    where = _unzip(fmu, tmp_path / "USMPlant")
+    shutil.rmtree(where / "binaries")
+    build_platform_binary(str(where.resolve()))
+    assert sorted(p.name for p in (where / "binaries").iterdir()) == ["x86_64-linux"]
+    runs = [simulate_fmu(str(f), fmi_type="CoSimulation", stop_time=0.2, output_interval=H) for f in (fmu, where)]
+    assert_bits_equal("USMPlant rebuilt by fmpy", runs[0].dtype.names, [list(r) for r in runs[0]],
+                      [list(r) for r in runs[1]])
 
 
 # ---- aarch64-linux under qemu-user: the C host --------------------------------------------------------
