@@ -30,7 +30,7 @@
 #define ALIGN16(n) (((n) + 15u) & ~(size_t)15u)
 
 usmf_Head *usmf_head(const usmf_Instance *c) { return (usmf_Head *)c->block; }
-double *usmf_values(const usmf_Instance *c) { return (double *)(c->block + c->values_offset); }
+static double *values_of(const usmf_Instance *c) { return (double *)(c->block + c->values_offset); }
 static void *core(const usmf_Instance *c) { return c->block + c->core_offset; }
 
 int usmf_fail(usmf_Instance *c, const char *fmt, ...) {
@@ -68,10 +68,8 @@ int usmf_check_var(const usmf_Var *var, double v, char *msg, size_t n) {
 /* ---- the instance ------------------------------------------------------------------------------ */
 static const char *MODE_NAME[] = {"Instantiated", "Initialization Mode", "Step Mode", "Terminated"};
 
-const char *usmf_mode_name(int mode) { return MODE_NAME[mode]; }
-
 static void start_values(usmf_Instance *c) {
-    double *v = usmf_values(c);
+    double *v = values_of(c);
     for (size_t i = 0; i < usmf_model.n_vars; i++) v[i] = usmf_model.vars[i].start;
 }
 
@@ -122,12 +120,12 @@ static int publish_checked(usmf_Instance *c, void *core_, double t, double h, ch
     double *scratch = malloc(bytes ? bytes : 1);
     char g[USMF_NUM_LEN], when[64];
     if (!scratch) { snprintf(msg, n, "out of memory"); return 1; }
-    memcpy(scratch, usmf_values(c), bytes);
+    memcpy(scratch, values_of(c), bytes);
     int rc = h > 0.0 ? usmf_model.step(core_, scratch, t, h, msg, n) : usmf_model.publish(core_, scratch, msg, n);
     if (h > 0.0) snprintf(when, sizeof when, "step at t = %s s", usmf_fmt_g(t, 6, g, sizeof g));
     else snprintf(when, sizeof when, "initialisation");
     if (!rc && !outputs_finite(scratch, when, msg, n)) rc = 1;
-    if (!rc) memcpy(usmf_values(c), scratch, bytes);
+    if (!rc) memcpy(values_of(c), scratch, bytes);
     free(scratch);
     return rc;
 }
@@ -136,7 +134,7 @@ static int preview(usmf_Instance *c) {
     char msg[USMF_MSG_LEN];
     void *tmp = calloc(1, usmf_model.core_size ? usmf_model.core_size : 1);
     if (!tmp) return usmf_fail(c, "out of memory");
-    int rc = usmf_model.init(tmp, usmf_values(c), usmf_head(c)->start_time, msg, sizeof msg);
+    int rc = usmf_model.init(tmp, values_of(c), usmf_head(c)->start_time, msg, sizeof msg);
     if (!rc) rc = publish_checked(c, tmp, usmf_head(c)->start_time, 0.0, msg, sizeof msg);
     free(tmp);
     if (rc) return usmf_fail(c, "%s", msg);
@@ -189,7 +187,7 @@ static int check_value(usmf_Instance *c, unsigned int vr, double value, const ch
 const double *usmf_read(usmf_Instance *c, const char *fn, const unsigned int vr[], size_t nvr, int type) {
     if (!check_vrs(c, vr, nvr, type, fn)) return NULL;
     if (usmf_head(c)->mode == USMF_INIT && !usmf_head(c)->previewed && preview(c)) return NULL;
-    return usmf_values(c);
+    return values_of(c);
 }
 
 double usmf_value_of(const usmf_Instance *c, const double *v, unsigned int vr) {
@@ -202,7 +200,7 @@ int usmf_set(usmf_Instance *c, const char *fn, const unsigned int vr[], size_t n
     for (size_t i = 0; i < nvr; i++)
         if (check_value(c, vr[i], value ? value[i] : (double)ivalue[i], fn)) return 1;
     for (size_t i = 0; i < nvr; i++) {
-        usmf_values(c)[vr[i]] = value ? value[i] : (double)ivalue[i];
+        values_of(c)[vr[i]] = value ? value[i] : (double)ivalue[i];
         if (usmf_model.vars[vr[i]].causality == USMF_PARAMETER)
             usmf_head(c)->previewed = 0;   /* outputs read in Initialization Mode are computed again */
     }
@@ -235,7 +233,7 @@ int usmf_exit_init(usmf_Instance *c) {
     char msg[USMF_MSG_LEN];
     usmf_Head *h = usmf_head(c);
     memset(core(c), 0, usmf_model.core_size);
-    if (usmf_model.init(core(c), usmf_values(c), h->start_time, msg, sizeof msg)) return usmf_fail(c, "%s", msg);
+    if (usmf_model.init(core(c), values_of(c), h->start_time, msg, sizeof msg)) return usmf_fail(c, "%s", msg);
     if (publish_checked(c, core(c), h->start_time, 0.0, msg, sizeof msg)) return usmf_fail(c, "%s", msg);
     h->mode = USMF_STEP;
     h->built = 1;

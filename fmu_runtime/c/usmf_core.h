@@ -50,8 +50,6 @@ struct usmf_Instance {
 };
 
 usmf_Head *usmf_head(const usmf_Instance *c);
-double *usmf_values(const usmf_Instance *c);
-const char *usmf_mode_name(int mode);
 
 /* "<instance>: <text>" through log_error; returns 1 */
 int usmf_fail(usmf_Instance *c, const char *fmt, ...);

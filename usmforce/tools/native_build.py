@@ -20,6 +20,11 @@ same flags less -fPIC, linked against KERNEL32.dll and msvcrt.dll only, no PE ti
 `<dest>/<MODEL>.fmu`, reproducibly (entries sorted, modelDescription.xml first, dates 1980-01-01,
 GUID from the content). See docs/native.md.
 
+`build_fmi3` makes the same models as FMI 3.0 co-simulation FMUs (default ./fmus/fmi3): the same
+sources with the FMI 3.0 layer usmf_fmi3.c, the FMI 3.0 modelDescription and
+sources/buildDescription.xml, binaries/x86_64-linux and, when their cross compilers are there,
+binaries/aarch64-linux (aarch64-linux-gnu-gcc) and binaries/x86_64-windows (mingw-w64).
+
     python -m usmforce.tools.native_build [--dest DIR] [--only MODEL ...] [--headers DIR]
 """
 from __future__ import annotations

@@ -1,8 +1,9 @@
 """The native flavour's generated C: from the SAME variable tables as the pythonfmu FMUs (the plant's
 and the reference's `VARIABLES`, each law module's `VARIABLES`), per model: `<MODEL>_params.h`,
 `<MODEL>_model.c` (the variable table, the parameter loader, the binding of the core to the shared
-FMI layer) and the modelDescription (the pythonfmu slave's own writer, made native). Nothing of a
-model's interface is kept twice. The build (compile, zip) is usmforce.tools.native_build.
+FMI layer) and the modelDescription (the pythonfmu slave's own writer, made native; for the FMI 3.0
+FMUs the same description in FMI 3.0's form, model_description_fmi3, and build_description). Nothing
+of a model's interface is kept twice. The build (compile, zip) is usmforce.tools.native_build.
 """
 from __future__ import annotations
 
