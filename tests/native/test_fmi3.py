@@ -9,6 +9,8 @@ the FMI 2.0 native FMUs (fmus/native/, ssp/native/) and FMPy's FMI 3.0 validator
 - the project's master runs the paper loop of every law (one period of the 0.5 Hz S-curve, 2 s)
   on ssp/fmi3 with the rows of ssp/native, every output at every step as IEEE-754 bit patterns, in
   both master orders; the compiled loop refuses FMI 3.0 FMUs (the master falls back to its Python loop);
+- every binary (x86_64-linux, aarch64-linux, x86_64-windows) exports exactly the 75 functions of
+  fmi3Functions.h; the DLLs import only system DLLs;
 - a restored FMU state (get, serialise, deserialise into a fresh instance) continues bit for bit,
   and an FMI 2.0 FMU's state is refused; invalid values give the FMI 2.0 FMU's messages;
 - two builds are byte-identical, and a missing cross compiler skips its platform with a note;
@@ -23,7 +25,9 @@ The FMUs are the checkout's build (`usmforce build`); the reproducibility test b
 from __future__ import annotations
 
 import os
+import re
 import shutil
+import struct
 import subprocess
 import zipfile
 from pathlib import Path
@@ -215,6 +219,51 @@ def test_invalid_values_and_calls_give_the_fmi2_fmus_messages(model):
             said[version] = [m for s, m in inst.messages if s == "error"]
     assert len(said["fmi3"]) == 4 and said["fmi3"] == said["native"]
     assert said["fmi3"][0].startswith(f"dut: invalid parameter: {name} = ")
+
+
+# ---- the binaries: every FMI 3.0 function, nothing else ------------------------------------------------
+def fmi3_functions() -> set[str]:
+    """The functions fmi3Functions.h declares (FMI 3.0: an FMU exports all of them)."""
+    return set(re.findall(r"^FMI3_Export\s+fmi3\w+TYPE\s+(fmi3\w+);", (HEADERS / "fmi3Functions.h").read_text(), re.M))
+
+
+def elf_exports(data: bytes) -> tuple[int, set[str]]:
+    """(e_machine, the defined global functions of .dynsym) of a 64-bit little-endian ELF shared object."""
+    assert data[:4] == b"\x7fELF" and data[4] == 2 and data[5] == 1, "not a 64-bit little-endian ELF file"
+    machine, = struct.unpack_from("<H", data, 18)
+    shoff, = struct.unpack_from("<Q", data, 0x28)
+    shentsize, shnum = struct.unpack_from("<HH", data, 0x3A)
+    sections = [struct.unpack_from("<IIQQQQIIQQ", data, shoff + i * shentsize) for i in range(shnum)]
+    out = set()
+    for _, kind, _, _, off, size, link, _, _, entsize in sections:
+        if kind != 11:   # SHT_DYNSYM
+            continue
+        strtab = sections[link][4]
+        for k in range(size // entsize):
+            name, info, _, shndx, _, _ = struct.unpack_from("<IBBHQQ", data, off + k * entsize)
+            if shndx and info >> 4 == 1 and info & 0xF == 2:   # defined, STB_GLOBAL, STT_FUNC
+                out.add(data[strtab + name:data.index(b"\0", strtab + name)].decode())
+    return machine, out
+
+
+@pytest.mark.parametrize("model", models())
+def test_every_binary_exports_exactly_the_fmi3_functions(model):
+    want = fmi3_functions()
+    assert len(want) == 75 and {"fmi3InstantiateCoSimulation", "fmi3DoStep", "fmi3SetTime"} <= want
+    with zipfile.ZipFile(built("fmi3", model)) as zf:
+        binaries = {n.split("/")[1]: zf.read(n) for n in zf.namelist() if n.startswith("binaries/")}
+    assert "x86_64-linux" in binaries
+    for platform, data in binaries.items():
+        if platform.endswith("-linux"):
+            machine, exported = elf_exports(data)
+            assert machine == {"x86_64-linux": 62, "aarch64-linux": 183}[platform], (model, platform)   # EM_X86_64, EM_AARCH64
+        else:
+            from test_win64 import PE, SYSTEM_DLLS
+            pe = PE(data)
+            assert (platform, pe.machine, pe.timestamp) == ("x86_64-windows", 0x8664, 0), model
+            assert set(pe.imported_dlls()) == SYSTEM_DLLS, (model, pe.imported_dlls())
+            exported = set(pe.exported_names())
+        assert exported == want, (model, platform, sorted(exported ^ want))
 
 
 # ---- the build ---------------------------------------------------------------------------------------
