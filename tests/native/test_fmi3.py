@@ -9,6 +9,8 @@ the FMI 2.0 native FMUs (fmus/native/, ssp/native/) and FMPy's FMI 3.0 validator
 - the project's master runs the paper loop of every law (one period of the 0.5 Hz S-curve, 2 s)
   on ssp/fmi3 with the rows of ssp/native, every output at every step as IEEE-754 bit patterns, in
   both master orders; the compiled loop refuses FMI 3.0 FMUs (the master falls back to its Python loop);
+- the calls allowed in each state of FMI 3.0's co-simulation without event mode, the independent
+  variable `time` (readable, not settable), the instantiation token and eventModeUsed refused;
 - every binary (x86_64-linux, aarch64-linux, x86_64-windows) exports exactly the 75 functions of
   fmi3Functions.h; the DLLs import only system DLLs;
 - a restored FMU state (get, serialise, deserialise into a fresh instance) continues bit for bit,
@@ -219,6 +221,62 @@ def test_invalid_values_and_calls_give_the_fmi2_fmus_messages(model):
             said[version] = [m for s, m in inst.messages if s == "error"]
     assert len(said["fmi3"]) == 4 and said["fmi3"] == said["native"]
     assert said["fmi3"][0].startswith(f"dut: invalid parameter: {name} = ")
+
+
+# ---- the FMI 3.0 state machine (co-simulation without event mode) --------------------------------------
+def test_the_calls_allowed_in_each_state_and_the_independent_variable(tmp_path):
+    """FMI 3.0 section 4.2's co-simulation states without event mode: each call outside its states
+    is fmi3Error with the reason; `time` is readable, not settable; the instantiation arguments."""
+    from fmpy import extract
+    from fmpy.fmi3 import FMU3Slave
+    fmu = built("fmi3", "PIDC")
+    md = read_model_description(str(fmu))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    said = []
+    log = lambda env, status, category, message: said.append((status, message.decode()))   # noqa: E731
+    where = extract(str(fmu), unzipdir=str(tmp_path / "PIDC"))
+    slave = FMU3Slave(guid=md.guid, unzipDirectory=where, modelIdentifier="PIDC", instanceName="dut")
+
+    def refused(call, *args) -> str:
+        n = len(said)
+        with pytest.raises(Exception):
+            call(*args)
+        assert len(said) == n + 1 and said[-1][0] == 3, said[n:]   # one message, status fmi3Error
+        return said[-1][1]
+
+    refused(slave.instantiate, False, False, True, False, log)     # eventModeUsed
+    assert said[-1][1] == 'dut: PIDC has no event mode (hasEventMode="false"): instantiate with eventModeUsed = false'
+    slave.instantiate(logMessage=log)
+    assert refused(slave.getFloat64, [vr["u"]]) == "dut: fmi3GetFloat64 is not allowed in state Instantiated"
+    assert refused(slave.exitInitializationMode) == "dut: fmi3ExitInitializationMode is not allowed in state Instantiated"
+    assert refused(slave.doStep, 0.0, H).startswith("dut: doStep called before initialisation")
+    assert refused(slave.setFloat64, [vr["time"]], [1.0]) == \
+        "dut: fmi3SetFloat64: time is the independent variable: it cannot be set"
+    assert refused(slave.setFloat64, [len(md.modelVariables)], [1.0]) == \
+        f"dut: fmi3SetFloat64: no variable has value reference {len(md.modelVariables)}"
+    assert refused(slave.enterStepMode).startswith("dut: fmi3EnterStepMode is not provided")
+    slave.enterInitializationMode(startTime=0.5, stopTime=1.0)
+    assert refused(slave.enterInitializationMode, None, 0.5) == \
+        "dut: fmi3EnterInitializationMode is not allowed in state Initialization Mode"
+    assert slave.getFloat64([vr["u"], vr["time"]]) == [0.0, 0.5]    # the preview, and the start time
+    slave.exitInitializationMode()
+    for k in range(3):
+        assert slave.doStep(0.5 + k * H, H) == (False, False, False, 0.5 + (k + 1) * H)
+    assert slave.getFloat64([vr["time"]]) == [0.5 + 3 * H]
+    assert refused(slave.enterEventMode) == 'dut: fmi3EnterEventMode is not provided (hasEventMode="false": no Event Mode)'
+    assert refused(slave.setFloat64, [vr["K_P"]], [1.0]) == \
+        "dut: fmi3SetFloat64: parameter K_P is fixed: it can only be set before the end of initialisation"
+    slave.terminate()
+    assert refused(slave.doStep, 0.5 + 3 * H, H) == "dut: fmi3DoStep is not allowed in state Terminated"
+    assert refused(slave.terminate) == "dut: fmi3Terminate is not allowed in state Terminated"
+    assert slave.getFloat64([vr["time"]]) == [0.5 + 3 * H]
+    slave.reset()
+    assert refused(slave.getFloat64, [vr["u"]]) == "dut: fmi3GetFloat64 is not allowed in state Instantiated"
+    slave.freeInstance()
+    with pytest.raises(Exception):   # the instantiation token is the GUID
+        FMU3Slave(guid="{wrong}", unzipDirectory=where, modelIdentifier="PIDC", instanceName="x").instantiate(logMessage=log)
+    assert said[-1][1].startswith("x: wrong instantiation token {wrong} (this binary is ")
+    assert all(status == 3 for status, _ in said), said
 
 
 # ---- the binaries: every FMI 3.0 function, nothing else ------------------------------------------------
