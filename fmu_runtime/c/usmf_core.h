@@ -17,6 +17,27 @@
 #include <stddef.h>
 
 #include "usmf_model.h"
+#include "usmf_ns.h"   /* the external names are the model's: <MODEL>_usmf_fail */
+#define usmf_head USMF_NS(usmf_head)
+#define usmf_fail USMF_NS(usmf_fail)
+#define usmf_new_block USMF_NS(usmf_new_block)
+#define usmf_free_block USMF_NS(usmf_free_block)
+#define usmf_allowed USMF_NS(usmf_allowed)
+#define usmf_setup USMF_NS(usmf_setup)
+#define usmf_enter_init USMF_NS(usmf_enter_init)
+#define usmf_exit_init USMF_NS(usmf_exit_init)
+#define usmf_terminate USMF_NS(usmf_terminate)
+#define usmf_reset USMF_NS(usmf_reset)
+#define usmf_read USMF_NS(usmf_read)
+#define usmf_value_of USMF_NS(usmf_value_of)
+#define usmf_set USMF_NS(usmf_set)
+#define usmf_do_step USMF_NS(usmf_do_step)
+#define usmf_get_state USMF_NS(usmf_get_state)
+#define usmf_set_state USMF_NS(usmf_set_state)
+#define usmf_free_state USMF_NS(usmf_free_state)
+#define usmf_serialized_size USMF_NS(usmf_serialized_size)
+#define usmf_serialize USMF_NS(usmf_serialize)
+#define usmf_deserialize USMF_NS(usmf_deserialize)
 
 /* the states both versions' co-simulation state machines have (FMI 2.0's Step Mode is
    stepComplete; FMI 3.0 without event mode: Step Mode) */

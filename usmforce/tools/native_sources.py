@@ -76,8 +76,15 @@ def runtime_dir() -> Path:
 
 
 # the files every native FMU ships, whichever FMI version (the core the two FMI layers share)
-RUNTIME_FILES = ("usmf_core.c", "usmf_core.h", "usmf_model.h", "usmf_pyfmt.c", "usmf_pyfmt.h", "usmf_pymath.h",
-                 "usmf_random.c", "usmf_random.h")
+RUNTIME_FILES = ("usmf_core.c", "usmf_core.h", "usmf_model.h", "usmf_ns.h", "usmf_pyfmt.c", "usmf_pyfmt.h",
+                 "usmf_pymath.h", "usmf_random.c", "usmf_random.h")
+
+
+def id_header(model: str) -> str:
+    """`usmf_id.h` of a model's sources: USMF_ID = the model identifier, the prefix of every external
+    name but the fmi2/fmi3 functions (fmu_runtime/c/usmf_ns.h), so that the sources of several models
+    link into one program."""
+    return "\n".join([GENERATED, "#ifndef USMF_ID_H", "#define USMF_ID_H", f"#define USMF_ID {model}", "#endif", ""])
 
 
 @dataclass(frozen=True)
