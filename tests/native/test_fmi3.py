@@ -15,6 +15,8 @@ the FMI 2.0 native FMUs (fmus/native/, ssp/native/) and FMPy's FMI 3.0 validator
   fmi3Functions.h; the DLLs import only system DLLs;
 - a restored FMU state (get, serialise, deserialise into a fresh instance) continues bit for bit,
   and an FMI 2.0 FMU's state is refused; invalid values give the FMI 2.0 FMU's messages;
+- the seven models' sources, compiled with FMI3_FUNCTION_PREFIX, define only model-prefixed names
+  and link into one program;
 - two builds are byte-identical, and a missing cross compiler skips its platform with a note;
   FMPy's builder compiles sources/ from buildDescription.xml alone into a binary with the same rows;
 - the aarch64-linux binaries run under qemu-user in the C host tests/native/fmi3_host.c and give
@@ -322,6 +324,35 @@ def test_every_binary_exports_exactly_the_fmi3_functions(model):
             assert set(pe.imported_dlls()) == SYSTEM_DLLS, (model, pe.imported_dlls())
             exported = set(pe.exported_names())
         assert exported == want, (model, platform, sorted(exported ^ want))
+
+
+def test_the_sources_of_all_models_link_into_one_program_with_fmi3_function_prefix(tmp_path):
+    """What a tool importing several FMI 3.0 source-code FMUs builds: each model's sources/ (as
+    shipped) compiled with -DFMI3_FUNCTION_PREFIX=<MODEL>_ (fmi3Functions.h's mechanism) define no
+    external name without the model's prefix (nm), and the seven models' objects link into one
+    shared object without a duplicate (docs/native.md "Several models' sources in one program")."""
+    cc = native_build.compiler()
+    if cc is None or shutil.which("nm") is None:
+        pytest.skip("a C compiler and nm (binutils) are needed")
+    objs = []
+    for model in models():
+        src = _unzip(built("fmi3", model), tmp_path / model) / "sources"
+        mine = []
+        for c in sorted(src.glob("*.c")):
+            obj = tmp_path / f"{model}_{c.stem}.o"
+            cmd = [cc, "-std=c99", "-O0", "-fPIC", "-Wall", "-Wextra", "-Werror",   # names only: no optimisation
+                   f"-DFMI3_FUNCTION_PREFIX={model}_", "-I", str(src), "-c", "-o", str(obj), str(c)]
+            proc = subprocess.run(cmd, capture_output=True, text=True)
+            assert proc.returncode == 0, " ".join(cmd) + "\n" + proc.stderr
+            mine.append(str(obj))
+        proc = subprocess.run(["nm", "-g", "--defined-only", "-P", *mine], capture_output=True, text=True)
+        names = {ln.split()[0] for ln in proc.stdout.splitlines() if ln.strip() and not ln.endswith(":")}
+        assert proc.returncode == 0 and f"{model}_fmi3DoStep" in names, proc.stderr
+        assert sorted(n for n in names if not n.startswith(model + "_")) == [], model
+        objs += mine
+    proc = subprocess.run([cc, "-shared", "-Wl,-z,defs", "-o", str(tmp_path / "all.so"), *objs, "-lm"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
 
 
 # ---- the build ---------------------------------------------------------------------------------------
