@@ -1,0 +1,502 @@
+"""The FMI 3.0 FMUs of the native models (fmus/fmi3/, ssp/fmi3/; docs/native.md "FMI 3.0") against
+the FMI 2.0 native FMUs (fmus/native/, ssp/native/) and FMPy's FMI 3.0 validator.
+
+- fmpy.validation.validate_fmu finds no problem in any FMI 3.0 FMU (the modelDescription and
+  sources/buildDescription.xml against the FMI 3.0 schemas, the model structure, the units);
+  fmpy.simulate_fmu runs each one and gives the rows of the FMI 2.0 FMU, bit for bit;
+- each modelDescription has the FMI 2.0 one's variables (names, value references, descriptions,
+  causality, variability, initial, units, start values), outputs and initial unknowns, and `time`;
+- the project's master runs the paper loop of every law (one period of the 0.5 Hz S-curve, 2 s)
+  on ssp/fmi3 with the rows of ssp/native, every output at every step as IEEE-754 bit patterns, in
+  both master orders; the compiled loop refuses FMI 3.0 FMUs (the master falls back to its Python loop);
+- the calls allowed in each state of FMI 3.0's co-simulation without event mode, the independent
+  variable `time` (readable, not settable), the instantiation token and eventModeUsed refused;
+- every binary (x86_64-linux, aarch64-linux, x86_64-windows) exports exactly the 75 functions of
+  fmi3Functions.h; the DLLs import only system DLLs;
+- a restored FMU state (get, serialise, deserialise into a fresh instance) continues bit for bit,
+  and an FMI 2.0 FMU's state is refused; invalid values give the FMI 2.0 FMU's messages;
+- the seven models' sources, compiled with FMI3_FUNCTION_PREFIX, define only model-prefixed names
+  and link into one program;
+- two builds are byte-identical, and a missing cross compiler skips its platform with a note;
+  FMPy's builder compiles sources/ from buildDescription.xml alone into a binary with the same rows;
+- the aarch64-linux binaries run under qemu-user in the C host tests/native/fmi3_host.c and give
+  the rows of the x86_64-linux binaries, which give those of the FMI 2.0 FMUs in fmi_host.c. This
+  test skips when the cross tools are missing, and fails instead when USMF_REQUIRE_AARCH64=1 (CI);
+- the x86_64-windows DLLs in fmi3_host.exe under Wine give the rows of the FMI 2.0 win64 DLLs in
+  fmi_host.exe (skipped without mingw-w64 or Wine unless USMF_REQUIRE_WIN64=1).
+The FMUs are the checkout's build (`usmforce build`); the reproducibility test builds its own.
+"""
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import struct
+import subprocess
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import read_model_description, simulate_fmu
+from fmpy.validation import validate_fmu
+
+from conftest import FMU_DIR, ROOT, SSP_DIR, fmi_host_loop_args
+from usmforce.cosim import native_loop
+from usmforce.cosim.master import simulate
+from usmforce.cosim.system import component_specs
+from usmforce.fmi.fmu import FmuError, FmuInstance
+from usmforce.ssp.read import SspFolder
+from usmforce.tools import native_build
+
+HERE = Path(__file__).resolve().parent
+HEADERS = ROOT / "fmu_runtime" / "c" / "fmi3"
+STEPS, H = 2000, 1e-3        # the paper loop: one 2 s period of the 0.5 Hz S-curve
+MODES = ("gauss-seidel", "jacobi")
+REQUIRE_AARCH64 = os.environ.get("USMF_REQUIRE_AARCH64") == "1"
+
+
+def models() -> list[str]:
+    return native_build.native_models()
+
+
+def laws() -> list[str]:
+    return [m for m in models() if m not in ("USMPlant", "ForceReference")]
+
+
+def built(version: str, model: str) -> Path:
+    path = FMU_DIR / version / f"{model}.fmu"
+    if not path.is_file():
+        pytest.fail(f"{path} missing: run `usmforce build` (make test does)")
+    return path
+
+
+def _bits(a) -> np.ndarray:
+    return np.ascontiguousarray(np.asarray(a, dtype=np.float64)).view(np.uint64)
+
+
+def assert_bits_equal(what: str, names, expected, got) -> None:
+    expected, got = np.asarray(expected, dtype=np.float64), np.asarray(got, dtype=np.float64)
+    assert expected.shape == got.shape, f"{what}: {expected.shape} rows x columns, FMI 3.0 {got.shape}"
+    diff = np.argwhere(_bits(expected) != _bits(got))
+    if diff.size:
+        k, j = diff[0]
+        pytest.fail(f"{what}: {len(diff)} values differ; first at row {k}, {names[j]}: FMI 2.0 {expected[k, j]!r}, "
+                    f"FMI 3.0 {got[k, j]!r}")
+
+
+# ---- validation and the model description ------------------------------------------------------
+@pytest.mark.parametrize("model", models())
+def test_validates_and_simulates_like_the_fmi2_fmu(model):
+    fmi3, fmi2 = built("fmi3", model), built("native", model)
+    assert validate_fmu(str(fmi3)) == [], f"{fmi3.name}: fmpy's validation"
+    runs = [simulate_fmu(str(f), fmi_type="CoSimulation", stop_time=0.2, output_interval=H, validate=True)
+            for f in (fmi2, fmi3)]
+    names = runs[0].dtype.names
+    assert runs[1].dtype.names == names and len(names) > 1
+    assert_bits_equal(f"{model}: fmpy.simulate_fmu", names, [list(r) for r in runs[0]], [list(r) for r in runs[1]])
+
+
+@pytest.mark.parametrize("model", models())
+def test_model_description_has_the_fmi2_interface(model):
+    md2, md3 = (read_model_description(str(built(v, model))) for v in ("native", "fmi3"))
+    assert md3.fmiVersion == "3.0" and md3.guid != md2.guid
+    cs = md3.coSimulation
+    assert (cs.modelIdentifier, cs.canGetAndSetFMUstate, cs.canSerializeFMUstate, cs.needsExecutionTool) == \
+        (model, True, True, False)
+    time, *variables = md3.modelVariables
+    assert (time.name, time.causality, time.valueReference) == ("time", "independent", len(md2.modelVariables))
+    kind = {"Real": "Float64", "Integer": "Int32"}
+    key = ("name", "valueReference", "description", "causality", "variability", "initial", "unit", "start")
+    assert [(kind[v.type],) + tuple(getattr(v, k) for k in key) for v in md2.modelVariables] == \
+        [(v.type,) + tuple(getattr(v, k) for k in key) for v in variables]
+    for group in ("outputs", "initialUnknowns"):
+        as_vrs = [(u.variable.valueReference, None if u.dependencies is None else
+                   [d.valueReference for d in u.dependencies], u.dependenciesKind)
+                  for u in getattr(md2, group)]
+        assert as_vrs == [(u.variable.valueReference, None if u.dependencies is None else
+                           [d.valueReference for d in u.dependencies], u.dependenciesKind)
+                          for u in getattr(md3, group)], group
+    exponents = ("kg", "m", "s", "A", "K", "mol", "cd", "rad", "factor", "offset")
+    units = [[(u.name, u.baseUnit and [getattr(u.baseUnit, e) for e in exponents]) for u in md.unitDefinitions]
+             for md in (md2, md3)]
+    assert units[0] == units[1] and units[0]
+
+
+# ---- the master: ssp/fmi3 against ssp/native ------------------------------------------------------
+def _specs(version: str, law: str):
+    folder = SSP_DIR / version
+    if not (folder / "resources" / "USMPlant.fmu").is_file():
+        pytest.fail(f"{folder}: not built: run `usmforce build`")
+    with SspFolder(folder) as ssp:
+        return component_specs(ssp.ssd(law))
+
+
+@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize("law", laws())
+def test_the_master_runs_the_fmi3_system_equal_to_the_fmi2_one(law, mode, monkeypatch):
+    monkeypatch.chdir(ROOT)
+    monkeypatch.delenv(native_loop.ENV, raising=False)
+    stop = STEPS * H
+    fmi2 = simulate(_specs("native", law), stop, H, mode=mode)              # the compiled loop when it is built
+    fmi3 = simulate(_specs("fmi3", law), stop, H, mode=mode)                # the Python loop (FMI 3.0)
+    assert fmi3.names == fmi2.names and fmi2.data.shape == (STEPS + 1, len(fmi2.names))
+    assert {"controller.u", "plant.x", "plant.f", "plant.f_true", "reference.f_ref"} <= set(fmi2.names)
+    assert_bits_equal(f"{law} {mode}", fmi2.names, fmi2.data, fmi3.data)
+
+
+def test_the_compiled_loop_refuses_fmi3_fmus(monkeypatch):
+    monkeypatch.chdir(ROOT)
+    native_loop.library(build=True)
+    with pytest.raises(native_loop.LoopUnavailable,
+                       match="loop='compiled' cannot run this system: reference: an FMI 3.0 FMU; the compiled loop "
+                             "calls FMI 2.0's functions"):
+        simulate(_specs("fmi3", laws()[0]), 0.01, H, loop="compiled")
+
+
+# ---- FMU state and messages, through usmforce.fmi.fmu.FmuInstance on both versions -------------------
+def _drive(inst: FmuInstance, model: str, k: int):
+    """Inputs at step k: a drive for the plant, moving measurements and reference for a law."""
+    md = inst.md
+    inputs = [v.name for v in md.modelVariables if v.causality == "input"]
+    values = {"u": 2.0 * np.sin(0.01 * k), "x": 1e-4 * np.sin(0.02 * k), "f": 0.05 + 0.01 * np.cos(0.03 * k),
+              "f_ref": 0.05}
+    if inputs:
+        inst.set_inputs(inputs, [values[n] for n in inputs])
+
+
+def _outputs(inst: FmuInstance) -> list:
+    return inst.get([v.name for v in inst.md.modelVariables if v.causality == "output"])
+
+
+@pytest.mark.parametrize("model", models())
+def test_a_restored_state_continues_bit_for_bit_and_a_fmi2_state_is_refused(model):
+    with FmuInstance(built("fmi3", model), "dut") as a, FmuInstance(built("fmi3", model), "fresh") as b, \
+            FmuInstance(built("native", model), "fmi2") as c:
+        for inst in (a, b, c):
+            inst.initialize(0.0, 1.0)
+        for k in range(200):
+            _drive(a, model, k)
+            a.do_step(k * H, H)
+        data = a._fmu.serializeFMUState(a._fmu.getFMUState())
+        rows_a = []
+        for k in range(200, 400):
+            _drive(a, model, k)
+            a.do_step(k * H, H)
+            rows_a.append(_outputs(a))
+        b._fmu.setFMUState(b._fmu.deserializeFMUState(data))
+        rows_b = []
+        for k in range(200, 400):
+            _drive(b, model, k)
+            b.do_step(k * H, H)
+            rows_b.append(_outputs(b))
+        assert_bits_equal(f"{model}: restored state", ["output"] * len(rows_a[0]), rows_a, rows_b)
+        fmi2_state = c._fmu.serializeFMUState(c._fmu.getFMUState())
+        with pytest.raises(Exception):
+            b._fmu.deserializeFMUState(fmi2_state)
+        assert b.messages[-1][1].startswith(f"fresh: fmi3DeserializeFMUState: the state is not one of this {model}")
+
+
+def _below_the_first_bound(model: str):
+    """(name, value) of the model's first parameter with a lower bound, below it."""
+    from usmforce.tools.native_sources import specs
+    spec = next(s for s in specs() if s.model == model)
+    var = next(v for v in spec.variables if v.causality == "parameter" and v.lo is not None)
+    return var.name, var.lo - 1.0 if var.type != "Integer" else int(var.lo) - 1
+
+
+@pytest.mark.parametrize("model", models())
+def test_invalid_values_and_calls_give_the_fmi2_fmus_messages(model):
+    name, bad = _below_the_first_bound(model)
+    said = {}
+    for version in ("native", "fmi3"):
+        with FmuInstance(built(version, model), "dut") as inst:
+            with pytest.raises(FmuError):
+                inst.set({name: bad})
+            with pytest.raises(FmuError):
+                inst.do_step(0.0, H)          # before initialisation
+            inst.initialize(0.0)
+            with pytest.raises(FmuError):
+                inst.do_step(0.0, -H)
+            with pytest.raises(FmuError):
+                inst.do_step(0.5, H)          # not the last communication point
+            said[version] = [m for s, m in inst.messages if s == "error"]
+    assert len(said["fmi3"]) == 4 and said["fmi3"] == said["native"]
+    assert said["fmi3"][0].startswith(f"dut: invalid parameter: {name} = ")
+
+
+# ---- the FMI 3.0 state machine (co-simulation without event mode) --------------------------------------
+def test_the_calls_allowed_in_each_state_and_the_independent_variable(tmp_path):
+    """FMI 3.0 section 4.2's co-simulation states without event mode: each call outside its states
+    is fmi3Error with the reason; `time` is readable, not settable; the instantiation arguments."""
+    from fmpy import extract
+    from fmpy.fmi3 import FMU3Slave
+    fmu = built("fmi3", "PIDC")
+    md = read_model_description(str(fmu))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    said = []
+    log = lambda env, status, category, message: said.append((status, message.decode()))   # noqa: E731
+    where = extract(str(fmu), unzipdir=str(tmp_path / "PIDC"))
+    slave = FMU3Slave(guid=md.guid, unzipDirectory=where, modelIdentifier="PIDC", instanceName="dut")
+
+    def refused(call, *args) -> str:
+        n = len(said)
+        with pytest.raises(Exception):
+            call(*args)
+        assert len(said) == n + 1 and said[-1][0] == 3, said[n:]   # one message, status fmi3Error
+        return said[-1][1]
+
+    refused(slave.instantiate, False, False, True, False, log)     # eventModeUsed
+    assert said[-1][1] == 'dut: PIDC has no event mode (hasEventMode="false"): instantiate with eventModeUsed = false'
+    slave.instantiate(logMessage=log)
+    assert refused(slave.getFloat64, [vr["u"]]) == "dut: fmi3GetFloat64 is not allowed in state Instantiated"
+    assert refused(slave.exitInitializationMode) == "dut: fmi3ExitInitializationMode is not allowed in state Instantiated"
+    assert refused(slave.doStep, 0.0, H).startswith("dut: doStep called before initialisation")
+    assert refused(slave.setFloat64, [vr["time"]], [1.0]) == \
+        "dut: fmi3SetFloat64: time is the independent variable: it cannot be set"
+    assert refused(slave.setFloat64, [len(md.modelVariables)], [1.0]) == \
+        f"dut: fmi3SetFloat64: no variable has value reference {len(md.modelVariables)}"
+    assert refused(slave.enterStepMode).startswith("dut: fmi3EnterStepMode is not provided")
+    slave.enterInitializationMode(startTime=0.5, stopTime=1.0)
+    assert refused(slave.enterInitializationMode, None, 0.5) == \
+        "dut: fmi3EnterInitializationMode is not allowed in state Initialization Mode"
+    assert slave.getFloat64([vr["u"], vr["time"]]) == [0.0, 0.5]    # the preview, and the start time
+    slave.exitInitializationMode()
+    for k in range(3):
+        assert slave.doStep(0.5 + k * H, H) == (False, False, False, 0.5 + (k + 1) * H)
+    assert slave.getFloat64([vr["time"]]) == [0.5 + 3 * H]
+    assert refused(slave.enterEventMode) == 'dut: fmi3EnterEventMode is not provided (hasEventMode="false": no Event Mode)'
+    assert refused(slave.setFloat64, [vr["K_P"]], [1.0]) == \
+        "dut: fmi3SetFloat64: parameter K_P is fixed: it can only be set before the end of initialisation"
+    slave.terminate()
+    assert refused(slave.doStep, 0.5 + 3 * H, H) == "dut: fmi3DoStep is not allowed in state Terminated"
+    assert refused(slave.terminate) == "dut: fmi3Terminate is not allowed in state Terminated"
+    assert slave.getFloat64([vr["time"]]) == [0.5 + 3 * H]
+    slave.reset()
+    assert refused(slave.getFloat64, [vr["u"]]) == "dut: fmi3GetFloat64 is not allowed in state Instantiated"
+    slave.freeInstance()
+    with pytest.raises(Exception):   # the instantiation token is the GUID
+        FMU3Slave(guid="{wrong}", unzipDirectory=where, modelIdentifier="PIDC", instanceName="x").instantiate(logMessage=log)
+    assert said[-1][1].startswith("x: wrong instantiation token {wrong} (this binary is ")
+    assert all(status == 3 for status, _ in said), said
+
+
+# ---- the binaries: every FMI 3.0 function, nothing else ------------------------------------------------
+def fmi3_functions() -> set[str]:
+    """The functions fmi3Functions.h declares (FMI 3.0: an FMU exports all of them)."""
+    return set(re.findall(r"^FMI3_Export\s+fmi3\w+TYPE\s+(fmi3\w+);", (HEADERS / "fmi3Functions.h").read_text(), re.M))
+
+
+def elf_exports(data: bytes) -> tuple[int, set[str]]:
+    """(e_machine, the defined global functions of .dynsym) of a 64-bit little-endian ELF shared object."""
+    assert data[:4] == b"\x7fELF" and data[4] == 2 and data[5] == 1, "not a 64-bit little-endian ELF file"
+    machine, = struct.unpack_from("<H", data, 18)
+    shoff, = struct.unpack_from("<Q", data, 0x28)
+    shentsize, shnum = struct.unpack_from("<HH", data, 0x3A)
+    sections = [struct.unpack_from("<IIQQQQIIQQ", data, shoff + i * shentsize) for i in range(shnum)]
+    out = set()
+    for _, kind, _, _, off, size, link, _, _, entsize in sections:
+        if kind != 11:   # SHT_DYNSYM
+            continue
+        strtab = sections[link][4]
+        for k in range(size // entsize):
+            name, info, _, shndx, _, _ = struct.unpack_from("<IBBHQQ", data, off + k * entsize)
+            if shndx and info >> 4 == 1 and info & 0xF == 2:   # defined, STB_GLOBAL, STT_FUNC
+                out.add(data[strtab + name:data.index(b"\0", strtab + name)].decode())
+    return machine, out
+
+
+@pytest.mark.parametrize("model", models())
+def test_every_binary_exports_exactly_the_fmi3_functions(model):
+    want = fmi3_functions()
+    assert len(want) == 75 and {"fmi3InstantiateCoSimulation", "fmi3DoStep", "fmi3SetTime"} <= want
+    with zipfile.ZipFile(built("fmi3", model)) as zf:
+        binaries = {n.split("/")[1]: zf.read(n) for n in zf.namelist() if n.startswith("binaries/")}
+    assert "x86_64-linux" in binaries
+    for platform, data in binaries.items():
+        if platform.endswith("-linux"):
+            machine, exported = elf_exports(data)
+            assert machine == {"x86_64-linux": 62, "aarch64-linux": 183}[platform], (model, platform)   # EM_X86_64, EM_AARCH64
+        else:
+            from test_win64 import PE, SYSTEM_DLLS
+            pe = PE(data)
+            assert (platform, pe.machine, pe.timestamp) == ("x86_64-windows", 0x8664, 0), model
+            assert set(pe.imported_dlls()) == SYSTEM_DLLS, (model, pe.imported_dlls())
+            exported = set(pe.exported_names())
+        assert exported == want, (model, platform, sorted(exported ^ want))
+
+
+def test_the_sources_of_all_models_link_into_one_program_with_fmi3_function_prefix(tmp_path):
+    """What a tool importing several FMI 3.0 source-code FMUs builds: each model's sources/ (as
+    shipped) compiled with -DFMI3_FUNCTION_PREFIX=<MODEL>_ (fmi3Functions.h's mechanism) define no
+    external name without the model's prefix (nm), and the seven models' objects link into one
+    shared object without a duplicate (docs/native.md "Several models' sources in one program")."""
+    cc = native_build.compiler()
+    if cc is None or shutil.which("nm") is None:
+        pytest.skip("a C compiler and nm (binutils) are needed")
+    objs = []
+    for model in models():
+        src = _unzip(built("fmi3", model), tmp_path / model) / "sources"
+        mine = []
+        for c in sorted(src.glob("*.c")):
+            obj = tmp_path / f"{model}_{c.stem}.o"
+            cmd = [cc, "-std=c99", "-O0", "-fPIC", "-Wall", "-Wextra", "-Werror",   # names only: no optimisation
+                   f"-DFMI3_FUNCTION_PREFIX={model}_", "-I", str(src), "-c", "-o", str(obj), str(c)]
+            proc = subprocess.run(cmd, capture_output=True, text=True)
+            assert proc.returncode == 0, " ".join(cmd) + "\n" + proc.stderr
+            mine.append(str(obj))
+        proc = subprocess.run(["nm", "-g", "--defined-only", "-P", *mine], capture_output=True, text=True)
+        names = {ln.split()[0] for ln in proc.stdout.splitlines() if ln.strip() and not ln.endswith(":")}
+        assert proc.returncode == 0 and f"{model}_fmi3DoStep" in names, proc.stderr
+        assert sorted(n for n in names if not n.startswith(model + "_")) == [], model
+        objs += mine
+    proc = subprocess.run([cc, "-shared", "-Wl,-z,defs", "-o", str(tmp_path / "all.so"), *objs, "-lm"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+
+
+# ---- the build ---------------------------------------------------------------------------------------
+def test_two_builds_are_byte_identical_and_a_missing_cross_compiler_is_skipped(tmp_path, monkeypatch):
+    stamp = "2026-01-02T03:04:05Z"
+    one, two = (native_build.build_fmi3(tmp_path / d, ["PIDC"], stamp=stamp)[0] for d in ("a", "b"))
+    assert one.read_bytes() == two.read_bytes()
+    with zipfile.ZipFile(one) as zf:
+        names = zf.namelist()
+    assert names[0] == "modelDescription.xml" and "sources/buildDescription.xml" in names
+    assert "binaries/x86_64-linux/PIDC.so" in names
+    monkeypatch.setattr(native_build, "aarch64_compiler", lambda: None)
+    monkeypatch.setattr(native_build, "win64_compiler", lambda: None)
+    assert [p.name for p in native_build.platforms_fmi3()] == ["x86_64-linux"]
+    assert native_build.fmi3_missing() == [native_build.AARCH64_MISSING, native_build.WIN64_MISSING_FMI3]
+    assert "aarch64-linux-gnu-gcc not found" in native_build.AARCH64_MISSING
+    with zipfile.ZipFile(native_build.build_fmi3(tmp_path / "c", ["PIDC"], stamp=stamp)[0]) as zf:
+        assert sorted({n.split("/")[1] for n in zf.namelist() if n.startswith("binaries/")}) == ["x86_64-linux"]
+
+
+def test_fmpy_builds_the_binary_from_the_build_description_and_it_gives_the_shipped_rows(tmp_path):
+    """sources/buildDescription.xml is what a tool on another platform compiles: FMPy's builder
+    (fmpy.build.build_platform_binary, CMake over the build description) makes binaries/x86_64-linux
+    of the plant from it alone, and fmpy.simulate_fmu gives the shipped binary's rows, bit for bit
+    (the same compiler and libm; gcc emits no FMA for x86-64 by default, so -ffp-contract=off, which
+    FMPy's builder does not pass, changes nothing here)."""
+    if shutil.which("cmake") is None or native_build.compiler() is None:
+        pytest.skip("cmake and a C compiler are needed by fmpy.build")
+    from fmpy.build import build_platform_binary
+    fmu = built("fmi3", "USMPlant")
+    where = _unzip(fmu, tmp_path / "USMPlant")
+    shutil.rmtree(where / "binaries")
+    build_platform_binary(str(where.resolve()))
+    assert sorted(p.name for p in (where / "binaries").iterdir()) == ["x86_64-linux"]
+    runs = [simulate_fmu(str(f), fmi_type="CoSimulation", stop_time=0.2, output_interval=H) for f in (fmu, where)]
+    assert_bits_equal("USMPlant rebuilt by fmpy", runs[0].dtype.names, [list(r) for r in runs[0]],
+                      [list(r) for r in runs[1]])
+
+
+# ---- aarch64-linux under qemu-user: the C host --------------------------------------------------------
+def _cross_tools() -> tuple:
+    cc, qemu = native_build.aarch64_compiler(), shutil.which("qemu-aarch64-static")
+    sysroot = Path("/usr/aarch64-linux-gnu")
+    missing = [what for what, ok in (("aarch64-linux-gnu-gcc (gcc-aarch64-linux-gnu)", cc),
+                                     ("qemu-aarch64-static (qemu-user-static)", qemu),
+                                     ("the sysroot /usr/aarch64-linux-gnu (libc6-dev-arm64-cross)",
+                                      (sysroot / "lib").is_dir())) if not ok]
+    if missing:
+        reason = "aarch64 host test needs " + ", ".join(missing) + " (Debian: apt-get install gcc-aarch64-linux-gnu " \
+                 "libc6-dev-arm64-cross qemu-user-static)"
+        if REQUIRE_AARCH64:
+            pytest.fail(reason + "; USMF_REQUIRE_AARCH64=1")
+        pytest.skip(reason)
+    return cc, qemu, sysroot
+
+
+@pytest.fixture(scope="module")
+def hosts(tmp_path_factory) -> dict:
+    """fmi3_host built for x86_64-linux and for aarch64-linux (run under qemu), fmi_host (FMI 2.0)."""
+    cc, qemu, sysroot = _cross_tools()
+    where = tmp_path_factory.mktemp("fmi3_hosts")
+    flags = ["-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Wextra", "-I", str(HEADERS), "-I", str(HERE)]
+    out = {}
+    for name, compiler, src in (("x86_64", native_build.compiler(), "fmi3_host.c"), ("aarch64", cc, "fmi3_host.c"),
+                                ("fmi2", native_build.compiler(), "fmi_host.c")):
+        exe = where / f"{src[:-2]}_{name}"
+        proc = subprocess.run([compiler, *flags, "-o", str(exe), str(HERE / src), "-ldl"], capture_output=True, text=True)
+        assert proc.returncode == 0 and not proc.stderr.strip(), proc.stderr
+        out[name] = [qemu, "-L", str(sysroot), str(exe)] if name == "aarch64" else [str(exe)]
+    return out
+
+
+def _unzip(fmu: Path, where: Path) -> Path:
+    where.mkdir(parents=True, exist_ok=True)
+    with zipfile.ZipFile(fmu) as zf:
+        zf.extractall(where)
+    return where
+
+
+def fmi3_loop_args(dirs, platform: str, path=str) -> list[str]:
+    """fmi3_host's arguments for the closed loop controller, plant, reference (as fmi_host_loop_args);
+    `path`: how the host names a file (winpath under Wine)."""
+    args = []
+    suffix = ".dll" if platform.endswith("-windows") else ".so"
+    for i, where in enumerate(dirs):
+        md = read_model_description(str(where / "modelDescription.xml"))
+        vr = {v.name: v.valueReference for v in md.modelVariables}
+        args += ["--so", path(where / "binaries" / platform / f"{md.modelName}{suffix}"), "--token", md.guid,
+                 "--instance", md.modelName,
+                 "--out", ",".join(f"{v.name}={v.valueReference}" for v in md.modelVariables if v.causality == "output")]
+        if i == 0:
+            args += ["--input", f"{vr['x']}<1.x", "--input", f"{vr['f']}<1.f", "--input", f"{vr['f_ref']}<2.f_ref"]
+        elif i == 1:
+            args += ["--input", f"{vr['u']}<0.u"]
+    return args
+
+
+@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize("law", laws())
+def test_aarch64_binaries_under_qemu_give_the_x86_64_rows(law, mode, hosts, tmp_path):
+    loop = [law, "USMPlant", "ForceReference"]
+    dirs3 = [_unzip(built("fmi3", m), tmp_path / "fmi3" / m) for m in loop]
+    dirs2 = [_unzip(built("native", m), tmp_path / "fmi2" / m) for m in loop]
+    common = ["--steps", str(STEPS), "--h", repr(H)] + (["--jacobi"] if mode == "jacobi" else [])
+    rows = {}
+    for name, cmd in (("x86_64", hosts["x86_64"] + fmi3_loop_args(dirs3, "x86_64-linux")),
+                      ("aarch64", hosts["aarch64"] + fmi3_loop_args(dirs3, "aarch64-linux")),
+                      ("fmi2", hosts["fmi2"] + fmi_host_loop_args(dirs2))):
+        proc = subprocess.run(cmd + common, capture_output=True, text=True, timeout=300)
+        assert proc.returncode == 0, f"{name}: {proc.stderr[-2000:]}"
+        rows[name] = proc.stdout.splitlines()
+    assert len(rows["x86_64"]) == STEPS + 2
+    assert rows["aarch64"] == rows["x86_64"], "aarch64-linux (qemu) differs from x86_64-linux"
+    assert rows["x86_64"][1:] == rows["fmi2"][1:], "the FMI 3.0 loop differs from the FMI 2.0 one"
+
+
+# ---- x86_64-windows under Wine: the FMI 3.0 DLLs give the FMI 2.0 DLLs' rows -------------------------
+@pytest.mark.parametrize("law", laws())
+def test_x86_64_windows_dlls_under_wine_give_the_win64_fmi2_rows(law, tmp_path):
+    """fmi3_host.exe on the x86_64-windows DLLs and fmi_host.exe on the FMI 2.0 win64 DLLs, both under
+    Wine (mingw-w64's libm in both: bit equality holds; against linux64 it does not, docs/native.md),
+    the paper loop, Gauss-Seidel. Skips without mingw-w64 or Wine unless USMF_REQUIRE_WIN64=1."""
+    from test_win64 import need_win64, run_to_file, wine, winpath
+    need_win64()
+    cmd, env = wine(), dict(os.environ, WINEDEBUG="-all")
+    exes = {}
+    for src in ("fmi3_host", "fmi_host"):
+        exes[src] = tmp_path / f"{src}.exe"
+        proc = subprocess.run([native_build.win64_compiler(), "-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Wextra",
+                               "-Werror", "-I", str(HEADERS), "-I", str(HERE), "-o", str(exes[src]), str(HERE / f"{src}.c")],
+                              capture_output=True, text=True)
+        assert proc.returncode == 0, proc.stderr
+    loop = [law, "USMPlant", "ForceReference"]
+    dirs3 = [_unzip(built("fmi3", m), tmp_path / "fmi3" / m) for m in loop]
+    dirs2 = [_unzip(built("native", m), tmp_path / "fmi2" / m) for m in loop]
+    # fmi_host's --so arguments name the linux64 .so files: the win64 DLLs beside them instead
+    args2 = [winpath(Path(a).parent.parent / "win64" / (Path(a).stem + ".dll")) if a.endswith(".so") else a
+             for a in fmi_host_loop_args(dirs2)]
+    common = ["--steps", str(STEPS), "--h", repr(H)]
+    rows = {}
+    for name, argv in (("fmi3", [winpath(exes["fmi3_host"]), *fmi3_loop_args(dirs3, "x86_64-windows", winpath)]),
+                       ("fmi2", [winpath(exes["fmi_host"]), *args2])):
+        proc = run_to_file([*cmd, *argv, *common], tmp_path / f"{name}.csv", env=env)
+        assert proc.returncode == 0, f"{name}: {proc.stderr[-2000:]}"
+        rows[name] = (tmp_path / f"{name}.csv").read_text().splitlines()
+    assert len(rows["fmi3"]) == STEPS + 2
+    assert rows["fmi3"][1:] == rows["fmi2"][1:], "the FMI 3.0 DLLs differ from the FMI 2.0 DLLs under Wine"
