@@ -1,4 +1,4 @@
-"""The master's call path measured side by side: `python -m usmforce.cosim.benchmark [--rounds N]
+"""The master's call path measured side by side: `python -m usmforce.tools.bench.calls [--rounds N]
 [--before COMMIT]` (docs/performance.md, "The lean call path").
 
 Scenario: the 10 s Table II loop (scenarios/paper/base.toml: BCITSMC, 0.5 Hz S-curve, Gauss-Seidel;
@@ -208,7 +208,7 @@ def render(d: dict) -> str:
 
 
 def render_routes(d: dict) -> str:
-    """The side-by-side table of usmforce.tools.bench.routes (markdown)."""
+    """The side-by-side table of usmforce.tools.bench.compare (markdown)."""
     setup = min(d["times"]["native, master, compiled loop, set-up + 1 step"])
     lines = ["| route (10 s Table II loop, BCITSMC, Gauss-Seidel unless noted) | best | median | spread (max/min) "
              "| real-time factor (best) |", "|---|---|---|---|---|"]
@@ -232,7 +232,7 @@ def render_routes(d: dict) -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m usmforce.cosim.benchmark", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m usmforce.tools.bench.calls", description=__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=7)
     ap.add_argument("--before", default=BEFORE, help="commit of the master to compare with (default %(default)s)")
     args = ap.parse_args(argv)

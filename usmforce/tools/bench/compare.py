@@ -11,7 +11,6 @@ import time
 from pathlib import Path
 
 from usmforce import paths
-from usmforce.cosim import native_loop
 
 STOP = 10.0  # s, the simulated time of every benchmarked run (the paper's 10 s runs)
 
@@ -20,12 +19,12 @@ def scenario_path() -> Path:
     """The benchmarked run: the paper's base scenario (10 s, 0.5 Hz S-curve, BCITSMC)."""
     return paths.shipped_scenarios() / "paper" / "base.toml"
 
-FLOOR_SOURCE = native_loop.SOURCE.with_name("floor.c")   # beside the compiled loop's source
+FLOOR_SOURCE = Path(__file__).resolve().with_name("floor.c")
 FLOOR_MODELS = {"ForceReference": "FLOOR_REFERENCE", "BCITSMC": "FLOOR_CONTROLLER", "USMPlant": "FLOOR_PLANT"}
 
 
 def build_floor(where: Path):
-    """The plain C loop (usmforce/cosim/c/floor.c) linked with the three model cores and their
+    """The plain C loop (usmforce/tools/bench/floor.c) linked with the three model cores and their
     generated bindings (the native FMUs' sources, usmforce.tools.native_build), loaded. Each model's
     sources are compiled in a folder of their own, their fmi2 functions with FMI2_FUNCTION_PREFIX
     <MODEL>_ (every other external name carries the model's prefix already: usmf_ns.h); floor.c
@@ -94,7 +93,7 @@ def routes(rounds: int = 7, echo=print) -> dict:
     "Native FMUs and the compiled loop"); rows of every master route checked against the floor's."""
     import statistics
     import numpy as np
-    from usmforce.cosim import benchmark as bm
+    from usmforce.tools.bench import calls as bm
     from usmforce.cosim.master import simulate
     py, nat = bm.flavour_specs("python"), bm.flavour_specs("native")
     with tempfile.TemporaryDirectory(prefix="usmforce_floor_") as tmp:
@@ -167,7 +166,7 @@ def big_batch(runs: int = 1000, workers: int = 2, metrics_only: bool = True) -> 
 
 def _seed_run(seed: int) -> float:
     """One 10 s Table II run of the native FMUs with plant.seed = seed; its last force sample."""
-    from usmforce.cosim import benchmark as bm
+    from usmforce.tools.bench import calls as bm
     from usmforce.cosim.master import simulate
     from usmforce.cosim.system import component_specs
     from usmforce.ssp.read import SspFolder
