@@ -71,8 +71,8 @@ from __future__ import annotations
 
 from ..runtime.interface import PARAMETER, Var, check_values
 
-from .common import (LawBase, check_adaptive_bounds, check_common, check_step, common_parameters,
-                     io_variables, project, saturate, sig, sign, tuned)
+from .common import (LawBase, check_adaptive_bounds, check_common, common_parameters, io_variables,
+                     project, sig, sign, tuned)
 
 NAME = "BCITSMC"
 
@@ -137,10 +137,8 @@ class BCITSMC(LawBase):
         self.z = self.sigma_1 = self.sigma_2 = self.phi = self.eps = self.chi_2 = 0.0
         self.eps_bar = self.e_l = 0.0
 
-    def step(self, h: float, x: float, f: float, f_ref: float) -> float:
-        check_step(h)
+    def control(self, h: float, x: float, v: float, f: float, f_ref: float):
         p = self.p
-        v = self.sample(x)
         a = self.diff.a_hat
         imp = self.imp
         k_1, k_2, rho = p["k_1"], p["k_2"], p["rho"]
@@ -164,40 +162,25 @@ class BCITSMC(LawBase):
         u_un = u_ff - self.I_K / b - g * (z + k_2 * sz - phi + self.chi_1 + xi_2 * chi_2
                                           + lambda_2 * self.X_2)          # (43)
 
-        # tentative integrator updates over [t_k, t_k + h)
+        # tentative integrator updates over [t_k, t_k + h); du/d(state) is negative for every one
+        # of them (du/dI_K = -1/b, du/dI_s = -g (xi_1 + xi_2), du/dchi_1 = -g (lambda_1 + 1),
+        # du/dJ = -g xi_2, du/dX_2 = -g lambda_2), so an update's effect on u has the sign of -(new - old)
         I_s = self.I_s + h * (z + k_2 * sz)
         chi_1 = self.chi_1 + h * sigma_1
         J = self.J + h * (xi_1 * sigma_1 + lambda_1 * self.chi_1)
         X_2 = self.X_2 + h * chi_2
         I_K = self.I_K + h * self.K_s_hat * sign(eps)
-        u_max = p["u_max"]
-        saturated = abs(u_un) > u_max
-        if saturated:
-            # conditional integration, per integrator: du/d(state) is negative for every one of
-            # them (du/dI_K = -1/b, du/dI_s = -g (xi_1 + xi_2), du/dchi_1 = -g (lambda_1 + 1),
-            # du/dJ = -g xi_2, du/dX_2 = -g lambda_2), so an update is kept only if it does not
-            # decrease the state when u is above +u_max (or increase it below -u_max)
-            ok = lambda new, old: (new - old) * u_un >= 0.0
-            if ok(I_s, self.I_s):
-                self.I_s = I_s
-            if ok(chi_1, self.chi_1):
-                self.chi_1 = chi_1
-            if ok(J, self.J):
-                self.J = J
-            if ok(X_2, self.X_2):
-                self.X_2 = X_2
-            if ok(I_K, self.I_K):
-                self.I_K = I_K
-        else:
-            self.I_s, self.chi_1, self.J, self.X_2, self.I_K = I_s, chi_1, J, X_2, I_K
-            self.K_s_hat = project(self.K_s_hat + h * p["gamma"] * k_1 / m_n * abs(eps),
-                                   p["K_s_min"], p["K_s_max"])          # (33), (41)
+        updates = (("I_s", I_s, (-(I_s - self.I_s),)), ("chi_1", chi_1, (-(chi_1 - self.chi_1),)),
+                   ("J", J, (-(J - self.J),)), ("X_2", X_2, (-(X_2 - self.X_2),)),
+                   ("I_K", I_K, (-(I_K - self.I_K),)))
         imp.advance(e_p, e_f, h)                                # (42)
-        self._h_prev = h
 
-        u = saturate(u_un, u_max)
         self.z, self.sigma_1, self.sigma_2, self.phi, self.eps, self.chi_2 = z, sigma_1, sigma_2, phi, eps, chi_2
         self.eps_bar = imp.eps_bar(e_p, v, a, e_f)              # (17)
         self.e_l, self.e_f = e_l, e_f
-        self.u_unsat, self.u, self.saturated = u_un, u, saturated
-        return u
+        return u_un, updates
+
+    def adapt(self, h: float) -> None:
+        p = self.p
+        self.K_s_hat = project(self.K_s_hat + h * p["gamma"] * p["k_1"] / p["m_n"] * abs(self.eps),
+                               p["K_s_min"], p["K_s_max"])      # (33), (41)

@@ -210,14 +210,28 @@ class ImpedanceError:
         self.e_l = first_order_step(self.e_l, self.B_i, self.K_f * e_f + self.K_i * e_p, h)  # (42)
 
 
-class LawBase:
-    """The set-up every impedance law shares: validated parameters, the impedance-error pieces
-    (3), (16)-(18), (42), the differentiator and its start from the first sample.
+def may_integrate(u_un: float, *effects: float) -> bool:
+    """Conditional integration: while the unsaturated u_un exceeds u_max, an integrator's update is
+    kept only if none of its effects du on u (du/d(state) times the increment) points further into
+    saturation, du u_un <= 0."""
+    for du in effects:
+        if not du * u_un <= 0.0:
+            return False
+    return True
 
-    A law sets `validate` (its module's function) and implements `reset_states()` and `step()`;
-    `setup()` computes what derives once from the parameters. In `step` it reads the velocity
-    estimate from `sample(x)`, clears `_first` when its own first-step initialisation is done,
-    and sets `_h_prev = h` at the end (the differentiator incorporates the next sample over it).
+
+class LawBase:
+    """The set-up and the step every impedance law shares: validated parameters, the impedance-error
+    pieces (3), (16)-(18), (42), the differentiator and its start from the first sample, the
+    saturation and the conditional integration of the law's integrators.
+
+    A law sets `validate` (its module's function) and implements `reset_states()` and
+    `control(h, x, v, f, f_ref)`, its own equations: from the sample and the velocity estimate v it
+    returns the unsaturated u and the tentative integrator updates over [t_k, t_k + h), each
+    `(attribute, new value, (du, ...))` with the update's effects du on u; it clears `_first` when
+    its own first-step initialisation is done, and runs its filters (they always run).
+    `setup()` computes what derives once from the parameters; `adapt(h)` updates the adaptive
+    gains (frozen while saturated).
     """
 
     validate = None
@@ -253,6 +267,31 @@ class LawBase:
         else:
             self.diff.update(x, self._h_prev)
         return self.diff.v_hat
+
+    def control(self, h: float, x: float, v: float, f: float, f_ref: float):  # pragma: no cover - every law overrides it
+        raise NotImplementedError
+
+    def adapt(self, h: float) -> None:
+        """The adaptive gains' update over the step, while not saturated (a law overrides it if it has any)."""
+
+    def step(self, h: float, x: float, f: float, f_ref: float) -> float:
+        """u(t_k) from the samples at t_k, held over [t_k, t_k + h)."""
+        check_step(h)
+        u_un, updates = self.control(h, x, self.sample(x), f, f_ref)
+        u_max = self.p["u_max"]
+        saturated = abs(u_un) > u_max
+        if saturated:
+            for name, new, effects in updates:
+                if may_integrate(u_un, *effects):
+                    setattr(self, name, new)
+        else:
+            for name, new, _ in updates:
+                setattr(self, name, new)
+            self.adapt(h)
+        self._h_prev = h
+        u = saturate(u_un, u_max)
+        self.u_unsat, self.u, self.saturated = u_un, u, saturated
+        return u
 
 
 # ---- the common parameter table -----------------------------------------------------------------

@@ -41,8 +41,8 @@ from __future__ import annotations
 
 from ..runtime.interface import PARAMETER, Var, check_values
 
-from .common import (LawBase, check_adaptive_bounds, check_common, check_step, common_parameters,
-                     io_variables, project, saturate, sig, sign, tuned)
+from .common import (LawBase, check_adaptive_bounds, check_common, common_parameters, io_variables,
+                     project, sig, sign, tuned)
 
 NAME = "ITSMC"
 
@@ -94,10 +94,8 @@ class ITSMC(LawBase):
         self.K_s_hat = self.p["K_s0"]
         self.z = self.sigma = self.eps_bar = self.e_l = self.e_f = 0.0
 
-    def step(self, h: float, x: float, f: float, f_ref: float) -> float:
-        check_step(h)
+    def control(self, h: float, x: float, v: float, f: float, f_ref: float):
         p = self.p
-        v = self.sample(x)
         imp = self.imp
         k_1, k_2, rho = p["k_1"], p["k_2"], p["rho"]
         m_n, b = p["m_n"], p["b_n"]
@@ -115,24 +113,16 @@ class ITSMC(LawBase):
                   - m_n / (b * k_1) * (z + k_2 * sz))            # (46) without the switching term
         u_un = u_rest - self.K_s_hat * s_sw / b                  # (46)
 
+        # sigma enters u only through -K_s^ sign(sigma)/b, so an increase of sigma pushes u down
+        # (testing u itself would let sigma wind up while its sign is fixed)
         I_s = self.I_s + h * (z + k_2 * sz)
-        u_max = p["u_max"]
-        saturated = abs(u_un) > u_max
-        if saturated:
-            # conditional integration: sigma enters u only through -K_s^ sign(sigma)/b, so an
-            # increase of sigma pushes u down; integrate only if that does not deepen saturation
-            # (testing u itself would let sigma wind up while its sign is fixed)
-            if -(I_s - self.I_s) * u_un <= 0.0:
-                self.I_s = I_s
-        else:
-            self.I_s = I_s
-            self.K_s_hat = project(self.K_s_hat + h * p["gamma"] * k_1 / m_n * abs(sigma),
-                                   p["K_s_min"], p["K_s_max"])   # (41)
         imp.advance(e_p, e_f, h)                                 # (42)
-        self._h_prev = h
 
-        u = saturate(u_un, u_max)
         self.z, self.sigma, self.e_l, self.e_f = z, sigma, e_l, e_f
         self.eps_bar = imp.eps_bar(e_p, v, self.diff.a_hat, e_f)  # (17)
-        self.u_unsat, self.u, self.saturated = u_un, u, saturated
-        return u
+        return u_un, (("I_s", I_s, (-(I_s - self.I_s),)),)
+
+    def adapt(self, h: float) -> None:
+        p = self.p
+        self.K_s_hat = project(self.K_s_hat + h * p["gamma"] * p["k_1"] / p["m_n"] * abs(self.sigma),
+                               p["K_s_min"], p["K_s_max"])   # (41)

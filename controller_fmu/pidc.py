@@ -37,8 +37,7 @@ from __future__ import annotations
 
 from ..runtime.interface import PARAMETER, Var, check_values
 
-from .common import (LawBase, check_common, check_step, common_parameters, io_variables, saturate,
-                     tuned)
+from .common import LawBase, check_common, common_parameters, io_variables, tuned
 
 NAME = "PIDC"
 
@@ -88,10 +87,8 @@ class PIDC(LawBase):
         v1 = (r1 - 0.5 * h * K_i * r0) / det
         return y1 + imp.x_d, v1                                   # (3)
 
-    def step(self, h: float, x: float, f: float, f_ref: float) -> float:
-        check_step(h)
+    def control(self, h: float, x: float, v: float, f: float, f_ref: float):
         p = self.p
-        v = self.sample(x)
         if self._first:
             self.x_r, self.v_r = x, 0.0
             self.I_e = -(p["k_n"] * x + f) / (p["b_n"] * p["K_I"]) if p["K_I"] > 0.0 else 0.0
@@ -101,22 +98,9 @@ class PIDC(LawBase):
         e = x - self.x_r
         u_un = -K_P * e - K_I * self.I_e - K_D * (v - self.v_r)   # (44)
 
+        # the updates and their effects on u: du/dI_e = -K_I, du/dx_r = K_P, du/dv_r = K_D
         I_e = self.I_e + h * e
         x_r, v_r = self._reference_step(self.x_r, self.v_r, e_f, h)
-        u_max = p["u_max"]
-        saturated = abs(u_un) > u_max
-        if saturated:
-            # conditional integration per state: du/dI_e = -K_I, du/dx_r = K_P, du/dv_r = K_D
-            if -K_I * (I_e - self.I_e) * u_un <= 0.0:
-                self.I_e = I_e
-            if K_P * (x_r - self.x_r) * u_un <= 0.0:
-                self.x_r = x_r
-            if K_D * (v_r - self.v_r) * u_un <= 0.0:
-                self.v_r = v_r
-        else:
-            self.I_e, self.x_r, self.v_r = I_e, x_r, v_r
-        self._h_prev = h
-        u = saturate(u_un, u_max)
         self.e, self.e_f = e, e_f
-        self.u_unsat, self.u, self.saturated = u_un, u, saturated
-        return u
+        return u_un, (("I_e", I_e, (-K_I * (I_e - self.I_e),)), ("x_r", x_r, (K_P * (x_r - self.x_r),)),
+                      ("v_r", v_r, (K_D * (v_r - self.v_r),)))

@@ -31,8 +31,7 @@ from __future__ import annotations
 
 from ..runtime.interface import PARAMETER, Var, check_values
 
-from .common import (LawBase, check_common, check_step, common_parameters, first_order_step,
-                     io_variables, saturate, sign, tuned)
+from .common import LawBase, check_common, common_parameters, first_order_step, io_variables, sign, tuned
 
 NAME = "SMCC"
 
@@ -73,10 +72,8 @@ class SMCC(LawBase):
         self.xi = 0.0
         self.sigma = self.e_f = 0.0
 
-    def step(self, h: float, x: float, f: float, f_ref: float) -> float:
-        check_step(h)
+    def control(self, h: float, x: float, v: float, f: float, f_ref: float):
         p = self.p
-        v = self.sample(x)
         self._first = False
         m_n, b = p["m_n"], p["b_n"]
         alpha = p["alpha"]
@@ -88,21 +85,8 @@ class SMCC(LawBase):
         u_un = ((p["c_n"] * v + p["k_n"] * x + f - p["k_s"] * sigma - p["d"] * sign(sigma)) / b
                 - m_n / b * dxi)                                  # (45)
         xi = first_order_step(self.xi, alpha, w, h)
-        u_max = p["u_max"]
-        saturated = abs(u_un) > u_max
-        if saturated:
-            # conditional integration: the change of xi moves u through the linear terms
-            # (-k_s + m_n alpha) dxi / b and, in direction, through -d sign(sigma); update xi only
-            # if neither deepens the saturation
-            dxi_ = xi - self.xi
-            du_lin = (-p["k_s"] + m_n * alpha) * dxi_ / b
-            du_sw = -p["d"] * dxi_
-            if du_lin * u_un <= 0.0 and du_sw * u_un <= 0.0:
-                self.xi = xi
-        else:
-            self.xi = xi
-        self._h_prev = h
-        u = saturate(u_un, u_max)
+        # the change of xi moves u through the linear terms (-k_s + m_n alpha) dxi / b and, in
+        # direction, through -d sign(sigma): xi is updated only if neither deepens the saturation
+        dxi_ = xi - self.xi
         self.sigma, self.e_f = sigma, e_f
-        self.u_unsat, self.u, self.saturated = u_un, u, saturated
-        return u
+        return u_un, (("xi", xi, ((-p["k_s"] + m_n * alpha) * dxi_ / b, -p["d"] * dxi_)),)

@@ -37,15 +37,10 @@
 #include <stdio.h>
 #include <string.h>
 
-static const usm_Range RANGES[] = { BCITSMC_RANGE_ROWS };   /* generated from the table */
-
 int BCITSMC_check(const BCITSMC_Params *p, char *msg, size_t n)
 {
-    if (usm_check_ranges(RANGES, sizeof RANGES / sizeof RANGES[0], p, msg, n)) return 1;
     if (usm_check_common(p->c_i, p->m_i, msg, n)) return 1;
-    if (usm_check_adaptive_bounds(p->K_s_min, p->K_s_max, p->K_s0, msg, n)) return 1;
-    if (usm_check_omega(p->omega_d, msg, n)) return 1;
-    return 0;
+    return usm_check_adaptive_bounds(p->K_s_min, p->K_s_max, p->K_s0, msg, n);
 }
 
 void BCITSMC_init(BCITSMC_State *s, const BCITSMC_Params *p)
@@ -64,23 +59,18 @@ void BCITSMC_init(BCITSMC_State *s, const BCITSMC_Params *p)
     s->e_f = 0.0;
 }
 
-/* conditional integration: keep an update only if it does not deepen the saturation */
-#define OK(new_, old_) (((new_) - (old_)) * u_un >= 0.0)
-
-double BCITSMC_step(BCITSMC_State *s, const BCITSMC_Params *p, double h, double x, double f,
-                    double f_ref)
+static int control(void *law, const void *params, double h, double x, double v, double f, double f_ref,
+                   double *u_un, usm_Update *up, int *n_up)
 {
+    BCITSMC_State *s = law;
+    const BCITSMC_Params *p = params;
     usm_Impedance *imp = &s->base.imp;
-    double v, a, e_p, e_f, de_l, e_l, z, sz, sigma_1, sigma_2, phi, eps, chi_2, u_ff, g, u_un;
-    double I_s, chi_1, J, X_2, I_K, u_max, u;
+    const double a = s->base.diff.a_hat;
+    double e_p, e_f, de_l, e_l, z, sz, sigma_1, sigma_2, phi, eps, chi_2, u_ff, g;
+    double I_s, chi_1, J, X_2, I_K;
     const double k_1 = p->k_1, k_2 = p->k_2, rho = p->rho;
     const double xi_1 = p->xi_1, xi_2 = p->xi_2, lambda_1 = p->lambda_1, lambda_2 = p->lambda_2;
     const double m_n = p->m_n, b = p->b_n;
-    int saturated;
-
-    if (!(h > 0.0 && isfinite(h))) return NAN;                  /* check_step */
-    v = usm_base_sample(&s->base, x);
-    a = s->base.diff.a_hat;
 
     usm_imp_errors(imp, x, f, f_ref, &e_p, &e_f, &de_l);        /* (3), (42) */
     e_l = imp->e_l;
@@ -96,40 +86,26 @@ double BCITSMC_step(BCITSMC_State *s, const BCITSMC_Params *p, double h, double 
     eps = sigma_2 - phi;                                        /* (27) */
     chi_2 = sigma_1 + s->J;                                     /* chi_2 = int eps dt */
     u_ff = (p->c_n * v + p->k_n * x + f) / b - m_n / b * de_l;  /* (43), first terms */
-    if (b * k_1 == 0.0) return NAN;   /* Python: ZeroDivisionError (b_n k_1 underflows to 0) */
+    if (b * k_1 == 0.0) return USM_ZERO_DIVISION;               /* b_n k_1 underflows to 0 */
     g = m_n / (b * k_1);
-    u_un = u_ff - s->I_K / b - g * (z + k_2 * sz - phi + s->chi_1 + xi_2 * chi_2
-                                    + lambda_2 * s->X_2);      /* (43) */
+    *u_un = u_ff - s->I_K / b - g * (z + k_2 * sz - phi + s->chi_1 + xi_2 * chi_2
+                                     + lambda_2 * s->X_2);     /* (43) */
 
-    /* tentative integrator updates over [t_k, t_k + h) */
+    /* tentative integrator updates over [t_k, t_k + h); du/d(state) < 0 for every one, so an
+     * update's effect on u has the sign of -(new - old) */
     I_s = s->I_s + h * (z + k_2 * sz);
     chi_1 = s->chi_1 + h * sigma_1;
     J = s->J + h * (xi_1 * sigma_1 + lambda_1 * s->chi_1);
     X_2 = s->X_2 + h * chi_2;
     I_K = s->I_K + h * s->K_s_hat * usm_sign(eps);
-    u_max = p->u_max;
-    saturated = fabs(u_un) > u_max;
-    if (saturated) {
-        /* du/d(state) < 0 for every integrator: keep an update only if it does not decrease the
-         * state above +u_max (or increase it below -u_max) */
-        if (OK(I_s, s->I_s)) s->I_s = I_s;
-        if (OK(chi_1, s->chi_1)) s->chi_1 = chi_1;
-        if (OK(J, s->J)) s->J = J;
-        if (OK(X_2, s->X_2)) s->X_2 = X_2;
-        if (OK(I_K, s->I_K)) s->I_K = I_K;
-    } else {
-        s->I_s = I_s;
-        s->chi_1 = chi_1;
-        s->J = J;
-        s->X_2 = X_2;
-        s->I_K = I_K;
-        s->K_s_hat = usm_project(s->K_s_hat + h * p->gamma * k_1 / m_n * fabs(eps),
-                                 p->K_s_min, p->K_s_max);      /* (33), (41) */
-    }
+    up[0] = (usm_Update){&s->I_s, I_s, {-(I_s - s->I_s), 0.0}, 1};
+    up[1] = (usm_Update){&s->chi_1, chi_1, {-(chi_1 - s->chi_1), 0.0}, 1};
+    up[2] = (usm_Update){&s->J, J, {-(J - s->J), 0.0}, 1};
+    up[3] = (usm_Update){&s->X_2, X_2, {-(X_2 - s->X_2), 0.0}, 1};
+    up[4] = (usm_Update){&s->I_K, I_K, {-(I_K - s->I_K), 0.0}, 1};
+    *n_up = 5;
     usm_imp_advance(imp, e_p, e_f, h);                          /* (42) */
-    s->base.h_prev = h;
 
-    u = usm_saturate(u_un, u_max);
     s->z = z;
     s->sigma_1 = sigma_1;
     s->sigma_2 = sigma_2;
@@ -139,10 +115,21 @@ double BCITSMC_step(BCITSMC_State *s, const BCITSMC_Params *p, double h, double 
     s->eps_bar = usm_imp_eps_bar(imp, e_p, v, a, e_f);          /* (17) */
     s->e_l = e_l;
     s->e_f = e_f;
-    s->base.u_unsat = u_un;
-    s->base.u = u;
-    s->base.saturated = saturated;
-    return u;
+    return USM_OK;
+}
+
+static void adapt(void *law, const void *params, double h)
+{
+    BCITSMC_State *s = law;
+    const BCITSMC_Params *p = params;
+    s->K_s_hat = usm_project(s->K_s_hat + h * p->gamma * p->k_1 / p->m_n * fabs(s->eps),
+                             p->K_s_min, p->K_s_max);          /* (33), (41) */
+}
+
+int BCITSMC_step(BCITSMC_State *s, const BCITSMC_Params *p, double h, double x, double f, double f_ref,
+                 double *u)
+{
+    return usm_law_step(&s->base, s, p, control, adapt, p->u_max, h, x, f, f_ref, u);
 }
 
 /* ---- a state from an FMU state ------------------------------------------------------------- */

@@ -1,8 +1,7 @@
 /*
  * Shared parts of the force-control laws: C99 twin of controller_fmu/common.py, bit for bit.
  * See common.h for the contents and the notation; the equations keep the paper's numbers.
- * Why ~530 lines in one file: it mirrors common.py (363 lines) piece by piece, plus Python's
- * repr() of floats and the exact ParameterError texts the Python raises, which C has to spell out.
+ * It mirrors common.py piece by piece, with the exact ParameterError texts of its cross checks.
  *
  * Correspondence with the Python (operation order kept term by term):
  * - Python float `**` with a positive base is libm pow(); math.exp is libm exp();
@@ -11,9 +10,10 @@
  */
 #include "common.h"
 
+#include "usmf_pyfmt.h"   /* usmf_repr: Python's repr of a float */
+
 #include <math.h>
 #include <stdio.h>
-#include <stdlib.h>
 #include <string.h>
 
 /* ---- elementary functions -------------------------------------------------------------------- */
@@ -155,175 +155,40 @@ double usm_base_sample(usm_Base *b, double x)
     return b->diff.v_hat;
 }
 
-/* ---- messages ------------------------------------------------------------------------------ */
-
-/* Decimal digits and exponent of the shortest string that strtod reads back as x (x finite,
- * nonzero, positive): x = 0.DIGITS x 10^decpt. Among the strings of the shortest length the one
- * nearest to x is the correctly rounded one; when that one does not read back (the wide side of
- * a power of two), its neighbour away from x's narrow side may, so it is tried too. */
-static void shortest_digits(double x, char *digits, int *decpt)
+/* ---- LawBase.step ---------------------------------------------------------------------------- */
+int usm_law_step(usm_Base *base, void *law, const void *params, usm_Control control, usm_Adapt adapt,
+                 double u_max, double h, double x, double f, double f_ref, double *u)
 {
-    char buf[40], cand[40];
-    int prec;
-    for (prec = 1; prec <= 17; prec++) {
-        char *e;
-        int exp10, len, i, delta;
-        unsigned long long mant = 0;
-        snprintf(buf, sizeof buf, "%.*e", prec - 1, x);
-        if (strtod(buf, NULL) == x) {
-            /* digits: buf without the point, exponent after 'e' */
-            len = 0;
-            for (i = 0; buf[i] && buf[i] != 'e'; i++)
-                if (buf[i] != '.') digits[len++] = buf[i];
-            digits[len] = '\0';
-            *decpt = atoi(strchr(buf, 'e') + 1) + 1;
-            goto strip;
-        }
-        /* the neighbours of the correctly rounded prec-digit mantissa */
-        e = strchr(buf, 'e');
-        exp10 = atoi(e + 1);
-        for (i = 0; buf + i < e; i++)
-            if (buf[i] != '.') mant = mant * 10ULL + (unsigned long long)(buf[i] - '0');
-        for (delta = -1; delta <= 1; delta += 2) {
-            unsigned long long m2;
-            if (delta < 0 && mant == 0ULL) continue;
-            m2 = delta < 0 ? mant - 1ULL : mant + 1ULL;
-            snprintf(cand, sizeof cand, "%llue%d", m2, exp10 - (prec - 1));
-            if (strtod(cand, NULL) == x) {
-                char tmp[32];
-                int tl;
-                snprintf(tmp, sizeof tmp, "%llu", m2);
-                tl = (int)strlen(tmp);
-                strcpy(digits, tmp);
-                /* value = m2 x 10^(exp10 - prec + 1) = 0.tmp x 10^(exp10 - prec + 1 + tl) */
-                *decpt = exp10 - prec + 1 + tl;
-                goto strip;
-            }
-        }
-    }
-    /* not reached: 17 significant digits always read back */
-    snprintf(buf, sizeof buf, "%.16e", x);
-    {
-        int len = 0, i;
-        for (i = 0; buf[i] && buf[i] != 'e'; i++)
-            if (buf[i] != '.') digits[len++] = buf[i];
-        digits[len] = '\0';
-        *decpt = atoi(strchr(buf, 'e') + 1) + 1;
-    }
-strip:
-    {
-        size_t l = strlen(digits);
-        while (l > 1 && digits[l - 1] == '0') digits[--l] = '\0';
-    }
-}
-
-/* Python's float_repr_style 'short', format code 'r' (PyOS_double_to_string): exponent form
- * when decpt <= -4 or decpt > 16, exponent with a sign and at least two digits; fixed form
- * with at least one digit after the point. */
-void usm_repr(double x, char *out, size_t n)
-{
-    char digits[40], res[64];
-    int decpt, nd, pos = 0, i;
-    if (n == 0) return;
-    if (isnan(x)) { snprintf(out, n, "nan"); return; }
-    if (isinf(x)) { snprintf(out, n, x > 0.0 ? "inf" : "-inf"); return; }
-    if (x == 0.0) { snprintf(out, n, signbit(x) ? "-0.0" : "0.0"); return; }
-    if (x < 0.0) res[pos++] = '-';
-    shortest_digits(fabs(x), digits, &decpt);
-    nd = (int)strlen(digits);
-    if (decpt <= -4 || decpt > 16) {
-        int e10 = decpt - 1;
-        res[pos++] = digits[0];
-        if (nd > 1) {
-            res[pos++] = '.';
-            for (i = 1; i < nd; i++) res[pos++] = digits[i];
-        }
-        pos += snprintf(res + pos, sizeof res - (size_t)pos, "e%c%02d", e10 < 0 ? '-' : '+',
-                        e10 < 0 ? -e10 : e10);
-    } else if (decpt <= 0) {
-        res[pos++] = '0';
-        res[pos++] = '.';
-        for (i = 0; i < -decpt; i++) res[pos++] = '0';
-        for (i = 0; i < nd; i++) res[pos++] = digits[i];
-        res[pos] = '\0';
-    } else if (decpt >= nd) {
-        for (i = 0; i < nd; i++) res[pos++] = digits[i];
-        for (i = nd; i < decpt; i++) res[pos++] = '0';
-        res[pos++] = '.';
-        res[pos++] = '0';
-        res[pos] = '\0';
+    usm_Update up[USM_MAX_UPDATES];
+    double u_un;
+    int n_up = 0, rc, i;
+    *u = NAN;
+    if (!(h > 0.0 && isfinite(h))) return USM_BAD_STEP;             /* check_step */
+    rc = control(law, params, h, x, usm_base_sample(base, x), f, f_ref, &u_un, up, &n_up);
+    if (rc != USM_OK) return rc;
+    base->saturated = fabs(u_un) > u_max;
+    if (base->saturated) {
+        for (i = 0; i < n_up; i++)                                  /* conditional integration */
+            if (usm_may_integrate(u_un, up[i].du, up[i].n_du)) *up[i].state = up[i].value;
     } else {
-        for (i = 0; i < decpt; i++) res[pos++] = digits[i];
-        res[pos++] = '.';
-        for (i = decpt; i < nd; i++) res[pos++] = digits[i];
-        res[pos] = '\0';
+        for (i = 0; i < n_up; i++) *up[i].state = up[i].value;
+        if (adapt) adapt(law, params, h);
     }
-    snprintf(out, n, "%s", res);
+    base->h_prev = h;
+    base->u_unsat = u_un;
+    base->u = usm_saturate(u_un, u_max);
+    *u = base->u;
+    return USM_OK;
 }
 
-/* Var.admissible(): bounds formatted with Python's :g (the same as C's %g for these values). */
-static void admissible(const usm_Range *r, char *out, size_t n)
-{
-    char lo[32], hi[32];
-    if (r->has_lo) snprintf(lo, sizeof lo, "%g", r->lo); else snprintf(lo, sizeof lo, "-inf");
-    if (r->has_hi) snprintf(hi, sizeof hi, "%g", r->hi); else snprintf(hi, sizeof hi, "inf");
-    snprintf(out, n, "%c%s, %s%c", (!r->has_lo || r->lo_open) ? '(' : '[', lo, hi,
-             (!r->has_hi || r->hi_open) ? ')' : ']');
-}
-
-/* Var.check(value) of interface.py for a float value */
-static int check_row(const usm_Range *r, double v, char *msg, size_t n)
-{
-    char rv[40], adm[80];
-    int bad_lo, bad_hi;
-    usm_repr(v, rv, sizeof rv);
-    if (!isfinite(v)) {
-        snprintf(msg, n, "%s = %s is not finite", r->name, rv);
-        return 1;
-    }
-    if (r->is_int && v != trunc(v)) {
-        snprintf(msg, n, "%s = %s must be an integer", r->name, rv);
-        return 1;
-    }
-    bad_lo = r->has_lo && (v < r->lo || (r->lo_open && v == r->lo));
-    bad_hi = r->has_hi && (v > r->hi || (r->hi_open && v == r->hi));
-    if (bad_lo || bad_hi) {
-        int unit = r->unit && r->unit[0] && strcmp(r->unit, "1") != 0;  /* no "rho = 1.5 1 is ..." */
-        admissible(r, adm, sizeof adm);
-        snprintf(msg, n, "%s = %s%s%s is outside its admissible range %s", r->name, rv,
-                 unit ? " " : "", unit ? r->unit : "", adm);
-        return 1;
-    }
-    return 0;
-}
-
-int usm_check_ranges(const usm_Range *rows, size_t count, const void *params, char *msg, size_t n)
-{
-    size_t i;
-    for (i = 0; i < count; i++) {
-        const char *at = (const char *)params + rows[i].offset;
-        double v;
-        if (rows[i].is_int) {
-            int iv;
-            memcpy(&iv, at, sizeof iv);
-            v = (double)iv;
-        } else {
-            memcpy(&v, at, sizeof v);
-        }
-        if (check_row(&rows[i], v, msg, n)) return 1;
-    }
-    if (n > 0) msg[0] = '\0';
-    return 0;
-}
-
+/* ---- cross checks ---------------------------------------------------------------------------- */
 int usm_check_common(double c_i, double m_i, char *msg, size_t n)
 {
-    char r[40];
+    char r[USMF_NUM_LEN];
     /* c_i > 0, m_i > 0 are table ranges; B_i = C_i > 0 then keeps the filter (42) stable
      * (c_i/m_i can still underflow to 0) */
     if (c_i / m_i <= 0.0) {
-        usm_repr(c_i / m_i, r, sizeof r);
-        snprintf(msg, n, "c_i/m_i = %s must be positive (B_i = C_i, filter (42))", r);
+        snprintf(msg, n, "c_i/m_i = %s must be positive (B_i = C_i, filter (42))", usmf_repr(c_i / m_i, r, sizeof r));
         return 1;
     }
     return 0;
@@ -331,10 +196,10 @@ int usm_check_common(double c_i, double m_i, char *msg, size_t n)
 
 int usm_check_adaptive_bounds(double K_s_min, double K_s_max, double K_s0, char *msg, size_t n)
 {
-    char a[40], b[40], c[40];
-    usm_repr(K_s_min, a, sizeof a);
-    usm_repr(K_s_max, b, sizeof b);
-    usm_repr(K_s0, c, sizeof c);
+    char a[USMF_NUM_LEN], b[USMF_NUM_LEN], c[USMF_NUM_LEN];
+    usmf_repr(K_s_min, a, sizeof a);
+    usmf_repr(K_s_max, b, sizeof b);
+    usmf_repr(K_s0, c, sizeof c);
     if (K_s_min > K_s_max) {                                        /* (41) */
         snprintf(msg, n, "K_s_min = %s must not exceed K_s_max = %s", a, b);
         return 1;
@@ -343,29 +208,6 @@ int usm_check_adaptive_bounds(double K_s_min, double K_s_max, double K_s0, char 
         snprintf(msg, n, "K_s0 = %s must lie in [K_s_min, K_s_max] = [%s, %s]", c, a, b);
         return 1;
     }
-    return 0;
-}
-
-int usm_check_omega(double omega, char *msg, size_t n)
-{
-    char r[40];
-    if (!(omega > 0.0 && isfinite(omega))) {
-        usm_repr(omega, r, sizeof r);
-        snprintf(msg, n, "omega_d = %s rad/s must be positive and finite", r);
-        return 1;
-    }
-    return 0;
-}
-
-int usm_check_step(double h, char *msg, size_t n)
-{
-    char r[40];
-    if (!(h > 0.0 && isfinite(h))) {
-        usm_repr(h, r, sizeof r);
-        snprintf(msg, n, "sample time h = %s s must be positive and finite", r);
-        return 1;
-    }
-    if (n > 0) msg[0] = '\0';
     return 0;
 }
 

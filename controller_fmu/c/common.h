@@ -11,9 +11,10 @@
  *   velocity and acceleration from the sampled position, exact for a first-order hold.
  * - usm_Impedance: the impedance error pieces (3), (16)-(18), (42) for a constant x_d.
  * - usm_Base: what LawBase sets up for every impedance law (impedance pieces, differentiator, the
- *   first-sample start).
- * - Parameter messages: usm_repr (Python's repr of a float), the range check of a parameter table
- *   entry (interface.Var.check), check_common, check_adaptive_bounds, check_step.
+ *   first-sample start); usm_law_step: LawBase.step, the step every impedance law shares (check_step,
+ *   the sample, the law's own equations, saturation, conditional integration usm_may_integrate).
+ * - Parameter messages: check_common, check_adaptive_bounds (the single-parameter ranges are the
+ *   FMI layer's table checks, usmf_check_var; repr of a float is usmf_repr of fmu_runtime/c).
  *
  * Notation (docs/controllers.md)
  * | symbol            | code           | unit        | meaning                                      |
@@ -48,12 +49,9 @@
 #define usm_imp_advance USMF_NS(usm_imp_advance)
 #define usm_base_init USMF_NS(usm_base_init)
 #define usm_base_sample USMF_NS(usm_base_sample)
-#define usm_repr USMF_NS(usm_repr)
-#define usm_check_ranges USMF_NS(usm_check_ranges)
+#define usm_law_step USMF_NS(usm_law_step)
 #define usm_check_common USMF_NS(usm_check_common)
 #define usm_check_adaptive_bounds USMF_NS(usm_check_adaptive_bounds)
-#define usm_check_omega USMF_NS(usm_check_omega)
-#define usm_check_step USMF_NS(usm_check_step)
 #define usm_base_check_state USMF_NS(usm_base_check_state)
 
 /* No fused multiply-add: every product is rounded as in Python. GCC ignores the C99 pragma and
@@ -139,42 +137,52 @@ void usm_base_init(usm_Base *b, double x_d, double m_i, double c_i, double k_i, 
 /* LawBase.sample: feed x(t_k) to the differentiator; returns the velocity estimate. */
 double usm_base_sample(usm_Base *b, double x);
 
-/* ---- parameter checks and their messages (the ParameterError texts of the Python) --------- */
+/* ---- the step every impedance law shares (LawBase.step) -------------------------------------- */
+/* How a law's step ends: u computed (it may still be NaN or infinite for extreme admissible values:
+ * the FMI layer then refuses the output, as the Python slave does), or the Python exception of the
+ * step: ValueError of check_step (h not positive and finite; no state changed), ZeroDivisionError
+ * (admissible parameters whose product underflows to 0: BCITSMC, ITSMC b_n k_1; PIDC at its first
+ * step b_n K_I, e.g. both 1e-200). */
+enum { USM_OK = 0, USM_BAD_STEP = 1, USM_ZERO_DIVISION = 2 };
 
-/* repr(x) of a Python float: shortest round-trip digits, e.g. 0.1, 1e-05, 5.0, inf, -0.0. */
-void usm_repr(double x, char *out, size_t n);
-
-/* One row of a parameter table: interface.Var's name, unit and admissible range. */
+/* A tentative integrator update over [t_k, t_k + h): the state, its new value and its effects du on
+ * u (du/d(state) times the increment; one or two). */
 typedef struct {
-    const char *name;
-    size_t offset;       /* offsetof(<L>_Params, name) */
-    int is_int;          /* Integer parameter (an int field) */
-    const char *unit;
-    int has_lo, lo_open;
-    double lo;
-    int has_hi, hi_open;
-    double hi;
-} usm_Range;
+    double *state;
+    double value;
+    double du[2];
+    int n_du;
+} usm_Update;
 
-/* The rows of each law come from its generated <L>_params.h (<L>_RANGE_ROWS): the variable table's
- * bounds, never kept twice. */
+#define USM_MAX_UPDATES 5
 
-/* interface.check_values for a full parameter struct: the first row (table order) whose value is
- * not admissible writes Var.check's message; returns 0 if all are admissible. */
-int usm_check_ranges(const usm_Range *rows, size_t count, const void *params, char *msg, size_t n);
+/* Conditional integration: while the unsaturated u_un exceeds u_max an update is kept only if none
+ * of its effects points further into saturation, du u_un <= 0 (common.may_integrate). */
+static inline int usm_may_integrate(double u_un, const double *du, int n_du)
+{
+    int i;
+    for (i = 0; i < n_du; i++)
+        if (!(du[i] * u_un <= 0.0)) return 0;
+    return 1;
+}
+
+/* A law's own equations (LawBase.control): from the sample at t_k and the velocity estimate v, the
+ * unsaturated u and the tentative updates (at most USM_MAX_UPDATES); its filters run here.
+ * Returns USM_OK or USM_ZERO_DIVISION. */
+typedef int (*usm_Control)(void *law, const void *params, double h, double x, double v, double f,
+                           double f_ref, double *u_un, usm_Update *updates, int *n_updates);
+/* The law's adaptive gains over the step, while not saturated (NULL: none). */
+typedef void (*usm_Adapt)(void *law, const void *params, double h);
+
+/* LawBase.step: `base` is the usm_Base of the state `law`. Sets *u (NaN unless USM_OK). */
+int usm_law_step(usm_Base *base, void *law, const void *params, usm_Control control, usm_Adapt adapt,
+                 double u_max, double h, double x, double f, double f_ref, double *u);
+
+/* ---- cross checks of the parameters and their messages (the ParameterError texts) ----------- */
 /* check_common: c_i/m_i > 0 (B_i = C_i, filter (42)). */
 int usm_check_common(double c_i, double m_i, char *msg, size_t n);
 /* check_adaptive_bounds: K_s_min <= K_s0 <= K_s_max, (41). */
 int usm_check_adaptive_bounds(double K_s_min, double K_s_max, double K_s0, char *msg, size_t n);
-/* Differentiator's own check of omega_d (unreachable after the range (0, inf); kept as in Python). */
-int usm_check_omega(double omega, char *msg, size_t n);
-/* check_step: the sample time h must be positive and finite (a ValueError in Python, raised by
- * step() before any state changes). Every <L>_step returns NaN and leaves the state unchanged
- * for such an h; the caller reports this message.
- * <L>_step returns NaN in one more case, where the Python step raises ZeroDivisionError for
- * admissible parameters whose product underflows to 0 (BCITSMC, ITSMC: b_n k_1; PIDC at its
- * first step: b_n K_I, e.g. both 1e-200): the caller treats a NaN u as a failed step. */
-int usm_check_step(double h, char *msg, size_t n);
 
 /* ---- a state from an FMU state (each law's <L>_check_state) ------------------------------- */
 /* The LawBase part of a state against `fresh` (the base <L>_init builds from the same parameters):

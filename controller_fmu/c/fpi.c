@@ -18,11 +18,11 @@
 #include <math.h>
 #include <string.h>
 
-static const usm_Range RANGES[] = { FPI_RANGE_ROWS };   /* generated from the table */
-
+/* No cross checks: the single-parameter ranges are the FMI layer's table checks. */
 int FPI_check(const FPI_Params *p, char *msg, size_t n)
 {
-    return usm_check_ranges(RANGES, sizeof RANGES / sizeof RANGES[0], p, msg, n);
+    (void)p; (void)msg; (void)n;
+    return 0;
 }
 
 void FPI_init(FPI_State *s, const FPI_Params *p)
@@ -33,17 +33,19 @@ void FPI_init(FPI_State *s, const FPI_Params *p)
     s->u = 0.0;
 }
 
-double FPI_step(FPI_State *s, const FPI_Params *p, double h, double x, double f, double f_ref)
+int FPI_step(FPI_State *s, const FPI_Params *p, double h, double x, double f, double f_ref, double *u)
 {
     double e, u_un;
     (void)x;
-    if (!(h > 0.0 && isfinite(h))) return NAN;                  /* check_step */
+    *u = NAN;
+    if (!(h > 0.0 && isfinite(h))) return USM_BAD_STEP;         /* check_step */
     e = f_ref - f;                                              /* force error */
     u_un = p->K_P * e + p->K_I * s->I;                          /* PI */
     if (fabs(u_un) <= p->u_max || e * u_un < 0.0)               /* conditional anti-windup */
         s->I += h * e;
     s->u = usm_saturate(u_un, p->u_max);
-    return s->u;
+    *u = s->u;
+    return USM_OK;
 }
 
 /* ---- a state from an FMU state ------------------------------------------------------------- */

@@ -17,7 +17,8 @@ typedef struct {
 
 int FPI_check(const FPI_Params *p, char *msg, size_t n);
 void FPI_init(FPI_State *s, const FPI_Params *p);
-double FPI_step(FPI_State *s, const FPI_Params *p, double h, double x, double f, double f_ref);
+/* u(t_k) into *u; USM_OK, or the Python exception of the step (common.h) */
+int FPI_step(FPI_State *s, const FPI_Params *p, double h, double x, double f, double f_ref, double *u);
 
 /* A state from an FMU state: FPI's state (the integral, the last u) has no index, count or derived
    value; every value a run can reach is valid. Kept for the one interface of every law. */

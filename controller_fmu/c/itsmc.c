@@ -28,15 +28,10 @@
 #include <stdio.h>
 #include <string.h>
 
-static const usm_Range RANGES[] = { ITSMC_RANGE_ROWS };   /* generated from the table */
-
 int ITSMC_check(const ITSMC_Params *p, char *msg, size_t n)
 {
-    if (usm_check_ranges(RANGES, sizeof RANGES / sizeof RANGES[0], p, msg, n)) return 1;
     if (usm_check_common(p->c_i, p->m_i, msg, n)) return 1;
-    if (usm_check_adaptive_bounds(p->K_s_min, p->K_s_max, p->K_s0, msg, n)) return 1;
-    if (usm_check_omega(p->omega_d, msg, n)) return 1;
-    return 0;
+    return usm_check_adaptive_bounds(p->K_s_min, p->K_s_max, p->K_s0, msg, n);
 }
 
 void ITSMC_init(ITSMC_State *s, const ITSMC_Params *p)
@@ -49,16 +44,15 @@ void ITSMC_init(ITSMC_State *s, const ITSMC_Params *p)
     s->z = s->sigma = s->eps_bar = s->e_l = s->e_f = 0.0;
 }
 
-double ITSMC_step(ITSMC_State *s, const ITSMC_Params *p, double h, double x, double f, double f_ref)
+static int control(void *law, const void *params, double h, double x, double v, double f, double f_ref,
+                   double *u_un, usm_Update *up, int *n_up)
 {
+    ITSMC_State *s = law;
+    const ITSMC_Params *p = params;
     usm_Impedance *imp = &s->base.imp;
-    double v, e_p, e_f, de_l, e_l, z, sz, sigma, s_sw, u_rest, u_un, I_s, u_max, u;
+    double e_p, e_f, de_l, e_l, z, sz, sigma, s_sw, u_rest, I_s;
     const double k_1 = p->k_1, k_2 = p->k_2, rho = p->rho;
     const double m_n = p->m_n, b = p->b_n;
-    int saturated;
-
-    if (!(h > 0.0 && isfinite(h))) return NAN;                  /* check_step */
-    v = usm_base_sample(&s->base, x);
 
     usm_imp_errors(imp, x, f, f_ref, &e_p, &e_f, &de_l);        /* (3), (42) */
     e_l = imp->e_l;
@@ -70,35 +64,36 @@ double ITSMC_step(ITSMC_State *s, const ITSMC_Params *p, double h, double x, dou
     sz = usm_sig(z, rho);
     sigma = k_1 * (z - s->z0) + s->I_s;                         /* (19) */
     s_sw = usm_sign(sigma);
-    if (b * k_1 == 0.0) return NAN;   /* Python: ZeroDivisionError (b_n k_1 underflows to 0) */
+    if (b * k_1 == 0.0) return USM_ZERO_DIVISION;               /* b_n k_1 underflows to 0 */
     u_rest = ((p->c_n * v + p->k_n * x + f) / b + m_n / b * (-p->Lambda * v - de_l)
               - m_n / (b * k_1) * (z + k_2 * sz));              /* (46) without the switching term */
-    u_un = u_rest - s->K_s_hat * s_sw / b;                      /* (46) */
+    *u_un = u_rest - s->K_s_hat * s_sw / b;                     /* (46) */
 
+    /* an increase of sigma pushes u down through -K_s^ sign(sigma)/b */
     I_s = s->I_s + h * (z + k_2 * sz);
-    u_max = p->u_max;
-    saturated = fabs(u_un) > u_max;
-    if (saturated) {
-        /* conditional integration: an increase of sigma pushes u down through -K_s^ sign(sigma)/b */
-        if (-(I_s - s->I_s) * u_un <= 0.0) s->I_s = I_s;
-    } else {
-        s->I_s = I_s;
-        s->K_s_hat = usm_project(s->K_s_hat + h * p->gamma * k_1 / m_n * fabs(sigma),
-                                 p->K_s_min, p->K_s_max);      /* (41) */
-    }
+    up[0] = (usm_Update){&s->I_s, I_s, {-(I_s - s->I_s), 0.0}, 1};
+    *n_up = 1;
     usm_imp_advance(imp, e_p, e_f, h);                          /* (42) */
-    s->base.h_prev = h;
 
-    u = usm_saturate(u_un, u_max);
     s->z = z;
     s->sigma = sigma;
     s->e_l = e_l;
     s->e_f = e_f;
     s->eps_bar = usm_imp_eps_bar(imp, e_p, v, s->base.diff.a_hat, e_f);  /* (17) */
-    s->base.u_unsat = u_un;
-    s->base.u = u;
-    s->base.saturated = saturated;
-    return u;
+    return USM_OK;
+}
+
+static void adapt(void *law, const void *params, double h)
+{
+    ITSMC_State *s = law;
+    const ITSMC_Params *p = params;
+    s->K_s_hat = usm_project(s->K_s_hat + h * p->gamma * p->k_1 / p->m_n * fabs(s->sigma),
+                             p->K_s_min, p->K_s_max);          /* (41) */
+}
+
+int ITSMC_step(ITSMC_State *s, const ITSMC_Params *p, double h, double x, double f, double f_ref, double *u)
+{
+    return usm_law_step(&s->base, s, p, control, adapt, p->u_max, h, x, f, f_ref, u);
 }
 
 /* ---- a state from an FMU state ------------------------------------------------------------- */

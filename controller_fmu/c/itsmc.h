@@ -22,7 +22,8 @@ typedef struct {
 
 int ITSMC_check(const ITSMC_Params *p, char *msg, size_t n);
 void ITSMC_init(ITSMC_State *s, const ITSMC_Params *p);
-double ITSMC_step(ITSMC_State *s, const ITSMC_Params *p, double h, double x, double f, double f_ref);
+/* u(t_k) into *u; USM_OK, or the Python exception of the step (common.h) */
+int ITSMC_step(ITSMC_State *s, const ITSMC_Params *p, double h, double x, double f, double f_ref, double *u);
 
 /* A state from an FMU state (p: its checked parameters), before it is used: what ITSMC_init derives
    from p, the flags, the bounded estimates. 0 if valid, else 1 and the reason. */

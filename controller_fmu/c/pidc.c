@@ -24,14 +24,9 @@
 #include <stdio.h>
 #include <string.h>
 
-static const usm_Range RANGES[] = { PIDC_RANGE_ROWS };   /* generated from the table */
-
 int PIDC_check(const PIDC_Params *p, char *msg, size_t n)
 {
-    if (usm_check_ranges(RANGES, sizeof RANGES / sizeof RANGES[0], p, msg, n)) return 1;
-    if (usm_check_common(p->c_i, p->m_i, msg, n)) return 1;
-    if (usm_check_omega(p->omega_d, msg, n)) return 1;
-    return 0;
+    return usm_check_common(p->c_i, p->m_i, msg, n);
 }
 
 void PIDC_init(PIDC_State *s, const PIDC_Params *p)
@@ -58,17 +53,16 @@ static void reference_step(const usm_Impedance *imp, double x_r, double v_r, dou
     *v_r1 = v1;                                                 /* (3) */
 }
 
-double PIDC_step(PIDC_State *s, const PIDC_Params *p, double h, double x, double f, double f_ref)
+static int control(void *law, const void *params, double h, double x, double v, double f, double f_ref,
+                   double *u_un, usm_Update *up, int *n_up)
 {
-    double v, e_f, e, u_un, I_e, x_r, v_r, u_max, u;
+    PIDC_State *s = law;
+    const PIDC_Params *p = params;
+    double e_f, e, I_e, x_r, v_r;
     const double K_P = p->K_P, K_I = p->K_I, K_D = p->K_D;
-    int saturated;
 
-    if (!(h > 0.0 && isfinite(h))) return NAN;                  /* check_step */
-    v = usm_base_sample(&s->base, x);
     if (s->base.first) {
-        if (p->K_I > 0.0 && p->b_n * p->K_I == 0.0)
-            return NAN;   /* Python: ZeroDivisionError (b_n K_I underflows to 0) */
+        if (p->K_I > 0.0 && p->b_n * p->K_I == 0.0) return USM_ZERO_DIVISION;   /* b_n K_I underflows to 0 */
         s->x_r = x;
         s->v_r = 0.0;
         s->I_e = p->K_I > 0.0 ? -(p->k_n * x + f) / (p->b_n * p->K_I) : 0.0;
@@ -76,30 +70,23 @@ double PIDC_step(PIDC_State *s, const PIDC_Params *p, double h, double x, double
     }
     e_f = f - f_ref;                                            /* (3) */
     e = x - s->x_r;
-    u_un = -K_P * e - K_I * s->I_e - K_D * (v - s->v_r);        /* (44) */
+    *u_un = -K_P * e - K_I * s->I_e - K_D * (v - s->v_r);       /* (44) */
 
+    /* the updates and their effects on u: du/dI_e = -K_I, du/dx_r = K_P, du/dv_r = K_D */
     I_e = s->I_e + h * e;
     reference_step(&s->base.imp, s->x_r, s->v_r, e_f, h, &x_r, &v_r);
-    u_max = p->u_max;
-    saturated = fabs(u_un) > u_max;
-    if (saturated) {
-        /* conditional integration per state: du/dI_e = -K_I, du/dx_r = K_P, du/dv_r = K_D */
-        if (-K_I * (I_e - s->I_e) * u_un <= 0.0) s->I_e = I_e;
-        if (K_P * (x_r - s->x_r) * u_un <= 0.0) s->x_r = x_r;
-        if (K_D * (v_r - s->v_r) * u_un <= 0.0) s->v_r = v_r;
-    } else {
-        s->I_e = I_e;
-        s->x_r = x_r;
-        s->v_r = v_r;
-    }
-    s->base.h_prev = h;
-    u = usm_saturate(u_un, u_max);
+    up[0] = (usm_Update){&s->I_e, I_e, {-K_I * (I_e - s->I_e), 0.0}, 1};
+    up[1] = (usm_Update){&s->x_r, x_r, {K_P * (x_r - s->x_r), 0.0}, 1};
+    up[2] = (usm_Update){&s->v_r, v_r, {K_D * (v_r - s->v_r), 0.0}, 1};
+    *n_up = 3;
     s->e = e;
     s->e_f = e_f;
-    s->base.u_unsat = u_un;
-    s->base.u = u;
-    s->base.saturated = saturated;
-    return u;
+    return USM_OK;
+}
+
+int PIDC_step(PIDC_State *s, const PIDC_Params *p, double h, double x, double f, double f_ref, double *u)
+{
+    return usm_law_step(&s->base, s, p, control, NULL, p->u_max, h, x, f, f_ref, u);
 }
 
 /* ---- a state from an FMU state ------------------------------------------------------------- */

@@ -24,14 +24,9 @@
 #include <stdio.h>
 #include <string.h>
 
-static const usm_Range RANGES[] = { SMCC_RANGE_ROWS };   /* generated from the table */
-
 int SMCC_check(const SMCC_Params *p, char *msg, size_t n)
 {
-    if (usm_check_ranges(RANGES, sizeof RANGES / sizeof RANGES[0], p, msg, n)) return 1;
-    if (usm_check_common(p->c_i, p->m_i, msg, n)) return 1;
-    if (usm_check_omega(p->omega_d, msg, n)) return 1;
-    return 0;
+    return usm_check_common(p->c_i, p->m_i, msg, n);
 }
 
 void SMCC_init(SMCC_State *s, const SMCC_Params *p)
@@ -44,43 +39,36 @@ void SMCC_init(SMCC_State *s, const SMCC_Params *p)
     s->sigma = s->e_f = 0.0;
 }
 
-double SMCC_step(SMCC_State *s, const SMCC_Params *p, double h, double x, double f, double f_ref)
+static int control(void *law, const void *params, double h, double x, double v, double f, double f_ref,
+                   double *u_un, usm_Update *up, int *n_up)
 {
-    double v, e_p, e_f, sigma, w, dxi, u_un, xi, u_max, u;
+    SMCC_State *s = law;
+    const SMCC_Params *p = params;
+    double e_p, e_f, sigma, w, dxi, xi, dxi_;
     const double m_n = p->m_n, b = p->b_n, alpha = p->alpha;
-    int saturated;
 
-    if (!(h > 0.0 && isfinite(h))) return NAN;                  /* check_step */
-    v = usm_base_sample(&s->base, x);
     s->base.first = 0;
     e_p = x - p->x_d;                                           /* (3) */
     e_f = f - f_ref;                                            /* (3) */
     sigma = v + s->xi;                                          /* (45) */
     w = s->k_p * e_p + s->k_v * v + s->base.imp.K_f * e_f;      /* (45) */
     dxi = -alpha * s->xi + w;                                   /* (45) */
-    u_un = ((p->c_n * v + p->k_n * x + f - p->k_s * sigma - p->d * usm_sign(sigma)) / b
-            - m_n / b * dxi);                                   /* (45) */
+    *u_un = ((p->c_n * v + p->k_n * x + f - p->k_s * sigma - p->d * usm_sign(sigma)) / b
+             - m_n / b * dxi);                                  /* (45) */
     xi = usm_first_order_step(s->xi, alpha, w, h);
-    u_max = p->u_max;
-    saturated = fabs(u_un) > u_max;
-    if (saturated) {
-        /* the change of xi moves u through (-k_s + m_n alpha) dxi / b and, in direction, through
-         * -d sign(sigma); update xi only if neither deepens the saturation */
-        double dxi_ = xi - s->xi;
-        double du_lin = (-p->k_s + m_n * alpha) * dxi_ / b;
-        double du_sw = -p->d * dxi_;
-        if (du_lin * u_un <= 0.0 && du_sw * u_un <= 0.0) s->xi = xi;
-    } else {
-        s->xi = xi;
-    }
-    s->base.h_prev = h;
-    u = usm_saturate(u_un, u_max);
+    /* the change of xi moves u through (-k_s + m_n alpha) dxi / b and, in direction, through
+     * -d sign(sigma): xi is updated only if neither deepens the saturation */
+    dxi_ = xi - s->xi;
+    up[0] = (usm_Update){&s->xi, xi, {(-p->k_s + m_n * alpha) * dxi_ / b, -p->d * dxi_}, 2};
+    *n_up = 1;
     s->sigma = sigma;
     s->e_f = e_f;
-    s->base.u_unsat = u_un;
-    s->base.u = u;
-    s->base.saturated = saturated;
-    return u;
+    return USM_OK;
+}
+
+int SMCC_step(SMCC_State *s, const SMCC_Params *p, double h, double x, double f, double f_ref, double *u)
+{
+    return usm_law_step(&s->base, s, p, control, NULL, p->u_max, h, x, f, f_ref, u);
 }
 
 /* ---- a state from an FMU state ------------------------------------------------------------- */

@@ -430,6 +430,44 @@ def test_invalid_parameter_gives_fmi2error_and_the_same_message(model, name, val
         c.free()
 
 
+def range_probes(var) -> list:
+    """Values around every bound of a table row, the non-finite ones and a few plain ones."""
+    out = [math.nan, math.inf, -math.inf, -1e300, 1e300, -1.0, -0.0, 0.0, 5e-324, 1e-05, 0.1, 1.0, 123456.789,
+           1e16, 2.5e-7]
+    for bound in (var.lo, var.hi):
+        if bound is not None:
+            out += [bound, math.nextafter(bound, -math.inf), math.nextafter(bound, math.inf), bound - 1.0,
+                    bound + 1.0]
+    if var.type == "Integer":
+        out = [v for v in out if math.isfinite(v) and abs(v) < 2 ** 31 and v == int(v)]
+    return out
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_every_range_message_equals_var_check(model, native, unzip_dir):
+    """The native FMI layer's range check (usmf_check_var, the one range check of the C flavour) of every
+    parameter around each of its bounds: refused with Var.check's message, byte for byte, or accepted when
+    Var.check accepts the value (the same table, read from the Python variable table)."""
+    from usmforce.tools.native_sources import specs
+    table = next(s.variables for s in specs(include_missing=True) if s.model == model)
+    c = Fmu(native[model], unzip_dir())
+    try:
+        c.enter_init()
+        refused = 0
+        for var in (v for v in table if v.causality == "parameter"):
+            for value in range_probes(var):
+                expected = var.check(value)
+                del c.messages[:]
+                status = c.set(var.name, value)
+                got = c.errors()[0] if c.errors() else None
+                assert (status, got) == ((ERROR, f"dut: invalid parameter: {expected}") if expected else (OK, None)), \
+                    (var.name, value, status, c.messages)
+                refused += expected is not None
+        assert refused > 0
+    finally:
+        c.free()
+
+
 def cross_checks(model: str) -> list:
     """Parameter sets each admissible value by value but refused by the model's validate()."""
     if model == "USMPlant":
@@ -973,11 +1011,13 @@ def test_misuse_gives_the_same_status_and_message_in_both_flavours(case, native,
         c.free()
 
 
-EXTREME_BCITSMC = {   # case -> (parameters, inputs at the first step, refused?)
-    "x=1e308": ({}, {"x": 1e308}, False),             # u saturates at the limit: a finite command
-    "f=1e308": ({}, {"f": 1e308}, True),              # u = nan
-    "m_i=5e-324": ({"m_i": 5e-324}, {}, True),        # c_i/m_i = inf: u = nan
-    "omega_d=1e308": ({"omega_d": 1e308}, {}, False),
+EXTREME_BCITSMC = {   # case -> (parameters, inputs at the first step, the message of a refused step or None)
+    "x=1e308": ({}, {"x": 1e308}, None),              # u saturates at the limit: a finite command
+    "f=1e308": ({}, {"f": 1e308}, "dut: step at t = 0 s: output u = nan is not finite"),
+    "m_i=5e-324": ({"m_i": 5e-324}, {}, "dut: step at t = 0 s: output u = nan is not finite"),  # c_i/m_i = inf
+    "omega_d=1e308": ({"omega_d": 1e308}, {}, None),
+    "b_n*k_1=0": ({"b_n": 1e-200, "k_1": 1e-200}, {},   # the one NaN that is a Python exception
+                  "dut: step at t = 0 s: ZeroDivisionError: float division by zero"),
 }
 
 
@@ -985,8 +1025,10 @@ EXTREME_BCITSMC = {   # case -> (parameters, inputs at the first step, refused?)
 def test_extreme_admissible_values_give_the_same_status_in_both_flavours(case, native, unzip_dir):
     """Values inside the admissible ranges that drive BCITSMC's u to NaN: the pythonfmu flavour gave u = nan
     with fmi2OK where the native one refused the step; now both refuse the same cases (pythonfmu: fatal,
-    native: error) and give the same finite u in the others."""
-    params, inputs, refused = EXTREME_BCITSMC[case]
+    native: error) with the same message (a NaN u is a ZeroDivisionError only where the Python law raises
+    one) and give the same finite u in the others."""
+    params, inputs, message = EXTREME_BCITSMC[case]
+    refused = message is not None
     py, c = open_pair("BCITSMC", native, unzip_dir)
     try:
         got = []
@@ -998,6 +1040,7 @@ def test_extreme_admissible_values_give_the_same_status_in_both_flavours(case, n
             got.append((f.step(0.0, 0.001), None if refused else f.get(["u"])))
         if refused:
             assert got == [(FATAL, None), (ERROR, None)], (py.errors(), c.errors())
+            assert py.errors()[:1] == c.errors() == [message], (py.errors(), c.errors())
         else:
             assert got[0] == got[1] and got[0][0] == OK and math.isfinite(got[0][1][0]), got
     finally:

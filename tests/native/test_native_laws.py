@@ -9,9 +9,10 @@ tests/native/laws_probe.c for the struct sizes and the internal signals) and cal
     gains at 0 and 25 random parameter sets per law, with constant and varying h;
 (b) the closed loop with the Python plant core (default parameters) and the paper's 0.5 Hz S-curve,
     C and Python laws in lockstep for 2 s;
-(c) every ParameterError of validate() (table ranges, check_common, check_adaptive_bounds), the
-    check_step message and repr() of floats: the C text equals the Python text byte for byte;
-    NaN where the Python step raises (invalid h, ZeroDivisionError);
+(c) every ParameterError of validate()'s cross checks (check_common, check_adaptive_bounds; the table
+    ranges are the FMI layer's checks, tests/native/test_native_fmus.py): the C text equals the Python
+    text byte for byte; the return code of the Python exception of a step (invalid h: no state
+    changed; ZeroDivisionError);
 (d) the state struct is plain old data: a copy taken mid-run continues with the same u.
 
 Where this holds: bit-equality of the C and the Python code holds on one machine, where both call the same
@@ -34,7 +35,7 @@ import pytest
 from usmforce.controllers import LAWS
 from usmforce.plant.reference import ForceReference
 from usmforce.plant.stage import USMStage
-from usmforce.runtime.interface import INTEGER, PARAMETER, ParameterError, defaults
+from usmforce.runtime.interface import INTEGER, PARAMETER, ParameterError, check_values, defaults
 
 from conftest import ROOT
 
@@ -44,6 +45,7 @@ HERE = Path(__file__).resolve().parent
 NAMES = ("BCITSMC", "ITSMC", "SMCC", "PIDC", "FPI")
 CFLAGS = ["-std=c99", "-O2", "-fPIC", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror", "-pedantic"]
 MSG_LEN = 512
+USM_OK, USM_BAD_STEP, USM_ZERO_DIVISION = 0, 1, 2   # how a C law's step ends (common.h)
 
 
 def module(name: str):
@@ -90,7 +92,7 @@ def lib(tmp_path_factory):
     for name in NAMES:
         (d / f"{name}_params.h").write_text(params_header(name))
     sources = [C_DIR / f for f in ("common.c", "bcitsmc.c", "itsmc.c", "smcc.c", "pidc.c", "fpi.c")]
-    sources.append(HERE / "laws_probe.c")
+    sources += [RUNTIME_DIR / "usmf_pyfmt.c", HERE / "laws_probe.c"]
     objects = []
     for src in sources:  # one compile job at a time
         obj = d / (src.stem + ".o")
@@ -109,16 +111,11 @@ def lib(tmp_path_factory):
         getattr(lib, f"{name}_check").restype = ctypes.c_int
         getattr(lib, f"{name}_init").argtypes = [ctypes.c_void_p, ctypes.c_void_p]
         getattr(lib, f"{name}_init").restype = None
-        getattr(lib, f"{name}_step").argtypes = [ctypes.c_void_p, ctypes.c_void_p] + [ctypes.c_double] * 4
-        getattr(lib, f"{name}_step").restype = ctypes.c_double
+        getattr(lib, f"{name}_step").argtypes = ([ctypes.c_void_p, ctypes.c_void_p] + [ctypes.c_double] * 4
+                                                 + [ctypes.POINTER(ctypes.c_double)])
+        getattr(lib, f"{name}_step").restype = ctypes.c_int
         getattr(lib, f"laws_signals_{name}").argtypes = [ctypes.c_void_p, ctypes.c_void_p]
         getattr(lib, f"laws_signals_{name}").restype = ctypes.c_size_t
-    lib.usm_repr = lib.usmforce_usm_repr            # common.h's names outside an FMU (usmf_ns.h)
-    lib.usm_repr.argtypes = [ctypes.c_double, ctypes.c_char_p, ctypes.c_size_t]
-    lib.usm_repr.restype = None
-    lib.usm_check_step = lib.usmforce_usm_check_step
-    lib.usm_check_step.argtypes = [ctypes.c_double, ctypes.c_char_p, ctypes.c_size_t]
-    lib.usm_check_step.restype = ctypes.c_int
     return lib
 
 
@@ -153,7 +150,16 @@ class CLaw:
         return buf.value.decode() if rc else None
 
     def step(self, h, x, f, f_ref) -> float:
-        return self._step(self.state, ctypes.byref(self.params), h, x, f, f_ref)
+        """u of a step that ends with USM_OK (common.h)."""
+        rc, u = self.step_rc(h, x, f, f_ref)
+        assert rc == USM_OK, f"{self.name}: step returned {rc}"
+        return u
+
+    def step_rc(self, h, x, f, f_ref) -> tuple:
+        """(return code, u) of a step."""
+        u = ctypes.c_double()
+        rc = self._step(self.state, ctypes.byref(self.params), h, x, f, f_ref, ctypes.byref(u))
+        return rc, u.value
 
     def signals(self) -> list:
         """The internal signals of the state (the Python attributes SIGNALS[name])."""
@@ -335,52 +341,60 @@ CROSS = {
 }
 
 
+def py_cross_check_message(name: str, changes: dict):
+    """validate()'s message for parameters the table admits (None if it accepts them); "table" if the table
+    ranges refuse them (the FMI layer's check, not the C law's)."""
+    values = defaults(module(name).VARIABLES)
+    values.update(changes)
+    try:
+        check_values(module(name).PARAMETERS, values)
+    except ParameterError:
+        return "table"
+    return py_message(name, changes)
+
+
 @pytest.mark.parametrize("name", NAMES)
 def test_parameter_messages(lib, name):
-    """(c) every ParameterError path: the C message equals the Python message, byte for byte."""
+    """(c) every ParameterError of validate()'s cross checks: the C message equals the Python message,
+    byte for byte; parameters the table admits and the cross checks too are accepted by both."""
     kinds = set()
     table = [v for v in module(name).VARIABLES if v.causality == PARAMETER]
     cases = [{v.name: value} for v in table for value in probes(v)]
     names = {v.name for v in table}
     for group in CROSS.values():
         cases += [c for c in group if set(c) <= names]
-    cases.append({v.name: math.nan for v in table})  # several bad values: the first in table order
-    cases.append({table[-1].name: -math.inf, table[0].name: -1.0})
+    admitted = 0
     for changes in cases:
-        expected = py_message(name, changes)
+        expected = py_cross_check_message(name, changes)
+        if expected == "table":
+            continue
+        admitted += 1
         got = CLaw(lib, name, changes, check=False).check()
         assert got == expected, f"{name} {changes}: C {got!r} != Python {expected!r}"
         if expected:
-            kinds.add(next((k for k in ("is not finite", "admissible range", "c_i/m_i", "must not exceed",
-                                        "must lie in") if k in expected), expected))
-    want = {"is not finite", "admissible range"}
+            kinds.add(next((k for k in ("c_i/m_i", "must not exceed", "must lie in") if k in expected), expected))
+    want = set()
     if "c_i" in names:
         want.add("c_i/m_i")
     if "K_s0" in names:
         want |= {"must not exceed", "must lie in"}
     assert kinds == want, f"{name}: message kinds reached {sorted(kinds)}"
+    assert admitted > len(table), f"{name}: only {admitted} cases pass the table ranges"
 
 
-def test_check_step_message(lib):
-    """check_step's ValueError text, and the C step refusing such an h without touching the state."""
-    from usmforce.controllers.common import check_step
-    buf = ctypes.create_string_buffer(MSG_LEN)
-    for h in (0.0, -0.0, -1e-3, math.inf, -math.inf, math.nan, 5e-324, 1e-3):
-        try:
-            check_step(h)
-            expected = None
-        except ValueError as exc:
-            expected = str(exc)
-        rc = lib.usm_check_step(h, buf, MSG_LEN)
-        assert (buf.value.decode() if rc else None) == expected, h
+def test_refused_step_leaves_the_state_unchanged(lib):
+    """A step size that is not positive and finite: Python's check_step raises ValueError, the C step
+    returns USM_BAD_STEP (its message is the FMI glue's, tests/native/test_native_fmus.py) without
+    touching the state."""
     for name in NAMES:
         law = CLaw(lib, name)
         law.step(1e-3, 1e-6, 0.05, 0.1)
         before = law.state.raw
-        for h in (0.0, -1e-3, math.inf, math.nan):
+        for h in (0.0, -0.0, -1e-3, math.inf, -math.inf, math.nan):
             with pytest.raises(ValueError):
                 LAWS[name]({}).step(h, 1e-6, 0.05, 0.1)
-            assert math.isnan(law.step(h, 1e-6, 0.05, 0.1))
+            rc, u = law.step_rc(h, 1e-6, 0.05, 0.1)
+            assert rc == USM_BAD_STEP and math.isnan(u), (name, h, rc, u)
             assert law.state.raw == before, f"{name}: state changed by a refused step h = {h!r}"
 
 
@@ -388,28 +402,22 @@ def test_check_step_message(lib):
                                            ("ITSMC", {"b_n": 1e-200, "k_1": 1e-200}),
                                            ("PIDC", {"b_n": 1e-200, "K_I": 1e-200})])
 def test_zero_division(lib, name, changes):
-    """Admissible parameters whose product underflows: Python's step raises ZeroDivisionError, C
-    returns NaN (the failed step)."""
+    """Admissible parameters whose product underflows: Python's step raises ZeroDivisionError, the C step
+    returns USM_ZERO_DIVISION."""
     assert py_message(name, changes) is None
     with pytest.raises(ZeroDivisionError):
         LAWS[name]({**defaults(module(name).VARIABLES), **changes}).step(1e-3, 1e-6, 0.05, 0.1)
-    assert math.isnan(CLaw(lib, name, changes).step(1e-3, 1e-6, 0.05, 0.1))
+    rc, u = CLaw(lib, name, changes).step_rc(1e-3, 1e-6, 0.05, 0.1)
+    assert rc == USM_ZERO_DIVISION and math.isnan(u), (rc, u)
 
 
-def test_repr(lib):
-    """usm_repr (the C repr of a float in every message) against Python's repr."""
-    rng = np.random.default_rng(7)
-    values = list(rng.integers(0, 2 ** 64, 20000, dtype=np.uint64).view(np.float64))
-    values += [2.0 ** k for k in range(-1074, 1024, 7)] + [-(2.0 ** k) for k in range(-1070, 1024, 53)]
-    values += [10.0 ** k for k in range(-30, 30)] + [1.5 * 10.0 ** k for k in range(-20, 20)]
-    values += [0.1, 0.2, 0.3, 1e-05, 0.0001, 9.999999999999999e-05, 1e16, 9999999999999998.0, 1e15, 5.0,
-               123.0, -0.0, 0.0, math.inf, -math.inf, math.nan, 5e-324, 2.2250738585072014e-308,
-               1.7976931348623157e308, 3947.61, 2 ** 53 + 0.0, 0.1 + 0.2]
-    buf = ctypes.create_string_buffer(64)
-    for v in values:
-        v = float(v)
-        lib.usm_repr(v, buf, 64)
-        assert buf.value.decode() == repr(v), f"bits {struct.pack('<d', v).hex()}"
+@pytest.mark.parametrize("name, inputs", [("BCITSMC", (1e-6, 1e308, 0.1)), ("ITSMC", (1e-6, 1e308, -1e308))])
+def test_nan_u_of_extreme_values_is_not_a_zero_division(lib, name, inputs):
+    """Inputs near the double range drive u to NaN in both flavours: Python returns it (the slave then
+    refuses the output), the C step returns it with USM_OK, not as the ZeroDivisionError of a step."""
+    u_py = LAWS[name]({}).step(1e-3, *inputs)
+    rc, u = CLaw(lib, name).step_rc(1e-3, *inputs)
+    assert math.isnan(u_py) and rc == USM_OK and math.isnan(u), (u_py, rc, u)
 
 
 # ---- the state is plain old data ----------------------------------------------------------------

@@ -300,12 +300,12 @@ static int step(void *core, double *v, double t, double h, char *msg, size_t n) 
                  usmf_fmt_g(t, 6, g, sizeof g), usmf_repr(h, b, sizeof b));
         return 1;
     }
-    double u = @L@_step(&c->s, &c->p, h, v[VR_x], v[VR_f], v[VR_f_ref]);
-    if (isnan(u)) {   /* the C laws' sign of the step Python ends with ZeroDivisionError (common.h) */
+    double u;
+    if (@L@_step(&c->s, &c->p, h, v[VR_x], v[VR_f], v[VR_f_ref], &u) == USM_ZERO_DIVISION) {   /* common.h */
         snprintf(msg, n, "step at t = %s s: ZeroDivisionError: float division by zero", usmf_fmt_g(t, 6, g, sizeof g));
         return 1;
     }
-    v[VR_u] = u;
+    v[VR_u] = u;   /* a u that is not finite (extreme admissible values) is refused by the FMI layer */
     return 0;
 }
 
