@@ -53,7 +53,6 @@ typedef struct {
 typedef struct {
     fmi2CallbackFunctions cb;
     char *name;
-    int logging_on;
     size_t values_offset, core_offset, block_size;
     unsigned char *block;   /* Head, values, core */
 } Instance;
@@ -248,16 +247,15 @@ const char *fmi2GetVersion(void) { return fmi2Version; }
 
 fmi2Status fmi2SetDebugLogging(fmi2Component comp, fmi2Boolean loggingOn, size_t nCategories,
                                const fmi2String categories[]) {
-    (void)nCategories; (void)categories;
+    (void)loggingOn; (void)nCategories; (void)categories;   /* errors are always logged; there are no debug messages */
     if (!comp) return fmi2Error;
-    ((Instance *)comp)->logging_on = loggingOn ? 1 : 0;
     return fmi2OK;
 }
 
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                               fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
                               fmi2Boolean visible, fmi2Boolean loggingOn) {
-    (void)fmuResourceLocation; (void)visible;
+    (void)fmuResourceLocation; (void)visible; (void)loggingOn;   /* errors are always logged */
     if (!functions || !instanceName || !*instanceName) return NULL;
     Instance tmp;
     memset(&tmp, 0, sizeof tmp);
@@ -286,7 +284,6 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         return NULL;
     }
     strcpy(c->name, instanceName);
-    c->logging_on = loggingOn ? 1 : 0;
     head(c)->mode = M_INSTANTIATED;
     start_values(c);
     return c;

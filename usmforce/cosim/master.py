@@ -85,13 +85,6 @@ class Result:
     def time(self) -> np.ndarray:
         return self.data[:, 0]
 
-    def structured(self) -> np.ndarray:
-        """As a numpy structured array (the form fmpy.util.write_csv and plot functions take)."""
-        out = np.empty(len(self.data), dtype=[(n, np.float64) for n in self.names])
-        for i, n in enumerate(self.names):
-            out[n] = self.data[:, i]
-        return out
-
 
 def column_index(names: list, roles: dict, name: str) -> int:
     """The index of column `name` in `names`: as recorded, else a role's ("plant.f" -> roles["plant"] + ".f")."""

@@ -21,8 +21,6 @@ TABLE2 = {
     "BCITSMC": {"e_rms": (0.0016, 0.0016, 0.0017), "e_max": (0.0052, 0.0045, 0.0057)},
 }
 
-TABLE3_TREND = "both errors increase with the number of layers, by a very small amount (values lost)"
-
 
 def lookup(table: str, row: str, metric: str, frequency: float):
     """The paper's value for (table, row, metric, frequency), or None if the paper has none."""
