@@ -165,11 +165,23 @@ def test_friction_dead_zone_presliding_only_below_breakaway():
 
 
 def test_hysteresis_is_bounded_and_disturbance_is_reproducible():
-    core = stage.USMStage({"f_noise": 0.0})
-    for k in range(3000):
-        core.step(k * 1e-3, 1e-3, 3.0 * math.sin(2 * math.pi * 2.0 * k * 1e-3))
-        assert abs(core.w) <= 1.0 + 1e-12
-        assert abs(core.f_dist) <= P["f_d_max"]
+    def run(seed: int, amplitude: float):
+        core = stage.USMStage({"f_noise": 0.0, "seed": seed})
+        w, d = [], []
+        for k in range(3000):
+            core.step(k * 1e-3, 1e-3, amplitude * math.sin(2 * math.pi * 2.0 * k * 1e-3))
+            w.append(core.w)
+            d.append(core.f_dist)
+        return np.array(w), np.array(d)
+
+    w, d = run(0, 3.0)
+    assert np.all(np.abs(w) <= 1.0 + 1e-12)
+    assert np.all(np.abs(d) <= P["f_d_max"]) and np.ptp(d) > 0.1 * P["f_d_max"]   # bounded, and there
+    # reproducible: a function of the seed and the time alone, bit for bit: the same run again, and a
+    # run with another drive (another trajectory); another seed gives another disturbance
+    assert np.array_equal(run(0, 3.0)[1], d)
+    assert np.array_equal(run(0, 1.0)[1], d)
+    assert not np.allclose(run(1, 3.0)[1], d)
 
 
 def test_same_seed_same_outputs_different_seed_different_noise():

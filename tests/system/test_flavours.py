@@ -9,6 +9,7 @@ across platforms: docs/native.md "Across platforms").
 from __future__ import annotations
 
 import json
+import math
 
 import pytest
 
@@ -61,6 +62,10 @@ def test_robustness_screen_is_the_same_in_both_flavours(tmp_path):
     nat = run_robust(out=tmp_path / "nat", flavour="native", **kw)
     key = lambda c: (c["case"], c["mode"])  # noqa: E731
     strip = lambda c: {k: v for k, v in c.items() if k not in ("wall_s", "run")}  # noqa: E731
+    for cells in (py.cells, nat.cells):   # every run ran to its end (two flavours failing alike are not equal runs)
+        assert sorted(map(key, cells)) == [(case, mode) for case in ("nominal", "zero_start")
+                                           for mode in ("gauss-seidel", "jacobi")], cells
+        assert all(c["error"] is None and math.isfinite(c["e_rms_true"]) for c in cells), cells
     assert [strip(c) for c in sorted(py.cells, key=key)] == [strip(c) for c in sorted(nat.cells, key=key)]
 
 

@@ -13,7 +13,18 @@ from conftest import ROOT
 
 
 def test_registered():
-    assert LAWS["FPI"] is FPI
+    """Registration by naming convention gives the law what `usmforce build` and the suites use: the
+    registry entry, a controller FMU slave of the same name with the module's table, and the interface
+    every controller shares (inputs x, f, f_ref; output u)."""
+    from usmforce.controllers import slaves
+    from usmforce.controllers.common import io_variables
+    module = sys.modules[FPI.__module__]
+    slave = getattr(slaves, "FPI", None)
+    assert LAWS.get("FPI") is FPI and FPI.NAME == "FPI"
+    assert slave is not None and issubclass(slave, slaves.ControllerSlave) and slave.LAW is FPI
+    assert slave.VARIABLES is module.VARIABLES
+    assert [(v.name, v.causality) for v in module.VARIABLES[:4]] == [(v.name, v.causality) for v in io_variables()]
+    assert set(module.validate({})) == {v.name for v in module.PARAMETERS}
 
 
 def test_open_loop_pi_response_matches_the_closed_form():
