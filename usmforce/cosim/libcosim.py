@@ -204,31 +204,13 @@ def simulate_libcosim(ssp_path, variant: str | None = None, controller_fmu=None,
         obs = None
         try:
             slaves = {s.name.decode(): s.index for s in ex.slave_infos()}
-            variables = {}
-            for name, index in slaves.items():
-                variables[name] = {v.name.decode(): v for v in ex.slave_variables(index)}
+            variables = {name: {v.name.decode(): v for v in ex.slave_variables(index)} for name, index in slaves.items()}
             for spec in specs:
-                if spec.name not in slaves:
-                    raise LibcosimError(f"{ssd}: libcosim has no component {spec.name!r} (it has {', '.join(slaves)})")
-                values = spec.parameters if apply_parameters else (overrides or {}).get(spec.name, {})
-                for pname, value in values.items():
-                    v = variables[spec.name][pname]
-                    if v.type == _REAL:
-                        ok = ex.real_initial_value(slaves[spec.name], v.reference, float(value))
-                    elif v.type == _INTEGER:
-                        ok = ex.integer_initial_value(slaves[spec.name], v.reference, int(value))
-                    else:
-                        raise SspError(f"{spec.name}.{pname}: only Real and Integer parameters are supported")
-                    if not ok:
-                        raise LibcosimError(f"libcosim refused {spec.name}.{pname} = {value!r}: {last_error()}")
+                _set_initial_values(ex, ssd, spec, slaves, variables,
+                                    spec.parameters if apply_parameters else (overrides or {}).get(spec.name, {}),
+                                    last_error)
             wanted = record or [f"{s.name}.{o}" for s in specs for o in s.outputs]
-            cols = []
-            for w in wanted:
-                comp, _, var = w.partition(".")
-                v = variables.get(comp, {}).get(var)
-                if v is None or v.causality != _CAUSALITY_OUTPUT or v.type != _REAL:
-                    raise FmuError(f"cannot record {w!r}: no such Real output")
-                cols.append((slaves[comp], v.reference))
+            cols = _recorded_columns(wanted, slaves, variables)
             obs = CosimObserver.create_time_series(n_steps + 1)
             if not ex.add_observer(obs):
                 raise LibcosimError(f"libcosim: cannot add an observer: {last_error()}")
@@ -243,17 +225,51 @@ def simulate_libcosim(ssp_path, variant: str | None = None, controller_fmu=None,
             meta = {"mode": JACOBI, "tool": f"libcosim {libcosim_version()}", "ssd": str(ssd), "step": step,
                     "start": start, "stop": stop}
             if not ok or len(data) != n_steps + 1:
-                meta["failed_at_row"] = len(data)
-                why = " ".join(error.split()) if not ok else f"libcosim returned {len(data)} of {n_steps + 1} samples"
-                fmu_msgs = [line[line.index("[FMI status="):] for line in log.text().splitlines() if "[FMI status=" in line]
-                more = f"; the FMUs said: {' | '.join(fmu_msgs[-3:])}" if fmu_msgs else ""
-                raise SimulationError(f"libcosim ({ssd}): the run stopped at t = {start + max(len(data) - 1, 0) * step:.6g} s "
-                                      f"after {max(len(data) - 1, 0)} of {n_steps} steps: {why}{more}",
-                                      Result(names, data, meta))
+                raise _stopped(ssd, names, data, meta, n_steps, start, step,
+                               " ".join(error.split()) if not ok else f"libcosim returned {len(data)} of {n_steps + 1} samples",
+                               log.text())
             return Result(names, data, meta)
         finally:
             del ex                        # frees the FMU instances before the folder goes away
             del obs
+
+
+def _set_initial_values(ex, ssd, spec, slaves: dict, variables: dict, values: dict, last_error) -> None:
+    """The component's parameter values as libcosim initial values (Real and Integer only)."""
+    if spec.name not in slaves:
+        raise LibcosimError(f"{ssd}: libcosim has no component {spec.name!r} (it has {', '.join(slaves)})")
+    for pname, value in values.items():
+        v = variables[spec.name][pname]
+        if v.type == _REAL:
+            ok = ex.real_initial_value(slaves[spec.name], v.reference, float(value))
+        elif v.type == _INTEGER:
+            ok = ex.integer_initial_value(slaves[spec.name], v.reference, int(value))
+        else:
+            raise SspError(f"{spec.name}.{pname}: only Real and Integer parameters are supported")
+        if not ok:
+            raise LibcosimError(f"libcosim refused {spec.name}.{pname} = {value!r}: {last_error()}")
+
+
+def _recorded_columns(wanted: list, slaves: dict, variables: dict) -> list:
+    """(slave index, value reference) of each "<component>.<output>" to record: Real outputs only."""
+    cols = []
+    for w in wanted:
+        comp, _, var = w.partition(".")
+        v = variables.get(comp, {}).get(var)
+        if v is None or v.causality != _CAUSALITY_OUTPUT or v.type != _REAL:
+            raise FmuError(f"cannot record {w!r}: no such Real output")
+        cols.append((slaves[comp], v.reference))
+    return cols
+
+
+def _stopped(ssd, names: list, data, meta: dict, n_steps: int, start: float, step: float, why: str,
+             console: str) -> SimulationError:
+    """The SimulationError of a run libcosim ended early, with the rows so far and the FMUs' last messages."""
+    meta["failed_at_row"] = len(data)
+    fmu_msgs = [line[line.index("[FMI status="):] for line in console.splitlines() if "[FMI status=" in line]
+    more = f"; the FMUs said: {' | '.join(fmu_msgs[-3:])}" if fmu_msgs else ""
+    return SimulationError(f"libcosim ({ssd}): the run stopped at t = {start + max(len(data) - 1, 0) * step:.6g} s "
+                           f"after {max(len(data) - 1, 0)} of {n_steps} steps: {why}{more}", Result(names, data, meta))
 
 
 class _console_copy:

@@ -230,15 +230,32 @@ def _string(where, key, value):
 
 def from_dict(raw: dict, where: str, name: str | None = None) -> Scenario:
     """Check a scenario table (already merged with its base) and build the Scenario."""
-    from usmforce.plant.reference import SHAPES
     unknown = sorted(k for k in raw if k not in KEYS and not k.startswith("_"))
     if unknown:
         raise ScenarioError(f"{where}: unknown key {unknown[0]!r}; allowed keys: {', '.join(sorted(KEYS))}")
     path = Path(raw["_file"]) if "_file" in raw else None
     sc = Scenario(name=_string(where, "name", raw.get("name", name or (path.stem if path else "scenario"))), path=path)
     sc.description = _string(where, "description", raw.get("description", ""))
-    if "system" in raw:
-        sc.system = Path(_string(where, "system", raw["system"]))
+    system = _system(raw, where)
+    if system is not None:
+        sc.system = system
+    sc.variant = _string(where, "variant", raw.get("variant", DEFAULT_VARIANT))
+    if "controller_fmu" in raw:
+        sc.controller_fmu = Path(_string(where, "controller_fmu", raw["controller_fmu"]))
+    sc.parameter_sets = _parameter_sets(raw, where)
+    sc.overrides = _overrides(raw, where)
+    _timing(sc, raw, where)
+    _interventions(sc, raw, where)
+    sc.metrics_window = _metrics_window(raw, where, sc.stop_time)
+    if "settle_band" in raw:
+        sc.settle_band = _number(where, "settle_band", raw["settle_band"], positive=True)
+    _outputs(sc, raw, where)
+    return sc
+
+
+def _system(raw: dict, where: str):
+    """The SSP folder the keys 'system' or 'flavour' pick (None: the default)."""
+    system = Path(_string(where, "system", raw["system"])) if "system" in raw else None
     if "flavour" in raw:
         flavour = raw["flavour"]
         if flavour not in FLAVOURS:
@@ -246,10 +263,12 @@ def from_dict(raw: dict, where: str, name: str | None = None) -> Scenario:
         if "system" in raw:
             raise ScenarioError(f"{where}: keys 'system' and 'flavour' both given: 'flavour' picks the system "
                                 f"(./ssp or ./ssp/native); give one of them")
-        sc.system = system_of(flavour)
-    sc.variant = _string(where, "variant", raw.get("variant", DEFAULT_VARIANT))
-    if "controller_fmu" in raw:
-        sc.controller_fmu = Path(_string(where, "controller_fmu", raw["controller_fmu"]))
+        system = system_of(flavour)
+    return system
+
+
+def _parameter_sets(raw: dict, where: str) -> dict:
+    """parameter_sets: component -> list of .ssv names."""
     sets = raw.get("parameter_sets", {})
     if not isinstance(sets, dict):
         raise ScenarioError(f"{where}: key 'parameter_sets': expected a table component -> list of .ssv names")
@@ -258,7 +277,13 @@ def from_dict(raw: dict, where: str, name: str | None = None) -> Scenario:
             raise ScenarioError(f"{where}: key 'parameter_sets.{comp}': unknown component; use {', '.join(COMPONENT_TABLES)}")
         if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
             raise ScenarioError(f"{where}: key 'parameter_sets.{comp}': expected a list of strings, got {names!r}")
-    sc.parameter_sets = {c: list(n) for c, n in sets.items()}
+    return {c: list(n) for c, n in sets.items()}
+
+
+def _overrides(raw: dict, where: str) -> dict:
+    """The parameter values of the component tables [plant], [controller], [reference] (a reference shape by name)."""
+    from usmforce.plant.reference import SHAPES
+    overrides = {}
     for comp in COMPONENT_TABLES:
         table = raw.get(comp, {})
         if not isinstance(table, dict):
@@ -271,7 +296,12 @@ def from_dict(raw: dict, where: str, name: str | None = None) -> Scenario:
                 v = SHAPES[v]
             values[k] = _number(where, f"{comp}.{k}", v)
         if values:
-            sc.overrides[comp] = values
+            overrides[comp] = values
+    return overrides
+
+
+def _timing(sc: Scenario, raw: dict, where: str) -> None:
+    """stop_time, step_size (a divisor of it) and the master order."""
     sc.stop_time = _number(where, "stop_time", raw.get("stop_time", 10.0), positive=True)
     sc.step_size = _number(where, "step_size", raw.get("step_size", 1e-3), positive=True)
     n = sc.stop_time / sc.step_size
@@ -280,6 +310,10 @@ def from_dict(raw: dict, where: str, name: str | None = None) -> Scenario:
     sc.mode = _string(where, "mode", raw.get("mode", "gauss-seidel"))
     if sc.mode not in ("gauss-seidel", "jacobi"):
         raise ScenarioError(f"{where}: key 'mode': {sc.mode!r}; use 'gauss-seidel' or 'jacobi'")
+
+
+def _interventions(sc: Scenario, raw: dict, where: str) -> None:
+    """What the master does to the loop: command_delay, zero_start, dropout (communication points)."""
     delay = raw.get("command_delay", 0)
     if isinstance(delay, bool) or not isinstance(delay, int) or delay < 0:
         raise ScenarioError(f"{where}: key 'command_delay': expected a whole number of samples >= 0, got {delay!r}")
@@ -300,15 +334,21 @@ def from_dict(raw: dict, where: str, name: str | None = None) -> Scenario:
                                 f"(a multiple of step_size = {sc.step_size!r} s within 0 .. stop_time = {sc.stop_time!r} s)")
         steps.append(t)
     sc.dropout = tuple(steps)
-    window = raw.get("metrics_window", [min(2.0, sc.stop_time / 2), sc.stop_time])
+
+
+def _metrics_window(raw: dict, where: str, stop_time: float) -> tuple:
+    """metrics_window [t0, t1] within the run (default from min(2 s, half the run) to its end)."""
+    window = raw.get("metrics_window", [min(2.0, stop_time / 2), stop_time])
     if not (isinstance(window, list) and len(window) == 2):
         raise ScenarioError(f"{where}: key 'metrics_window': expected [t0, t1] in seconds, got {window!r}")
     t0, t1 = (_number(where, "metrics_window", w, lo=0.0) for w in window)
-    if not t0 < t1 <= sc.stop_time + 1e-12:
-        raise ScenarioError(f"{where}: key 'metrics_window': need 0 <= t0 < t1 <= stop_time = {sc.stop_time}, got {window!r}")
-    sc.metrics_window = (t0, t1)
-    if "settle_band" in raw:
-        sc.settle_band = _number(where, "settle_band", raw["settle_band"], positive=True)
+    if not t0 < t1 <= stop_time + 1e-12:
+        raise ScenarioError(f"{where}: key 'metrics_window': need 0 <= t0 < t1 <= stop_time = {stop_time}, got {window!r}")
+    return (t0, t1)
+
+
+def _outputs(sc: Scenario, raw: dict, where: str) -> None:
+    """roles (role -> component name) and record (the 'component.output' columns)."""
     roles = raw.get("roles", {})
     if not isinstance(roles, dict) or any(r not in COMPONENT_TABLES or not isinstance(n, str) for r, n in roles.items()):
         raise ScenarioError(f"{where}: key 'roles': expected a table role -> component name with roles "
@@ -319,7 +359,6 @@ def from_dict(raw: dict, where: str, name: str | None = None) -> Scenario:
         if not isinstance(rec, list) or not all(isinstance(r, str) and "." in r for r in rec):
             raise ScenarioError(f"{where}: key 'record': expected a list of 'component.output' strings, got {rec!r}")
         sc.record = list(rec)
-    return sc
 
 
 def dropout_steps(sc: Scenario) -> list:

@@ -170,8 +170,6 @@ def tune(law: str, scenario: str | None = None, budget: int = 300, out=None, wor
     start_set: a controller parameter set (a name in the system's resources, e.g. "BCITSMC_design",
     or an .ssv path) applied before the scenario's own overrides: the starting gains; or a list of
     them: the first is the start, the others' gains are further members of the initial population."""
-    from scipy.optimize import differential_evolution
-    from scipy.stats import qmc
     check_bounds(law)
     p, g = population(budget)
     starts = [start_set] if isinstance(start_set, str) or start_set is None else list(start_set)
@@ -179,45 +177,22 @@ def tune(law: str, scenario: str | None = None, budget: int = 300, out=None, wor
     spec = specs[0][1]
     if len(starts) > p:
         raise ScenarioError(f"--start: {len(starts)} starting sets, but the population has only {p} members")
-    out = Path(out) if out else paths.results_dir("tuned", f"{law}.ssv")
-    if out.suffix != ".ssv":
-        raise ScenarioError(f"--out {out}: the tuned parameter set is written as an .ssv file")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    work = Path(work_dir) if work_dir else paths.results_dir("tuned")
-    work.mkdir(parents=True, exist_ok=True)
-    stem, work_stem = out.with_suffix(""), work / out.stem
-    table = {v.name: v.start for v in law_table(law)}
-    start = {n: float(spec["law"].get(n, table[n])) for n, *_ in bounds_for(law)}
-    clipped = {n: start[n] for n, lo, hi, _ in bounds_for(law) if not lo <= start[n] <= hi}
-    start_in = {n: min(max(start[n], lo), hi) for n, lo, hi, _ in bounds_for(law)}
+    out, stem, work_stem = _output_paths(law, out, work_dir)
+    start, clipped, start_in = _starting_gains(law, spec)
     what = (f"worst case of measured e_rms over {len(specs)} training runs of {sc_path.name}" if robust else
             f"measured e_rms over {spec['window']} s of {sc_path.name}")
     echo(f"tune {law}: {len(start)} gains, budget {budget} evaluations = population {p} x "
          f"{g + 1} generations ({p * (g + 1)} evaluations, {len(specs)} simulation(s) each), seed {seed}")
     if clipped:
         echo(f"  starting gains outside the search bounds, clipped: {clipped}")
-    if engine == "auto":  # the native FMUs when built (a dask cluster gets the cores: its workers may lack them)
-        engine = "native" if paths.native_built() and not scheduler else "cores"
-    if engine not in ENGINES:
-        raise ScenarioError(f"engine {engine!r}: use {', '.join(map(repr, ENGINES))} or 'auto'")
+    engine = _engine(engine, scheduler)
     ex = executor(workers, scheduler)
     echo(f"  on {ex.description}; objective: {what} ("
          + ("native FMUs in the master" if engine == "native" else "in-process cores") + ")")
     t0 = time.perf_counter()
     try:
         ev = Evaluator(law, specs, ex, Path(f"{work_stem}.evals.jsonl"), echo, robust, engine)
-        lo_hi = ev.search_bounds()
-        unit = qmc.LatinHypercube(d=len(lo_hi), seed=seed).random(p)
-        init = np.array([lo for lo, _ in lo_hi]) + unit * np.array([hi - lo for lo, hi in lo_hi])
-        init[0] = ev.to_x(start_in)
-        ev.anchors = [(init[0].copy(), start_in)]
-        for i, extra in enumerate(starts[1:], 1):
-            gains = start_gains(law, extra, start_in)
-            init[i] = ev.to_x(gains)
-            ev.anchors.append((init[i].copy(), gains))
-        res = differential_evolution(ev, lo_hi, init=init, maxiter=g, tol=0.0, atol=0.0, polish=False,
-                                     updating="deferred", workers=ev.map, seed=seed, strategy="best1bin",
-                                     mutation=(0.5, 1.0), recombination=0.7)
+        res = _optimise(ev, law, p, g, seed, start_in, starts[1:])
     finally:
         ex.close()
     wall = time.perf_counter() - t0
@@ -246,19 +221,72 @@ def tune(law: str, scenario: str | None = None, budget: int = 300, out=None, wor
         "best_cases": best_rec.get("cases"), "start_cases": ev.log[0].get("cases"), "wall_s": wall,
         "ssv": str(out),
     }
-    fmu_e = None
-    if check_fmu:
-        fmu_e = check_with_fmus(sc, out, work_stem, echo)
-        expect = best_rec["cases"][specs[0][0]] if best_rec.get("cases") else best_rec["objective"]
-        summary["fmu_check"] = {"run": specs[0][0], "e_rms": fmu_e, "equal": fmu_e == expect,
-                                "folder": f"{work_stem}.check"}
-        if fmu_e is not None and fmu_e != expect:
-            echo(f"  WARNING: the FMU co-simulation of {specs[0][0]} gives e_rms {fmu_e!r} N, the in-process loop "
-                 f"{expect!r} N: the built FMUs differ from the controller sources (rebuild)")
+    fmu_e = _fmu_check(sc, out, work_stem, specs, best_rec, summary, echo) if check_fmu else None
     Path(f"{stem}.tune.json").write_text(json.dumps(summary, indent=2) + "\n")
     echo(f"{law}: objective {start_obj:.6f} N with the starting gains -> {best_rec['objective']:.6f} N tuned "
          f"({len(ev.log)} evaluations, {wall:.0f} s); wrote {out}")
     return TuneResult(law, out, start, start_obj, best, best_rec["objective"], len(ev.log), fmu_e, summary)
+
+
+def _output_paths(law: str, out, work_dir) -> tuple:
+    """(the .ssv to write, its stem for <stem>.tune.json, the stem of the evaluation cache and the FMU check)."""
+    out = Path(out) if out else paths.results_dir("tuned", f"{law}.ssv")
+    if out.suffix != ".ssv":
+        raise ScenarioError(f"--out {out}: the tuned parameter set is written as an .ssv file")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    work = Path(work_dir) if work_dir else paths.results_dir("tuned")
+    work.mkdir(parents=True, exist_ok=True)
+    return out, out.with_suffix(""), work / out.stem
+
+
+def _starting_gains(law: str, spec: dict) -> tuple:
+    """(the starting gains, those outside the search bounds, the starting gains clipped to the bounds)."""
+    table = {v.name: v.start for v in law_table(law)}
+    start = {n: float(spec["law"].get(n, table[n])) for n, *_ in bounds_for(law)}
+    clipped = {n: start[n] for n, lo, hi, _ in bounds_for(law) if not lo <= start[n] <= hi}
+    start_in = {n: min(max(start[n], lo), hi) for n, lo, hi, _ in bounds_for(law)}
+    return start, clipped, start_in
+
+
+def _engine(engine: str, scheduler) -> str:
+    """auto: the native FMUs when built (a dask cluster gets the cores: its workers may lack them)."""
+    if engine == "auto":
+        engine = "native" if paths.native_built() and not scheduler else "cores"
+    if engine not in ENGINES:
+        raise ScenarioError(f"engine {engine!r}: use {', '.join(map(repr, ENGINES))} or 'auto'")
+    return engine
+
+
+def _optimise(ev, law: str, p: int, g: int, seed: int, start_in: dict, extra_starts: list):
+    """differential_evolution from a Latin hypercube population whose member 0 is the starting gains and
+    whose next members are the gains of the further starting sets."""
+    from scipy.optimize import differential_evolution
+    from scipy.stats import qmc
+    lo_hi = ev.search_bounds()
+    unit = qmc.LatinHypercube(d=len(lo_hi), seed=seed).random(p)
+    init = np.array([lo for lo, _ in lo_hi]) + unit * np.array([hi - lo for lo, hi in lo_hi])
+    init[0] = ev.to_x(start_in)
+    ev.anchors = [(init[0].copy(), start_in)]
+    for i, extra in enumerate(extra_starts, 1):
+        gains = start_gains(law, extra, start_in)
+        init[i] = ev.to_x(gains)
+        ev.anchors.append((init[i].copy(), gains))
+    return differential_evolution(ev, lo_hi, init=init, maxiter=g, tol=0.0, atol=0.0, polish=False,
+                                  updating="deferred", workers=ev.map, seed=seed, strategy="best1bin",
+                                  mutation=(0.5, 1.0), recombination=0.7)
+
+
+def _fmu_check(sc, out: Path, work_stem: Path, specs: list, best_rec: dict, summary: dict, echo):
+    """The tuned gains re-run as an FMU co-simulation of the first training run; its e_rms must be the
+    in-process one (else the built FMUs are not the sources). Recorded in summary["fmu_check"]."""
+    fmu_e = check_with_fmus(sc, out, work_stem, echo)
+    expect = best_rec["cases"][specs[0][0]] if best_rec.get("cases") else best_rec["objective"]
+    summary["fmu_check"] = {"run": specs[0][0], "e_rms": fmu_e, "equal": fmu_e == expect,
+                            "folder": f"{work_stem}.check"}
+    if fmu_e is not None and fmu_e != expect:
+        echo(f"  WARNING: the FMU co-simulation of {specs[0][0]} gives e_rms {fmu_e!r} N, the in-process loop "
+             f"{expect!r} N: the built FMUs differ from the controller sources (rebuild)")
+    return fmu_e
 
 
 def check_with_fmus(sc, ssv: Path, stem: Path, echo):
