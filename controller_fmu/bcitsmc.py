@@ -69,16 +69,16 @@ Notation
 """
 from __future__ import annotations
 
-from ..runtime.interface import PARAMETER, Var, check_values
+from ..runtime.interface import PARAMETER, Var
 
-from .common import (LawBase, check_adaptive_bounds, check_common, common_parameters, io_variables,
-                     project, sig, sign, tuned)
+from .common import (LawBase, check_adaptive_bounds, check_common, common_parameters, law_tables, project, sig,
+                     sign, validator)
 
 NAME = "BCITSMC"
 
 _EST = "estimate: pre-tuning design value (docs/controllers.md)"
 
-PARAMETERS = common_parameters(
+DESIGN_PARAMETERS, PARAMETERS, VARIABLES = law_tables(NAME, common_parameters(
     k_i=(0.0, "paper: k_i = 0 for BCITSMC (Table II, Remark 4); Table I also uses 3947.61"),
 ) + (
     Var("k_1", PARAMETER, "s", 0.01, "sliding function gain k_1 (19): time constant of z on the manifold",
@@ -99,22 +99,9 @@ PARAMETERS = common_parameters(
     Var("K_s_max", PARAMETER, "N/s", 20.0, "upper projection bound of K_s^ (41)",
         "estimate: |f_t'| of friction reversing 0.3 N within ~15 ms", lo=0.0),
     Var("K_s0", PARAMETER, "N/s", 0.5, "initial value of the adaptive gain K_s^ (33)", _EST, lo=0.0),
-)
+))   # the design values; the tuned table (docs/tuning.md); with the inputs and output
 
-# the design values (kept for the analytic unit tests), then the gains tuned with the same
-# optimiser and budget as every law (docs/tuning.md)
-DESIGN_PARAMETERS = PARAMETERS
-PARAMETERS = tuned(PARAMETERS, NAME)
-
-VARIABLES = io_variables() + PARAMETERS
-
-
-def validate(values: dict) -> dict:
-    """Full parameter dict (defaults filled in), range- and cross-checked; raises ParameterError."""
-    p = check_values(PARAMETERS, values)
-    check_common(p)
-    check_adaptive_bounds(p)
-    return p
+validate = validator(PARAMETERS, check_common, check_adaptive_bounds)
 
 
 class BCITSMC(LawBase):

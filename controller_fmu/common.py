@@ -37,7 +37,7 @@ import json
 import math
 from pathlib import Path
 
-from ..runtime.interface import INPUT, OUTPUT, PARAMETER, ParameterError, Var
+from ..runtime.interface import INPUT, OUTPUT, PARAMETER, ParameterError, Var, check_values
 
 
 # ---- elementary functions -----------------------------------------------------------------------
@@ -378,6 +378,27 @@ def tuned(table: tuple, law: str) -> tuple:
                                f"{entry['after'] * 1e3:.2f} mN); design value {v.start:g} ({v.source})")
         out.append(v)
     return tuple(out)
+
+
+def law_tables(name: str, parameters: tuple) -> tuple:
+    """(DESIGN_PARAMETERS, PARAMETERS, VARIABLES) of an impedance law from its parameter table: the design
+    values (kept for the analytic unit tests), the table with the gains tuned with the same optimiser
+    and budget as every law (tuned.json, docs/tuning.md), and the inputs and output in front of it."""
+    tuned_table = tuned(parameters, name)
+    return parameters, tuned_table, io_variables() + tuned_table
+
+
+def validator(parameters: tuple, *checks):
+    """A law's validate(values) from its declaration: the table's ranges (check_values, defaults filled
+    in), then each cross check in order; raises ParameterError. The C twin is <L>_check (the ranges are
+    the FMI layer's)."""
+    def validate(values: dict) -> dict:
+        """Full parameter dict (defaults filled in), range- and cross-checked; raises ParameterError."""
+        p = check_values(parameters, values)
+        for check in checks:
+            check(p)
+        return p
+    return validate
 
 
 def check_common(p: dict) -> None:

@@ -39,16 +39,16 @@ Notation
 """
 from __future__ import annotations
 
-from ..runtime.interface import PARAMETER, Var, check_values
+from ..runtime.interface import PARAMETER, Var
 
-from .common import (LawBase, check_adaptive_bounds, check_common, common_parameters, io_variables,
-                     project, sig, sign, tuned)
+from .common import (LawBase, check_adaptive_bounds, check_common, common_parameters, law_tables, project, sig,
+                     sign, validator)
 
 NAME = "ITSMC"
 
 _EST = "estimate: pre-tuning design value (docs/controllers.md)"
 
-PARAMETERS = common_parameters(
+DESIGN_PARAMETERS, PARAMETERS, VARIABLES = law_tables(NAME, common_parameters(
     k_i=(0.0, "paper: k_i = 0 for ITSMC (Table II)"),
 ) + (
     Var("k_1", PARAMETER, "s", 0.01, "sliding function gain k_1 (19)", _EST, lo=0.0, lo_open=True),
@@ -64,21 +64,9 @@ PARAMETERS = common_parameters(
     Var("K_s_max", PARAMETER, "N", 0.3, "upper projection bound of K_s^ (41)",
         "estimate: static friction 0.2 N + hysteresis 0.02 N + disturbance 0.01 N, with margin", lo=0.0),
     Var("K_s0", PARAMETER, "N", 0.02, "initial value of K_s^ (41)", _EST, lo=0.0),
-)
+))   # the design values; the tuned table (docs/tuning.md); with the inputs and output
 
-# the design values (kept for the analytic unit tests), then the gains tuned with the same
-# optimiser and budget as every law (docs/tuning.md)
-DESIGN_PARAMETERS = PARAMETERS
-PARAMETERS = tuned(PARAMETERS, NAME)
-
-VARIABLES = io_variables() + PARAMETERS
-
-
-def validate(values: dict) -> dict:
-    p = check_values(PARAMETERS, values)
-    check_common(p)
-    check_adaptive_bounds(p)
-    return p
+validate = validator(PARAMETERS, check_common, check_adaptive_bounds)
 
 
 class ITSMC(LawBase):

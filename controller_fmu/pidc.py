@@ -35,35 +35,24 @@ Notation
 """
 from __future__ import annotations
 
-from ..runtime.interface import PARAMETER, Var, check_values
+from ..runtime.interface import PARAMETER, Var
 
-from .common import LawBase, check_common, common_parameters, io_variables, tuned
+from .common import LawBase, check_common, common_parameters, law_tables, validator
 
 NAME = "PIDC"
 
 _EST = "estimate: pre-tuning design value (docs/controllers.md)"
 
-PARAMETERS = common_parameters(
+DESIGN_PARAMETERS, PARAMETERS, VARIABLES = law_tables(NAME, common_parameters(
     k_i=(3947.61, "paper: Table II, k_i = 3947.61 for PIDC and SMCC"),
 ) + (
     Var("K_P", PARAMETER, "V/m", 2.0e4, "proportional gain K_P (44)", _EST, lo=0.0),
     Var("K_I", PARAMETER, "V/(m.s)", 2.0e5, "integral gain K_I (44)", _EST, lo=0.0),
     Var("K_D", PARAMETER, "V.s/m", 150.0, "derivative gain K_D (44) (printed K_p)",
         "estimate: 50 V s/m left the stiff default impedance oscillating on the nominal plant; 150 settles", lo=0.0),
-)
+))   # the design values; the tuned table (docs/tuning.md); with the inputs and output
 
-# the design values (kept for the analytic unit tests), then the gains tuned with the same
-# optimiser and budget as every law (docs/tuning.md)
-DESIGN_PARAMETERS = PARAMETERS
-PARAMETERS = tuned(PARAMETERS, NAME)
-
-VARIABLES = io_variables() + PARAMETERS
-
-
-def validate(values: dict) -> dict:
-    p = check_values(PARAMETERS, values)
-    check_common(p)
-    return p
+validate = validator(PARAMETERS, check_common)
 
 
 class PIDC(LawBase):

@@ -29,35 +29,24 @@ Notation
 """
 from __future__ import annotations
 
-from ..runtime.interface import PARAMETER, Var, check_values
+from ..runtime.interface import PARAMETER, Var
 
-from .common import LawBase, check_common, common_parameters, first_order_step, io_variables, sign, tuned
+from .common import LawBase, check_common, common_parameters, first_order_step, law_tables, sign, validator
 
 NAME = "SMCC"
 
 _EST = "estimate: pre-tuning design value (docs/controllers.md)"
 
-PARAMETERS = common_parameters(
+DESIGN_PARAMETERS, PARAMETERS, VARIABLES = law_tables(NAME, common_parameters(
     k_i=(3947.61, "paper: Table II, k_i = 3947.61 for PIDC and SMCC"),
 ) + (
     Var("k_s", PARAMETER, "N.s/m", 5.0, "linear sliding gain k_s (45); sigma decays at k_s/m_n", _EST, lo=0.0),
     Var("d", PARAMETER, "N", 0.02, "switching gain d (45)", _EST, lo=0.0),
     Var("alpha", PARAMETER, "1/s", 10.0, "pole alpha of the impedance filter xi (45); k_v = c_i/m_i - alpha",
         _EST, lo=0.0, lo_open=True),
-)
+))   # the design values; the tuned table (docs/tuning.md); with the inputs and output
 
-# the design values (kept for the analytic unit tests), then the gains tuned with the same
-# optimiser and budget as every law (docs/tuning.md)
-DESIGN_PARAMETERS = PARAMETERS
-PARAMETERS = tuned(PARAMETERS, NAME)
-
-VARIABLES = io_variables() + PARAMETERS
-
-
-def validate(values: dict) -> dict:
-    p = check_values(PARAMETERS, values)
-    check_common(p)
-    return p
+validate = validator(PARAMETERS, check_common)
 
 
 class SMCC(LawBase):

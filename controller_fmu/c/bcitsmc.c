@@ -34,7 +34,6 @@
 #include "bcitsmc.h"
 
 #include <math.h>
-#include <stdio.h>
 #include <string.h>
 
 int BCITSMC_check(const BCITSMC_Params *p, char *msg, size_t n)
@@ -138,9 +137,5 @@ int BCITSMC_check_state(const BCITSMC_State *s, const BCITSMC_Params *p, char *m
     BCITSMC_State fresh;
     BCITSMC_init(&fresh, p);
     if (usm_base_check_state(&s->base, &fresh.base, msg, n)) return 1;
-    if (!(p->K_s_min <= s->K_s_hat && s->K_s_hat <= p->K_s_max)) {
-        snprintf(msg, n, "the adaptive gain K_s_hat is outside [K_s_min, K_s_max] (41)");
-        return 1;
-    }
-    return 0;
+    return usm_check_adaptive_gain(s->K_s_hat, p->K_s_min, p->K_s_max, msg, n);
 }

@@ -25,13 +25,6 @@ typedef struct {
     double z, sigma_1, sigma_2, phi, eps, chi_2, eps_bar, e_l, e_f;
 } BCITSMC_State;
 
-int BCITSMC_check(const BCITSMC_Params *p, char *msg, size_t n);
-void BCITSMC_init(BCITSMC_State *s, const BCITSMC_Params *p);
-/* u(t_k) into *u; USM_OK, or the Python exception of the step (common.h) */
-int BCITSMC_step(BCITSMC_State *s, const BCITSMC_Params *p, double h, double x, double f, double f_ref, double *u);
-
-/* A state from an FMU state (p: its checked parameters), before it is used: what BCITSMC_init derives
-   from p, the flags, the bounded estimates. 0 if valid, else 1 and the reason. */
-int BCITSMC_check_state(const BCITSMC_State *s, const BCITSMC_Params *p, char *msg, size_t n);
+USM_LAW_API(BCITSMC)   /* BCITSMC_check, _init, _step, _check_state (common.h) */
 
 #endif

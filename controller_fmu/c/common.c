@@ -238,3 +238,12 @@ int usm_base_check_state(const usm_Base *b, const usm_Base *fresh, char *msg, si
     }
     return 0;
 }
+
+int usm_check_adaptive_gain(double K_s_hat, double K_s_min, double K_s_max, char *msg, size_t n)
+{
+    if (!(K_s_min <= K_s_hat && K_s_hat <= K_s_max)) {
+        snprintf(msg, n, "the adaptive gain K_s_hat is outside [K_s_min, K_s_max] (41)");
+        return 1;
+    }
+    return 0;
+}

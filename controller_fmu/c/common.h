@@ -53,6 +53,7 @@
 #define usm_check_common USMF_NS(usm_check_common)
 #define usm_check_adaptive_bounds USMF_NS(usm_check_adaptive_bounds)
 #define usm_base_check_state USMF_NS(usm_base_check_state)
+#define usm_check_adaptive_gain USMF_NS(usm_check_adaptive_gain)
 
 /* No fused multiply-add: every product is rounded as in Python. GCC ignores the C99 pragma and
  * needs -ffp-contract=off (the build passes it); clang honours the pragma (and fuses otherwise). */
@@ -189,5 +190,20 @@ int usm_check_adaptive_bounds(double K_s_min, double K_s_max, double K_s0, char 
  * the flags 0 or 1, the impedance pieces and omega_d equal, a cached transition matrix that of
  * its h. 0 if valid, else 1 and the reason. */
 int usm_base_check_state(const usm_Base *b, const usm_Base *fresh, char *msg, size_t n);
+/* An adaptive gain K_s_hat of a state inside its projection bounds [K_s_min, K_s_max] (41). */
+int usm_check_adaptive_gain(double K_s_hat, double K_s_min, double K_s_max, char *msg, size_t n);
+
+/* ---- the API of every law, declared once -------------------------------------------------- */
+/* <L>_check: validate()'s cross checks (the single-parameter ranges are the FMI layer's table
+ *   checks); 0 if admissible, else 1 and the ParameterError text.
+ * <L>_init: the state of the parameters p (checked), as the Python law's constructor.
+ * <L>_step: u(t_k) into *u; USM_OK, or the Python exception of the step (above).
+ * <L>_check_state: a state from an FMU state (p: its checked parameters), before it is used: what
+ *   <L>_init derives from p, the flags, the bounded estimates; 0 if valid, else 1 and the reason. */
+#define USM_LAW_API(L) \
+    int L##_check(const L##_Params *p, char *msg, size_t n); \
+    void L##_init(L##_State *s, const L##_Params *p); \
+    int L##_step(L##_State *s, const L##_Params *p, double h, double x, double f, double f_ref, double *u); \
+    int L##_check_state(const L##_State *s, const L##_Params *p, char *msg, size_t n);
 
 #endif

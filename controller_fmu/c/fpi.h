@@ -15,13 +15,6 @@ typedef struct {
     double u;         /* the last output [V] */
 } FPI_State;
 
-int FPI_check(const FPI_Params *p, char *msg, size_t n);
-void FPI_init(FPI_State *s, const FPI_Params *p);
-/* u(t_k) into *u; USM_OK, or the Python exception of the step (common.h) */
-int FPI_step(FPI_State *s, const FPI_Params *p, double h, double x, double f, double f_ref, double *u);
-
-/* A state from an FMU state: FPI's state (the integral, the last u) has no index, count or derived
-   value; every value a run can reach is valid. Kept for the one interface of every law. */
-int FPI_check_state(const FPI_State *s, const FPI_Params *p, char *msg, size_t n);
+USM_LAW_API(FPI)   /* FPI_check, _init, _step, _check_state (common.h) */
 
 #endif

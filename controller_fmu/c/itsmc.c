@@ -25,7 +25,6 @@
 #include "itsmc.h"
 
 #include <math.h>
-#include <stdio.h>
 #include <string.h>
 
 int ITSMC_check(const ITSMC_Params *p, char *msg, size_t n)
@@ -102,9 +101,5 @@ int ITSMC_check_state(const ITSMC_State *s, const ITSMC_Params *p, char *msg, si
     ITSMC_State fresh;
     ITSMC_init(&fresh, p);
     if (usm_base_check_state(&s->base, &fresh.base, msg, n)) return 1;
-    if (!(p->K_s_min <= s->K_s_hat && s->K_s_hat <= p->K_s_max)) {
-        snprintf(msg, n, "the adaptive gain K_s_hat is outside [K_s_min, K_s_max] (41)");
-        return 1;
-    }
-    return 0;
+    return usm_check_adaptive_gain(s->K_s_hat, p->K_s_min, p->K_s_max, msg, n);
 }

@@ -20,13 +20,6 @@ typedef struct {
     double z, sigma, eps_bar, e_l, e_f;
 } ITSMC_State;
 
-int ITSMC_check(const ITSMC_Params *p, char *msg, size_t n);
-void ITSMC_init(ITSMC_State *s, const ITSMC_Params *p);
-/* u(t_k) into *u; USM_OK, or the Python exception of the step (common.h) */
-int ITSMC_step(ITSMC_State *s, const ITSMC_Params *p, double h, double x, double f, double f_ref, double *u);
-
-/* A state from an FMU state (p: its checked parameters), before it is used: what ITSMC_init derives
-   from p, the flags, the bounded estimates. 0 if valid, else 1 and the reason. */
-int ITSMC_check_state(const ITSMC_State *s, const ITSMC_Params *p, char *msg, size_t n);
+USM_LAW_API(ITSMC)   /* ITSMC_check, _init, _step, _check_state (common.h) */
 
 #endif

@@ -21,7 +21,6 @@
 #include "pidc.h"
 
 #include <math.h>
-#include <stdio.h>
 #include <string.h>
 
 int PIDC_check(const PIDC_Params *p, char *msg, size_t n)

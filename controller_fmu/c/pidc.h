@@ -18,13 +18,6 @@ typedef struct {
     double e, e_f;
 } PIDC_State;
 
-int PIDC_check(const PIDC_Params *p, char *msg, size_t n);
-void PIDC_init(PIDC_State *s, const PIDC_Params *p);
-/* u(t_k) into *u; USM_OK, or the Python exception of the step (common.h) */
-int PIDC_step(PIDC_State *s, const PIDC_Params *p, double h, double x, double f, double f_ref, double *u);
-
-/* A state from an FMU state (p: its checked parameters), before it is used: what PIDC_init derives
-   from p, the flags, the bounded estimates. 0 if valid, else 1 and the reason. */
-int PIDC_check_state(const PIDC_State *s, const PIDC_Params *p, char *msg, size_t n);
+USM_LAW_API(PIDC)   /* PIDC_check, _init, _step, _check_state (common.h) */
 
 #endif

@@ -19,13 +19,6 @@ typedef struct {
     double sigma, e_f;
 } SMCC_State;
 
-int SMCC_check(const SMCC_Params *p, char *msg, size_t n);
-void SMCC_init(SMCC_State *s, const SMCC_Params *p);
-/* u(t_k) into *u; USM_OK, or the Python exception of the step (common.h) */
-int SMCC_step(SMCC_State *s, const SMCC_Params *p, double h, double x, double f, double f_ref, double *u);
-
-/* A state from an FMU state (p: its checked parameters), before it is used: what SMCC_init derives
-   from p, the flags, the bounded estimates. 0 if valid, else 1 and the reason. */
-int SMCC_check_state(const SMCC_State *s, const SMCC_Params *p, char *msg, size_t n);
+USM_LAW_API(SMCC)   /* SMCC_check, _init, _step, _check_state (common.h) */
 
 #endif
