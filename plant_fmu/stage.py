@@ -334,10 +334,7 @@ class USMStage:
         states (bristles z, hysteresis w, drive u_a: exact flows over half a step) around an RK4 step of
         the stage (x, v) and the sensor filter (y, y'). Where (v/v_s)^2 >= 40 the Stribeck term
         dF exp(-(v/v_s)^2) is below half an ulp of F_c and is skipped: the same double either way."""
-        n_sub = max(1, math.ceil(H / self.h_max - 1e-9))
-        if n_sub > MAX_SUBSTEPS:
-            raise ValueError(f"communication step H = {H!r} s needs {n_sub} inner steps of h_max = {self.h_max!r} s, "
-                             f"more than the {MAX_SUBSTEPS} one step may take (raise h_max or shorten the step)")
+        n_sub = self._substeps(H)
         h = H / n_sub
         half = 0.5 * h
         p = self.p
@@ -389,11 +386,24 @@ class USMStage:
         self.x, self.v, self.z, self.w, self.u_a, self.y, self.yd = x, v, z, w, ua, y, yd
         self.f_dist = f_dist
         self.sample(t + H)
-        if not p["x_min"] <= x <= p["x_max"]:
-            raise DivergenceError(f"diverged: position x = {x!r} m at t = {t + H:.6g} s beyond the stage travel "
+        self._check_range(t + H)
+
+    def _substeps(self, H: float) -> int:
+        """The number of equal inner steps of at most h_max in a communication step H (at most MAX_SUBSTEPS)."""
+        n_sub = max(1, math.ceil(H / self.h_max - 1e-9))
+        if n_sub > MAX_SUBSTEPS:
+            raise ValueError(f"communication step H = {H!r} s needs {n_sub} inner steps of h_max = {self.h_max!r} s, "
+                             f"more than the {MAX_SUBSTEPS} one step may take (raise h_max or shorten the step)")
+        return n_sub
+
+    def _check_range(self, t: float) -> None:
+        """DivergenceError if the stage left its travel or the true force the sensor range at t."""
+        p = self.p
+        if not p["x_min"] <= self.x <= p["x_max"]:
+            raise DivergenceError(f"diverged: position x = {self.x!r} m at t = {t:.6g} s beyond the stage travel "
                                   f"[{p['x_min']!r}, {p['x_max']!r}] m")
         if not self.f_true <= p["f_range"]:
-            raise DivergenceError(f"diverged: contact force f = {self.f_true!r} N at t = {t + H:.6g} s beyond the "
+            raise DivergenceError(f"diverged: contact force f = {self.f_true!r} N at t = {t:.6g} s beyond the "
                                   f"sensor range +/- {p['f_range']!r} N")
 
     def sample(self, t: float) -> None:
