@@ -11,8 +11,11 @@ Contents
 - `ImpedanceError`: the impedance error pieces (3), (16)-(18), (42) for a constant desired
   position `x_d`.
 - `project(K, lo, hi)`: the discrete projection operator (41).
+- `LawBase`: the set-up and the step template of every impedance law (a law writes its own
+  equations in `control()`), with `may_integrate`, the one conditional-integration test.
 - `common_parameters(...)`: the COMMON parameter table (nominal model, impedance, actuator
-  limit, differentiator bandwidth); every law's table starts with it.
+  limit, differentiator bandwidth); every law's table starts with it. `law_tables` (design,
+  tuned and full tables) and `validator` (validate() from the list of a law's cross checks).
 - `check_common(p)`: cross-parameter checks shared by all laws.
 
 Conventions of every law (see docs/controllers.md)
