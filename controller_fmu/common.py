@@ -11,8 +11,11 @@ Contents
 - `ImpedanceError`: the impedance error pieces (3), (16)-(18), (42) for a constant desired
   position `x_d`.
 - `project(K, lo, hi)`: the discrete projection operator (41).
+- `LawBase`: the set-up and the step template of every impedance law (a law writes its own
+  equations in `control()`), with `may_integrate`, the one conditional-integration test.
 - `common_parameters(...)`: the COMMON parameter table (nominal model, impedance, actuator
-  limit, differentiator bandwidth); every law's table starts with it.
+  limit, differentiator bandwidth); every law's table starts with it. `law_tables` (design,
+  tuned and full tables) and `validator` (validate() from the list of a law's cross checks).
 - `check_common(p)`: cross-parameter checks shared by all laws.
 
 Conventions of every law (see docs/controllers.md)
@@ -37,7 +40,7 @@ import json
 import math
 from pathlib import Path
 
-from ..runtime.interface import INPUT, OUTPUT, PARAMETER, ParameterError, Var
+from ..runtime.interface import INPUT, OUTPUT, PARAMETER, ParameterError, Var, check_values
 
 
 # ---- elementary functions -----------------------------------------------------------------------
@@ -210,14 +213,28 @@ class ImpedanceError:
         self.e_l = first_order_step(self.e_l, self.B_i, self.K_f * e_f + self.K_i * e_p, h)  # (42)
 
 
-class LawBase:
-    """The set-up every impedance law shares: validated parameters, the impedance-error pieces
-    (3), (16)-(18), (42), the differentiator and its start from the first sample.
+def may_integrate(u_un: float, *effects: float) -> bool:
+    """Conditional integration: while the unsaturated u_un exceeds u_max, an integrator's update is
+    kept only if none of its effects du on u (du/d(state) times the increment) points further into
+    saturation, du u_un <= 0."""
+    for du in effects:
+        if not du * u_un <= 0.0:
+            return False
+    return True
 
-    A law sets `validate` (its module's function) and implements `reset_states()` and `step()`;
-    `setup()` computes what derives once from the parameters. In `step` it reads the velocity
-    estimate from `sample(x)`, clears `_first` when its own first-step initialisation is done,
-    and sets `_h_prev = h` at the end (the differentiator incorporates the next sample over it).
+
+class LawBase:
+    """The set-up and the step every impedance law shares: validated parameters, the impedance-error
+    pieces (3), (16)-(18), (42), the differentiator and its start from the first sample, the
+    saturation and the conditional integration of the law's integrators.
+
+    A law sets `validate` (its module's function) and implements `reset_states()` and
+    `control(h, x, v, f, f_ref)`, its own equations: from the sample and the velocity estimate v it
+    returns the unsaturated u and the tentative integrator updates over [t_k, t_k + h), each
+    `(attribute, new value, (du, ...))` with the update's effects du on u; it clears `_first` when
+    its own first-step initialisation is done, and runs its filters (they always run).
+    `setup()` computes what derives once from the parameters; `adapt(h)` updates the adaptive
+    gains (frozen while saturated).
     """
 
     validate = None
@@ -253,6 +270,31 @@ class LawBase:
         else:
             self.diff.update(x, self._h_prev)
         return self.diff.v_hat
+
+    def control(self, h: float, x: float, v: float, f: float, f_ref: float):  # pragma: no cover - every law overrides it
+        raise NotImplementedError
+
+    def adapt(self, h: float) -> None:
+        """The adaptive gains' update over the step, while not saturated (a law overrides it if it has any)."""
+
+    def step(self, h: float, x: float, f: float, f_ref: float) -> float:
+        """u(t_k) from the samples at t_k, held over [t_k, t_k + h)."""
+        check_step(h)
+        u_un, updates = self.control(h, x, self.sample(x), f, f_ref)
+        u_max = self.p["u_max"]
+        saturated = abs(u_un) > u_max
+        if saturated:
+            for name, new, effects in updates:
+                if may_integrate(u_un, *effects):
+                    setattr(self, name, new)
+        else:
+            for name, new, _ in updates:
+                setattr(self, name, new)
+            self.adapt(h)
+        self._h_prev = h
+        u = saturate(u_un, u_max)
+        self.u_unsat, self.u, self.saturated = u_un, u, saturated
+        return u
 
 
 # ---- the common parameter table -----------------------------------------------------------------
@@ -339,6 +381,27 @@ def tuned(table: tuple, law: str) -> tuple:
                                f"{entry['after'] * 1e3:.2f} mN); design value {v.start:g} ({v.source})")
         out.append(v)
     return tuple(out)
+
+
+def law_tables(name: str, parameters: tuple) -> tuple:
+    """(DESIGN_PARAMETERS, PARAMETERS, VARIABLES) of an impedance law from its parameter table: the design
+    values (kept for the analytic unit tests), the table with the gains tuned with the same optimiser
+    and budget as every law (tuned.json, docs/tuning.md), and the inputs and output in front of it."""
+    tuned_table = tuned(parameters, name)
+    return parameters, tuned_table, io_variables() + tuned_table
+
+
+def validator(parameters: tuple, *checks):
+    """A law's validate(values) from its declaration: the table's ranges (check_values, defaults filled
+    in), then each cross check in order; raises ParameterError. The C twin is <L>_check (the ranges are
+    the FMI layer's)."""
+    def validate(values: dict) -> dict:
+        """Full parameter dict (defaults filled in), range- and cross-checked; raises ParameterError."""
+        p = check_values(parameters, values)
+        for check in checks:
+            check(p)
+        return p
+    return validate
 
 
 def check_common(p: dict) -> None:

@@ -29,36 +29,24 @@ Notation
 """
 from __future__ import annotations
 
-from ..runtime.interface import PARAMETER, Var, check_values
+from ..runtime.interface import PARAMETER, Var
 
-from .common import (LawBase, check_common, check_step, common_parameters, first_order_step,
-                     io_variables, saturate, sign, tuned)
+from .common import LawBase, check_common, common_parameters, first_order_step, law_tables, sign, validator
 
 NAME = "SMCC"
 
 _EST = "estimate: pre-tuning design value (docs/controllers.md)"
 
-PARAMETERS = common_parameters(
+DESIGN_PARAMETERS, PARAMETERS, VARIABLES = law_tables(NAME, common_parameters(
     k_i=(3947.61, "paper: Table II, k_i = 3947.61 for PIDC and SMCC"),
 ) + (
     Var("k_s", PARAMETER, "N.s/m", 5.0, "linear sliding gain k_s (45); sigma decays at k_s/m_n", _EST, lo=0.0),
     Var("d", PARAMETER, "N", 0.02, "switching gain d (45)", _EST, lo=0.0),
     Var("alpha", PARAMETER, "1/s", 10.0, "pole alpha of the impedance filter xi (45); k_v = c_i/m_i - alpha",
         _EST, lo=0.0, lo_open=True),
-)
+))   # the design values; the tuned table (docs/tuning.md); with the inputs and output
 
-# the design values (kept for the analytic unit tests), then the gains tuned with the same
-# optimiser and budget as every law (docs/tuning.md)
-DESIGN_PARAMETERS = PARAMETERS
-PARAMETERS = tuned(PARAMETERS, NAME)
-
-VARIABLES = io_variables() + PARAMETERS
-
-
-def validate(values: dict) -> dict:
-    p = check_values(PARAMETERS, values)
-    check_common(p)
-    return p
+validate = validator(PARAMETERS, check_common)
 
 
 class SMCC(LawBase):
@@ -73,10 +61,8 @@ class SMCC(LawBase):
         self.xi = 0.0
         self.sigma = self.e_f = 0.0
 
-    def step(self, h: float, x: float, f: float, f_ref: float) -> float:
-        check_step(h)
+    def control(self, h: float, x: float, v: float, f: float, f_ref: float):
         p = self.p
-        v = self.sample(x)
         self._first = False
         m_n, b = p["m_n"], p["b_n"]
         alpha = p["alpha"]
@@ -88,21 +74,8 @@ class SMCC(LawBase):
         u_un = ((p["c_n"] * v + p["k_n"] * x + f - p["k_s"] * sigma - p["d"] * sign(sigma)) / b
                 - m_n / b * dxi)                                  # (45)
         xi = first_order_step(self.xi, alpha, w, h)
-        u_max = p["u_max"]
-        saturated = abs(u_un) > u_max
-        if saturated:
-            # conditional integration: the change of xi moves u through the linear terms
-            # (-k_s + m_n alpha) dxi / b and, in direction, through -d sign(sigma); update xi only
-            # if neither deepens the saturation
-            dxi_ = xi - self.xi
-            du_lin = (-p["k_s"] + m_n * alpha) * dxi_ / b
-            du_sw = -p["d"] * dxi_
-            if du_lin * u_un <= 0.0 and du_sw * u_un <= 0.0:
-                self.xi = xi
-        else:
-            self.xi = xi
-        self._h_prev = h
-        u = saturate(u_un, u_max)
+        # the change of xi moves u through the linear terms (-k_s + m_n alpha) dxi / b and, in
+        # direction, through -d sign(sigma): xi is updated only if neither deepens the saturation
+        dxi_ = xi - self.xi
         self.sigma, self.e_f = sigma, e_f
-        self.u_unsat, self.u, self.saturated = u_un, u, saturated
-        return u
+        return u_un, (("xi", xi, ((-p["k_s"] + m_n * alpha) * dxi_ / b, -p["d"] * dxi_)),)

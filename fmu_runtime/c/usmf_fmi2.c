@@ -19,7 +19,6 @@
 typedef struct {
     usmf_Instance base;   /* first: an Instance * is a usmf_Instance * */
     fmi2CallbackFunctions cb;
-    int logging_on;
 } Instance;
 
 static const usmf_Api API = {{"a Real", "an Integer"}, "fmi2SetFMUstate", 0};
@@ -75,9 +74,8 @@ const char *fmi2GetVersion(void) { return fmi2Version; }
 
 fmi2Status fmi2SetDebugLogging(fmi2Component comp, fmi2Boolean loggingOn, size_t nCategories,
                                const fmi2String categories[]) {
-    (void)nCategories; (void)categories;
+    (void)loggingOn; (void)nCategories; (void)categories;   /* errors are always logged; there are no debug messages */
     if (!comp) return fmi2Error;
-    ((Instance *)comp)->logging_on = loggingOn ? 1 : 0;
     return fmi2OK;
 }
 
@@ -105,7 +103,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     Instance *c = calloc(1, sizeof *c);
     if (!c) return NULL;
     *c = tmp;
-    c->logging_on = loggingOn ? 1 : 0;
+    (void)loggingOn;
     if (usmf_new_block(&c->base, instanceName)) {
         free(c);
         return NULL;

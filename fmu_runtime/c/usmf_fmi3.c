@@ -30,7 +30,6 @@ typedef struct {
     usmf_Instance base;   /* first: an Instance * is a usmf_Instance * */
     fmi3InstanceEnvironment env;
     fmi3LogMessageCallback logger;
-    int logging_on;
 } Instance;
 
 static const usmf_Api API = {{"a Float64", "an Int32"}, "fmi3SetFMUState", 1};
@@ -80,9 +79,8 @@ const char *fmi3GetVersion(void) { return fmi3Version; }
 
 fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, size_t nCategories,
                                const fmi3String categories[]) {
-    (void)nCategories; (void)categories;
+    (void)loggingOn; (void)nCategories; (void)categories;   /* errors are always logged; there are no debug messages */
     if (!instance) return fmi3Error;
-    ((Instance *)instance)->logging_on = loggingOn ? 1 : 0;
     return fmi3OK;
 }
 
@@ -119,7 +117,7 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
     Instance *c = calloc(1, sizeof *c);
     if (!c) return NULL;
     *c = tmp;
-    c->logging_on = loggingOn ? 1 : 0;
+    (void)loggingOn;
     if (usmf_new_block(&c->base, instanceName)) {
         free(c);
         return NULL;

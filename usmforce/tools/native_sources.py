@@ -41,16 +41,6 @@ def params_header(model: str, variables) -> str:
     if not params:
         lines.append("    int unused_;   /* the model has no parameters (C99 forbids an empty struct) */")
     lines.append(f"}} {model}_Params;")
-    # the admissible ranges, from the same table: initialiser rows of a law's range table
-    # (usm_Range in controller_fmu/c/common.h: name, offset, is_int, unit, has_lo, lo_open, lo, has_hi,
-    # hi_open, hi), so the C checks never keep a bound of their own
-    rows = [f'    {{"{v.name}", offsetof({model}_Params, {v.name}), {int(v.type == INTEGER)}, {_c_string(v.unit)}, '
-            f'{int(v.lo is not None)}, {int(v.lo_open)}, {_c_double(v.lo if v.lo is not None else 0.0)}, '
-            f'{int(v.hi is not None)}, {int(v.hi_open)}, {_c_double(v.hi if v.hi is not None else 0.0)}}}'
-            for v in params]
-    lines += ["/* the table's admissible ranges in table order (interface.Var lo, hi, lo_open, hi_open) */",
-              f"#define {model.upper()}_RANGE_ROWS \\"] + [r + (", \\" if i < len(rows) - 1 else "")
-                                                          for i, r in enumerate(rows)]
     lines += ["#endif", ""]
     return "\n".join(lines)
 
@@ -318,12 +308,12 @@ static int step(void *core, double *v, double t, double h, char *msg, size_t n) 
                  usmf_fmt_g(t, 6, g, sizeof g), usmf_repr(h, b, sizeof b));
         return 1;
     }
-    double u = @L@_step(&c->s, &c->p, h, v[VR_x], v[VR_f], v[VR_f_ref]);
-    if (isnan(u)) {   /* the C laws' sign of the step Python ends with ZeroDivisionError (common.h) */
+    double u;
+    if (@L@_step(&c->s, &c->p, h, v[VR_x], v[VR_f], v[VR_f_ref], &u) == USM_ZERO_DIVISION) {   /* common.h */
         snprintf(msg, n, "step at t = %s s: ZeroDivisionError: float division by zero", usmf_fmt_g(t, 6, g, sizeof g));
         return 1;
     }
-    v[VR_u] = u;
+    v[VR_u] = u;   /* a u that is not finite (extreme admissible values) is refused by the FMI layer */
     return 0;
 }
 
