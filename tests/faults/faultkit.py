@@ -101,9 +101,12 @@ def leftovers(tmpdir: Path) -> list:
 
 
 def scenario(folder: Path, name: str, body: str, stop: float = 1.0) -> Path:
-    """A scenario file on the paper's base, `stop` seconds, metrics over the whole run."""
+    """A scenario file on the paper's base, `stop` seconds, metrics over the whole run; the pythonfmu FMUs
+    unless the body names a system or flavour (the messages and statuses below are pythonfmu's; `usmforce
+    run` would take the native FMUs when built)."""
     path = folder / f"{name}.toml"
-    path.write_text(f'base = "{BASE}"\nstop_time = {stop!r}\nmetrics_window = [0.0, {stop!r}]\n{body}\n')
+    flavour = "" if ("system =" in body or "flavour =" in body) else 'flavour = "python"\n'
+    path.write_text(f'base = "{BASE}"\nstop_time = {stop!r}\nmetrics_window = [0.0, {stop!r}]\n{flavour}{body}\n')
     return path
 
 

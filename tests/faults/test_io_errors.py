@@ -22,10 +22,10 @@ def test_a_results_folder_without_permission_is_named(tmp_path):
 
 @pytest.fixture
 def full_disk(tmp_path):
-    """A 128 KiB tmpfs: room for a few short runs, not for a 2 s time series (mounting needs root)."""
+    """A 512 KiB tmpfs: room for a short run with its figure, not for a 10 s time series (mounting needs root)."""
     where = tmp_path / "full"
     where.mkdir()
-    p = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=128k", "tmpfs", str(where)], capture_output=True, text=True)
+    p = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=512k", "tmpfs", str(where)], capture_output=True, text=True)
     if p.returncode != 0:
         pytest.skip(f"cannot mount a small tmpfs here ({p.stderr.strip() or p.returncode}): needs root")
     yield where
@@ -36,7 +36,7 @@ def test_a_full_disk_is_named_and_the_runs_before_are_kept(tmp_path, full_disk):
     first = cli("run", "paper/base", "--stop-time", "0.05", "--out", full_disk, tmpdir=tmp_path / "tmp")
     assert first.returncode == 0, first.stderr
     kept = json.loads((full_disk / "base" / "metrics.json").read_text())
-    p = cli("run", "paper/base", "--stop-time", "2", "--name", "long", "--out", full_disk, tmpdir=tmp_path / "tmp")
+    p = cli("run", "paper/base", "--stop-time", "10", "--name", "long", "--out", full_disk, tmpdir=tmp_path / "tmp")
     assert p.returncode == 3, p.stderr
     line = one_clear_line(p.stderr)
     assert line.startswith(f"usmforce run: error: {full_disk}/") and "No space left on device [ENOSPC]" in line, line

@@ -29,13 +29,13 @@
  * Exit status: 0 ok; 2 usage error; 3 load error (dlopen/dlsym); 4 an FMI call failed. Every
  * error is one line on stderr naming the call; the FMUs' log messages go to stderr too.
  */
+#include "host_platform.h"       /* first: its feature macro; dlopen/dlsym (POSIX) or LoadLibraryExA (Windows) */
 #include <errno.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "fmi3FunctionTypes.h"   /* the FMI 3.0 standard's types */
-#include "host_platform.h"       /* dlopen/dlsym: POSIX, or LoadLibraryExA/GetProcAddress on Windows */
 
 static const char *STATUS[] = {"OK", "Warning", "Discard", "Error", "Fatal"};
 

@@ -317,10 +317,11 @@ class FmuInstance:
             except FmuError:
                 raise
             except Exception as exc:
-                self.fatal |= getattr(exc, "status", None) == 4
-                self.error |= getattr(exc, "status", None) == 3
+                status = getattr(exc, "status", None)
+            if status is None or status > 1:   # the documented message names the value, not the status
+                self.fatal |= status == 4
+                self.error |= status == 3
                 raise FmuError(self._explain(f"setting {name} = {value!r}", None)) from None
-            self._check(status, f"setting {name} = {value!r}")
 
     def initialize(self, t0: float = 0.0, stop_time: float | None = None) -> None:
         if self.fmi == 3:   # no setupExperiment: the times go to fmi3EnterInitializationMode
