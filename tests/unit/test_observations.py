@@ -42,6 +42,8 @@ def test_largest_error_phase_finds_a_planted_error(where, expected):
 def test_plateau_amplitude_is_the_step_the_signal_makes():
     t = np.arange(0.0, 10.0 + 5e-4, 1e-3)
     assert plateau_amplitude(t, scurve(t, 1.0, amplitude=0.088), (2.0, 10.0), 1.0) == pytest.approx(0.088, rel=1e-12)
+    # a window with a plateau but no low hold (0.3-0.6 s at 1 Hz): not measurable, not a NaN
+    assert plateau_amplitude(t, scurve(t, 1.0, amplitude=0.088), (0.3, 0.6), 1.0) is None
     assert plateau_amplitude(t, scurve(t, 1.0) + 0.02, (2.0, 10.0), 1.0) == pytest.approx(0.1, rel=1e-12)
 
 

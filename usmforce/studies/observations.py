@@ -37,13 +37,16 @@ def largest_error_phase(t, f, f_ref, window, frequency: float, t_start: float = 
     return PHASES[int(phase(t[w][k], frequency, t_start))]
 
 
-def plateau_amplitude(t, f, window, frequency: float, t_start: float = 0.0) -> float:
+def plateau_amplitude(t, f, window, frequency: float, t_start: float = 0.0) -> float | None:
     """The force step the loop achieves: the mean of f over the second half of every plateau minus its mean
-    over the second half of every low hold (where a loop has settled, if it settles), inside the window."""
+    over the second half of every low hold (where a loop has settled, if it settles), inside the window;
+    None when the window holds no such plateau part or no such low-hold part (a short run)."""
     w = window_mask(t, window)
     tau = np.mod(t[w] - t_start, 1.0 / frequency) * frequency
     high = (tau >= 0.375) & (tau < 0.5)
     low = tau >= 0.875
+    if not high.any() or not low.any():
+        return None
     return float(np.mean(f[w][high]) - np.mean(f[w][low]))
 
 
@@ -178,10 +181,15 @@ def observe(cells: Cells) -> list:
             t, f, _ = cells.series(run_id)
             amps.append(plateau_amplitude(t, f, m["window"], 1.0, sc.overrides.get("reference", {}).get("t_start", 0.0)))
         amplitude = cells.get("table2", "PIDC", "gauss-seidel", 1.0)[0][1].overrides.get("reference", {}).get("amplitude", 0.1)
-        mean, sd = stats(amps)
-        out.append(("PIDC at 1 Hz falls short of the 0.1 N step on the plateau (more than 5 % short)",
-                    "0.088 N", f"{mean:.4f}±{sd:.4f} N",
-                    HOLDS if mean + sd < 0.95 * amplitude else (FAILS if mean - sd > 0.95 * amplitude else OPEN)))
+        amps = [a for a in amps if a is not None]
+        if amps:
+            mean, sd = stats(amps)
+            out.append(("PIDC at 1 Hz falls short of the 0.1 N step on the plateau (more than 5 % short)",
+                        "0.088 N", f"{mean:.4f}±{sd:.4f} N",
+                        HOLDS if mean + sd < 0.95 * amplitude else (FAILS if mean - sd > 0.95 * amplitude else OPEN)))
+        else:
+            out.append(("PIDC at 1 Hz falls short of the 0.1 N step on the plateau (more than 5 % short)",
+                        "0.088 N", "not measurable: the metrics window holds no plateau and low hold", OPEN))
         e1 = {law: cells.metric("table2", law, "gauss-seidel", 1.0) for law in laws}
         out.append(("PIDC has the largest e_rms at 1 Hz (gauss-seidel)", "10.8 mN, the largest",
                     ", ".join(f"{law} {_mn(e1[law])}" for law in laws),
