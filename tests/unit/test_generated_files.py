@@ -36,3 +36,18 @@ def test_committed_ssp_sources_are_up_to_date(tmp_path):
         committed = SSP_DIR / path.relative_to(tmp_path)
         assert committed.read_bytes() == path.read_bytes(), f"{committed} is stale: run `usmforce build`"
     assert {p.name for p in SSP_DIR.glob("*.ssd")} == {p.name for p in Path(tmp_path).glob("*.ssd")}
+
+
+def test_the_c_templates_fill_every_hole_and_nothing_else():
+    """The native generator's C lives in template files (usmforce/tools/templates/); `fill` refuses a hole left
+    empty or a value without its hole, and every generated <MODEL>_model.c has no hole left."""
+    import pytest
+    from usmforce.tools import native_sources as ns
+    assert ns.fill("a @X@ b", {"X": "1"}) == "a 1 b"
+    with pytest.raises(ValueError, match="holes"):
+        ns.fill("a @X@ @Y@", {"X": "1"})
+    with pytest.raises(ValueError, match="holes"):
+        ns.fill("a @X@", {"X": "1", "Z": "2"})
+    for spec in ns.specs():
+        text = ns.model_source(spec, "{00000000-0000-0000-0000-000000000000}")
+        assert "@" not in text and f'"{spec.model}"' in text, spec.model

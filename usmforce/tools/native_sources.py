@@ -5,10 +5,16 @@ FMI layer), `usmf_id.h` (the model's prefix of every external name: fmu_runtime/
 modelDescription (the pythonfmu slave's own writer, made native; for the FMI 3.0 FMUs the same
 description in FMI 3.0's form, model_description_fmi3, and build_description). Nothing of a model's
 interface is kept twice. The build (compile, zip) is usmforce.tools.native_build.
+
+The C of `<MODEL>_model.c` is in C files, not in strings here: usmforce/tools/templates/model.c.tmpl
+(the tables and the FMI binding, with @NAME@ holes that `fill` fills from the variable table) and the
+binding of each kind of core, binding_plant.c, binding_reference.c and binding_controller.c (@L@: the
+law's name).
 """
 from __future__ import annotations
 
 import importlib
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -127,6 +133,21 @@ def var_table(variables) -> str:
     return "\n".join(rows)
 
 
+# ---- the C templates (usmforce/tools/templates/: C files with @NAME@ holes) ---------------------
+def template(name: str) -> str:
+    """A C template shipped in usmforce/tools/templates/ (model.c.tmpl, binding_<kind>.c)."""
+    return (Path(__file__).resolve().parent / "templates" / name).read_text()
+
+
+def fill(text: str, values: dict) -> str:
+    """`text` with every @NAME@ replaced by values[NAME]; a hole without a value, or a value without its
+    hole, is a bug of the generator (ValueError)."""
+    holes = set(re.findall(r"@([A-Z_]+)@", text))
+    if holes != set(values):
+        raise ValueError(f"template holes {sorted(holes)} != values {sorted(values)}")
+    return re.sub(r"@([A-Z_]+)@", lambda mo: values[mo.group(1)], text)
+
+
 def model_source(spec: NativeSpec, guid: str) -> str:
     """`<MODEL>_model.c`: the tables and the binding of the core to the FMI layer."""
     variables = spec.variables
@@ -138,194 +159,15 @@ def model_source(spec: NativeSpec, guid: str) -> str:
             loads.append(f"    p->{v.name} = {'(int)' if v.type == INTEGER else ''}v[{i}];")
             compares.append(f"    if (memcmp(&p->{v.name}, &q.{v.name}, sizeof q.{v.name})) return 0;")
     includes = "\n".join(f'#include "{h}"' for h in spec.includes)
-    return f"""{GENERATED}
-/* {m}: the variable table of the pythonfmu FMU (the same names, value references, start values,
-   ranges and check messages) and the binding of the model core to the FMI layers (usmf_core.h). */
-#include <math.h>
-#include <stdio.h>
-#include <string.h>
-
-#include "usmf_model.h"
-#include "usmf_pyfmt.h"
-#include "usmf_pymath.h"
-#include "{m}_params.h"
-{includes}
-
-#define N_VARS {len(variables)}
-{vr_defs}
-
-/* name, type, causality, start, has_lo, has_hi, lo_open, hi_open, lo, hi, unit suffix, admissible */
-static const usmf_Var VARS[N_VARS] = {{
-{var_table(variables)}
-}};
-
-static void load_params({m}_Params *p, const double *v) {{
-{chr(10).join(loads) if loads else "    (void)p; (void)v;"}
-}}
-
-/* a core's parameters are those init loads from the value array (bit for bit) */
-static int same_params(const {m}_Params *p, const double *v) {{
-    {m}_Params q;
-    memset(&q, 0, sizeof q);
-    load_params(&q, v);
-{chr(10).join(compares) if compares else "    (void)p;"}
-    return 1;
-}}
-
-/* check_values on every parameter (each was checked as it was set, too) */
-static int table_checks(const double *v, char *msg, size_t n) {{
-    char m[USMF_MSG_LEN];
-    for (size_t i = 0; i < N_VARS; i++)
-        if (VARS[i].causality == USMF_PARAMETER && usmf_check_var(&VARS[i], v[i], m, sizeof m)) {{
-            snprintf(msg, n, "invalid parameters: %s", m);
-            return 1;
-        }}
-    return 0;
-}}
-
-/* ---- binding ---- */
-{spec.binding.strip()}
-
-const usmf_Model usmf_model = {{
-    {_c_string(m)}, {_c_string(guid)}, N_VARS, VARS, sizeof(Core), init, publish, step, check_core,
-}};
-"""
+    return fill(template("model.c.tmpl"), {
+        "GENERATED": GENERATED, "MODEL": m, "INCLUDES": includes, "N_VARS": str(len(variables)), "VR_DEFS": vr_defs,
+        "VAR_TABLE": var_table(variables), "LOADS": "\n".join(loads) if loads else "    (void)p; (void)v;",
+        "COMPARES": "\n".join(compares) if compares else "    (void)p;", "BINDING": spec.binding.strip(),
+        "MODEL_STRING": _c_string(m), "GUID_STRING": _c_string(guid)})
 
 
-PLANT_BINDING = r"""
-typedef struct { USMPlant_Params p; USMPlant_State s; } Core;
 
-static int init(void *core, const double *v, double t0, char *msg, size_t n) {
-    Core *c = core;
-    char m[USMF_MSG_LEN];
-    (void)t0;
-    if (table_checks(v, msg, n)) return 1;
-    load_params(&c->p, v);
-    if (USMPlant_check(&c->p, m, sizeof m)) { snprintf(msg, n, "invalid parameters: %s", m); return 1; }
-    if (USMPlant_init(&c->s, &c->p, m, sizeof m)) { snprintf(msg, n, "initialisation: %s", m); return 1; }
-    return 0;
-}
 
-static int publish(void *core, double *v, char *msg, size_t n) {
-    const Core *c = core;
-    (void)msg; (void)n;
-    v[VR_x] = c->s.x_meas;
-    v[VR_f] = c->s.f_meas;
-    v[VR_x_true] = c->s.x_true;
-    v[VR_v_true] = c->s.v_true;
-    v[VR_f_true] = c->s.f_true;
-    return 0;
-}
-
-static int step(void *core, double *v, double t, double h, char *msg, size_t n) {
-    Core *c = core;
-    char m[USMF_MSG_LEN], g[USMF_NUM_LEN];
-    if (USMPlant_step(&c->s, &c->p, t, h, v[VR_u], m, sizeof m)) {
-        snprintf(msg, n, "step at t = %s s: %s", usmf_fmt_g(t, 6, g, sizeof g), m);
-        return 1;
-    }
-    return publish(core, v, msg, n);
-}
-
-static int check_core(const void *core, const double *v, int stepping, char *msg, size_t n) {
-    const Core *c = core;
-    char m[USMF_MSG_LEN];
-    if (!same_params(&c->p, v)) { snprintf(msg, n, "its parameters are not the parameter values"); return 1; }
-    if (USMPlant_check(&c->p, m, sizeof m)) { snprintf(msg, n, "invalid parameters: %s", m); return 1; }
-    return USMPlant_check_state(&c->s, &c->p, stepping, msg, n);
-}
-"""
-
-REFERENCE_BINDING = r"""
-/* t: the time the output belongs to (setupExperiment's start time, then t + h after a step) */
-typedef struct { ForceReference_Params p; ForceReference_State s; double t; } Core;
-
-static int init(void *core, const double *v, double t0, char *msg, size_t n) {
-    Core *c = core;
-    if (table_checks(v, msg, n)) return 1;
-    load_params(&c->p, v);
-    ForceReference_init(&c->s, &c->p);
-    c->t = t0;
-    return 0;
-}
-
-static int publish(void *core, double *v, char *msg, size_t n) {
-    const Core *c = core;
-    usmf_PyError e = {NULL, NULL};
-    double f_ref = ForceReference_value(&c->s, c->t, &e);
-    if (e.type) { snprintf(msg, n, "initialisation: %s: %s", e.type, e.text); return 1; }
-    v[VR_f_ref] = f_ref;
-    return 0;
-}
-
-static int step(void *core, double *v, double t, double h, char *msg, size_t n) {
-    Core *c = core;
-    usmf_PyError e = {NULL, NULL};
-    char g[USMF_NUM_LEN];
-    c->t = t + h;
-    double f_ref = ForceReference_value(&c->s, c->t, &e);
-    if (e.type) {
-        snprintf(msg, n, "step at t = %s s: %s: %s", usmf_fmt_g(t, 6, g, sizeof g), e.type, e.text);
-        return 1;
-    }
-    v[VR_f_ref] = f_ref;
-    return 0;
-}
-
-static int check_core(const void *core, const double *v, int stepping, char *msg, size_t n) {
-    const Core *c = core;
-    if (!same_params(&c->p, v)) { snprintf(msg, n, "its parameters are not the parameter values"); return 1; }
-    if (stepping && !isfinite(c->t)) { snprintf(msg, n, "its time is not finite"); return 1; }
-    return ForceReference_check_state(&c->s, &c->p, msg, n);
-}
-"""
-
-CONTROLLER_BINDING = r"""
-typedef struct { @L@_Params p; @L@_State s; } Core;
-
-static int init(void *core, const double *v, double t0, char *msg, size_t n) {
-    Core *c = core;
-    char m[USMF_MSG_LEN];
-    (void)t0;
-    if (table_checks(v, msg, n)) return 1;
-    load_params(&c->p, v);
-    if (@L@_check(&c->p, m, sizeof m)) { snprintf(msg, n, "invalid parameters: %s", m); return 1; }
-    @L@_init(&c->s, &c->p);
-    return 0;
-}
-
-/* u is written by step; before the first step it holds its start value 0 V */
-static int publish(void *core, double *v, char *msg, size_t n) {
-    (void)core; (void)v; (void)msg; (void)n;
-    return 0;
-}
-
-static int step(void *core, double *v, double t, double h, char *msg, size_t n) {
-    Core *c = core;
-    char g[USMF_NUM_LEN], b[USMF_NUM_LEN];
-    if (!(h > 0.0 && isfinite(h))) {   /* common.check_step */
-        snprintf(msg, n, "step at t = %s s: ValueError: sample time h = %s s must be positive and finite",
-                 usmf_fmt_g(t, 6, g, sizeof g), usmf_repr(h, b, sizeof b));
-        return 1;
-    }
-    double u;
-    if (@L@_step(&c->s, &c->p, h, v[VR_x], v[VR_f], v[VR_f_ref], &u) == USM_ZERO_DIVISION) {   /* common.h */
-        snprintf(msg, n, "step at t = %s s: ZeroDivisionError: float division by zero", usmf_fmt_g(t, 6, g, sizeof g));
-        return 1;
-    }
-    v[VR_u] = u;   /* a u that is not finite (extreme admissible values) is refused by the FMI layer */
-    return 0;
-}
-
-static int check_core(const void *core, const double *v, int stepping, char *msg, size_t n) {
-    const Core *c = core;
-    char m[USMF_MSG_LEN];
-    (void)stepping;   /* a law's dynamic values need not be finite: a NaN u is a failed step */
-    if (!same_params(&c->p, v)) { snprintf(msg, n, "its parameters are not the parameter values"); return 1; }
-    if (@L@_check(&c->p, m, sizeof m)) { snprintf(msg, n, "invalid parameters: %s", m); return 1; }
-    return @L@_check_state(&c->s, &c->p, msg, n);
-}
-"""
 
 
 def controller_dir() -> Path:
@@ -347,9 +189,9 @@ def specs(include_missing: bool = False) -> list[NativeSpec]:
 
     out = [
         NativeSpec("USMPlant", stage.VARIABLES, _slave("usmforce.plant.slaves", "USMPlant"), plant_dir(),
-                   ("usmplant.c", "usmplant.h"), PLANT_BINDING, ("usmplant.h",)),
+                   ("usmplant.c", "usmplant.h"), template("binding_plant.c"), ("usmplant.h",)),
         NativeSpec("ForceReference", reference.VARIABLES, _slave("usmforce.plant.slaves", "ForceReference"),
-                   plant_dir(), ("forcereference.c", "forcereference.h"), REFERENCE_BINDING, ("forcereference.h",)),
+                   plant_dir(), ("forcereference.c", "forcereference.h"), template("binding_reference.c"), ("forcereference.h",)),
     ]
     cdir = controller_dir()
     for name, law in LAWS.items():
@@ -359,7 +201,7 @@ def specs(include_missing: bool = False) -> list[NativeSpec]:
             continue
         module = importlib.import_module(law.__module__)
         out.append(NativeSpec(name, module.VARIABLES, _slave("usmforce.controllers.slaves", name), cdir, files,
-                              CONTROLLER_BINDING.replace("@L@", name), (f"{low}.h",)))
+                              fill(template("binding_controller.c"), {"L": name}), (f"{low}.h",)))
     return out
 
 

@@ -1,0 +1,41 @@
+typedef struct { USMPlant_Params p; USMPlant_State s; } Core;
+
+static int init(void *core, const double *v, double t0, char *msg, size_t n) {
+    Core *c = core;
+    char m[USMF_MSG_LEN];
+    (void)t0;
+    if (table_checks(v, msg, n)) return 1;
+    load_params(&c->p, v);
+    if (USMPlant_check(&c->p, m, sizeof m)) { snprintf(msg, n, "invalid parameters: %s", m); return 1; }
+    if (USMPlant_init(&c->s, &c->p, m, sizeof m)) { snprintf(msg, n, "initialisation: %s", m); return 1; }
+    return 0;
+}
+
+static int publish(void *core, double *v, char *msg, size_t n) {
+    const Core *c = core;
+    (void)msg; (void)n;
+    v[VR_x] = c->s.x_meas;
+    v[VR_f] = c->s.f_meas;
+    v[VR_x_true] = c->s.x_true;
+    v[VR_v_true] = c->s.v_true;
+    v[VR_f_true] = c->s.f_true;
+    return 0;
+}
+
+static int step(void *core, double *v, double t, double h, char *msg, size_t n) {
+    Core *c = core;
+    char m[USMF_MSG_LEN], g[USMF_NUM_LEN];
+    if (USMPlant_step(&c->s, &c->p, t, h, v[VR_u], m, sizeof m)) {
+        snprintf(msg, n, "step at t = %s s: %s", usmf_fmt_g(t, 6, g, sizeof g), m);
+        return 1;
+    }
+    return publish(core, v, msg, n);
+}
+
+static int check_core(const void *core, const double *v, int stepping, char *msg, size_t n) {
+    const Core *c = core;
+    char m[USMF_MSG_LEN];
+    if (!same_params(&c->p, v)) { snprintf(msg, n, "its parameters are not the parameter values"); return 1; }
+    if (USMPlant_check(&c->p, m, sizeof m)) { snprintf(msg, n, "invalid parameters: %s", m); return 1; }
+    return USMPlant_check_state(&c->s, &c->p, stepping, msg, n);
+}

@@ -1,0 +1,41 @@
+/* t: the time the output belongs to (setupExperiment's start time, then t + h after a step) */
+typedef struct { ForceReference_Params p; ForceReference_State s; double t; } Core;
+
+static int init(void *core, const double *v, double t0, char *msg, size_t n) {
+    Core *c = core;
+    if (table_checks(v, msg, n)) return 1;
+    load_params(&c->p, v);
+    ForceReference_init(&c->s, &c->p);
+    c->t = t0;
+    return 0;
+}
+
+static int publish(void *core, double *v, char *msg, size_t n) {
+    const Core *c = core;
+    usmf_PyError e = {NULL, NULL};
+    double f_ref = ForceReference_value(&c->s, c->t, &e);
+    if (e.type) { snprintf(msg, n, "initialisation: %s: %s", e.type, e.text); return 1; }
+    v[VR_f_ref] = f_ref;
+    return 0;
+}
+
+static int step(void *core, double *v, double t, double h, char *msg, size_t n) {
+    Core *c = core;
+    usmf_PyError e = {NULL, NULL};
+    char g[USMF_NUM_LEN];
+    c->t = t + h;
+    double f_ref = ForceReference_value(&c->s, c->t, &e);
+    if (e.type) {
+        snprintf(msg, n, "step at t = %s s: %s: %s", usmf_fmt_g(t, 6, g, sizeof g), e.type, e.text);
+        return 1;
+    }
+    v[VR_f_ref] = f_ref;
+    return 0;
+}
+
+static int check_core(const void *core, const double *v, int stepping, char *msg, size_t n) {
+    const Core *c = core;
+    if (!same_params(&c->p, v)) { snprintf(msg, n, "its parameters are not the parameter values"); return 1; }
+    if (stepping && !isfinite(c->t)) { snprintf(msg, n, "its time is not finite"); return 1; }
+    return ForceReference_check_state(&c->s, &c->p, msg, n);
+}
