@@ -90,26 +90,33 @@ def isclose(a, b, rel=0.0, abs=0.0):
     return math.isclose(a, b, rel_tol=rel, abs_tol=abs)
 
 
-def fmi_host_loop_args(dirs, instances=None) -> list[str]:
+def loop_wiring(i: int, md) -> list[str]:
+    """The C hosts' --out and --input arguments of the i-th FMU of the closed loop (0 controller, 1 plant,
+    2 reference; `md` its fmpy model description): its outputs, the controller's inputs x, f from the plant
+    and f_ref from the reference, the plant's u from the controller."""
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    args = ["--out", ",".join(f"{v.name}={v.valueReference}" for v in md.modelVariables if v.causality == "output")]
+    if i == 0:
+        args += ["--input", f"{vr['x']}<1.x", "--input", f"{vr['f']}<1.f", "--input", f"{vr['f_ref']}<2.f_ref"]
+    elif i == 1:
+        args += ["--input", f"{vr['u']}<0.u"]
+    return args
+
+
+def fmi_host_loop_args(dirs, instances=None, platform: str = "linux64", path=str) -> list[str]:
     """tests/native/fmi_host.c's arguments for the closed loop of unzipped native FMUs `dirs` in the order
-    controller, plant, reference: each one's binary, resources, GUID and outputs, the controller's inputs
-    x, f from the plant and f_ref from the reference, the plant's u from the controller."""
+    controller, plant, reference: each one's binary for `platform` (linux64 or win64; `path`: how the host
+    names a file, e.g. a Wine path), resources, GUID and loop_wiring."""
     from fmpy import read_model_description
     args = []
     for i, where in enumerate(dirs):
         where = Path(where)
         md = read_model_description(str(where / "modelDescription.xml"))
-        vr = {v.name: v.valueReference for v in md.modelVariables}
-        args += ["--so", str(where / "binaries" / "linux64" / f"{md.modelName}.so"), "--resources",
-                 (where / "resources").as_uri(), "--guid", md.guid]
+        binary = where / "binaries" / platform / f"{md.modelName}{'.dll' if platform == 'win64' else '.so'}"
+        args += ["--so", path(binary), "--resources", (where / "resources").as_uri(), "--guid", md.guid]
         if instances is not None:
             args += ["--instance", instances[i]]
-        args += ["--out", ",".join(f"{v.name}={v.valueReference}" for v in md.modelVariables
-                                   if v.causality == "output")]
-        if i == 0:
-            args += ["--input", f"{vr['x']}<1.x", "--input", f"{vr['f']}<1.f", "--input", f"{vr['f_ref']}<2.f_ref"]
-        elif i == 1:
-            args += ["--input", f"{vr['u']}<0.u"]
+        args += loop_wiring(i, md)
     return args
 
 
@@ -131,3 +138,24 @@ def paper_suite_ssp_host_runs() -> list:
             out.append((run_id, sc, ["--variant", sc.variant, *(["--jacobi"] if sc.mode == "jacobi" else []),
                                      "--stop", repr(sc.stop_time), "--step", repr(sc.step_size), *sets]))
     return out
+
+
+PAPER_LOOP_STEPS = 10_000   # the paper's 10 s loop at 1 ms
+
+
+def paper_loop_args(law: str, dirs: dict, mode: str, platform: str = "linux64", path=str) -> list[str]:
+    """fmi_host's arguments for the paper loop law -> plant -> reference over PAPER_LOOP_STEPS steps, in `mode`
+    (gauss-seidel or jacobi); dirs: model -> unzipped native FMU; platform, path: as fmi_host_loop_args."""
+    return (["--steps", str(PAPER_LOOP_STEPS), "--h", "0.001"] + (["--jacobi"] if mode == "jacobi" else [])
+            + fmi_host_loop_args([dirs[m] for m in (law, "USMPlant", "ForceReference")],
+                                 ["controller", "plant", "reference"], platform, path))
+
+
+def run_host(cmd, out: Path, timeout: float = 300) -> str:
+    """A C host's rows: its stdout written to the file `out` (no pipe), which is returned as text; the host must
+    exit 0 with nothing on stderr."""
+    import subprocess
+    with open(out, "w") as fp:
+        proc = subprocess.run(cmd, stdout=fp, stderr=subprocess.PIPE, text=True, env={}, timeout=timeout)
+    assert proc.returncode == 0 and not proc.stderr, proc.stderr
+    return out.read_text()

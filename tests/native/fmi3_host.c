@@ -35,6 +35,9 @@
 #include <stdlib.h>
 #include <string.h>
 
+#define HOST_NAME "fmi3_host"
+#include "host_args.h"         /* usage_error, parse_ulong, parse_double, sym */
+
 #include "fmi3FunctionTypes.h"   /* the FMI 3.0 standard's types */
 
 static const char *STATUS[] = {"OK", "Warning", "Discard", "Error", "Fatal"};
@@ -73,29 +76,6 @@ typedef struct {
     fmi3FreeInstanceTYPE *FreeInstance;
 } Fmu;
 
-static void usage_error(const char *fmt, const char *arg) {
-    fprintf(stderr, "fmi3_host: ");
-    fprintf(stderr, fmt, arg);
-    fprintf(stderr, "\n(usage: see the comment at the top of tests/native/fmi3_host.c)\n");
-    exit(2);
-}
-
-static unsigned long parse_ulong(const char *s, const char *what) {
-    char *end;
-    errno = 0;
-    unsigned long v = strtoul(s, &end, 10);
-    if (errno || end == s || *end || s[0] == '-') usage_error("not a non-negative integer: %s", what);
-    return v;
-}
-
-static double parse_double(const char *s, const char *what) {
-    char *end;
-    errno = 0;
-    double v = strtod(s, &end);
-    if (errno == ERANGE || end == s || *end) usage_error("not a number: %s", what);
-    return v;
-}
-
 /* "VR=VALUE" or "VR<J.NAME": split at the first '=' or '<' */
 static char *split(char *arg, char *sep_out) {
     char *p = strpbrk(arg, "=<");
@@ -103,17 +83,6 @@ static char *split(char *arg, char *sep_out) {
     *sep_out = *p;
     *p = '\0';
     return p + 1;
-}
-
-static void *sym(void *lib, const char *name) {
-    dlerror();
-    void *f = dlsym(lib, name);
-    if (!f) {
-        const char *err = dlerror();
-        fprintf(stderr, "fmi3_host: dlsym(%s) failed: %s\n", name, err ? err : "symbol is NULL");
-        exit(3);
-    }
-    return f;
 }
 
 static Fmu fmus[MAXF];

@@ -48,6 +48,9 @@
 #include <stdlib.h>
 #include <string.h>
 
+#define HOST_NAME "fmi_host"
+#include "host_args.h"         /* usage_error, parse_ulong, parse_double, sym */
+
 #include "fmi2_host.h"       /* the FMI 2.0 types, shared with ssp_host.c */
 
 static const char *STATUS[] = {"OK", "Warning", "Discard", "Error", "Fatal", "Pending"};
@@ -101,29 +104,6 @@ typedef struct {
     fmi2FreeInstanceTYPE FreeInstance;
 } Fmu;
 
-static void usage_error(const char *fmt, const char *arg) {
-    fprintf(stderr, "fmi_host: ");
-    fprintf(stderr, fmt, arg);
-    fprintf(stderr, "\n(usage: see the comment at the top of tests/native/fmi_host.c)\n");
-    exit(2);
-}
-
-static unsigned long parse_ulong(const char *s, const char *what) {
-    char *end;
-    errno = 0;
-    unsigned long v = strtoul(s, &end, 10);
-    if (errno || end == s || *end || s[0] == '-') usage_error("not a non-negative integer: %s", what);
-    return v;
-}
-
-static double parse_double(const char *s, const char *what) {
-    char *end;
-    errno = 0;
-    double v = strtod(s, &end);
-    if (errno == ERANGE || end == s || *end) usage_error("not a number: %s", what);
-    return v;
-}
-
 /* "VR=VALUE", "VR@FILE" or "VR<J.NAME": split at the first '=', '@' or '<' */
 static char *split(char *arg, char *sep_out) {
     char *p = strpbrk(arg, "=@<");
@@ -150,17 +130,6 @@ static double *read_series(const char *path, unsigned long n) {
 }
 
 /* ---- main ---------------------------------------------------------------------------------- */
-static void *sym(void *lib, const char *name) {
-    dlerror();
-    void *f = dlsym(lib, name);
-    if (!f) {
-        const char *err = dlerror();
-        fprintf(stderr, "fmi_host: dlsym(%s) failed: %s\n", name, err ? err : "symbol is NULL");
-        exit(3);
-    }
-    return f;
-}
-
 /* An FMI call of FMU m failed: end that instance as FMI 2.0 allows (nothing after fmi2Fatal). */
 #define CHECK(m, call, what)                                                                    \
     do {                                                                                        \

@@ -1,5 +1,5 @@
 /*
- * host_platform.h: what the test hosts (fmi_host.c, ssp_host.c) need of the operating system beyond
+ * host_platform.h: what the test hosts (fmi_host.c, fmi3_host.c, ssp_host.c) need of the operating system beyond
  * C99, so that the same sources build for linux64 (gcc) and win64 (x86_64-w64-mingw32-gcc, run
  * under Wine by tests/native/test_win64.py):
  *   - dlopen/dlsym/dlerror/dlclose: <dlfcn.h> on POSIX; on Windows LoadLibraryExA (the DLL's own

@@ -19,13 +19,12 @@ from pathlib import Path
 
 import pytest
 
-from conftest import FMU_DIR, fmi_host_loop_args
+from conftest import FMU_DIR, PAPER_LOOP_STEPS, paper_loop_args, run_host
 
 HERE = Path(__file__).resolve().parent
 CROSS_CC = "aarch64-linux-gnu-gcc"
 QEMU = "qemu-aarch64-static"
 SYSROOT = Path("/usr/aarch64-linux-gnu")   # libc6-dev-arm64-cross: the target's libc, libm, ld.so
-PAPER_STEPS = 10_000
 
 
 def laws():
@@ -71,27 +70,19 @@ def aarch64(tmp_path_factory):
     return binary, hosts
 
 
-def run(cmd, out: Path) -> str:
-    with open(out, "w") as fp:
-        proc = subprocess.run(cmd, stdout=fp, stderr=subprocess.PIPE, text=True, env={}, timeout=300)
-    assert proc.returncode == 0 and not proc.stderr, proc.stderr
-    return out.read_text()
-
-
 @pytest.mark.parametrize("mode", ["gauss-seidel", "jacobi"])
 @pytest.mark.parametrize("law", laws())
 def test_the_paper_loop_on_aarch64_equals_linux64_bit_for_bit(aarch64, law, mode, tmp_path):
     binary, hosts = aarch64
     models = [law, "USMPlant", "ForceReference"]
     dirs = [binary(m)[0] for m in models]
-    args = (["--steps", str(PAPER_STEPS), "--h", "0.001"] + (["--jacobi"] if mode == "jacobi" else [])
-            + fmi_host_loop_args(dirs, ["controller", "plant", "reference"]))
-    linux = run([str(hosts["linux64"]), *args], tmp_path / "linux64.csv")
+    args = paper_loop_args(law, dict(zip(models, dirs)), mode)
+    linux = run_host([str(hosts["linux64"]), *args], tmp_path / "linux64.csv")
     shipped = {str(d / "binaries" / "linux64" / f"{m}.so"): str(binary(m)[1]) for m, d in zip(models, dirs)}
     arm_args = [shipped.get(a, a) for a in args]
     assert sum(a in shipped.values() for a in arm_args) == 3
-    arm = run([QEMU, "-L", str(SYSROOT), str(hosts["aarch64"]), *arm_args], tmp_path / "aarch64.csv")
-    assert len(linux.splitlines()) == PAPER_STEPS + 2
+    arm = run_host([QEMU, "-L", str(SYSROOT), str(hosts["aarch64"]), *arm_args], tmp_path / "aarch64.csv")
+    assert len(linux.splitlines()) == PAPER_LOOP_STEPS + 2
     if arm != linux:
         lines_l, lines_a = linux.splitlines(), arm.splitlines()
         row = next(i for i, (a, b) in enumerate(zip(lines_l, lines_a)) if a != b)

@@ -41,7 +41,7 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
-from conftest import FMU_DIR, ROOT, SSP_DIR, fmi_host_loop_args
+from conftest import FMU_DIR, ROOT, SSP_DIR, fmi_host_loop_args, loop_wiring
 from usmforce.cosim import native_loop
 from usmforce.cosim.master import simulate
 from usmforce.cosim.system import component_specs
@@ -439,14 +439,8 @@ def fmi3_loop_args(dirs, platform: str, path=str) -> list[str]:
     suffix = ".dll" if platform.endswith("-windows") else ".so"
     for i, where in enumerate(dirs):
         md = read_model_description(str(where / "modelDescription.xml"))
-        vr = {v.name: v.valueReference for v in md.modelVariables}
         args += ["--so", path(where / "binaries" / platform / f"{md.modelName}{suffix}"), "--token", md.guid,
-                 "--instance", md.modelName,
-                 "--out", ",".join(f"{v.name}={v.valueReference}" for v in md.modelVariables if v.causality == "output")]
-        if i == 0:
-            args += ["--input", f"{vr['x']}<1.x", "--input", f"{vr['f']}<1.f", "--input", f"{vr['f_ref']}<2.f_ref"]
-        elif i == 1:
-            args += ["--input", f"{vr['u']}<0.u"]
+                 "--instance", md.modelName, *loop_wiring(i, md)]
     return args
 
 

@@ -19,11 +19,10 @@ from pathlib import Path
 
 import pytest
 
-from conftest import FMU_DIR, fmi_host_loop_args
+from conftest import FMU_DIR, PAPER_LOOP_STEPS, paper_loop_args, run_host
 
 HERE = Path(__file__).resolve().parent
 CFLAGS = ["-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror"]
-PAPER_STEPS = 10_000     # the paper's 10 s loop at 1 ms
 
 
 def need_gcc() -> str:
@@ -121,30 +120,17 @@ def test_the_check_finds_a_helper_without_the_prefix_and_two_models_with_it_do_n
     assert proc.returncode != 0 and "multiple definition of `usm_half'" in proc.stderr, proc.stderr
 
 
-def loop_args(dirs: dict, law: str, mode: str) -> list[str]:
-    return (["--steps", str(PAPER_STEPS), "--h", "0.001"] + (["--jacobi"] if mode == "jacobi" else [])
-            + fmi_host_loop_args([dirs[m] for m in (law, "USMPlant", "ForceReference")],
-                                 ["controller", "plant", "reference"]))
-
-
-def run(cmd, out: Path) -> str:
-    with open(out, "w") as fp:
-        proc = subprocess.run(cmd, stdout=fp, stderr=subprocess.PIPE, text=True, env={}, timeout=120)
-    assert proc.returncode == 0 and not proc.stderr, proc.stderr
-    return out.read_text()
-
-
 @pytest.mark.parametrize("mode", ["gauss-seidel", "jacobi"])
 def test_all_models_linked_into_one_host_run_the_paper_loop_of_every_law_as_the_shipped_binaries(build, mode,
                                                                                                 tmp_path):
     from usmforce.controllers import LAWS
     dirs = build["dirs"]
     for law in LAWS:
-        args = loop_args(dirs, law, mode)
-        shipped = run([str(build["loading"]), *args], tmp_path / f"{law}_shipped.csv")
+        args = paper_loop_args(law, dirs, mode)
+        shipped = run_host([str(build["loading"]), *args], tmp_path / f"{law}_shipped.csv", timeout=120)
         # the linked host loads nothing: a model is named by its identifier alone
         linked_args = [Path(a).stem if prev == "--so" else a for prev, a in zip([""] + args, args)]
         assert linked_args.count("USMPlant") == 1 and not any(a.endswith(".so") for a in linked_args)
-        linked = run([str(build["linked"]), *linked_args], tmp_path / f"{law}_linked.csv")
-        assert len(shipped.splitlines()) == PAPER_STEPS + 2, law
+        linked = run_host([str(build["linked"]), *linked_args], tmp_path / f"{law}_linked.csv", timeout=120)
+        assert len(shipped.splitlines()) == PAPER_LOOP_STEPS + 2, law
         assert linked == shipped, f"{law} {mode}: the linked sources' rows differ from the shipped binaries'"

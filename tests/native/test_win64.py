@@ -19,9 +19,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fmpy import read_model_description
 
-from conftest import FMU_DIR, ROOT, paper_suite_ssp_host_runs
+from conftest import FMU_DIR, PAPER_LOOP_STEPS, ROOT, paper_loop_args, paper_suite_ssp_host_runs
 
 NATIVE_DIR = FMU_DIR / "native"
 FMI2_HEADER = ROOT / "fmu_runtime" / "c" / "fmi2" / "fmi2Functions.h"
@@ -136,7 +135,6 @@ def test_without_the_cross_compiler_the_fmus_have_linux64_only_and_the_build_say
 
 # ---- the project's C hosts built for win64 from the same sources, run under Wine ------------------
 HERE = Path(__file__).resolve().parent
-PAPER_STEPS = 10_000            # the paper's 10 s loop at 1 ms
 # The bound on a true (unquantised) variable's difference, as a fraction of its peak over the run.
 # Measured (docs/native.md, "Across platforms"): a persistent 1-ulp change of one plant parameter
 # (m, F_c or k_e; linux64 against linux64) grows in the 10 s loop to at most 4.6e-12 of the peak
@@ -289,26 +287,6 @@ def unzipped(tmp_path_factory) -> dict:
     return out
 
 
-def fmi_host_loop_args(law: str, unzipped: dict, platform: str, mode: str) -> list[str]:
-    """fmi_host's arguments for the paper loop law -> plant -> reference (10 s, `mode` gauss-seidel
-    or jacobi)."""
-    args = ["--steps", str(PAPER_STEPS), "--h", "0.001"] + (["--jacobi"] if mode == "jacobi" else [])
-    for i, model in enumerate([law, "USMPlant", "ForceReference"]):
-        where = unzipped[model]
-        md = read_model_description(str(where / "modelDescription.xml"))
-        vr = {v.name: v.valueReference for v in md.modelVariables}
-        binary = where / "binaries" / platform / (model + (".dll" if platform == "win64" else ".so"))
-        args += ["--so", winpath(binary) if platform == "win64" else str(binary),
-                 "--resources", (where / "resources").as_uri(), "--guid", md.guid,
-                 "--instance", ["controller", "plant", "reference"][i],
-                 "--out", ",".join(f"{v.name}={v.valueReference}" for v in md.modelVariables if v.causality == "output")]
-        if i == 0:
-            args += ["--input", f"{vr['x']}<1.x", "--input", f"{vr['f']}<1.f", "--input", f"{vr['f_ref']}<2.f_ref"]
-        elif i == 1:
-            args += ["--input", f"{vr['u']}<0.u"]
-    return args
-
-
 QUANTISED = {"x", "f", "f_ref", "t", "time"}   # the encoder, the ADC, the reference (no libm on its path)
 
 
@@ -323,15 +301,15 @@ def test_the_paper_loop_in_the_win64_fmi_host_equals_linux64_within_the_bound(la
     the metrics close."""
     cmd, env = wine_env
     what = f"{law} {mode} x87={x87}"
-    lin = run_to_file([str(hosts("fmi_host", "linux64")), *fmi_host_loop_args(law, unzipped, "linux64", mode)],
+    lin = run_to_file([str(hosts("fmi_host", "linux64")), *paper_loop_args(law, unzipped, mode)],
                       tmp_path / "linux64.csv", env={})
     assert lin.returncode == 0, lin.stderr
-    win = run_to_file([*cmd, winpath(hosts("fmi_host", "win64")), *fmi_host_loop_args(law, unzipped, "win64", mode)],
+    win = run_to_file([*cmd, winpath(hosts("fmi_host", "win64")), *paper_loop_args(law, unzipped, mode, "win64", winpath)],
                       tmp_path / "win64.csv", env=dict(env, USMF_X87_PRECISION=x87))
     assert win.returncode == 0, win.stderr
     names, ref = read_csv(tmp_path / "linux64.csv")
     names_w, other = read_csv(tmp_path / "win64.csv")
-    assert names_w == names and ref.shape == (PAPER_STEPS + 1, len(names))
+    assert names_w == names and ref.shape == (PAPER_LOOP_STEPS + 1, len(names))
     report = compare_runs(what, names, ref, other, QUANTISED)
     metrics = assert_metrics_close(what, names, ref, other)
     print(f"{what}: first difference {report['first']}; largest relative "
