@@ -71,14 +71,6 @@ static void *dlsym(void *lib, const char *name) {
     return p;
 }
 
-static const char *dlerror(void) {
-    static char last[sizeof host_dl_error];
-    if (!host_dl_error[0]) return NULL;
-    memcpy(last, host_dl_error, sizeof last);
-    host_dl_error[0] = '\0';
-    return last;
-}
-
 static inline int dlclose(void *lib) { return FreeLibrary((HMODULE)lib) ? 0 : 1; }
 
 static void host_platform_init(void) {
@@ -158,7 +150,13 @@ static void *dlsym(void *lib, const char *name) {
     if (!f) snprintf(host_dl_error, sizeof host_dl_error, "model %s has no linked %s", (const char *)lib, name);
     return f;
 }
+#else
+#include <dlfcn.h>
+#endif
+#endif
 
+#if defined(_WIN32) || defined(USMF_HOST_LINKED)
+/* dlerror as POSIX's: the last message (host_dl_error) once, then NULL */
 static const char *dlerror(void) {
     static char last[sizeof host_dl_error];
     if (!host_dl_error[0]) return NULL;
@@ -166,9 +164,6 @@ static const char *dlerror(void) {
     host_dl_error[0] = '\0';
     return last;
 }
-#else
-#include <dlfcn.h>
-#endif
 #endif
 
 #endif
