@@ -55,8 +55,7 @@ class SimulationResult:
         err = f", e_rms {m['e_rms'] * 1e3:.3g} mN" if "e_rms" in m else ""
         span = f" over {self.data[0, 0]:g}..{self.data[-1, 0]:g} s" if len(self.data) else ""
         where = f", folder {str(self.folder)!r}" if self.folder is not None else ""
-        return (f"<SimulationResult {run_title(self.scenario, self.metrics.get('flavour', '?'))}: {len(self.data)} rows "
-                f"x {len(self.names)} columns"
+        return (f"<SimulationResult {run_title(self.metrics)}: {len(self.data)} rows x {len(self.names)} columns"
                 f"{span}; {self.metrics.get('verdict', '?')}{err}{where}>")
 
     @property

@@ -196,7 +196,7 @@ def test_a_runs_flavour_comes_from_its_fmus_and_names_it_in_titles(tmp_path):
     for system, want in ((str(ROOT / "ssp"), "pythonfmu"), (str(copy), "native")):
         r = simulate("paper/base", set={"system": system, "variant": "PIDC", "mode": "jacobi"}, stop_time=0.02)
         assert r.metrics["flavour"] == want
-        assert run_title(r.scenario, r.metrics["flavour"]) == f"base: PIDC, jacobi, {want} FMUs"
+        assert run_title(r.metrics) == f"base: PIDC, jacobi, {want} FMUs"
 
 
 def test_seeds_give_one_run_per_seed_and_cells_with_mean_and_spread(tmp_path):

@@ -189,10 +189,7 @@ def _run_into(sc: Scenario, out_dir: Path, progress, metrics_only: bool, figure:
         (tmp / "metrics.json").write_text(json.dumps(m, indent=2) + "\n")
         write_provenance(tmp, sc, result)
         if figure:
-            from usmforce.reports.plots import contact_zoom, force_plot
-            zoom = contact_zoom(m, sc.stop_time) if sc.settle_band is not None else None
-            force_plot(result, tmp / "force.png", title=run_title(sc, m["flavour"]), window=sc.metrics_window,
-                       zoom=zoom)
+            draw_force(result, m, tmp / "force.png")
     except RunError as exc:
         (tmp / "error.json").write_text(json.dumps({"scenario": sc.name, "error": str(exc)}, indent=2) + "\n")
         replace_folder(tmp, failed)
@@ -223,21 +220,23 @@ def read_run(folder: Path):
 
 def plot_run(folder: Path, fmt: str = "png") -> Path:
     """Draw a run folder's force figure (force.<fmt>) from its files (batches and suites draw none per run)."""
-    from usmforce.reports.plots import contact_zoom, force_plot
     result, m = read_run(folder)
+    return draw_force(result, m, Path(folder) / f"force.{fmt}")
+
+
+def draw_force(result, m: dict, path: Path) -> Path:
+    """A run's force figure from its result and metrics.json: titled run_title(m), the metrics window shaded, the
+    contact transient zoomed for a contact run."""
+    from usmforce.reports.plots import contact_zoom, force_plot
     zoom = contact_zoom(m, m["stop_time"]) if m.get("contact") else None
-    title = f"{m.get('scenario', Path(folder).name)}: {Path(str(m.get('variant'))).stem}, {m.get('mode')}, " \
-            f"{m.get('flavour', 'pythonfmu')} FMUs"
-    path = Path(folder) / f"force.{fmt}"
-    force_plot(result, path, title=title, window=m.get("window"), zoom=zoom)
+    force_plot(result, path, title=run_title(m), window=m["window"], zoom=zoom)
     return path
 
 
-def run_title(sc: Scenario, flavour: str) -> str:
-    """A run's figure title: its name, controller, master order and FMUs (`flavour`: metrics.json's, from the
-    FMUs that ran), so that two runs that differ only in those do not look alike."""
-    controller = sc.variant if sc.controller_fmu is None else Path(sc.controller_fmu).stem
-    return f"{sc.name}: {controller}, {sc.mode}, {flavour} FMUs"
+def run_title(m: dict) -> str:
+    """A run's title from its metrics.json: its name, controller, master order and FMUs (read from the FMUs that
+    ran), so that two runs that differ only in those do not look alike."""
+    return f"{m['scenario']}: {Path(str(m['variant'])).stem}, {m['mode']}, {m.get('flavour', '(not recorded)')} FMUs"
 
 
 def refused_error(sc: Scenario, exc: Exception) -> RunError:

@@ -195,23 +195,16 @@ def figure_parts(suite_dir: Path, rows) -> list:
     usmforce.reports.suite_figures Parts: one per part, its rows and columns as in the part's table, each
     cell the first noise seed's run in every master order (failed runs are left out)."""
     from usmforce.reports.suite_figures import Panel, Part
-    by_title = {}
-    for title, table, run_id, row, sc, m, err in rows:
-        by_title.setdefault(title, (table, []))[1].append((run_id, row, sc, m, err))
     parts, names = [], set()
-    for title, (table, runs) in by_title.items():
-        labels, modes, freqs, _ = _layout(runs)
-        order = list({"table1": paper.TABLE1, "table2": paper.TABLE2}.get(table or "", {}))
-        labels.sort(key=lambda lab: order.index(lab) if lab in order else len(order))
-        variant_rows = _by_variant(runs)
+    for title, (table, runs) in _by_part(rows).items():
+        labels, modes, freqs, _ = _layout(runs, table)
+        label_of = _labeller(runs)
         panels, flavours = {}, set()
         first = first_seed_runs([(run_id, row, m, sc) for run_id, row, sc, m, err in runs])
         for run_id, row, m, sc in first:
             if m is None:
                 continue
-            label = row or (sc.variant if variant_rows else _base_id(run_id, sc.mode))
-            f = sc.overrides.get("reference", {}).get("frequency")
-            key = (label, "" if f is None or len(freqs) == 1 else f"{_hz(f)} Hz")
+            key = (label_of(run_id, row, sc), _column(sc.overrides.get("reference", {}).get("frequency"), freqs))
             panels.setdefault(key, Panel({})).runs[sc.mode] = read_run(suite_dir / run_id)
             flavours.add(m.get("flavour", "(not recorded)"))
         sc0 = runs[0][2]
@@ -224,8 +217,7 @@ def figure_parts(suite_dir: Path, rows) -> list:
         note = (f"noise seed {seed:g}, the first of {n_seeds} (the tables give mean and spread)" if n_seeds > 1 else
                 f"noise seed {seed:g}" if seed is not None else "the plant's noise seed")
         kind = "contact" if sc0.settle_band is not None else "tracking"
-        cols = [""] if len(freqs) == 1 else ["" if f is None else f"{_hz(f)} Hz" for f in freqs]
-        parts.append(Part(title, name, kind, labels, cols, panels,
+        parts.append(Part(title, name, kind, labels, [_column(f, freqs) for f in freqs], panels,
                           f"{note}; {', '.join(sorted(flavours))} FMUs",
                           {"window": tuple(sc0.metrics_window), "band": sc0.settle_band}))
     return parts
@@ -306,11 +298,8 @@ def suite_table(rows) -> str:
     for each master order over the part's reference frequencies, the paper's values beside; runs
     with a settle band (contact, Fig. 7) go to a contact table instead: overshoot [mN] and settling
     time [s] per master order. "failed" marks a failed run, "-" a combination not run."""
-    parts = {}
-    for title, table, run_id, row, sc, m, err in rows:
-        parts.setdefault(title, (table, []))[1].append((run_id, row, sc, m, err))
     out = []
-    for title, (table, runs) in parts.items():
+    for title, (table, runs) in _by_part(rows).items():
         out += ["", f"### {title}", ""]
         tracking = [r for r in runs if r[2].settle_band is None]
         contact = [r for r in runs if r[2].settle_band is not None]
@@ -323,6 +312,19 @@ def suite_table(rows) -> str:
     return "\n".join(out).lstrip() + "\n"
 
 
+def _by_part(rows) -> dict:
+    """A suite's rows by part: title -> (paper table, [(id, row, Scenario, metrics|None, error|None)])."""
+    parts = {}
+    for title, table, run_id, row, sc, m, err in rows:
+        parts.setdefault(title, (table, []))[1].append((run_id, row, sc, m, err))
+    return parts
+
+
+def _column(f, freqs) -> str:
+    """A figure column's label: the reference frequency, or "" when the part has one (or none)."""
+    return "" if f is None or len(freqs) == 1 else f"{_hz(f)} Hz"
+
+
 def _by_variant(runs) -> bool:
     """No paper rows, and one run id per controller: the controller names the row."""
     if any(row is not None for _, row, _, _, _ in runs):
@@ -332,11 +334,19 @@ def _by_variant(runs) -> bool:
     return None not in variants and len(ids) == len(variants) == len(pairs)
 
 
-def _layout(runs):
-    labels, modes, freqs, cells = [], [], [], {}
+def _labeller(runs):
+    """label(run id, row, Scenario): a run's row label in its part's table and figure: the paper table's row, else
+    the controller (a part of one run per controller), else the run id without its order and seed suffixes."""
     variant_rows = _by_variant(runs)
+    return lambda run_id, row, sc: row or (sc.variant if variant_rows else _base_id(run_id, sc.mode))
+
+
+def _layout(runs, table: str | None = None):
+    """(row labels, modes, frequencies, cells) of a part; with `table`, the labels in the paper table's row order."""
+    labels, modes, freqs, cells = [], [], [], {}
+    label_of = _labeller(runs)
     for run_id, row, sc, m, err in runs:
-        label = row or (sc.variant if variant_rows else _base_id(run_id, sc.mode))
+        label = label_of(run_id, row, sc)
         f = sc.overrides.get("reference", {}).get("frequency")
         for lst, v in ((labels, label), (modes, sc.mode), (freqs, f)):
             if v not in lst:
@@ -345,6 +355,8 @@ def _layout(runs):
     modes.sort(key=lambda md: list(MODE_LABEL).index(md) if md in MODE_LABEL else 99)
     if all(f is not None for f in freqs):
         freqs.sort()
+    order = list({"table1": paper.TABLE1, "table2": paper.TABLE2}.get(table or "", {}))
+    labels.sort(key=lambda lab: order.index(lab) if lab in order else len(order))   # the paper's row order
     return labels, modes, freqs, cells
 
 
@@ -354,9 +366,7 @@ def _first_col(runs) -> str:
 
 
 def _tracking_table(table, runs) -> list:
-    labels, modes, freqs, cells = _layout(runs)
-    order = list({"table1": paper.TABLE1, "table2": paper.TABLE2}.get(table or "", {}))
-    labels.sort(key=lambda lab: order.index(lab) if lab in order else len(order))   # the paper's row order
+    labels, modes, freqs, cells = _layout(runs, table)
     fr = " / ".join(f"{_hz(f)}" for f in freqs if f is not None)
     span = f" {fr} Hz" if fr and len(freqs) > 1 else (f" {fr} Hz" if fr else "")
     has_paper = bool(table) and any(paper.lookup(table, lab, "e_rms", f) is not None for lab in labels for f in freqs)
