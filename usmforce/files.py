@@ -72,13 +72,8 @@ def write_folder(parent: Path, name: str, files: dict) -> Path:
 def write_csv(path, names, data) -> None:
     """A run's rows as CSV (a path or an open text file)."""
     header = ",".join(f'"{n}"' for n in names)
-    row = ",".join(["%.17g"] * len(names))   # np.savetxt's bytes, formatted a row at a time (1.5-2x faster)
-    text = "\n".join([header] + [row % r for r in map(tuple, np.asarray(data, dtype=float).tolist())]) + "\n"
-    if not isinstance(path, (str, Path)):
-        path.write(text)
-        return
-    with named(path):
-        Path(path).write_text(text)
+    with named(path if isinstance(path, (str, Path)) else getattr(path, "name", None)):
+        np.savetxt(path, data, delimiter=",", fmt="%.17g", header=header, comments="")
 
 
 def read_csv(path: Path):
