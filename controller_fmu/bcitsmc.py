@@ -71,56 +71,36 @@ from __future__ import annotations
 
 from ..runtime.interface import PARAMETER, Var
 
-from .common import (LawBase, check_adaptive_bounds, check_common, common_parameters, law_tables, project, sig,
-                     sign, validator)
+from .common import (DESIGN_ESTIMATE as _EST, SlidingLaw, adaptive_gain_parameters, check_adaptive_bounds,
+                     check_common, common_parameters, law_tables, sign, sliding_parameters, validator)
 
 NAME = "BCITSMC"
 
-_EST = "estimate: pre-tuning design value (docs/controllers.md)"
-
 DESIGN_PARAMETERS, PARAMETERS, VARIABLES = law_tables(NAME, common_parameters(
     k_i=(0.0, "paper: k_i = 0 for BCITSMC (Table II, Remark 4); Table I also uses 3947.61"),
-) + (
-    Var("k_1", PARAMETER, "s", 0.01, "sliding function gain k_1 (19): time constant of z on the manifold",
-        _EST, lo=0.0, lo_open=True),
-    Var("k_2", PARAMETER, "(m/s)^(1-rho)", 0.05, "sliding function gain k_2 (19) of sig(z)^rho",
-        _EST, lo=0.0, lo_open=True),
-    Var("rho", PARAMETER, "1", 0.5,
-        "sliding function exponent rho (19); finite-time convergence (20) needs 0 < rho < 1",
-        "derived: (20) is finite only for 0 < rho < 1 (docs/controllers.md); the paper prints 1 < rho < 2",
-        lo=0.0, hi=1.0, lo_open=True, hi_open=True),
+) + sliding_parameters() + (
     Var("xi_1", PARAMETER, "1/s", 100.0, "backstepping gain xi_1 (26)", _EST, lo=0.0, lo_open=True),
     Var("xi_2", PARAMETER, "1/s", 100.0, "backstepping gain xi_2 (43)", _EST, lo=0.0, lo_open=True),
     Var("lambda_1", PARAMETER, "1/s2", 2500.0, "integral gain lambda_1 (24), (26)", _EST, lo=0.0, lo_open=True),
     Var("lambda_2", PARAMETER, "1/s2", 2500.0, "integral gain lambda_2 (30), (43)", _EST, lo=0.0, lo_open=True),
-    Var("gamma", PARAMETER, "N.kg/(m.s2)", 1000.0, "adaptation gain gamma (33); 0 keeps K_s^ = K_s0",
-        _EST, lo=0.0),
-    Var("K_s_min", PARAMETER, "N/s", 0.0, "lower projection bound of K_s^ (41)", _EST, lo=0.0),
-    Var("K_s_max", PARAMETER, "N/s", 20.0, "upper projection bound of K_s^ (41)",
-        "estimate: |f_t'| of friction reversing 0.3 N within ~15 ms", lo=0.0),
-    Var("K_s0", PARAMETER, "N/s", 0.5, "initial value of the adaptive gain K_s^ (33)", _EST, lo=0.0),
-))   # the design values; the tuned table (docs/tuning.md); with the inputs and output
+) + adaptive_gain_parameters("N/s", "(33)", gamma=1000.0, K_s0=0.5,
+                             K_s_max=(20.0, "estimate: |f_t'| of friction reversing 0.3 N within ~15 ms")))
+# the design values; the tuned table (docs/tuning.md); with the inputs and output
 
 validate = validator(PARAMETERS, check_common, check_adaptive_bounds)
 
 
-class BCITSMC(LawBase):
-    """BCITSMC core: `step(h, x, f, f_ref) -> u`; internal signals exposed as attributes."""
+class BCITSMC(SlidingLaw, name=NAME, validate=validate):
+    """BCITSMC core: `step(h, x, f, f_ref) -> u`; internal signals exposed as attributes. The sliding
+    function (19) (z0, I_s) and the adaptive gain K_s^ (33), (41) adapted by |eps|: SlidingLaw."""
 
-    NAME = NAME
-    validate = staticmethod(validate)
+    ADAPTED_BY = "eps"     # (33)
 
-    def setup(self) -> None:
-        self.B_i = self.imp.B_i
-
-    def reset_states(self) -> None:
-        self.z0 = 0.0
-        self.I_s = 0.0      # int (z + k_2 sig(z)^rho) dt, part of (19)
+    def reset_signals(self) -> None:
         self.chi_1 = 0.0    # (23)
         self.J = 0.0        # int (xi_1 sigma_1 + lambda_1 chi_1) dt, gives chi_2
         self.X_2 = 0.0      # int chi_2 dt
         self.I_K = 0.0      # int K_s^ sign(eps) dt, (43)
-        self.K_s_hat = self.p["K_s0"]
         self.z = self.sigma_1 = self.sigma_2 = self.phi = self.eps = self.chi_2 = 0.0
         self.eps_bar = self.e_l = 0.0
 
@@ -128,18 +108,13 @@ class BCITSMC(LawBase):
         p = self.p
         a = self.diff.a_hat
         imp = self.imp
-        k_1, k_2, rho = p["k_1"], p["k_2"], p["rho"]
+        k_1, k_2 = p["k_1"], p["k_2"]
         xi_1, xi_2, lambda_1, lambda_2 = p["xi_1"], p["xi_2"], p["lambda_1"], p["lambda_2"]
         m_n, b = p["m_n"], p["b_n"]
 
         e_p, e_f, de_l = imp.errors(x, f, f_ref)              # (3), (42)
         e_l = imp.e_l
-        z = v + e_l                                            # (18)
-        if self._first:
-            self.z0 = z
-            self._first = False
-        sz = sig(z, rho)
-        sigma_1 = k_1 * (z - self.z0) + self.I_s               # (19)
+        z, sz, sigma_1 = self.sliding(v, e_l)                  # (18), (19)
         sigma_2 = k_1 * (a + de_l) + z + k_2 * sz              # (21), (22)
         phi = -xi_1 * sigma_1 - lambda_1 * self.chi_1          # (26)
         eps = sigma_2 - phi                                    # (27)
@@ -152,12 +127,11 @@ class BCITSMC(LawBase):
         # tentative integrator updates over [t_k, t_k + h); du/d(state) is negative for every one
         # of them (du/dI_K = -1/b, du/dI_s = -g (xi_1 + xi_2), du/dchi_1 = -g (lambda_1 + 1),
         # du/dJ = -g xi_2, du/dX_2 = -g lambda_2), so an update's effect on u has the sign of -(new - old)
-        I_s = self.I_s + h * (z + k_2 * sz)
         chi_1 = self.chi_1 + h * sigma_1
         J = self.J + h * (xi_1 * sigma_1 + lambda_1 * self.chi_1)
         X_2 = self.X_2 + h * chi_2
         I_K = self.I_K + h * self.K_s_hat * sign(eps)
-        updates = (("I_s", I_s, (-(I_s - self.I_s),)), ("chi_1", chi_1, (-(chi_1 - self.chi_1),)),
+        updates = (self.sliding_update(h, z, sz), ("chi_1", chi_1, (-(chi_1 - self.chi_1),)),
                    ("J", J, (-(J - self.J),)), ("X_2", X_2, (-(X_2 - self.X_2),)),
                    ("I_K", I_K, (-(I_K - self.I_K),)))
         imp.advance(e_p, e_f, h)                                # (42)
@@ -166,8 +140,3 @@ class BCITSMC(LawBase):
         self.eps_bar = imp.eps_bar(e_p, v, a, e_f)              # (17)
         self.e_l, self.e_f = e_l, e_f
         return u_un, updates
-
-    def adapt(self, h: float) -> None:
-        p = self.p
-        self.K_s_hat = project(self.K_s_hat + h * p["gamma"] * p["k_1"] / p["m_n"] * abs(self.eps),
-                               p["K_s_min"], p["K_s_max"])      # (33), (41)

@@ -13,10 +13,14 @@ Contents
 - `project(K, lo, hi)`: the discrete projection operator (41).
 - `LawBase`: the set-up and the step template of every impedance law (a law writes its own
   equations in `control()`), with `may_integrate`, the one conditional-integration test.
+- `SlidingLaw`: LawBase with the integral terminal sliding function (19) and the adaptive gain
+  K_s^ (33)/(41) of BCITSMC and ITSMC; `sliding_parameters` and `adaptive_gain_parameters` their
+  parameter rows.
 - `common_parameters(...)`: the COMMON parameter table (nominal model, impedance, actuator
   limit, differentiator bandwidth); every law's table starts with it. `law_tables` (design,
   tuned and full tables) and `validator` (validate() from the list of a law's cross checks).
-- `check_common(p)`: cross-parameter checks shared by all laws.
+- `check_common(p)`: cross-parameter checks shared by all laws; `check_adaptive_bounds(p)` those of
+  the adaptive gain. Each names its C twin (`c_twin`): the C <L>_check is generated from the list.
 
 Conventions of every law (see docs/controllers.md)
 - e_p = x - x_d (position error, x_d constant, so de_p = v, dde_p = a), e_f = f - f_ref (force
@@ -228,7 +232,8 @@ class LawBase:
     pieces (3), (16)-(18), (42), the differentiator and its start from the first sample, the
     saturation and the conditional integration of the law's integrators.
 
-    A law sets `validate` (its module's function) and implements `reset_states()` and
+    A law names itself and its module's validate() in its class header,
+    `class PIDC(LawBase, name=NAME, validate=validate)`, and implements `reset_states()` and
     `control(h, x, v, f, f_ref)`, its own equations: from the sample and the velocity estimate v it
     returns the unsaturated u and the tentative integrator updates over [t_k, t_k + h), each
     `(attribute, new value, (du, ...))` with the update's effects du on u; it clears `_first` when
@@ -237,7 +242,15 @@ class LawBase:
     gains (frozen while saturated).
     """
 
+    NAME = None
     validate = None
+
+    def __init_subclass__(cls, name: str | None = None, validate=None, **kwargs):
+        super().__init_subclass__(**kwargs)
+        if name is not None:
+            cls.NAME = name
+        if validate is not None:
+            cls.validate = staticmethod(validate)
 
     def __init__(self, params: dict):
         self.p = type(self).validate(params)
@@ -295,6 +308,57 @@ class LawBase:
         u = saturate(u_un, u_max)
         self.u_unsat, self.u, self.saturated = u_un, u, saturated
         return u
+
+
+class SlidingLaw(LawBase):
+    """LawBase with the integral terminal sliding function (19) and the adaptive gain K_s^ of BCITSMC
+    and ITSMC (C twin: usm_Sliding and USM_ADAPTIVE_GAIN of controller_fmu/c/common.h):
+
+        z = de_p + e_l                                                                  (18)
+        sigma = k_1 (z - z(0)) + int (z + k_2 sig(z)^rho) dt                            (19)
+        K_s^' = Proj_[K_s_min, K_s_max]( gamma k_1/m_n |s| )                          (33), (41)
+
+    with z(0) the first step's z (sigma(0) = 0: the law starts on the manifold) and s the law's
+    signal named by `ADAPTED_BY` (BCITSMC's eps (33), ITSMC's sigma (41)). A law calls `sliding` and
+    `sliding_update` in its `control()` and sets its own states in `reset_signals()`; the states z0,
+    I_s (int (z + k_2 sig(z)^rho) dt) and K_s_hat are this class's.
+    """
+
+    ADAPTED_BY = None
+
+    def setup(self) -> None:
+        self.B_i = self.imp.B_i
+
+    def reset_states(self) -> None:
+        self.z0 = 0.0
+        self.I_s = 0.0      # int (z + k_2 sig(z)^rho) dt, part of (19)
+        self.K_s_hat = self.p["K_s0"]
+        self.reset_signals()
+
+    def reset_signals(self) -> None:  # pragma: no cover - every sliding law overrides it
+        raise NotImplementedError
+
+    def sliding(self, v: float, e_l: float):
+        """(z, sig(z)^rho, sigma) at the sample; z(0) taken at the first step."""
+        p = self.p
+        z = v + e_l                                             # (18)
+        if self._first:
+            self.z0 = z
+            self._first = False
+        sz = sig(z, p["rho"])
+        return z, sz, p["k_1"] * (z - self.z0) + self.I_s      # (19)
+
+    def sliding_update(self, h: float, z: float, sz: float):
+        """The tentative update of I_s over [t_k, t_k + h); du/dI_s < 0 in both laws, so its effect
+        on u has the sign of -(new - old)."""
+        I_s = self.I_s + h * (z + self.p["k_2"] * sz)           # (19)
+        return "I_s", I_s, (-(I_s - self.I_s),)
+
+    def adapt(self, h: float) -> None:
+        p = self.p
+        s = getattr(self, self.ADAPTED_BY)
+        self.K_s_hat = project(self.K_s_hat + h * p["gamma"] * p["k_1"] / p["m_n"] * abs(s),
+                               p["K_s_min"], p["K_s_max"])      # (33), (41)
 
 
 # ---- the common parameter table -----------------------------------------------------------------
@@ -357,6 +421,40 @@ def common_parameters(**starts) -> tuple:
     return tuple(out)
 
 
+#: the source of a pre-tuning design value
+DESIGN_ESTIMATE = "estimate: pre-tuning design value (docs/controllers.md)"
+
+#: k_i of the paper's PIDC and SMCC
+PAPER_K_I = (3947.61, "paper: Table II, k_i = 3947.61 for PIDC and SMCC")
+
+
+def sliding_parameters() -> tuple:
+    """The parameters of the integral terminal sliding function (19) (BCITSMC, ITSMC)."""
+    return (
+        Var("k_1", PARAMETER, "s", 0.01, "sliding function gain k_1 (19): time constant of z on the manifold",
+            DESIGN_ESTIMATE, lo=0.0, lo_open=True),
+        Var("k_2", PARAMETER, "(m/s)^(1-rho)", 0.05, "sliding function gain k_2 (19) of sig(z)^rho",
+            DESIGN_ESTIMATE, lo=0.0, lo_open=True),
+        Var("rho", PARAMETER, "1", 0.5,
+            "sliding function exponent rho (19); finite-time convergence (20) needs 0 < rho < 1",
+            "derived: (20) is finite only for 0 < rho < 1 (docs/controllers.md); the paper prints 1 < rho < 2",
+            lo=0.0, hi=1.0, lo_open=True, hi_open=True),
+    )
+
+
+def adaptive_gain_parameters(unit: str, equation: str, gamma: float, K_s_max: tuple, K_s0: float) -> tuple:
+    """The parameters of the adaptive gain K_s^ (unit `unit`, adapted by `equation`, e.g. "(33)") inside
+    the projection (41): the gain gamma, the bounds K_s_min = 0 and K_s_max = (value, source), the start K_s0."""
+    return (
+        Var("gamma", PARAMETER, "N.kg/(m.s2)", gamma, f"adaptation gain gamma {equation}; 0 keeps K_s^ = K_s0",
+            DESIGN_ESTIMATE, lo=0.0),
+        Var("K_s_min", PARAMETER, unit, 0.0, "lower projection bound of K_s^ (41)", DESIGN_ESTIMATE, lo=0.0),
+        Var("K_s_max", PARAMETER, unit, K_s_max[0], "upper projection bound of K_s^ (41)", K_s_max[1], lo=0.0),
+        Var("K_s0", PARAMETER, unit, K_s0, f"initial value of the adaptive gain K_s^ {equation}", DESIGN_ESTIMATE,
+            lo=0.0),
+    )
+
+
 #: The tuned default gains of every law (one place: tuned.json beside this module, shipped in the FMUs).
 TUNED_FILE = Path(__file__).with_name("tuned.json")
 
@@ -394,16 +492,28 @@ def law_tables(name: str, parameters: tuple) -> tuple:
 def validator(parameters: tuple, *checks):
     """A law's validate(values) from its declaration: the table's ranges (check_values, defaults filled
     in), then each cross check in order; raises ParameterError. The C twin is <L>_check (the ranges are
-    the FMI layer's)."""
+    the FMI layer's), generated from `validate.checks` and each check's `c_twin`
+    (usmforce.tools.native_sources.law_check)."""
     def validate(values: dict) -> dict:
         """Full parameter dict (defaults filled in), range- and cross-checked; raises ParameterError."""
         p = check_values(parameters, values)
         for check in checks:
             check(p)
         return p
+    validate.checks = checks
     return validate
 
 
+def c_twin(function: str, *params: str):
+    """Names a cross check's C twin in controller_fmu/c/common.h: function(p->params..., msg, n), 0 if
+    admissible, else 1 and the same ParameterError text."""
+    def mark(check):
+        check.c_twin = (function, params)
+        return check
+    return mark
+
+
+@c_twin("usm_check_common", "c_i", "m_i")
 def check_common(p: dict) -> None:
     """Cross checks shared by all laws (single-parameter ranges are in the tables)."""
     # c_i > 0, m_i > 0 are table ranges; B_i = C_i > 0 then keeps the filter (42) stable.
@@ -411,6 +521,7 @@ def check_common(p: dict) -> None:
         raise ParameterError(f"c_i/m_i = {p['c_i'] / p['m_i']!r} must be positive (B_i = C_i, filter (42))")
 
 
+@c_twin("usm_check_adaptive_bounds", "K_s_min", "K_s_max", "K_s0")
 def check_adaptive_bounds(p: dict) -> None:
     """The projection bounds of the adaptive gain (41): K_s_min <= K_s0 <= K_s_max."""
     if p["K_s_min"] > p["K_s_max"]:

@@ -21,9 +21,9 @@ saturated and the error would drive it further (conditional anti-windup); it sta
 """
 from __future__ import annotations
 
-from ..runtime.interface import PARAMETER, Var, check_values
+from ..runtime.interface import PARAMETER, Var
 
-from .common import check_step, io_variables, saturate, tuned
+from .common import check_step, io_variables, saturate, tuned, validator
 
 NAME = "FPI"
 
@@ -50,9 +50,8 @@ VARIABLES = io_variables() + PARAMETERS
 TUNE_BOUNDS = (("K_P", 3.0, 3000.0, "log"), ("K_I", 400.0, 40000.0, "log"))  # K_P hi was 300: reached
 
 
-def validate(values: dict) -> dict:
-    """Full parameter dict (defaults + values), range-checked; add cross-parameter checks here."""
-    return check_values(PARAMETERS, values)
+# range-checked (no cross checks: they would follow, validator(PARAMETERS, check_a, ...), each naming its C twin)
+validate = validator(PARAMETERS)
 
 
 class FPI:

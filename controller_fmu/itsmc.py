@@ -41,61 +41,40 @@ from __future__ import annotations
 
 from ..runtime.interface import PARAMETER, Var
 
-from .common import (LawBase, check_adaptive_bounds, check_common, common_parameters, law_tables, project, sig,
-                     sign, validator)
+from .common import (SlidingLaw, adaptive_gain_parameters, check_adaptive_bounds, check_common,
+                     common_parameters, law_tables, sign, sliding_parameters, validator)
 
 NAME = "ITSMC"
 
-_EST = "estimate: pre-tuning design value (docs/controllers.md)"
-
 DESIGN_PARAMETERS, PARAMETERS, VARIABLES = law_tables(NAME, common_parameters(
     k_i=(0.0, "paper: k_i = 0 for ITSMC (Table II)"),
-) + (
-    Var("k_1", PARAMETER, "s", 0.01, "sliding function gain k_1 (19)", _EST, lo=0.0, lo_open=True),
-    Var("k_2", PARAMETER, "(m/s)^(1-rho)", 0.05, "sliding function gain k_2 (19)", _EST, lo=0.0, lo_open=True),
-    Var("rho", PARAMETER, "1", 0.5, "sliding function exponent rho (19); finite time needs 0 < rho < 1",
-        "derived: (20) is finite only for 0 < rho < 1 (docs/controllers.md)",
-        lo=0.0, hi=1.0, lo_open=True, hi_open=True),
+) + sliding_parameters() + (
     Var("Lambda", PARAMETER, "1/s", 0.0, "velocity gain Lambda of (46); 0 = exact reaching law of (19)",
         "estimate: not defined by the paper (docs/controllers.md)", lo=0.0),
-    Var("gamma", PARAMETER, "N.kg/(m.s2)", 100.0, "adaptation gain gamma (41); 0 keeps K_s^ = K_s0",
-        _EST, lo=0.0),
-    Var("K_s_min", PARAMETER, "N", 0.0, "lower projection bound of K_s^ (41)", _EST, lo=0.0),
-    Var("K_s_max", PARAMETER, "N", 0.3, "upper projection bound of K_s^ (41)",
-        "estimate: static friction 0.2 N + hysteresis 0.02 N + disturbance 0.01 N, with margin", lo=0.0),
-    Var("K_s0", PARAMETER, "N", 0.02, "initial value of K_s^ (41)", _EST, lo=0.0),
-))   # the design values; the tuned table (docs/tuning.md); with the inputs and output
+) + adaptive_gain_parameters("N", "(41)", gamma=100.0, K_s0=0.02, K_s_max=(
+    0.3, "estimate: static friction 0.2 N + hysteresis 0.02 N + disturbance 0.01 N, with margin")))
+# the design values; the tuned table (docs/tuning.md); with the inputs and output
 
 validate = validator(PARAMETERS, check_common, check_adaptive_bounds)
 
 
-class ITSMC(LawBase):
-    NAME = NAME
-    validate = staticmethod(validate)
+class ITSMC(SlidingLaw, name=NAME, validate=validate):
+    """ITSMC core; the sliding function (19) (z0, I_s) and K_s^ (41) adapted by |sigma|: SlidingLaw."""
 
-    def setup(self) -> None:
-        self.B_i = self.imp.B_i
+    ADAPTED_BY = "sigma"   # (41)
 
-    def reset_states(self) -> None:
-        self.z0 = 0.0
-        self.I_s = 0.0
-        self.K_s_hat = self.p["K_s0"]
+    def reset_signals(self) -> None:
         self.z = self.sigma = self.eps_bar = self.e_l = self.e_f = 0.0
 
     def control(self, h: float, x: float, v: float, f: float, f_ref: float):
         p = self.p
         imp = self.imp
-        k_1, k_2, rho = p["k_1"], p["k_2"], p["rho"]
+        k_1, k_2 = p["k_1"], p["k_2"]
         m_n, b = p["m_n"], p["b_n"]
 
         e_p, e_f, de_l = imp.errors(x, f, f_ref)               # (3), (42)
         e_l = imp.e_l
-        z = v + e_l                                             # (18)
-        if self._first:
-            self.z0 = z
-            self._first = False
-        sz = sig(z, rho)
-        sigma = k_1 * (z - self.z0) + self.I_s                  # (19)
+        z, sz, sigma = self.sliding(v, e_l)                     # (18), (19)
         s_sw = sign(sigma)
         u_rest = ((p["c_n"] * v + p["k_n"] * x + f) / b + m_n / b * (-p["Lambda"] * v - de_l)
                   - m_n / (b * k_1) * (z + k_2 * sz))            # (46) without the switching term
@@ -103,14 +82,9 @@ class ITSMC(LawBase):
 
         # sigma enters u only through -K_s^ sign(sigma)/b, so an increase of sigma pushes u down
         # (testing u itself would let sigma wind up while its sign is fixed)
-        I_s = self.I_s + h * (z + k_2 * sz)
+        update = self.sliding_update(h, z, sz)
         imp.advance(e_p, e_f, h)                                 # (42)
 
         self.z, self.sigma, self.e_l, self.e_f = z, sigma, e_l, e_f
         self.eps_bar = imp.eps_bar(e_p, v, self.diff.a_hat, e_f)  # (17)
-        return u_un, (("I_s", I_s, (-(I_s - self.I_s),)),)
-
-    def adapt(self, h: float) -> None:
-        p = self.p
-        self.K_s_hat = project(self.K_s_hat + h * p["gamma"] * p["k_1"] / p["m_n"] * abs(self.sigma),
-                               p["K_s_min"], p["K_s_max"])   # (41)
+        return u_un, (update,)

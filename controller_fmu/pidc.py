@@ -37,15 +37,11 @@ from __future__ import annotations
 
 from ..runtime.interface import PARAMETER, Var
 
-from .common import LawBase, check_common, common_parameters, law_tables, validator
+from .common import DESIGN_ESTIMATE as _EST, PAPER_K_I, LawBase, check_common, common_parameters, law_tables, validator
 
 NAME = "PIDC"
 
-_EST = "estimate: pre-tuning design value (docs/controllers.md)"
-
-DESIGN_PARAMETERS, PARAMETERS, VARIABLES = law_tables(NAME, common_parameters(
-    k_i=(3947.61, "paper: Table II, k_i = 3947.61 for PIDC and SMCC"),
-) + (
+DESIGN_PARAMETERS, PARAMETERS, VARIABLES = law_tables(NAME, common_parameters(k_i=PAPER_K_I) + (
     Var("K_P", PARAMETER, "V/m", 2.0e4, "proportional gain K_P (44)", _EST, lo=0.0),
     Var("K_I", PARAMETER, "V/(m.s)", 2.0e5, "integral gain K_I (44)", _EST, lo=0.0),
     Var("K_D", PARAMETER, "V.s/m", 150.0, "derivative gain K_D (44) (printed K_p)",
@@ -55,10 +51,7 @@ DESIGN_PARAMETERS, PARAMETERS, VARIABLES = law_tables(NAME, common_parameters(
 validate = validator(PARAMETERS, check_common)
 
 
-class PIDC(LawBase):
-    NAME = NAME
-    validate = staticmethod(validate)
-
+class PIDC(LawBase, name=NAME, validate=validate):
     def reset_states(self) -> None:
         self.x_r = self.v_r = self.I_e = 0.0
         self.e = self.e_f = 0.0

@@ -31,15 +31,12 @@ from __future__ import annotations
 
 from ..runtime.interface import PARAMETER, Var
 
-from .common import LawBase, check_common, common_parameters, first_order_step, law_tables, sign, validator
+from .common import (DESIGN_ESTIMATE as _EST, PAPER_K_I, LawBase, check_common, common_parameters, first_order_step,
+                     law_tables, sign, validator)
 
 NAME = "SMCC"
 
-_EST = "estimate: pre-tuning design value (docs/controllers.md)"
-
-DESIGN_PARAMETERS, PARAMETERS, VARIABLES = law_tables(NAME, common_parameters(
-    k_i=(3947.61, "paper: Table II, k_i = 3947.61 for PIDC and SMCC"),
-) + (
+DESIGN_PARAMETERS, PARAMETERS, VARIABLES = law_tables(NAME, common_parameters(k_i=PAPER_K_I) + (
     Var("k_s", PARAMETER, "N.s/m", 5.0, "linear sliding gain k_s (45); sigma decays at k_s/m_n", _EST, lo=0.0),
     Var("d", PARAMETER, "N", 0.02, "switching gain d (45)", _EST, lo=0.0),
     Var("alpha", PARAMETER, "1/s", 10.0, "pole alpha of the impedance filter xi (45); k_v = c_i/m_i - alpha",
@@ -49,10 +46,7 @@ DESIGN_PARAMETERS, PARAMETERS, VARIABLES = law_tables(NAME, common_parameters(
 validate = validator(PARAMETERS, check_common)
 
 
-class SMCC(LawBase):
-    NAME = NAME
-    validate = staticmethod(validate)
-
+class SMCC(LawBase, name=NAME, validate=validate):
     def setup(self) -> None:
         self.k_p = self.imp.K_i                     # derived, see module docstring
         self.k_v = self.imp.C_i - self.p["alpha"]

@@ -36,18 +36,10 @@
 #include <math.h>
 #include <string.h>
 
-int BCITSMC_check(const BCITSMC_Params *p, char *msg, size_t n)
-{
-    if (usm_check_common(p->c_i, p->m_i, msg, n)) return 1;
-    return usm_check_adaptive_bounds(p->K_s_min, p->K_s_max, p->K_s0, msg, n);
-}
-
 void BCITSMC_init(BCITSMC_State *s, const BCITSMC_Params *p)
 {
-    memset(s, 0, sizeof *s);   /* padding too: two saved states of equal runs are equal bytes */
-    usm_base_init(&s->base, p->x_d, p->m_i, p->c_i, p->k_i, p->k_f, p->omega_d);
-    s->z0 = 0.0;
-    s->I_s = 0.0;
+    USM_LAW_INIT(s, p);
+    usm_sliding_reset(&s->sl);
     s->chi_1 = 0.0;
     s->J = 0.0;
     s->X_2 = 0.0;
@@ -66,20 +58,14 @@ static int control(void *law, const void *params, double h, double x, double v, 
     usm_Impedance *imp = &s->base.imp;
     const double a = s->base.diff.a_hat;
     double e_p, e_f, de_l, e_l, z, sz, sigma_1, sigma_2, phi, eps, chi_2, u_ff, g;
-    double I_s, chi_1, J, X_2, I_K;
+    double chi_1, J, X_2, I_K;
     const double k_1 = p->k_1, k_2 = p->k_2, rho = p->rho;
     const double xi_1 = p->xi_1, xi_2 = p->xi_2, lambda_1 = p->lambda_1, lambda_2 = p->lambda_2;
     const double m_n = p->m_n, b = p->b_n;
 
     usm_imp_errors(imp, x, f, f_ref, &e_p, &e_f, &de_l);        /* (3), (42) */
     e_l = imp->e_l;
-    z = v + e_l;                                                /* (18) */
-    if (s->base.first) {
-        s->z0 = z;
-        s->base.first = 0;
-    }
-    sz = usm_sig(z, rho);
-    sigma_1 = k_1 * (z - s->z0) + s->I_s;                       /* (19) */
+    sigma_1 = usm_sliding(&s->sl, &s->base, v, e_l, k_1, rho, &z, &sz);   /* (18), (19) */
     sigma_2 = k_1 * (a + de_l) + z + k_2 * sz;                  /* (21), (22) */
     phi = -xi_1 * sigma_1 - lambda_1 * s->chi_1;                /* (26) */
     eps = sigma_2 - phi;                                        /* (27) */
@@ -92,12 +78,11 @@ static int control(void *law, const void *params, double h, double x, double v, 
 
     /* tentative integrator updates over [t_k, t_k + h); du/d(state) < 0 for every one, so an
      * update's effect on u has the sign of -(new - old) */
-    I_s = s->I_s + h * (z + k_2 * sz);
+    up[0] = usm_sliding_update(&s->sl, h, z, k_2, sz);          /* (19) */
     chi_1 = s->chi_1 + h * sigma_1;
     J = s->J + h * (xi_1 * sigma_1 + lambda_1 * s->chi_1);
     X_2 = s->X_2 + h * chi_2;
     I_K = s->I_K + h * s->K_s_hat * usm_sign(eps);
-    up[0] = (usm_Update){&s->I_s, I_s, {-(I_s - s->I_s), 0.0}, 1};
     up[1] = (usm_Update){&s->chi_1, chi_1, {-(chi_1 - s->chi_1), 0.0}, 1};
     up[2] = (usm_Update){&s->J, J, {-(J - s->J), 0.0}, 1};
     up[3] = (usm_Update){&s->X_2, X_2, {-(X_2 - s->X_2), 0.0}, 1};
@@ -117,25 +102,6 @@ static int control(void *law, const void *params, double h, double x, double v, 
     return USM_OK;
 }
 
-static void adapt(void *law, const void *params, double h)
-{
-    BCITSMC_State *s = law;
-    const BCITSMC_Params *p = params;
-    s->K_s_hat = usm_project(s->K_s_hat + h * p->gamma * p->k_1 / p->m_n * fabs(s->eps),
-                             p->K_s_min, p->K_s_max);          /* (33), (41) */
-}
+USM_ADAPTIVE_GAIN(BCITSMC, eps)   /* adapt: K_s^' = Proj(gamma k_1/m_n |eps|) (33), (41); check_gain */
 
-int BCITSMC_step(BCITSMC_State *s, const BCITSMC_Params *p, double h, double x, double f, double f_ref,
-                 double *u)
-{
-    return usm_law_step(&s->base, s, p, control, adapt, p->u_max, h, x, f, f_ref, u);
-}
-
-/* ---- a state from an FMU state ------------------------------------------------------------- */
-int BCITSMC_check_state(const BCITSMC_State *s, const BCITSMC_Params *p, char *msg, size_t n)
-{
-    BCITSMC_State fresh;
-    BCITSMC_init(&fresh, p);
-    if (usm_base_check_state(&s->base, &fresh.base, msg, n)) return 1;
-    return usm_check_adaptive_gain(s->K_s_hat, p->K_s_min, p->K_s_max, msg, n);
-}
+USM_LAW_DEFINE(BCITSMC, control, adapt, check_gain)   /* BCITSMC_step, BCITSMC_check_state (common.h) */

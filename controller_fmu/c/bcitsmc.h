@@ -14,8 +14,7 @@
 
 typedef struct {
     usm_Base base;
-    double z0;        /* z(0), subtracted in (19) */
-    double I_s;       /* int (z + k_2 sig(z)^rho) dt, part of (19) */
+    usm_Sliding sl;   /* z(0) and int (z + k_2 sig(z)^rho) dt of (19) */
     double chi_1;     /* (23) */
     double J;         /* int (xi_1 sigma_1 + lambda_1 chi_1) dt, gives chi_2 */
     double X_2;       /* int chi_2 dt */

@@ -181,6 +181,35 @@ int usm_law_step(usm_Base *base, void *law, const void *params, usm_Control cont
     return USM_OK;
 }
 
+/* ---- the integral terminal sliding function (19) (common.SlidingLaw) ------------------------ */
+void usm_sliding_reset(usm_Sliding *sl)
+{
+    sl->z0 = 0.0;
+    sl->I_s = 0.0;
+}
+
+double usm_sliding(usm_Sliding *sl, usm_Base *b, double v, double e_l, double k_1, double rho, double *z,
+                   double *sz)
+{
+    *z = v + e_l;                                                   /* (18) */
+    if (b->first) {
+        sl->z0 = *z;
+        b->first = 0;
+    }
+    *sz = usm_sig(*z, rho);
+    return k_1 * (*z - sl->z0) + sl->I_s;                           /* (19) */
+}
+
+usm_Update usm_sliding_update(usm_Sliding *sl, double h, double z, double k_2, double sz)
+{
+    const double I_s = sl->I_s + h * (z + k_2 * sz);                /* (19) */
+    usm_Update up = {NULL, 0.0, {0.0, 0.0}, 1};
+    up.state = &sl->I_s;
+    up.value = I_s;
+    up.du[0] = -(I_s - sl->I_s);
+    return up;
+}
+
 /* ---- cross checks ---------------------------------------------------------------------------- */
 int usm_check_common(double c_i, double m_i, char *msg, size_t n)
 {

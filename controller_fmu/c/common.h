@@ -13,8 +13,13 @@
  * - usm_Base: what LawBase sets up for every impedance law (impedance pieces, differentiator, the
  *   first-sample start); usm_law_step: LawBase.step, the step every impedance law shares (check_step,
  *   the sample, the law's own equations, saturation, conditional integration usm_may_integrate).
+ * - usm_Sliding: the integral terminal sliding function (19) of BCITSMC and ITSMC (common.SlidingLaw),
+ *   USM_ADAPTIVE_GAIN: their adaptive gain K_s^ (33)/(41), its update and its state check.
  * - Parameter messages: check_common, check_adaptive_bounds (the single-parameter ranges are the
- *   FMI layer's table checks, usmf_check_var; repr of a float is usmf_repr of fmu_runtime/c).
+ *   FMI layer's table checks, usmf_check_var; repr of a float is usmf_repr of fmu_runtime/c); each
+ *   law's <L>_check calling them is generated from its Python validator (usmforce.tools.native_sources).
+ * - USM_LAW_API, USM_LAW_DEFINE: the API of every law, declared once and (<L>_step, <L>_check_state)
+ *   defined once.
  *
  * Notation (docs/controllers.md)
  * | symbol            | code           | unit        | meaning                                      |
@@ -36,6 +41,7 @@
 #define USMFORCE_LAWS_COMMON_H
 
 #include <stddef.h>
+#include <string.h>   /* memset of USM_LAW_INIT */
 
 #include "usmf_ns.h"   /* the external names are the model's: <LAW>_usm_sig (fmu_runtime/c) */
 #define usm_sig USMF_NS(usm_sig)
@@ -54,6 +60,9 @@
 #define usm_check_adaptive_bounds USMF_NS(usm_check_adaptive_bounds)
 #define usm_base_check_state USMF_NS(usm_base_check_state)
 #define usm_check_adaptive_gain USMF_NS(usm_check_adaptive_gain)
+#define usm_sliding USMF_NS(usm_sliding)
+#define usm_sliding_reset USMF_NS(usm_sliding_reset)
+#define usm_sliding_update USMF_NS(usm_sliding_update)
 
 /* No fused multiply-add: every product is rounded as in Python. GCC ignores the C99 pragma and
  * needs -ffp-contract=off (the build passes it); clang honours the pragma (and fuses otherwise). */
@@ -135,6 +144,14 @@ typedef struct {
 /* LawBase.__init__ after validation: impedance pieces, differentiator, reset() with v0 = 0. */
 void usm_base_init(usm_Base *b, double x_d, double m_i, double c_i, double k_i, double k_f,
                    double omega_d);
+/* The start of every impedance law's <L>_init: the state s (whose first member is its usm_Base `base`)
+ * zeroed, padding too (two saved states of equal runs are equal bytes), then usm_base_init from the
+ * parameters p. */
+#define USM_LAW_INIT(s, p) \
+    do { \
+        memset((s), 0, sizeof *(s)); \
+        usm_base_init(&(s)->base, (p)->x_d, (p)->m_i, (p)->c_i, (p)->k_i, (p)->k_f, (p)->omega_d); \
+    } while (0)
 /* LawBase.sample: feed x(t_k) to the differentiator; returns the velocity estimate. */
 double usm_base_sample(usm_Base *b, double x);
 
@@ -193,9 +210,50 @@ int usm_base_check_state(const usm_Base *b, const usm_Base *fresh, char *msg, si
 /* An adaptive gain K_s_hat of a state inside its projection bounds [K_s_min, K_s_max] (41). */
 int usm_check_adaptive_gain(double K_s_hat, double K_s_min, double K_s_max, char *msg, size_t n);
 
+/* A law's own part of a state check (what <L>_init derives from p beyond the usm_Base, its bounded
+ * estimates): `law` the state, `fresh` <L>_init's state of the same checked parameters `params`;
+ * 0 if valid, else 1 and the reason (NULL: nothing of its own). */
+typedef int (*usm_StateCheck)(const void *law, const void *fresh, const void *params, char *msg, size_t n);
+
+/* ---- the integral terminal sliding function (19) of BCITSMC and ITSMC (common.SlidingLaw) ---- */
+typedef struct {
+    double z0;        /* z(0), subtracted in (19) */
+    double I_s;       /* int (z + k_2 sig(z)^rho) dt, part of (19) */
+} usm_Sliding;
+
+/* SlidingLaw.reset_states: z(0) = 0, I_s = 0. */
+void usm_sliding_reset(usm_Sliding *sl);
+/* SlidingLaw.sliding: z = v + e_l (18), z(0) at the first step (it clears b->first), *sz = sig(z)^rho;
+ * returns sigma = k_1 (z - z(0)) + I_s (19). */
+double usm_sliding(usm_Sliding *sl, usm_Base *b, double v, double e_l, double k_1, double rho, double *z,
+                   double *sz);
+/* SlidingLaw.sliding_update: the tentative update of I_s over [t_k, t_k + h); du/dI_s < 0 in both laws,
+ * so its effect on u has the sign of -(new - old). */
+usm_Update usm_sliding_update(usm_Sliding *sl, double h, double z, double k_2, double sz);
+
+/* The adaptive gain K_s_hat of a sliding law L (state and parameters K_s_hat, gamma, k_1, m_n, K_s_min,
+ * K_s_max), adapted by |s->SIGNAL| (SlidingLaw.ADAPTED_BY): the static `adapt` (33)/(41) and
+ * `check_gain` (its state check) of the law's file. */
+#define USM_ADAPTIVE_GAIN(L, SIGNAL) \
+    static void adapt(void *law, const void *params, double h) \
+    { \
+        L##_State *s = law; \
+        const L##_Params *p = params; \
+        s->K_s_hat = usm_project(s->K_s_hat + h * p->gamma * p->k_1 / p->m_n * fabs(s->SIGNAL), \
+                                 p->K_s_min, p->K_s_max);                 /* (33), (41) */ \
+    } \
+    static int check_gain(const void *law, const void *fresh, const void *params, char *msg, size_t n) \
+    { \
+        const L##_State *s = law; \
+        const L##_Params *p = params; \
+        (void)fresh; \
+        return usm_check_adaptive_gain(s->K_s_hat, p->K_s_min, p->K_s_max, msg, n); \
+    }
+
 /* ---- the API of every law, declared once -------------------------------------------------- */
 /* <L>_check: validate()'s cross checks (the single-parameter ranges are the FMI layer's table
- *   checks); 0 if admissible, else 1 and the ParameterError text.
+ *   checks); 0 if admissible, else 1 and the ParameterError text. Generated from the law's Python
+ *   validator (usmforce.tools.native_sources.law_check: each cross check names its C twin above).
  * <L>_init: the state of the parameters p (checked), as the Python law's constructor.
  * <L>_step: u(t_k) into *u; USM_OK, or the Python exception of the step (above).
  * <L>_check_state: a state from an FMU state (p: its checked parameters), before it is used: what
@@ -205,5 +263,23 @@ int usm_check_adaptive_gain(double K_s_hat, double K_s_min, double K_s_max, char
     void L##_init(L##_State *s, const L##_Params *p); \
     int L##_step(L##_State *s, const L##_Params *p, double h, double x, double f, double f_ref, double *u); \
     int L##_check_state(const L##_State *s, const L##_Params *p, char *msg, size_t n);
+
+/* <L>_step and <L>_check_state of an impedance law L (its state starts with the usm_Base `base`) from
+ * its own pieces: `control` (usm_Control), `adapt` (usm_Adapt or NULL) and `check_own` (usm_StateCheck
+ * or NULL). <L>_step is usm_law_step; <L>_check_state checks the usm_Base against a fresh <L>_init of
+ * the same parameters (usm_base_check_state), then the law's own part. */
+#define USM_LAW_DEFINE(L, control, adapt, check_own) \
+    int L##_step(L##_State *s, const L##_Params *p, double h, double x, double f, double f_ref, double *u) \
+    { \
+        return usm_law_step(&s->base, s, p, control, adapt, p->u_max, h, x, f, f_ref, u); \
+    } \
+    int L##_check_state(const L##_State *s, const L##_Params *p, char *msg, size_t n) \
+    { \
+        const usm_StateCheck own = check_own; \
+        L##_State fresh; \
+        L##_init(&fresh, p); \
+        if (usm_base_check_state(&s->base, &fresh.base, msg, n)) return 1; \
+        return own ? own(s, &fresh, p, msg, n) : 0; \
+    }
 
 #endif

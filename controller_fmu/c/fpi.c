@@ -18,12 +18,7 @@
 #include <math.h>
 #include <string.h>
 
-/* No cross checks: the single-parameter ranges are the FMI layer's table checks. */
-int FPI_check(const FPI_Params *p, char *msg, size_t n)
-{
-    (void)p; (void)msg; (void)n;
-    return 0;
-}
+/* FPI_check (no cross checks) is generated from the Python validator: usmforce.tools.native_sources.law_check */
 
 void FPI_init(FPI_State *s, const FPI_Params *p)
 {

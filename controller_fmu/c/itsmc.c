@@ -27,18 +27,10 @@
 #include <math.h>
 #include <string.h>
 
-int ITSMC_check(const ITSMC_Params *p, char *msg, size_t n)
-{
-    if (usm_check_common(p->c_i, p->m_i, msg, n)) return 1;
-    return usm_check_adaptive_bounds(p->K_s_min, p->K_s_max, p->K_s0, msg, n);
-}
-
 void ITSMC_init(ITSMC_State *s, const ITSMC_Params *p)
 {
-    memset(s, 0, sizeof *s);   /* padding too: two saved states of equal runs are equal bytes */
-    usm_base_init(&s->base, p->x_d, p->m_i, p->c_i, p->k_i, p->k_f, p->omega_d);
-    s->z0 = 0.0;
-    s->I_s = 0.0;
+    USM_LAW_INIT(s, p);
+    usm_sliding_reset(&s->sl);
     s->K_s_hat = p->K_s0;
     s->z = s->sigma = s->eps_bar = s->e_l = s->e_f = 0.0;
 }
@@ -49,19 +41,13 @@ static int control(void *law, const void *params, double h, double x, double v, 
     ITSMC_State *s = law;
     const ITSMC_Params *p = params;
     usm_Impedance *imp = &s->base.imp;
-    double e_p, e_f, de_l, e_l, z, sz, sigma, s_sw, u_rest, I_s;
+    double e_p, e_f, de_l, e_l, z, sz, sigma, s_sw, u_rest;
     const double k_1 = p->k_1, k_2 = p->k_2, rho = p->rho;
     const double m_n = p->m_n, b = p->b_n;
 
     usm_imp_errors(imp, x, f, f_ref, &e_p, &e_f, &de_l);        /* (3), (42) */
     e_l = imp->e_l;
-    z = v + e_l;                                                /* (18) */
-    if (s->base.first) {
-        s->z0 = z;
-        s->base.first = 0;
-    }
-    sz = usm_sig(z, rho);
-    sigma = k_1 * (z - s->z0) + s->I_s;                         /* (19) */
+    sigma = usm_sliding(&s->sl, &s->base, v, e_l, k_1, rho, &z, &sz);     /* (18), (19) */
     s_sw = usm_sign(sigma);
     if (b * k_1 == 0.0) return USM_ZERO_DIVISION;               /* b_n k_1 underflows to 0 */
     u_rest = ((p->c_n * v + p->k_n * x + f) / b + m_n / b * (-p->Lambda * v - de_l)
@@ -69,8 +55,7 @@ static int control(void *law, const void *params, double h, double x, double v, 
     *u_un = u_rest - s->K_s_hat * s_sw / b;                     /* (46) */
 
     /* an increase of sigma pushes u down through -K_s^ sign(sigma)/b */
-    I_s = s->I_s + h * (z + k_2 * sz);
-    up[0] = (usm_Update){&s->I_s, I_s, {-(I_s - s->I_s), 0.0}, 1};
+    up[0] = usm_sliding_update(&s->sl, h, z, k_2, sz);          /* (19) */
     *n_up = 1;
     usm_imp_advance(imp, e_p, e_f, h);                          /* (42) */
 
@@ -82,24 +67,6 @@ static int control(void *law, const void *params, double h, double x, double v, 
     return USM_OK;
 }
 
-static void adapt(void *law, const void *params, double h)
-{
-    ITSMC_State *s = law;
-    const ITSMC_Params *p = params;
-    s->K_s_hat = usm_project(s->K_s_hat + h * p->gamma * p->k_1 / p->m_n * fabs(s->sigma),
-                             p->K_s_min, p->K_s_max);          /* (41) */
-}
+USM_ADAPTIVE_GAIN(ITSMC, sigma)   /* adapt: K_s^' = Proj(gamma k_1/m_n |sigma|) (41); check_gain */
 
-int ITSMC_step(ITSMC_State *s, const ITSMC_Params *p, double h, double x, double f, double f_ref, double *u)
-{
-    return usm_law_step(&s->base, s, p, control, adapt, p->u_max, h, x, f, f_ref, u);
-}
-
-/* ---- a state from an FMU state ------------------------------------------------------------- */
-int ITSMC_check_state(const ITSMC_State *s, const ITSMC_Params *p, char *msg, size_t n)
-{
-    ITSMC_State fresh;
-    ITSMC_init(&fresh, p);
-    if (usm_base_check_state(&s->base, &fresh.base, msg, n)) return 1;
-    return usm_check_adaptive_gain(s->K_s_hat, p->K_s_min, p->K_s_max, msg, n);
-}
+USM_LAW_DEFINE(ITSMC, control, adapt, check_gain)   /* ITSMC_step, ITSMC_check_state (common.h) */

@@ -13,8 +13,7 @@
 
 typedef struct {
     usm_Base base;
-    double z0;        /* z(0), subtracted in (19) */
-    double I_s;       /* int (z + k_2 sig(z)^rho) dt, part of (19) */
+    usm_Sliding sl;   /* z(0) and int (z + k_2 sig(z)^rho) dt of (19) */
     double K_s_hat;   /* adaptive switching gain (41) */
     /* the internal signals of the last step */
     double z, sigma, eps_bar, e_l, e_f;

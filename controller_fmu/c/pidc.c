@@ -23,15 +23,9 @@
 #include <math.h>
 #include <string.h>
 
-int PIDC_check(const PIDC_Params *p, char *msg, size_t n)
-{
-    return usm_check_common(p->c_i, p->m_i, msg, n);
-}
-
 void PIDC_init(PIDC_State *s, const PIDC_Params *p)
 {
-    memset(s, 0, sizeof *s);   /* padding too: two saved states of equal runs are equal bytes */
-    usm_base_init(&s->base, p->x_d, p->m_i, p->c_i, p->k_i, p->k_f, p->omega_d);
+    USM_LAW_INIT(s, p);
     s->x_r = s->v_r = s->I_e = 0.0;
     s->e = s->e_f = 0.0;
 }
@@ -83,16 +77,4 @@ static int control(void *law, const void *params, double h, double x, double v, 
     return USM_OK;
 }
 
-int PIDC_step(PIDC_State *s, const PIDC_Params *p, double h, double x, double f, double f_ref, double *u)
-{
-    return usm_law_step(&s->base, s, p, control, NULL, p->u_max, h, x, f, f_ref, u);
-}
-
-/* ---- a state from an FMU state ------------------------------------------------------------- */
-int PIDC_check_state(const PIDC_State *s, const PIDC_Params *p, char *msg, size_t n)
-{
-    PIDC_State fresh;
-    PIDC_init(&fresh, p);
-    if (usm_base_check_state(&s->base, &fresh.base, msg, n)) return 1;
-    return 0;
-}
+USM_LAW_DEFINE(PIDC, control, NULL, NULL)   /* PIDC_step, PIDC_check_state (common.h) */

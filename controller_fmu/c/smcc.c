@@ -24,15 +24,9 @@
 #include <stdio.h>
 #include <string.h>
 
-int SMCC_check(const SMCC_Params *p, char *msg, size_t n)
-{
-    return usm_check_common(p->c_i, p->m_i, msg, n);
-}
-
 void SMCC_init(SMCC_State *s, const SMCC_Params *p)
 {
-    memset(s, 0, sizeof *s);   /* padding too: two saved states of equal runs are equal bytes */
-    usm_base_init(&s->base, p->x_d, p->m_i, p->c_i, p->k_i, p->k_f, p->omega_d);
+    USM_LAW_INIT(s, p);
     s->k_p = s->base.imp.K_i;                                   /* derived */
     s->k_v = s->base.imp.C_i - p->alpha;                        /* derived */
     s->xi = 0.0;
@@ -66,20 +60,16 @@ static int control(void *law, const void *params, double h, double x, double v, 
     return USM_OK;
 }
 
-int SMCC_step(SMCC_State *s, const SMCC_Params *p, double h, double x, double f, double f_ref, double *u)
+/* ---- a state from an FMU state: the derived k_p, k_v (the usm_Base part: USM_LAW_DEFINE) ---- */
+static int check_derived(const void *law, const void *fresh_law, const void *params, char *msg, size_t n)
 {
-    return usm_law_step(&s->base, s, p, control, NULL, p->u_max, h, x, f, f_ref, u);
-}
-
-/* ---- a state from an FMU state ------------------------------------------------------------- */
-int SMCC_check_state(const SMCC_State *s, const SMCC_Params *p, char *msg, size_t n)
-{
-    SMCC_State fresh;
-    SMCC_init(&fresh, p);
-    if (usm_base_check_state(&s->base, &fresh.base, msg, n)) return 1;
-    if (memcmp(&s->k_p, &fresh.k_p, sizeof s->k_p) || memcmp(&s->k_v, &fresh.k_v, sizeof s->k_v)) {
+    const SMCC_State *s = law, *fresh = fresh_law;
+    (void)params;
+    if (memcmp(&s->k_p, &fresh->k_p, sizeof s->k_p) || memcmp(&s->k_v, &fresh->k_v, sizeof s->k_v)) {
         snprintf(msg, n, "k_p and k_v are not those of its parameters");
         return 1;
     }
     return 0;
 }
+
+USM_LAW_DEFINE(SMCC, control, NULL, check_derived)   /* SMCC_step, SMCC_check_state (common.h) */

@@ -32,9 +32,9 @@ SIZES(FPI)
         return sizeof v / sizeof v[0]; \
     }
 
-SIGNALS(BCITSMC, BASE(s), s->z0, s->I_s, s->chi_1, s->J, s->X_2, s->I_K, s->K_s_hat, s->z, s->sigma_1,
+SIGNALS(BCITSMC, BASE(s), s->sl.z0, s->sl.I_s, s->chi_1, s->J, s->X_2, s->I_K, s->K_s_hat, s->z, s->sigma_1,
         s->sigma_2, s->phi, s->eps, s->chi_2, s->eps_bar, s->e_l, s->e_f)
-SIGNALS(ITSMC, BASE(s), s->z0, s->I_s, s->K_s_hat, s->z, s->sigma, s->eps_bar, s->e_l, s->e_f)
+SIGNALS(ITSMC, BASE(s), s->sl.z0, s->sl.I_s, s->K_s_hat, s->z, s->sigma, s->eps_bar, s->e_l, s->e_f)
 SIGNALS(SMCC, BASE(s), s->k_p, s->k_v, s->xi, s->sigma, s->e_f)
 SIGNALS(PIDC, BASE(s), s->x_r, s->v_r, s->I_e, s->e, s->e_f)
 SIGNALS(FPI, s->I, s->u)

@@ -2,7 +2,8 @@
 
 The five laws and the shared parts are compiled into one shared library (one gcc call per file,
 -std=c99 -O2 -fPIC -ffp-contract=off -Wall -Wextra -Werror -pedantic, the <L>_params.h headers
-generated from the Python variable tables by usmforce.tools.native_sources.params_header, the probe
+generated from the Python variable tables by usmforce.tools.native_sources.params_header, the <L>_check
+functions from the Python validators by native_sources.law_check, as the FMUs' <L>_model.c, the probe
 tests/native/laws_probe.c for the struct sizes and the internal signals) and called through ctypes:
 (a) random excitation: every u and every internal signal (the Python law's attributes) compared
     bit for bit at every step, for the defaults, the design values, a changed set, all zero-able
@@ -83,6 +84,12 @@ def bits(u: float) -> bytes:
     return struct.pack("<d", u)
 
 
+def check_source(name: str) -> str:
+    """<name>_check, generated from the law's Python validator as in the FMU's <name>_model.c."""
+    from usmforce.tools.native_sources import law_check
+    return f'#include "{name.lower()}.h"\n\n' + law_check(name, module(name).validate) + "\n"
+
+
 @pytest.fixture(scope="module")
 def lib(tmp_path_factory):
     gcc = shutil.which("gcc")
@@ -91,7 +98,9 @@ def lib(tmp_path_factory):
     d = tmp_path_factory.mktemp("native_laws")
     for name in NAMES:
         (d / f"{name}_params.h").write_text(params_header(name))
+        (d / f"{name}_check.c").write_text(check_source(name))
     sources = [C_DIR / f for f in ("common.c", "bcitsmc.c", "itsmc.c", "smcc.c", "pidc.c", "fpi.c")]
+    sources += [d / f"{name}_check.c" for name in NAMES]
     sources += [RUNTIME_DIR / "usmf_pyfmt.c", HERE / "laws_probe.c"]
     objects = []
     for src in sources:  # one compile job at a time

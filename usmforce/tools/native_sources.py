@@ -170,6 +170,28 @@ def model_source(spec: NativeSpec, guid: str) -> str:
 
 
 
+def law_check(model: str, validate) -> str:
+    """The C `<model>_check` (USM_LAW_API of controller_fmu/c/common.h) from the law's Python declaration
+    `validate = validator(PARAMETERS, check_a, ...)` (controller_fmu.common): each cross check in order,
+    by the C twin it names (`c_twin`: the function of common.h and the parameters it takes), with the
+    same ParameterError text; the single-parameter ranges are the FMI layer's table checks."""
+    checks = getattr(validate, "checks", None)
+    if checks is None:
+        raise ValueError(f"{model}: validate is not declared by controller_fmu.common.validator(PARAMETERS, ...), "
+                         "so its C check cannot be generated")
+    lines = [f"int {model}_check(const {model}_Params *p, char *msg, size_t n)", "{"]
+    for check in checks:
+        twin = getattr(check, "c_twin", None)
+        if twin is None:
+            raise ValueError(f"{model}: the cross check {check.__name__} names no C twin (controller_fmu.common.c_twin)")
+        function, names = twin
+        lines.append(f"    if ({function}({''.join(f'p->{name}, ' for name in names)}msg, n)) return 1;")
+    if not checks:
+        lines.append("    (void)p; (void)msg; (void)n;   /* no cross checks */")
+    lines += ["    return 0;", "}"]
+    return "\n".join(lines)
+
+
 def controller_dir() -> Path:
     return _pkg_dir("usmforce.controllers") / "c"
 
@@ -201,7 +223,8 @@ def specs(include_missing: bool = False) -> list[NativeSpec]:
             continue
         module = importlib.import_module(law.__module__)
         out.append(NativeSpec(name, module.VARIABLES, _slave("usmforce.controllers.slaves", name), cdir, files,
-                              fill(template("binding_controller.c"), {"L": name}), (f"{low}.h",)))
+                              fill(template("binding_controller.c"), {"L": name, "CHECK": law_check(name, module.validate)}),
+                              (f"{low}.h",)))
     return out
 
 

@@ -1,3 +1,6 @@
+/* validate()'s cross checks, generated from the law's validator (native_sources.law_check) */
+@CHECK@
+
 typedef struct { @L@_Params p; @L@_State s; } Core;
 
 static int init(void *core, const double *v, double t0, char *msg, size_t n) {
