@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -120,23 +121,43 @@ def fmi_host_loop_args(dirs, instances=None, platform: str = "linux64", path=str
     return args
 
 
+WHOLE_SUITE = os.environ.get("USMF_WHOLE_SUITE") == "1"
+#: how many runs paper_suite_sample takes in both orders: 24, or with USMF_WHOLE_SUITE=1 the suite's 58
+PAPER_SAMPLE_RUNS = 58 if WHOLE_SUITE else 24
+
+
+def paper_suite_sample(mode: str | None = None) -> list:
+    """(part, run id, Scenario) of the paper suite's runs (native flavour, first noise seed) that the tests which
+    compare whole runs in another host take: in each part (Tables I-III, Fig. 7) the first run of each law in each
+    order (`mode`: one order only), 24 of the 58; every law in both orders in Table II and Fig. 7, the Table I and
+    III plants and overrides once. Those 24 are the distinct code paths of a host: the other runs differ from them
+    only in parameter values (frequency, k_i, layers). USMF_WHOLE_SUITE=1 takes all 58 (docs/native.md: what the
+    whole suite measured)."""
+    from usmforce.studies.suite import first_seed_runs, load_suite
+    out, seen = [], set()
+    for title, _, runs in load_suite("paper", flavour="native"):
+        for run_id, _, sc in first_seed_runs(runs):
+            key = (title, sc.variant, sc.mode)
+            if (mode is None or sc.mode == mode) and (WHOLE_SUITE or key not in seen):
+                seen.add(key)
+                out.append((title, run_id, sc))
+    return out
+
+
 def paper_suite_ssp_host_runs() -> list:
-    """(run id, scenario, arguments) of tests/native/ssp_host.c for every run of the paper suite
-    (Tables I-III, Fig. 7; both orders) on the native flavour, for its first noise seed: the
-    scenario's variant, order, stop time, step and parameter values (its .ssv overlays and
+    """(run id, scenario, arguments) of tests/native/ssp_host.c for the runs of paper_suite_sample (Tables I-III,
+    Fig. 7; both orders): the scenario's variant, order, stop time, step and parameter values (its .ssv overlays and
     overrides as --set); the SSP folder (scenario.system) is the caller's to add. Scenarios are
     looked up from the current folder: run it in ROOT (its ./ssp/native is the checkout's build)."""
     from usmforce.experiments.run import parameter_overrides
     from usmforce.ssp.read import SspFolder
-    from usmforce.studies.suite import first_seed_runs, load_suite
     out = []
-    for _, _, runs in load_suite("paper", flavour="native"):
-        for run_id, _, sc in first_seed_runs(runs):
-            with SspFolder(sc.system) as folder:
-                sets = [arg for comp, values in parameter_overrides(sc, folder).items()
-                        for name, value in values.items() for arg in ("--set", f"{comp}.{name}={value!r}")]
-            out.append((run_id, sc, ["--variant", sc.variant, *(["--jacobi"] if sc.mode == "jacobi" else []),
-                                     "--stop", repr(sc.stop_time), "--step", repr(sc.step_size), *sets]))
+    for _, run_id, sc in paper_suite_sample():
+        with SspFolder(sc.system) as folder:
+            sets = [arg for comp, values in parameter_overrides(sc, folder).items()
+                    for name, value in values.items() for arg in ("--set", f"{comp}.{name}={value!r}")]
+        out.append((run_id, sc, ["--variant", sc.variant, *(["--jacobi"] if sc.mode == "jacobi" else []),
+                                 "--stop", repr(sc.stop_time), "--step", repr(sc.step_size), *sets]))
     return out
 
 

@@ -463,22 +463,33 @@ def test_aarch64_binaries_under_qemu_give_the_x86_64_rows(law, mode, hosts, tmp_
     assert rows["x86_64"][1:] == rows["fmi2"][1:], "the FMI 3.0 loop differs from the FMI 2.0 one"
 
 
+from test_win64 import wine_env  # noqa: E402,F401  (the fixture: Wine booted once, its server kept)
+
+
 # ---- x86_64-windows under Wine: the FMI 3.0 DLLs give the FMI 2.0 DLLs' rows -------------------------
-@pytest.mark.parametrize("law", laws())
-def test_x86_64_windows_dlls_under_wine_give_the_win64_fmi2_rows(law, tmp_path):
-    """fmi3_host.exe on the x86_64-windows DLLs and fmi_host.exe on the FMI 2.0 win64 DLLs, both under
-    Wine (mingw-w64's libm in both: bit equality holds; against linux64 it does not, docs/native.md),
-    the paper loop, Gauss-Seidel. Skips without mingw-w64 or Wine unless USMF_REQUIRE_WIN64=1."""
-    from test_win64 import need_win64, run_to_file, wine, winpath
+@pytest.fixture(scope="module")
+def windows_hosts(tmp_path_factory) -> dict:
+    """fmi3_host.exe and fmi_host.exe, built once by mingw-w64."""
+    from test_win64 import need_win64
     need_win64()
-    cmd, env = wine(), dict(os.environ, WINEDEBUG="-all")
-    exes = {}
+    where, exes = tmp_path_factory.mktemp("windows_hosts"), {}
     for src in ("fmi3_host", "fmi_host"):
-        exes[src] = tmp_path / f"{src}.exe"
+        exes[src] = where / f"{src}.exe"
         proc = subprocess.run([native_build.win64_compiler(), "-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Wextra",
                                "-Werror", "-I", str(HEADERS), "-I", str(HERE), "-o", str(exes[src]), str(HERE / f"{src}.c")],
                               capture_output=True, text=True)
         assert proc.returncode == 0, proc.stderr
+    return exes
+
+
+@pytest.mark.parametrize("law", laws())
+def test_x86_64_windows_dlls_under_wine_give_the_win64_fmi2_rows(law, windows_hosts, wine_env, tmp_path):
+    """fmi3_host.exe on the x86_64-windows DLLs and fmi_host.exe on the FMI 2.0 win64 DLLs, both under
+    Wine (mingw-w64's libm in both: bit equality holds; against linux64 it does not, docs/native.md),
+    the paper loop, Gauss-Seidel. Skips without mingw-w64 or Wine unless USMF_REQUIRE_WIN64=1."""
+    from test_win64 import run_to_file, winpath
+    cmd, env = wine_env
+    exes = windows_hosts
     loop = [law, "USMPlant", "ForceReference"]
     dirs3 = [_unzip(built("fmi3", m), tmp_path / "fmi3" / m) for m in loop]
     dirs2 = [_unzip(built("native", m), tmp_path / "fmi2" / m) for m in loop]

@@ -14,8 +14,8 @@ step as IEEE-754 bit patterns (no tolerance), and a mismatch names the variable 
   variables, units and structure; the shipped sources compile on their own into an equal binary;
 - (e) the native FMUs run in the C host tests/native/fmi_host.c with no Python in its process
   (no --libpython, an empty environment) and give the same rows.
-The native FMUs are built here (usmforce.tools.native_build) into a temporary folder; the pythonfmu
-FMUs are the built fmus/*.fmu (`usmforce build`).
+The FMUs of both flavours are the checkout's build (`usmforce build`, which `make test` runs first):
+fmus/native/*.fmu and fmus/*.fmu.
 
 Where this holds: bit-equality of the C and the Python code holds on one machine, where both call the same
 libm in processes on the same glibc code path (linux64 here; with FMA or without, not across the two, nor
@@ -26,7 +26,6 @@ from __future__ import annotations
 import ctypes
 import math
 import random
-import shutil
 import struct
 import subprocess
 import zipfile
@@ -40,7 +39,7 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
                        fmi2ValueReference)
 from fmpy.validation import validate_fmu
 
-from conftest import fmi_host_loop_args, fmu_path
+from conftest import fmi_host_loop_args, fmu_path, native_fmu_path
 
 HOST_SRC = Path(__file__).resolve().parent / "fmi_host.c"
 H = 1e-3
@@ -65,15 +64,9 @@ MODELS = ["USMPlant", "ForceReference"] + laws()
 
 # ---- fixtures ------------------------------------------------------------------------------------
 @pytest.fixture(scope="session")
-def native(tmp_path_factory) -> dict:
-    """Every native FMU, built into a temporary folder: model -> path."""
-    if shutil.which("gcc") is None:
-        pytest.skip("gcc not found: the native FMUs cannot be built")
-    from usmforce.tools.native_build import build_native
-    built = {p.stem: p for p in build_native(tmp_path_factory.mktemp("native_fmus"), stamp=STAMP)}
-    missing = [m for m in MODELS if m not in built]
-    assert not missing, f"native_build built no FMU for {missing} (C core missing in controller_fmu/c/?)"
-    return built
+def native() -> dict:
+    """Every native FMU of the checkout's build (fmus/native, `usmforce build`): model -> path."""
+    return {m: native_fmu_path(m) for m in MODELS}
 
 
 @pytest.fixture(scope="session")
@@ -652,10 +645,10 @@ def test_validates_and_has_the_pythonfmu_interface(model, native):
     assert sorted(listed) == shipped and f"{model}_model.c" in listed
 
 
-def test_build_is_reproducible(native, tmp_path):
+def test_build_is_reproducible(tmp_path):
     from usmforce.tools.native_build import build_native
-    again = build_native(tmp_path, only=["ForceReference"], stamp=STAMP)
-    assert again[0].read_bytes() == native["ForceReference"].read_bytes()
+    one, two = (build_native(tmp_path / d, only=["ForceReference"], stamp=STAMP)[0] for d in ("a", "b"))
+    assert one.read_bytes() == two.read_bytes()
 
 
 def test_shipped_sources_compile_into_an_equal_fmu(native, host, tmp_path):

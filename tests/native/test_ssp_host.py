@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import ROOT, SSP_DIR, paper_suite_ssp_host_runs
+from conftest import PAPER_SAMPLE_RUNS, ROOT, SSP_DIR, paper_suite_ssp_host_runs
 from usmforce.controllers import LAWS
 from usmforce.cosim.master import SimulationError, simulate
 from usmforce.cosim.system import component_specs
@@ -106,8 +106,9 @@ def test_the_default_experiment_is_the_ssds(host):
 
 
 def test_the_paper_suite_equals_the_master_bit_for_bit(host, monkeypatch):
-    """Every run of the paper suite (Tables I-III, Fig. 7; both orders) on the native flavour, at
-    full length, for its first noise seed (the other seeds differ only in the plant's seed value):
+    """The paper suite's sample (conftest.paper_suite_sample: every law in both orders, each part's plant and
+    overrides; USMF_WHOLE_SUITE=1: every run) on the native flavour, at full length, for its first noise seed
+    (the other seeds differ only in the plant's seed value):
     the host given the scenario's variant, order, stop time and parameter values (its .ssv overlays
     and overrides as --set) = usmforce.experiments.run.simulate_scenario."""
     monkeypatch.chdir(ROOT)            # the scenarios' ./ssp/native is the checkout's build
@@ -122,7 +123,7 @@ def test_the_paper_suite_equals_the_master_bit_for_bit(host, monkeypatch):
         bad = np.argwhere(data != ref.data)
         assert bad.size == 0, f"{run_id}: first difference row {bad[0][0]}, column {ref.names[bad[0][1]]}"
         n += 1
-    assert n == 58
+    assert n == PAPER_SAMPLE_RUNS
 
 
 @pytest.mark.parametrize("mode", sorted(MODES))

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import FMU_DIR, PAPER_LOOP_STEPS, ROOT, paper_loop_args, paper_suite_ssp_host_runs
+from conftest import FMU_DIR, PAPER_LOOP_STEPS, PAPER_SAMPLE_RUNS, ROOT, paper_loop_args, paper_suite_ssp_host_runs
 
 NATIVE_DIR = FMU_DIR / "native"
 FMI2_HEADER = ROOT / "fmu_runtime" / "c" / "fmi2" / "fmi2Functions.h"
@@ -163,13 +163,18 @@ def winpath(p: Path) -> str:
 
 @pytest.fixture(scope="session")
 def wine_env(tmp_path_factory):
-    """Wine started once (`wineboot --init`); output always to files: wine's services keep the
-    pipes of a process open for seconds after it ends."""
+    """Wine started once (`wineboot --init`), its server kept for a minute after its last program (by default it
+    ends 3 s after it, and each program then starts it again: 0.7-0.8 s of every run here, against 0.04 s);
+    output always to files: wine's services keep the pipes of a process open for seconds after it ends."""
     need_win64()
     cmd = wine()
     env = dict(os.environ, WINEDEBUG="-all")
     log = tmp_path_factory.mktemp("wine") / "wineboot.log"
+    server = shutil.which("wineserver") or str(Path(cmd[0]).with_name("wineserver"))
     with open(log, "w") as out:
+        # exit status 2: a server runs already (the other test worker's)
+        proc = subprocess.run([server, "-p60"], stdout=out, stderr=subprocess.STDOUT, env=env, timeout=60)
+        assert proc.returncode in (0, 2), log.read_text()
         proc = subprocess.run([*cmd, "wineboot", "--init"], stdout=out, stderr=subprocess.STDOUT, env=env, timeout=300)
     assert proc.returncode == 0, log.read_text()
     return cmd, env
@@ -320,10 +325,11 @@ def test_the_paper_loop_in_the_win64_fmi_host_equals_linux64_within_the_bound(la
 SSP_QUANTISED = {"time", "reference.f_ref", "plant.x", "plant.f"}   # ssp_host's names of QUANTISED
 
 
-@pytest.mark.system   # the slow tier: 58 runs of 10 s under Wine, about 55 s of CPU (docs/native.md)
+@pytest.mark.system   # the slow tier: 24 runs of 6-10 s under Wine, about 40 s (the whole suite's 58: 100-150 s)
 def test_the_paper_suite_in_the_win64_ssp_host_equals_linux64_within_the_bound(hosts, wine_env, tmp_path, monkeypatch):
-    """The whole paper suite (58 runs: every cell's first noise seed, both orders, as
-    tests/native/test_ssp_host.py runs it against the master) through ssp_host.exe under Wine, with
+    """The paper suite's sample (conftest.paper_suite_sample: every law in both orders, each part's plant and
+    overrides; USMF_WHOLE_SUITE=1: all 58 runs; as tests/native/test_ssp_host.py runs it against the master) through
+    ssp_host.exe under Wine, with
     the FMUs' win64 DLLs, against ssp_host with the linux64 .so files: per run the quantised outputs
     equal, the true variables within REL_BOUND of their peak, the metrics on the scenario's window
     close (assert_metrics_close); x87 at mingw's start-up precision (64 bits; the FMI host's test
@@ -354,5 +360,5 @@ def test_the_paper_suite_in_the_win64_ssp_host_equals_linux64_within_the_bound(h
               + ", ".join(f"{k} {r:.2g}" for k, r in report["rel"].items())
               + f"; e_rms f {metrics['f']['e_rms'] * 1e3:.4f} mN, f_true {metrics['f_true']['e_rms'] * 1e3:.4f} mN")
         n += 1
-    assert n == 58
+    assert n == PAPER_SAMPLE_RUNS
     print("largest relative difference over the suite: " + ", ".join(f"{k} {r:.2g}" for k, r in worst.items()))

@@ -3,20 +3,33 @@ FMUs, runs a paper scenario, a suite, a batch and check-controller, and writes n
 that folder (not into the installed package, not into this checkout).
 
 The venv gets the wheel and its dependencies only (no checkout on its path; the commands run
-with the empty folder as the current directory). Python's own byte-code caches (__pycache__)
-and matplotlib's font cache (MPLCONFIGDIR, pointed into the test's folder) are not the
-project's output and are left out of the comparison.
+with the empty folder as the current directory). The dependencies are not downloaded and unpacked
+again (430 MB, most of this test's time): the packages of the wheel's `Requires-Dist` and theirs,
+resolved with their extras and markers from this test's own environment, are linked into one folder
+that a .pth file of the venv names, and pip then installs the wheel with its requirements satisfied by
+them (`--no-index`: a requirement not met there fails the install; an import the wheel does not declare
+fails the commands, as the packages of the test extra are not in that folder). The commands see the host C compiler only
+(gcc, as, ld): the wheel's shipped sources build the linux64 and x86_64-linux binaries here; the cross
+builds (win64, aarch64) are tests/native's. Python's own byte-code caches (__pycache__) and
+matplotlib's font cache (MPLCONFIGDIR, pointed into the test's folder) are not the project's output and
+are left out of the comparison.
 """
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
 import venv
+import zipfile
+from importlib import metadata
 from pathlib import Path
 
 import pytest
+from packaging.requirements import Requirement
 
 from conftest import ROOT
+
+HOST_TOOLS = ("gcc", "cc", "as", "ld")   # what the native build calls on linux64
 
 
 def _tree(root: Path) -> dict:
@@ -27,6 +40,44 @@ def _tree(root: Path) -> dict:
         st = p.stat()
         out[str(p.relative_to(root))] = (st.st_size, st.st_mtime_ns)
     return out
+
+
+def _requires(wheel: Path) -> list[str]:
+    """The Requires-Dist lines of the wheel's METADATA."""
+    with zipfile.ZipFile(wheel) as zf:
+        name, = (n for n in zf.namelist() if n.endswith(".dist-info/METADATA"))
+        text = zf.read(name).decode()
+    return [line.split(":", 1)[1].strip() for line in text.splitlines() if line.startswith("Requires-Dist:")]
+
+
+def _closure(requirements: list[str]) -> list[metadata.Distribution]:
+    """The installed distributions of `requirements` and of theirs, with extras and environment markers."""
+    out, todo, seen = [], [(r, "") for r in requirements], set()
+    while todo:
+        text, extra = todo.pop()
+        req = Requirement(text)
+        if req.marker is not None and not req.marker.evaluate({"extra": extra}):
+            continue
+        dist = metadata.distribution(req.name)
+        key = (dist.metadata["Name"].lower(), tuple(sorted(req.extras)))
+        if key in seen:
+            continue
+        seen.add(key)
+        if all(d.metadata["Name"] != dist.metadata["Name"] for d in out):
+            out.append(dist)
+        for extra_name in ("", *sorted(req.extras)):
+            todo += [(r, extra_name) for r in dist.requires or []]
+    return out
+
+
+def _link_dependencies(wheel: Path, folder: Path) -> None:
+    """Link the top-level files and folders of the wheel's dependency closure (this environment's) into `folder`."""
+    folder.mkdir()
+    for dist in _closure(_requires(wheel)):
+        for top in {f.parts[0] for f in dist.files or [] if ".." not in f.parts}:
+            target = Path(dist.locate_file(top))
+            if target.exists() and not (folder / top).exists():
+                (folder / top).symlink_to(target)
 
 
 @pytest.fixture(scope="module")
@@ -40,15 +91,29 @@ def installed(tmp_path_factory):
     env_dir = tmp / "venv"
     venv.EnvBuilder(with_pip=True).create(env_dir)
     py = env_dir / "bin" / "python"
-    p = subprocess.run([str(py), "-m", "pip", "install", "-q", str(wheel)], capture_output=True, text=True, timeout=600)
+    _link_dependencies(wheel, tmp / "deps")
+    site = subprocess.run([str(py), "-c", "import sysconfig; print(sysconfig.get_path('purelib'))"],
+                          capture_output=True, text=True, check=True).stdout.strip()
+    (Path(site) / "usmforce_test_dependencies.pth").write_text(f"{tmp / 'deps'}\n")
+    p = subprocess.run([str(py), "-m", "pip", "install", "-q", "--no-index", str(wheel)],
+                       capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr
-    return env_dir
+    for extra in ("pytest", "pandas"):   # the test extra is not the wheel's: not importable there
+        assert subprocess.run([str(py), "-c", f"import {extra}"], capture_output=True).returncode != 0, extra
+    tools = tmp / "host_tools"     # the host compiler only: no cross compiler on the commands' PATH
+    tools.mkdir()
+    for tool in HOST_TOOLS:
+        found = shutil.which(tool)
+        assert found, f"{tool} not found: the wheel's native build needs it"
+        (tools / tool).symlink_to(Path(found).resolve())
+    return env_dir, tools
 
 
 def test_wheel_alone_runs_everything_from_an_empty_folder(installed, tmp_path):
+    installed, tools = installed
     work = tmp_path / "work"
     work.mkdir()
-    env = {"PATH": f"{installed / 'bin'}:/usr/bin:/bin", "HOME": str(tmp_path / "home"),
+    env = {"PATH": f"{installed / 'bin'}:{tools}", "HOME": str(tmp_path / "home"),
            "MPLCONFIGDIR": str(tmp_path / "mpl"), "TMPDIR": str(tmp_path / "tmp")}
     (tmp_path / "tmp").mkdir()
     exe = str(installed / "bin" / "usmforce")

@@ -34,9 +34,9 @@ from usmforce.plant.stage import USMStage
 from usmforce.cosim.libcosim import annotated_algorithm, simulate_libcosim
 from usmforce.cosim.master import SimulationError, simulate
 from usmforce.experiments.run import parameter_overrides
-from usmforce.studies.suite import first_seed_runs, load_suite
+from usmforce.studies.suite import load_suite
 from usmforce.ssp.read import SspFolder
-from conftest import SSP_ARCHIVE, SSP_DIR
+from conftest import PAPER_SAMPLE_RUNS, SSP_ARCHIVE, SSP_DIR, paper_suite_sample
 from usmforce.cosim.system import component_specs
 
 H_NS = 1_000_000          # 1 ms, the paper's sampling time, in libcosim's nanoseconds
@@ -241,21 +241,18 @@ def test_both_archives_unchanged_give_the_same_rows_in_libcosim(native_built):
 
 
 def test_the_paper_suites_jacobi_runs_give_the_same_rows_in_libcosim_with_either_flavour(native_built, monkeypatch):
-    """Each Jacobi run of the paper suite (Tables I-III, Fig. 7: every variant, membrane layers,
-    the approach from free space), its first 2 s at 1 ms, in libcosim with the scenario's values:
-    the native SSP and the pythonfmu SSP give the same rows bit for bit."""
+    """The Jacobi runs of the paper suite's sample (conftest.paper_suite_sample: every variant, a membrane of
+    Table III, the approach from free space; USMF_WHOLE_SUITE=1: all 29), their first 2 s at 1 ms, in libcosim
+    with the scenario's values: the native SSP and the pythonfmu SSP give the same rows bit for bit."""
     monkeypatch.chdir(SSP_DIR.parent)
     n = 0
-    for _, _, runs in load_suite("paper", flavour="native"):
-        for run_id, _, sc in first_seed_runs(runs):
-            if sc.mode != "jacobi":
-                continue
-            assert sc.system == NATIVE_DIR and sc.controller_fmu is None
-            with SspFolder(sc.system) as folder:
-                ov = parameter_overrides(sc, folder)
-            native = simulate_libcosim(NATIVE_DIR, variant=sc.variant, stop=2.0, step=sc.step_size, overrides=ov)
-            python = simulate_libcosim(SSP_DIR, variant=sc.variant, stop=2.0, step=sc.step_size, overrides=ov)
-            assert native.names == python.names, run_id
-            assert np.array_equal(native.data, python.data), run_id
-            n += 1
-    assert n == 29
+    for _, run_id, sc in paper_suite_sample("jacobi"):
+        assert sc.system == NATIVE_DIR and sc.controller_fmu is None
+        with SspFolder(sc.system) as folder:
+            ov = parameter_overrides(sc, folder)
+        native = simulate_libcosim(NATIVE_DIR, variant=sc.variant, stop=2.0, step=sc.step_size, overrides=ov)
+        python = simulate_libcosim(SSP_DIR, variant=sc.variant, stop=2.0, step=sc.step_size, overrides=ov)
+        assert native.names == python.names, run_id
+        assert np.array_equal(native.data, python.data), run_id
+        n += 1
+    assert n == PAPER_SAMPLE_RUNS // 2
