@@ -22,11 +22,14 @@ SLOW_TIERS = ("system", "faults", "ux", "packaging")
 
 
 def pytest_collection_modifyitems(config, items):
-    """Mark the slow tiers (folders SLOW_TIERS) `system`, so that `pytest -m "not system"` runs the rest."""
+    """Mark the slow tiers (folders SLOW_TIERS) `system`, so that `pytest -m "not system"` runs the rest; the tests
+    marked `long` first (a stable sort): the xdist workers take tests in this order, and a test of a minute
+    started last would leave the other worker idle until it ends."""
     for item in items:
         parts = Path(str(item.fspath)).relative_to(ROOT / "tests").parts
         if parts and parts[0] in SLOW_TIERS:
             item.add_marker(pytest.mark.system)
+    items.sort(key=lambda item: item.get_closest_marker("long") is None)
 
 
 @pytest.fixture(scope="session")

@@ -37,7 +37,7 @@ TABLE2 = {"reference": {"frequency": 1.0}, "controller": {"k_i": 0.0}}   # Table
 MODES = {"gauss-seidel": [], "jacobi": ["--jacobi"]}
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def host(tmp_path_factory):
     gcc = shutil.which("gcc")
     if gcc is None:
@@ -105,6 +105,7 @@ def test_the_default_experiment_is_the_ssds(host):
     assert_rows_equal(names, data, master(NATIVE, None, "gauss-seidel"))
 
 
+@pytest.mark.long
 def test_the_paper_suite_equals_the_master_bit_for_bit(host, monkeypatch):
     """The paper suite's sample (conftest.paper_suite_sample: every law in both orders, each part's plant and
     overrides; USMF_WHOLE_SUITE=1: every run) on the native flavour, at full length, for its first noise seed

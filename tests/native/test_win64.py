@@ -325,6 +325,7 @@ def test_the_paper_loop_in_the_win64_fmi_host_equals_linux64_within_the_bound(la
 SSP_QUANTISED = {"time", "reference.f_ref", "plant.x", "plant.f"}   # ssp_host's names of QUANTISED
 
 
+@pytest.mark.long
 @pytest.mark.system   # the slow tier: 24 runs of 6-10 s under Wine, about 40 s (the whole suite's 58: 100-150 s)
 def test_the_paper_suite_in_the_win64_ssp_host_equals_linux64_within_the_bound(hosts, wine_env, tmp_path, monkeypatch):
     """The paper suite's sample (conftest.paper_suite_sample: every law in both orders, each part's plant and

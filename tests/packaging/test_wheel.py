@@ -109,6 +109,7 @@ def installed(tmp_path_factory):
     return env_dir, tools
 
 
+@pytest.mark.long
 def test_wheel_alone_runs_everything_from_an_empty_folder(installed, tmp_path):
     installed, tools = installed
     work = tmp_path / "work"

@@ -182,7 +182,7 @@ NATIVE_ARCHIVE = NATIVE_DIR / "usmforce.ssp"
 NATIVE_SYSTEMS = {"folder": NATIVE_DIR, "archive": NATIVE_ARCHIVE}
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def native_built():
     if not (NATIVE_DIR / "resources" / "USMPlant.fmu").is_file() or not NATIVE_ARCHIVE.is_file():
         pytest.fail(f"{NATIVE_DIR}: no native FMUs or archive: run `usmforce build` (make test does)")
@@ -240,6 +240,7 @@ def test_both_archives_unchanged_give_the_same_rows_in_libcosim(native_built):
         assert np.array_equal(runs[0].data, runs[1].data), law
 
 
+@pytest.mark.long
 def test_the_paper_suites_jacobi_runs_give_the_same_rows_in_libcosim_with_either_flavour(native_built, monkeypatch):
     """The Jacobi runs of the paper suite's sample (conftest.paper_suite_sample: every variant, a membrane of
     Table III, the approach from free space; USMF_WHOLE_SUITE=1: all 29), their first 2 s at 1 ms, in libcosim
