@@ -225,7 +225,15 @@ def build_native(dest: Optional[Path] = None, only: Optional[list[str]] = None, 
                              + f"; available: {', '.join(sorted(known))}")
         available = [s for s in available if s.model in only]
     stamp = stamp or build_time()
-    return [build_one(s, dest, stamp) for s in available]
+    return _each_model(lambda s: build_one(s, dest, stamp), available)
+
+
+def _each_model(build, specs_: list) -> list[Path]:
+    """build(spec) of every model, one compiler process per core (each model in its own temporary folder, the
+    FMUs independent of the order); the paths in the order of `specs_`, the first failure raised."""
+    from concurrent.futures import ThreadPoolExecutor
+    with ThreadPoolExecutor(max_workers=max(1, min(len(specs_), os.cpu_count() or 1))) as pool:
+        return list(pool.map(build, specs_))
 
 
 # ---- FMI 3.0: the same models, the same sources but the FMI 3.0 layer, FMI 3.0's platform names ------
@@ -279,7 +287,7 @@ def build_fmi3(dest: Optional[Path] = None, only: Optional[list[str]] = None, *,
         raise ValueError(f"no native model {', '.join(unknown)}; available: {', '.join(native_models())}")
     stamp = stamp or build_time()
     targets = platforms_fmi3()
-    return [_build_fmu(s, dest, stamp, FMI3, targets) for s in picked]
+    return _each_model(lambda s: _build_fmu(s, dest, stamp, FMI3, targets), picked)
 
 
 def native_models() -> list[str]:
