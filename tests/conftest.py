@@ -65,6 +65,27 @@ def native_fmu_path(model: str) -> Path:
     return path
 
 
+def build_stamp(fmu: Path) -> str:
+    """The generationDateAndTime of a built FMU's modelDescription."""
+    import re
+    import zipfile
+    with zipfile.ZipFile(fmu) as zf:
+        return re.search(r'generationDateAndTime="([^"]+)"', zf.read("modelDescription.xml").decode()).group(1)
+
+
+def assert_same_build(fresh: Path, shipped: Path) -> None:
+    """A build of the same sources as the checkout's FMU `shipped` (and its stamp, build_stamp) is byte-identical to
+    it: the reproducible build, with the checkout's build as the first of the two builds. Sources that differ say
+    that the checkout's build is older than its sources, not that the build is not reproducible."""
+    import zipfile
+    with zipfile.ZipFile(fresh) as a, zipfile.ZipFile(shipped) as b:
+        def sources(zf):
+            return {n: zf.read(n) for n in zf.namelist() if n.startswith("sources/")}
+        if sources(a) != sources(b):
+            pytest.fail(f"{shipped} was built from other sources than the checkout's: run `usmforce build` (make test does)")
+    assert fresh.read_bytes() == shipped.read_bytes(), f"two builds of {shipped.name} differ"
+
+
 def run_fmu(model: str, params: dict, stop: float, h: float = 1e-3, inputs=None,
             outputs=("x", "f", "x_true", "v_true", "f_true"), name: str = "dut", flavour: str = "python"):
     """Step one FMU (pythonfmu, or `flavour="native"`) from t = 0 to `stop` with communication step h;

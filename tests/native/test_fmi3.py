@@ -41,7 +41,7 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
-from conftest import FMU_DIR, ROOT, SSP_DIR, fmi_host_loop_args, loop_wiring
+from conftest import FMU_DIR, ROOT, SSP_DIR, assert_same_build, build_stamp, fmi_host_loop_args, loop_wiring
 from usmforce.cosim import native_loop
 from usmforce.cosim.master import simulate
 from usmforce.cosim.system import component_specs
@@ -357,9 +357,10 @@ def test_the_sources_of_all_models_link_into_one_program_with_fmi3_function_pref
 
 # ---- the build ---------------------------------------------------------------------------------------
 def test_two_builds_are_byte_identical_and_a_missing_cross_compiler_is_skipped(tmp_path, monkeypatch):
-    stamp = "2026-01-02T03:04:05Z"
-    one, two = (native_build.build_fmi3(tmp_path / d, ["PIDC"], stamp=stamp)[0] for d in ("a", "b"))
-    assert one.read_bytes() == two.read_bytes()
+    shipped = built("fmi3", "PIDC")      # the checkout's build is the first of the two
+    stamp = build_stamp(shipped)
+    one = native_build.build_fmi3(tmp_path / "a", ["PIDC"], stamp=stamp)[0]
+    assert_same_build(one, shipped)
     with zipfile.ZipFile(one) as zf:
         names = zf.namelist()
     assert names[0] == "modelDescription.xml" and "sources/buildDescription.xml" in names

@@ -39,12 +39,11 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
                        fmi2ValueReference)
 from fmpy.validation import validate_fmu
 
-from conftest import fmi_host_loop_args, fmu_path, native_fmu_path
+from conftest import assert_same_build, build_stamp, fmi_host_loop_args, fmu_path, native_fmu_path
 
 HOST_SRC = Path(__file__).resolve().parent / "fmi_host.c"
 H = 1e-3
 OK, ERROR, FATAL = 0, 3, 4
-STAMP = "2026-01-02T03:04:05Z"   # one generationDateAndTime for every build of the session
 STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 
 _LIBC = ctypes.CDLL(None)
@@ -645,10 +644,10 @@ def test_validates_and_has_the_pythonfmu_interface(model, native):
     assert sorted(listed) == shipped and f"{model}_model.c" in listed
 
 
-def test_build_is_reproducible(tmp_path):
+def test_build_is_reproducible(native, tmp_path):
     from usmforce.tools.native_build import build_native
-    one, two = (build_native(tmp_path / d, only=["ForceReference"], stamp=STAMP)[0] for d in ("a", "b"))
-    assert one.read_bytes() == two.read_bytes()
+    shipped = native["ForceReference"]
+    assert_same_build(build_native(tmp_path, only=["ForceReference"], stamp=build_stamp(shipped))[0], shipped)
 
 
 def test_shipped_sources_compile_into_an_equal_fmu(native, host, tmp_path):
