@@ -19,9 +19,9 @@ build: $(STAMP)
 validate: build
 	$(VENV)/bin/usmforce validate
 
-# the tests in one worker process per core (pytest-xdist); `pytest -p no:xdist` runs them in one process
+# the tests in one worker process per core (pytest-xdist); `pytest -p no:xdist` runs them in one process;
+# tests/fmu/test_validate_flavours.py runs `usmforce validate` on every built FMU
 test: build
-	$(VENV)/bin/usmforce validate
 	$(PY) -m pytest -q -n auto
 
 # the suite writes its tables and figures (results/paper/table2_0.5Hz.png is the README's picture)

@@ -45,7 +45,7 @@ def test_output_saturates_and_the_integral_does_not_wind_up():
     assert law.I == frozen
 
 
-@pytest.mark.system   # a check-controller subprocess (~40 s): the slow tier
+@pytest.mark.system   # a check-controller subprocess (~5 s): the slow tier
 def test_fmu_passes_check_controller():
     fmu = ROOT / "fmus" / "FPI.fmu"
     if not fmu.is_file():
