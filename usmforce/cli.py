@@ -290,6 +290,17 @@ def _sub(sub, name, help, common):
                           formatter_class=argparse.RawDescriptionHelpFormatter, parents=[common])
 
 
+def _flavour_option(p, help="the FMUs: python (pythonfmu, ./ssp), native (C, ./ssp/native), auto (native when "
+                                 "built); the same numbers either way (default: auto)") -> None:
+    p.add_argument("--flavour", choices=["auto", "python", "native"], default="auto", help=help)
+
+
+def _cluster_options(p) -> None:
+    """--workers and --scheduler of the commands that run their runs in parallel (usmforce.batch)."""
+    p.add_argument("--workers", type=_positive_int, help="local worker processes (default: one per core)")
+    p.add_argument("--scheduler", help="address of a dask.distributed scheduler, e.g. tcp://host:8786")
+
+
 def _verbosity_options(parser, default):
     g = parser.add_mutually_exclusive_group()
     g.add_argument("-q", "--quiet", action="store_const", const=-1, dest="verbosity", default=default,
@@ -330,9 +341,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--full", action="store_true", help="every case of the robustness suite, not the short screen")
     p.add_argument("--json", help="also write the report as JSON to this file")
     p.add_argument("--workers", type=_positive_int, help="local worker processes (default: one per core)")
-    p.add_argument("--flavour", choices=["auto", "python", "native"], default="auto",
-                   help="the FMUs: python (pythonfmu, ./ssp), native (C, ./ssp/native), auto (native when built); "
-                        "the same numbers either way (default: auto)")
+    _flavour_option(p)
     p.set_defaults(func=_cmd_check_controller)
     p = _sub(sub, "new-controller", "write a new controller law and its test from the template", common)
     p.add_argument("name", help="model name of the new controller FMU, e.g. MYPI")
@@ -358,18 +367,15 @@ def build_parser() -> argparse.ArgumentParser:
                                           "MATLAB .mat (one vector per column, '.' written '_')")
     p.add_argument("--name", help="the run's name, i.e. its folder under --out (default: the scenario's)")
     p.add_argument("--out", help="results folder (default: results/)")
-    p.add_argument("--flavour", choices=["auto", "python", "native"], default="auto",
-                   help="the FMUs: python (pythonfmu, ./ssp), native (C, ./ssp/native), auto (native when built, "
-                        "unless the scenario names its system or flavour); the same numbers either way (default: auto)")
+    _flavour_option(p, "the FMUs: python (pythonfmu, ./ssp), native (C, ./ssp/native), auto (native when built, "
+                       "unless the scenario names its system or flavour); the same numbers either way (default: auto)")
     p.set_defaults(func=_cmd_run)
     p = _sub(sub, "suite", "run a suite (scenarios/suites/NAME.toml) and print the table beside the paper's", common)
     p.add_argument("suite", help="suite name (table1, table2, table3, fig7, paper) or file")
     p.add_argument("--out", help="results folder (default: results/)")
     p.add_argument("--workers", type=_positive_int,
                    help="run the runs in this many local worker processes (default: one at a time, in this process)")
-    p.add_argument("--flavour", choices=["auto", "python", "native"], default="auto",
-                   help="the FMUs: python (pythonfmu, ./ssp), native (C, ./ssp/native), auto (native when built); "
-                        "the same numbers either way (default: auto)")
+    _flavour_option(p)
     p.set_defaults(func=_cmd_suite)
     p = _sub(sub, "plot", "draw the figures of a suite's results folder or a run folder again (PNG, SVG, PDF)", common)
     p.add_argument("folder", help="a suite's results folder (results/paper) or a run's (results/base)")
@@ -379,13 +385,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = _sub(sub, "batch", "run a sweep (TOML: base scenario x axes) in parallel; resumable", common)
     p.add_argument("sweep", help="sweep file (scenarios/sweeps/*.toml)")
     p.add_argument("--out", help="results folder (default: results/batch/<sweep name>/)")
-    p.add_argument("--workers", type=_positive_int, help="local worker processes (default: one per core)")
-    p.add_argument("--scheduler", help="address of a dask.distributed scheduler, e.g. tcp://host:8786")
+    _cluster_options(p)
     p.add_argument("--engine", choices=["fmu", "cores"], help="override the sweep's engine (default fmu)")
     p.add_argument("--dry-run", action="store_true", help="list the runs, their ids and status; run nothing")
-    p.add_argument("--flavour", choices=["auto", "python", "native"], default="auto",
-                   help="the FMUs: python (pythonfmu, ./ssp), native (C, ./ssp/native), auto (native when built); "
-                        "the same numbers either way (default: auto)")
+    _flavour_option(p)
     p.add_argument("--metrics-only", action="store_true",
                    help="each run keeps metrics.json, provenance.json and run.json only (no timeseries.csv, no "
                         "force.png): for large batches")
@@ -399,8 +402,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--budget", type=int, required=True, help="number of evaluations (>= 10); robust: each is "
                                                              "one simulation per training run")
     p.add_argument("--out", help="tuned parameter set (default: results/tuned/CONTROLLER.ssv)")
-    p.add_argument("--workers", type=_positive_int, help="local worker processes (default: one per core)")
-    p.add_argument("--scheduler", help="address of a dask.distributed scheduler")
+    _cluster_options(p)
     p.add_argument("--seed", type=int, default=1, help="optimiser seed (default 1)")
     p.add_argument("--start", nargs="+", help="controller parameter set(s) with the starting gains (e.g. "
                                                "BCITSMC_design; default: the law's table); more than one: the "
@@ -416,12 +418,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--only", nargs="+", metavar="CASE", help="run only these case ids")
     p.add_argument("--engine", choices=["fmu", "cores"], default="fmu",
                    help="fmu: the FMUs in the project's master (default); cores: the bit-identical in-process loop")
-    p.add_argument("--workers", type=_positive_int, help="local worker processes (default: one per core)")
-    p.add_argument("--scheduler", help="address of a dask.distributed scheduler")
+    _cluster_options(p)
     p.add_argument("--out", help="results folder (default: results/robust/<engine>/)")
-    p.add_argument("--flavour", choices=["auto", "python", "native"], default="auto",
-                   help="the FMUs: python (pythonfmu, ./ssp), native (C, ./ssp/native), auto (native when built); "
-                        "the same numbers either way (default: auto)")
+    _flavour_option(p)
     p.set_defaults(func=_cmd_robust)
     p = _sub(sub, "sensitivity", "each plant feature alone and scaled against every law's errors, both master "
                                  "orders: table, figure, JSON", common)
@@ -429,13 +428,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--study", help="study definition (default: scenarios/sensitivity/features.toml)")
     p.add_argument("--engine", choices=["fmu", "cores"], default="fmu",
                    help="fmu: the FMUs in the project's master (default); cores: the bit-identical in-process loop")
-    p.add_argument("--workers", type=_positive_int, help="local worker processes (default: one per core)")
-    p.add_argument("--scheduler", help="address of a dask.distributed scheduler")
+    _cluster_options(p)
     p.add_argument("--stop-time", type=float, help="shorten every run [s] (the metrics window follows)")
     p.add_argument("--out", help="results folder (default: results/sensitivity/)")
-    p.add_argument("--flavour", choices=["auto", "python", "native"], default="auto",
-                   help="the FMUs: python (pythonfmu, ./ssp), native (C, ./ssp/native), auto (native when built); "
-                        "the same numbers either way (default: auto)")
+    _flavour_option(p)
     p.set_defaults(func=_cmd_sensitivity)
     return parser
 
