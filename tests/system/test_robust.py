@@ -14,10 +14,10 @@ import pytest
 
 from usmforce.controllers import LAWS
 from usmforce.plant.stage import static_position
-from conftest import ROOT
+from conftest import ROOT, SSP_DIR
 from usmforce.studies import robust
 from usmforce.experiments import verdicts
-from usmforce.batch.tasks import core_spec, simulate_spec
+from usmforce.batch.tasks import core_spec, simulate_spec, simulate_spec_fmus
 from usmforce.experiments.scenario import ScenarioError, load, resolve
 from usmforce.tuning.objective import FAIL_STEP, OVERSHOOT_CAP, case_failure, task_objective
 
@@ -122,12 +122,14 @@ def test_the_suite_runs_resumes_and_recomputes_stale_runs(tmp_path):
 
 # -- kicks: one bad sample must not lock any law into a limit cycle ---------------------------------
 def _run(law, mode, **kick):
+    """The check scenario with a kick, on the native FMUs in the master (the cores' rows bit for bit, five times
+    faster: test_the_tuners_objective_is_the_same_on_the_cores_and_on_the_native_fmus)."""
     sc = load(resolve("check/standard"))
     sc.variant, sc.mode = law, mode
     for k, v in kick.items():
         setattr(sc, k, v)
     spec = core_spec(sc)
-    result, m = simulate_spec(spec)
+    result, m = simulate_spec_fmus(spec, system=SSP_DIR / "native")
     t = result.time
     e = result.column("plant.f_true") - result.column("reference.f_ref")
     late = t >= 4.0
