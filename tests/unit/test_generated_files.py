@@ -51,3 +51,30 @@ def test_the_c_templates_fill_every_hole_and_nothing_else():
     for spec in ns.specs():
         text = ns.model_source(spec, "{00000000-0000-0000-0000-000000000000}")
         assert "@" not in text and f'"{spec.model}"' in text, spec.model
+
+
+def test_the_c_check_of_a_law_is_written_from_its_validator_and_refused_without_one():
+    """<L>_check is each cross check of the law's validator(...) by its C twin, in order; a hand-written validate,
+    or a check naming no C twin, is refused with the law's name (not compiled into a C check that checks less)."""
+    import pytest
+    from usmforce.controllers.common import check_adaptive_bounds, check_common, validator
+    from usmforce.errors import UsmforceError
+    from usmforce.tools.native_sources import law_check
+    c = law_check("L", validator((), check_common, check_adaptive_bounds))
+    assert c.splitlines()[2:4] == ["    if (usm_check_common(p->c_i, p->m_i, msg, n)) return 1;",
+                                   "    if (usm_check_adaptive_bounds(p->K_s_min, p->K_s_max, p->K_s0, msg, n)) return 1;"]
+    with pytest.raises(UsmforceError, match="L: validate is not declared by"):
+        law_check("L", lambda values: values)
+
+    def check_own(p):
+        pass
+    with pytest.raises(UsmforceError, match="L: the cross check check_own names no C twin"):
+        law_check("L", validator((), check_common, check_own))
+
+
+def test_build_refuses_an_unknown_model_and_names_the_known_ones(tmp_path, capsys):
+    from usmforce.cli import main
+    assert main(["build", "--only", "BCITSMc", "--dest", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "--only: no model 'BCITSMc'; did you mean 'BCITSMC'" in err and "USMPlant" in err
+    assert not any(tmp_path.iterdir())

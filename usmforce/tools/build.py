@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from usmforce import paths
-from usmforce.errors import UsmforceError
+from usmforce.errors import UsageError, UsmforceError, close_matches
 from usmforce.files import atomic_write_bytes
 from usmforce.tools.reproducible import ZIP_DATE, build_time, content_guid
 
@@ -212,6 +212,10 @@ def build_flavours(dest: Path, only: list[str] | None = None, flavour: str = "bo
     compiled stepping loop (usmforce.cosim.native_loop) beside the native FMUs; one line per output.
     With flavour "both" a missing C compiler skips the native flavour with a note."""
     from usmforce.ssp.write import build_archive
+    known = [s.model for s in specs()]
+    unknown = [m for m in only or () if m not in known]
+    if unknown:
+        raise UsageError(f"--only: no model {unknown[0]!r}{close_matches(unknown[0], known)}")
     lines = []
     if flavour in ("python", "both"):
         lines += [f"built {p}" for p in build(dest, only)]
