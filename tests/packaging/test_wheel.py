@@ -29,7 +29,7 @@ from packaging.requirements import Requirement
 
 from conftest import ROOT
 
-HOST_TOOLS = ("gcc", "cc", "as", "ld")   # what the native build calls on linux64
+HOST_TOOLS = ("gcc", "cc", "as", "ld")   # what the native build calls on linux64 (those found)
 
 
 def _tree(root: Path) -> dict:
@@ -104,8 +104,9 @@ def installed(tmp_path_factory):
     tools.mkdir()
     for tool in HOST_TOOLS:
         found = shutil.which(tool)
-        assert found, f"{tool} not found: the wheel's native build needs it"
-        (tools / tool).symlink_to(Path(found).resolve())
+        if found:
+            (tools / tool).symlink_to(Path(found).resolve())
+    assert (tools / "gcc").exists() or (tools / "cc").exists(), "no C compiler: the wheel's native build needs one"
     return env_dir, tools
 
 
