@@ -66,11 +66,9 @@ def native_fmu_path(model: str) -> Path:
 
 
 def build_stamp(fmu: Path) -> str:
-    """The generationDateAndTime of a built FMU's modelDescription."""
-    import re
-    import zipfile
-    with zipfile.ZipFile(fmu) as zf:
-        return re.search(r'generationDateAndTime="([^"]+)"', zf.read("modelDescription.xml").decode()).group(1)
+    """The generationDateAndTime of a built FMU's modelDescription (FMI 2.0 or 3.0)."""
+    from fmpy import read_model_description
+    return read_model_description(str(fmu)).generationDateAndTime
 
 
 def assert_same_build(fresh: Path, shipped: Path) -> None:

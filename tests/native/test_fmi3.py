@@ -48,6 +48,7 @@ from usmforce.cosim.system import component_specs
 from usmforce.fmi.fmu import FmuError, FmuInstance
 from usmforce.ssp.read import SspFolder
 from usmforce.tools import native_build
+from test_win64 import wine_env  # noqa: F401  (the fixture: Wine booted once, its server kept)
 
 HERE = Path(__file__).resolve().parent
 HEADERS = ROOT / "fmu_runtime" / "c" / "fmi3"
@@ -462,9 +463,6 @@ def test_aarch64_binaries_under_qemu_give_the_x86_64_rows(law, mode, hosts, tmp_
     assert len(rows["x86_64"]) == STEPS + 2
     assert rows["aarch64"] == rows["x86_64"], "aarch64-linux (qemu) differs from x86_64-linux"
     assert rows["x86_64"][1:] == rows["fmi2"][1:], "the FMI 3.0 loop differs from the FMI 2.0 one"
-
-
-from test_win64 import wine_env  # noqa: E402,F401  (the fixture: Wine booted once, its server kept)
 
 
 # ---- x86_64-windows under Wine: the FMI 3.0 DLLs give the FMI 2.0 DLLs' rows -------------------------
