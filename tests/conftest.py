@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import math
 import os
+import shutil
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +18,39 @@ FMU_DIR = ROOT / "fmus"
 SSP_DIR = ROOT / "ssp"
 SSP_ARCHIVE = SSP_DIR / "usmforce.ssp"
 SCENARIO_DIR = ROOT / "scenarios"
+
+
+# What a new machine has of the user's home folder: nothing. The test session runs with HOME and the XDG
+# folders in an empty folder of its own (made by the xdist controller; its workers inherit the environment), so
+# that no test reads what an earlier run left in the home folder (a Wine prefix, the compiled loop's cache,
+# pip's cache) and none writes there; tests/unit/test_test_session.py checks it. The compiled stepping loop is
+# built into that empty cache once, as `usmforce build` does for a user.
+HOME_VARIABLES = ("HOME", "XDG_CACHE_HOME", "XDG_CONFIG_HOME", "XDG_DATA_HOME", "XDG_STATE_HOME")
+SESSION_HOME_MARK = "USMF_TEST_SESSION_HOME"
+
+
+def pytest_configure(config):
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        return
+    home = Path(tempfile.mkdtemp(prefix="usmforce-test-home-"))
+    config.stash[_HOME_KEY] = home
+    os.environ.update({"HOME": str(home), "XDG_CACHE_HOME": str(home / ".cache"),
+                       "XDG_CONFIG_HOME": str(home / ".config"), "XDG_DATA_HOME": str(home / ".local" / "share"),
+                       "XDG_STATE_HOME": str(home / ".local" / "state"), SESSION_HOME_MARK: str(home)})
+    for name in ("WINEPREFIX", "MPLCONFIGDIR", "PIP_CACHE_DIR"):
+        os.environ.pop(name, None)
+    from usmforce.cosim import native_loop
+    if native_loop.compiler():
+        native_loop.build_library()
+
+
+def pytest_unconfigure(config):
+    home = config.stash.get(_HOME_KEY, None)
+    if home is not None:
+        shutil.rmtree(home, ignore_errors=True)
+
+
+_HOME_KEY = pytest.StashKey[Path]()
 
 
 SLOW_TIERS = ("system", "faults", "ux", "packaging")

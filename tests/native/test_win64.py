@@ -9,6 +9,7 @@ unless USMF_REQUIRE_WIN64=1 (set by .ci/run), where a missing compiler is a fail
 """
 from __future__ import annotations
 
+import fcntl
 import os
 import re
 import shutil
@@ -163,20 +164,31 @@ def winpath(p: Path) -> str:
 
 @pytest.fixture(scope="session")
 def wine_env(tmp_path_factory):
-    """Wine started once (`wineboot --init`), its server kept for a minute after its last program (by default it
-    ends 3 s after it, and each program then starts it again: 0.7-0.8 s of every run here, against 0.04 s);
-    output always to files: wine's services keep the pipes of a process open for seconds after it ends."""
+    """Wine in a prefix of this test session's own (WINEPREFIX in the session's temporary folder, shared by the
+    xdist workers; never the user's ~/.wine), created once with `wineboot --init` under a lock, then its server
+    kept for a minute after its last program (by default it ends 3 s after it, and each program then starts it
+    again: 0.7-0.8 s of every run here, against 0.04 s); output always to files: wine's services keep the pipes
+    of a process open for seconds after it ends."""
     need_win64()
     cmd = wine()
-    env = dict(os.environ, WINEDEBUG="-all")
-    log = tmp_path_factory.mktemp("wine") / "wineboot.log"
+    base = tmp_path_factory.getbasetemp()
+    shared = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base   # the session's, above the workers'
+    prefix = shared / "wine-prefix"
+    env = dict(os.environ, WINEDEBUG="-all", WINEPREFIX=str(prefix))
     server = shutil.which("wineserver") or str(Path(cmd[0]).with_name("wineserver"))
-    with open(log, "w") as out:
-        # exit status 2: a server runs already (the other test worker's)
+    log = shared / "wineboot.log"
+    with open(shared / "wine-prefix.lock", "w") as lock, open(log, "a") as out:
+        fcntl.flock(lock, fcntl.LOCK_EX)          # one worker boots the prefix, the other waits for it
+        prefix.mkdir(exist_ok=True)               # the server needs the folder; wineboot fills it
+        # exit status 2: a server runs already for this prefix (the other worker's)
         proc = subprocess.run([server, "-p60"], stdout=out, stderr=subprocess.STDOUT, env=env, timeout=60)
         assert proc.returncode in (0, 2), log.read_text()
-        proc = subprocess.run([*cmd, "wineboot", "--init"], stdout=out, stderr=subprocess.STDOUT, env=env, timeout=300)
-    assert proc.returncode == 0, log.read_text()
+        booted = prefix / ".booted"   # (the registry files appear only when the kept server ends)
+        if not booted.is_file():
+            proc = subprocess.run([*cmd, "wineboot", "--init"], stdout=out, stderr=subprocess.STDOUT, env=env,
+                                  timeout=300)
+            assert proc.returncode == 0, log.read_text()
+            booted.touch()
     return cmd, env
 
 
@@ -363,3 +375,12 @@ def test_the_paper_suite_in_the_win64_ssp_host_equals_linux64_within_the_bound(h
         n += 1
     assert n == PAPER_SAMPLE_RUNS
     print("largest relative difference over the suite: " + ", ".join(f"{k} {r:.2g}" for k, r in worst.items()))
+
+
+def test_wine_runs_in_the_sessions_own_prefix(wine_env):
+    """The prefix the win64 tests use is the session's (booted by wine_env), not one in the home folder: a new
+    machine has none there (the defect of issue 31: `wineserver: chdir to ~/.wine`)."""
+    cmd, env = wine_env
+    prefix = Path(env["WINEPREFIX"])
+    assert (prefix / ".booted").is_file() and (prefix / "drive_c").is_dir()
+    assert not prefix.is_relative_to(Path.home()) and not (Path.home() / ".wine").exists()
