@@ -206,14 +206,15 @@ def _cmd_tune(args) -> int:
     from usmforce.progress import REPORTER
     from usmforce.tuning.tune import tune
     tune(args.controller, args.scenario, args.budget, args.out, workers=args.workers, scheduler=args.scheduler,
-         seed=args.seed, start_set=args.start, cases=args.cases, echo=REPORTER, engine=args.engine)
+         seed=args.seed, start_set=args.start, cases=args.cases, echo=REPORTER, engine=args.engine,
+         objective=args.objective)
     return 0
 
 
 def _cmd_robust(args) -> int:
     from usmforce.studies.robust import run_robust
     r = run_robust(args.controllers or None, args.cases, args.only, args.engine, args.workers, args.scheduler,
-                   args.out, flavour=args.flavour)
+                   args.out, flavour=args.flavour, gains=args.gains)
     print((r.out / "robust.md").read_text())
     print(f"results in {r.out} (robust.md, robust.json, robust.png)")
     return 0
@@ -395,10 +396,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_batch)
     p = _sub(sub, "tune", "tune a controller's gains (differential evolution, fixed budget) -> .ssv", common)
     p.add_argument("controller", help="a registered controller (controller_fmu.LAWS), e.g. BCITSMC")
-    p.add_argument("--cases", help="robust objective: training perturbation set (default: "
-                                    "scenarios/training/robust.toml)")
-    p.add_argument("--scenario", help="nominal objective instead: one training scenario (file, or name under "
-                                       "scenarios/)")
+    p.add_argument("--objective", choices=["robust", "constrained", "nominal"],
+                   help="robust: the worst case over the training cases (default without --scenario); constrained: "
+                        "the nominal case's e_rms, 0.1 N per failing case (the paper gain sets); nominal: one "
+                        "scenario's e_rms (default with --scenario); docs/tuning.md")
+    p.add_argument("--cases", help="training case set of the robust and constrained objectives (default: "
+                                    "scenarios/training/robust.toml, constrained.toml)")
+    p.add_argument("--scenario", help="nominal objective: one training scenario (file, or name under scenarios/)")
     p.add_argument("--budget", type=int, required=True, help="number of evaluations (>= 10); robust: each is "
                                                              "one simulation per training run")
     p.add_argument("--out", help="tuned parameter set (default: results/tuned/CONTROLLER.ssv)")
@@ -419,7 +423,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--engine", choices=["fmu", "cores"], default="fmu",
                    help="fmu: the FMUs in the project's master (default); cores: the bit-identical in-process loop")
     _cluster_options(p)
-    p.add_argument("--out", help="results folder (default: results/robust/<engine>/)")
+    p.add_argument("--gains", help="a named gain set for the registered laws: scenarios/tuned/GAINS/<LAW>.ssv (e.g. "
+                                    "paper; default: the FMUs' own gains)")
+    p.add_argument("--out", help="results folder (default: results/robust/<engine>/, <engine>_GAINS/ with --gains)")
     _flavour_option(p)
     p.set_defaults(func=_cmd_robust)
     p = _sub(sub, "sensitivity", "each plant feature alone and scaled against every law's errors, both master "

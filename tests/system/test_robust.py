@@ -152,11 +152,11 @@ def test_every_law_recovers_from_a_bad_sample_with_its_default_gains(law, mode):
 # -- the tuner's robust objective --------------------------------------------------------------------
 def test_the_robust_objective_counts_failures_and_takes_the_worst_case_of_the_rest():
     from usmforce.tuning.tune import training_runs
-    _, specs, is_robust, _ = training_runs("FPI", None, None, None)
-    assert is_robust and len(specs) > 5
+    _, specs, objective, _ = training_runs("FPI", None, None, None)
+    assert objective == "robust" and len(specs) > 5
     nominal_fpi = {"K_P": 273.2442114327783, "K_I": 4448.828456558891}  # scenarios/tuned/nominal/FPI.ssv
     picked = [s for s in specs if s[0] in ("gs/gauss-seidel", "jacobi/jacobi", "jacobi_approach/jacobi")]
-    res = task_objective(None, "k", picked, nominal_fpi, robust=True)
+    res = task_objective(None, "k", picked, nominal_fpi, objective="robust")
     # recompute from the runs themselves: Gauss-Seidel tracks, Jacobi limit-cycles, the approach overshoots
     seen = {}
     for cid, spec in picked:
@@ -169,7 +169,7 @@ def test_the_robust_objective_counts_failures_and_takes_the_worst_case_of_the_re
     assert res["objective"] == 2 * FAIL_STEP + seen["gs/gauss-seidel"][0]
     assert res["cases"] == {c: v[0] for c, v in seen.items()}
     # the nominal objective is the single run's e_rms, as before
-    one = task_objective(None, "k", picked[:1], nominal_fpi, robust=False)
+    one = task_objective(None, "k", picked[:1], nominal_fpi, objective="nominal")
     assert one["objective"] == seen["gs/gauss-seidel"][0] and one["failed"] == 0
 
 
@@ -218,8 +218,8 @@ def test_the_tuners_objective_is_the_same_on_the_cores_and_on_the_native_fmus(mo
     sets = [{}, {n: v.start for v in law.DESIGN_PARAMETERS for n in names if v.name == n},
             {"K_P": 2e5, "K_I": 2e6, "K_D": 5.0}]
     for gains in sets:
-        a = task_objective(None, "k", specs, gains, robust=True, engine="cores")
-        b = task_objective(None, "k", specs, gains, robust=True, engine="native")
+        a = task_objective(None, "k", specs, gains, objective="robust", engine="cores")
+        b = task_objective(None, "k", specs, gains, objective="robust", engine="native")
         a.pop("wall_s"), b.pop("wall_s")
         assert a["cases"] == b["cases"] and a["objective"] == b["objective"], gains
         assert (a["error"] is None) == (b["error"] is None) and a["failed"] == b["failed"], (gains, a["error"], b["error"])

@@ -135,11 +135,17 @@ def load_cases(path=None) -> CaseSet:
     return out
 
 
-def controller_overlay(spec: str) -> tuple:
-    """(label, scenario overlay) of a registered law name or a controller FMU path."""
+def controller_overlay(spec: str, gains: str | None = None) -> tuple:
+    """(label, scenario overlay) of a registered law name or a controller FMU path; gains: a named gain set
+    (a folder of scenarios/tuned/, e.g. "paper"), whose <LAW>.ssv a registered law's runs apply."""
     from usmforce.controllers import LAWS
     if spec in LAWS:
-        return spec, {"variant": spec}
+        if gains is None:
+            return spec, {"variant": spec}
+        ssv = paths.shipped_scenarios() / "tuned" / gains / f"{spec}.ssv"
+        if not ssv.is_file():
+            raise ScenarioError(f"--gains {gains}: no gain set {ssv} for {spec}")
+        return spec, {"variant": spec, "parameter_sets": {"controller": [str(ssv)]}}
     p = Path(spec)
     if p.suffix == ".fmu":
         if not p.is_file():
@@ -293,19 +299,21 @@ class RobustResult:
 
 def run_robust(controllers=None, cases_file=None, only=None, engine: str = "fmu", workers=None, scheduler=None,
                out=None, echo=print, base=None, stop_time=None, plots=True, title=None,
-               flavour: str | None = "auto") -> RobustResult:
-    """Every controller over the cases in both orders into out (default results/robust/<fmu|native|cores>/).
-    flavour: the FMUs ("python", "native", "auto" = native when built; None: as the scenarios say)."""
+               flavour: str | None = "auto", gains: str | None = None) -> RobustResult:
+    """Every controller over the cases in both orders into out (default results/robust/<fmu|native|cores>/,
+    results/robust/<...>_<gains>/ with a gain set). flavour: the FMUs ("python", "native", "auto" = native when
+    built; None: as the scenarios say); gains: a named gain set for the registered laws (controller_overlay)."""
     from usmforce.controllers import LAWS
     cases = load_cases(cases_file)
     picked = cases.pick(only) if only else cases.cases
-    ctrl = [controller_overlay(c) for c in (controllers or list(LAWS))]
+    ctrl = [controller_overlay(c, gains) for c in (controllers or list(LAWS))]
     labels = [c[0] for c in ctrl]
     if len(set(labels)) != len(labels):
         raise ScenarioError(f"controllers with the same name: {labels}")
     sweep = build_sweep(cases, ctrl, picked, base, engine, stop_time, flavour)
     native = engine == "fmu" and all(Path(r.scenario.system) == system_of("native") for r in sweep.runs)
-    out = Path(out) if out else paths.results_dir("robust", "native" if native else engine)
+    folder = ("native" if native else engine) + (f"_{gains}" if gains else "")
+    out = Path(out) if out else paths.results_dir("robust", folder)
     (out / "runs").mkdir(parents=True, exist_ok=True)
     drop_stale(sweep, out, echo)
     summary = run_sweep(sweep, out, workers, scheduler, echo, plots=False)

@@ -1,6 +1,11 @@
-"""The tuner's objective: one training run scored in a worker (`task_objective`), and the client-side
-`Evaluator` that runs a gain set over every training run and combines the scores (robust: FAIL_STEP
-per failing run plus the worst e_rms; nominal: the one run's e_rms)."""
+"""The tuner's objectives: a gain set scored over its training runs in a worker (`task_objective`), and the
+client-side `Evaluator` that evaluates populations and caches every result. Three objectives (OBJECTIVES):
+
+- nominal: the one training run's measured e_rms (PENALTY if it fails);
+- robust: FAIL_STEP per failing run plus the worst measured e_rms of the others (min-max over the training set);
+- constrained: the measured e_rms of the case set's `nominal` run, plus FAIL_STEP per failing run of the whole
+  set (the nominal run and its constraint runs: other master orders, a zero first sample, modest plant
+  variation, the approach with its overshoot cap): nominal accuracy subject to stability constraints."""
 from __future__ import annotations
 
 import hashlib
@@ -18,15 +23,15 @@ from usmforce.tuning.space import bounds_for
 PENALTY = 1.0  # N, objective of a failed or diverged run (10x the S-curve amplitude)
 
 
-OVERSHOOT_CAP = 0.025  # N, robust objective: a contact overshoot above a quarter of the 0.1 N task fails
+OVERSHOOT_CAP = 0.025  # N, robust and constrained objectives: a contact overshoot above a quarter of the 0.1 N task fails
 
 
-FAIL_STEP = 0.1  # N per failing training run (robust): any failure costs more than every e_rms of a run that tracks
+FAIL_STEP = 0.1  # N per failing training run (robust, constrained): any failure costs more than every e_rms of a run that tracks
 
 
 # -- the objective, in the workers -----------------------------------------------------------------
 def case_failure(m: dict) -> str | None:
-    """Why a completed training run fails the robust objective (None: it does not)."""
+    """Why a completed training run fails the robust and constrained objectives (None: it does not)."""
     from usmforce.experiments.verdicts import F_RUNAWAY, SAT_TAIL
     lim = m["limits"]
     if lim["f_true_peak"] > F_RUNAWAY:
@@ -40,49 +45,65 @@ def case_failure(m: dict) -> str | None:
 
 
 ENGINES = ("cores", "native")   # the in-process loop of the Python cores, or the native FMUs in the master
+OBJECTIVES = ("nominal", "robust", "constrained")
+NOMINAL_CASE = "nominal"         # the constrained objective's scored run: the case of this id (Gauss-Seidel)
 
 
-def task_objective(payload, key: str, specs: list, gains: dict, robust: bool = False, engine: str = "cores") -> dict:
-    """Objective of one gain set over [(case id, core spec)]: nominal, the single run's e_rms
-    (PENALTY if it fails); robust, FAIL_STEP per failing run plus the worst e_rms of the others.
-    engine: "cores" (the Python cores in-process) or "native" (the native FMUs through the master's
-    compiled loop, several times faster): the same rows, so the same objective."""
+def task_objective(payload, key: str, specs: list, gains: dict, objective: str = "nominal",
+                   engine: str = "cores") -> dict:
+    """Objective of one gain set over [(case id, core spec)] (OBJECTIVES): nominal, the single run's e_rms
+    (PENALTY if it fails); robust, FAIL_STEP per failing run plus the worst e_rms of the others; constrained,
+    the e_rms of the run whose id starts with NOMINAL_CASE + "/" (PENALTY if that run fails) plus FAIL_STEP per
+    failing run (case_failure) of all of them. engine: "cores" (the Python cores in-process) or "native" (the
+    native FMUs through the master's compiled loop, several times faster): the same rows, so the same objective."""
+    if objective not in OBJECTIVES:
+        raise ValueError(f"objective {objective!r}: one of {OBJECTIVES}")
     run = simulate_spec_fmus if engine == "native" else simulate_spec
     t0 = time.perf_counter()
-    cases, failures, worst, e_max = {}, {}, 0.0, None
+    cases, failures, worst, e_max, scored = {}, {}, 0.0, None, None
     for cid, spec in specs:
         try:
             _, m = run(spec, gains)
         except Exception as exc:  # rejected gains, divergence, non-finite metrics
             failures[cid] = f"{type(exc).__name__}: {exc}"
-            if not robust:
+            if objective == "nominal":
                 break
             continue
         e = m["measured"]["e_rms"]
         cases[cid] = e
-        why = case_failure(m) if robust else None
+        why = case_failure(m) if objective != "nominal" else None
         if why is not None:
             failures[cid] = why
         elif e >= worst:
             worst, e_max = e, m["measured"]["e_max"]
+        if objective == "constrained" and cid.startswith(NOMINAL_CASE + "/"):
+            scored = (e, m["measured"]["e_max"])
     error = "; ".join(f"{c}: {w}" for c, w in failures.items()) or None
-    if not robust:
-        objective = PENALTY if failures else worst
+    if objective == "nominal":
+        value = PENALTY if failures else worst
+    elif objective == "robust":
+        value = FAIL_STEP * len(failures) + worst
     else:
-        objective = FAIL_STEP * len(failures) + worst
-    return {"objective": objective, "e_rms": None if failures else worst, "e_max": None if failures else e_max,
+        if scored is None:   # the scored run did not complete
+            scored = (PENALTY, None)
+        worst, e_max = scored
+        value = FAIL_STEP * len(failures) + worst
+    return {"objective": value, "e_rms": None if failures else worst, "e_max": None if failures else e_max,
             "error": error, "failed": len(failures), "cases": cases, "wall_s": time.perf_counter() - t0}
 
 
 class Evaluator:
     """Maps search vectors to gains, evaluates populations in parallel, caches every result."""
 
-    def __init__(self, law, spec, ex, cache: Path, echo=print, robust: bool = False, engine: str = "cores"):
-        self.law, self.spec, self.ex, self.cache, self.echo, self.robust = law, spec, ex, cache, echo, robust
+    def __init__(self, law, spec, ex, cache: Path, echo=print, objective: str = "nominal", engine: str = "cores"):
+        self.law, self.spec, self.ex, self.cache, self.echo, self.objective = law, spec, ex, cache, echo, objective
         self.engine = engine
         self.bounds = bounds_for(law)
         self.names = [b[0] for b in self.bounds]
-        self.spec_digest = hashlib.sha256(canonical({"specs": spec, "robust": robust}).encode()).hexdigest()
+        # (the robust and nominal digests as before the constrained objective: their caches stay valid)
+        key = {"specs": spec, "robust": objective == "robust"} if objective != "constrained" else \
+            {"specs": spec, "objective": objective}
+        self.spec_digest = hashlib.sha256(canonical(key).encode()).hexdigest()
         self.known = {}
         if cache.is_file():
             for line in cache.read_text().splitlines():
@@ -124,7 +145,7 @@ class Evaluator:
         self.reused += sum(1 for k in keys if k in self.known)
         if todo:
             with open(self.cache, "a") as fh:
-                for k, res, err in self.ex.imap(task_objective, [(k, (k, self.spec, g, self.robust, self.engine))
+                for k, res, err in self.ex.imap(task_objective, [(k, (k, self.spec, g, self.objective, self.engine))
                                                                  for k, g in todo.items()]):
                     if err is not None:
                         res = {"objective": PENALTY, "e_rms": None, "e_max": None, "error": err}
@@ -145,7 +166,7 @@ class Evaluator:
         values = self.evaluate([self.to_gains(x) for x in xs])
         best = min(r["objective"] for r in self.log)
         el = time.perf_counter() - self.t0
-        self.echo(f"  {len(self.log)} evaluations, best {'worst-case ' if self.robust else ''}e_rms {best:.6f} N, "
+        self.echo(f"  {len(self.log)} evaluations, best {self.objective} objective {best:.6f} N, "
                   f"{len(self.log) / el:.1f} evaluations/s"
                   + (f" ({self.reused} from the cache)" if self.reused else ""))
         return values

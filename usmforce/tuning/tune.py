@@ -95,7 +95,8 @@ from usmforce.files import atomic_write_bytes
 from usmforce.batch.executors import executor
 from usmforce.batch.tasks import core_spec
 from usmforce.experiments.scenario import ScenarioError
-from usmforce.tuning.objective import ENGINES, FAIL_STEP, OVERSHOOT_CAP, PENALTY, Evaluator
+from usmforce.tuning.objective import (ENGINES, FAIL_STEP, NOMINAL_CASE, OBJECTIVES, OVERSHOOT_CAP, PENALTY,
+                                      Evaluator)
 from usmforce.tuning.space import bounds_for, check_bounds, law_table, population
 
 @dataclass
@@ -119,21 +120,50 @@ def write_ssv(law: str, gains: dict, path: Path) -> None:
     atomic_write_bytes(path, etree.tostring(tree, pretty_print=True, xml_declaration=True, encoding="UTF-8"))
 
 
-def training_runs(law: str, scenario, cases, start_set):
-    """(scenario for the FMU check, [(case id, core spec)], robust?, label of the training set)."""
+DEFAULT_CASES = {"robust": "robust.toml", "constrained": "constrained.toml"}   # under scenarios/training/
+
+
+def objective_of(scenario, cases, objective: str | None) -> str:
+    """The objective a tuning command asks for: `objective` if given, else nominal with a scenario, robust without."""
+    if objective is None:
+        return "nominal" if scenario is not None else "robust"
+    if objective not in OBJECTIVES:
+        raise ScenarioError(f"--objective {objective!r}: use one of {', '.join(OBJECTIVES)}")
+    if objective == "nominal" and cases is not None:
+        raise ScenarioError("--objective nominal tunes on one --scenario; --cases is for robust and constrained")
+    if objective != "nominal" and scenario is not None:
+        raise ScenarioError(f"--objective {objective} tunes on a case set (--cases); --scenario is for nominal")
+    if objective == "nominal" and scenario is None:
+        raise ScenarioError("--objective nominal needs the --scenario to tune on")
+    return objective
+
+
+def training_runs(law: str, scenario, cases, start_set, objective: str | None = None):
+    """(scenario for the FMU check, [(case id, core spec)], the objective, label of the training set).
+    The constrained objective's case set must hold a case NOMINAL_CASE in Gauss-Seidel order: the scored run."""
     from usmforce.experiments.scenario import load, resolve
     start = {"parameter_sets": {"controller": [start_set]}} if start_set is not None else {}
     if scenario is not None and cases is not None:
-        raise ScenarioError("give --scenario (nominal objective) or --cases (robust objective), not both")
-    if scenario is None:
+        raise ScenarioError("give --scenario (nominal objective) or --cases (robust, constrained), not both")
+    objective = objective_of(scenario, cases, objective)
+    if objective != "nominal":
         from usmforce.studies.robust import build_sweep, load_cases
-        case_set = load_cases(Path(cases) if cases is not None else paths.shipped_scenarios() / "training" / "robust.toml")
+        case_set = load_cases(Path(cases) if cases is not None else
+                              paths.shipped_scenarios() / "training" / DEFAULT_CASES[objective])
         sweep = build_sweep(case_set, [(law, {"variant": law, **start})], engine="cores")
         for run in sweep.runs:
             if run.scenario.controller_fmu is not None:
                 raise ScenarioError(f"{case_set.path}: tuning runs the registered laws; drop 'controller_fmu'")
         specs = [(f"{r.params['case']}/{r.params['mode']}", core_spec(r.scenario)) for r in sweep.runs]
-        return sweep.runs[0].scenario, specs, True, case_set.path
+        first = 0
+        if objective == "constrained":
+            scored = [i for i, (cid, _) in enumerate(specs) if cid == f"{NOMINAL_CASE}/gauss-seidel"]
+            if not scored:
+                raise ScenarioError(f"{case_set.path}: the constrained objective scores the case "
+                                    f"{NOMINAL_CASE!r} in Gauss-Seidel order; the set has none")
+            first = scored[0]
+        specs.insert(0, specs.pop(first))     # the scored run first: the FMU check re-runs it
+        return sweep.runs[first].scenario, specs, objective, case_set.path
     try:
         sc_path = resolve(scenario)
     except ScenarioError:
@@ -147,7 +177,7 @@ def training_runs(law: str, scenario, cases, start_set):
     if start_set is not None:
         sc.parameter_sets = {**sc.parameter_sets,
                              "controller": list(sc.parameter_sets.get("controller", [])) + [start_set]}
-    return sc, [("nominal", core_spec(sc))], False, sc_path
+    return sc, [("nominal", core_spec(sc))], objective, sc_path
 
 
 def start_gains(law: str, name: str, fallback: dict) -> dict:
@@ -163,7 +193,7 @@ def start_gains(law: str, name: str, fallback: dict) -> dict:
 
 def tune(law: str, scenario: str | None = None, budget: int = 300, out=None, workers=None, scheduler=None,
          seed: int = 1, check_fmu: bool = True, echo=print, work_dir=None, start_set=None,
-         cases=None, engine: str = "auto") -> TuneResult:
+         cases=None, engine: str = "auto", objective: str | None = None) -> TuneResult:
     """Tune `law`: robust objective over the training case set `cases` (default), or nominal
     objective on `scenario`; writes `out` (.ssv) and `<out stem>.tune.json` beside it, the
     evaluation cache and the FMU check run into `work_dir` (default results/tuned/).
@@ -173,14 +203,15 @@ def tune(law: str, scenario: str | None = None, budget: int = 300, out=None, wor
     check_bounds(law)
     p, g = population(budget)
     starts = [start_set] if isinstance(start_set, str) or start_set is None else list(start_set)
-    sc, specs, robust, sc_path = training_runs(law, scenario, cases, starts[0])
+    sc, specs, objective, sc_path = training_runs(law, scenario, cases, starts[0], objective)
     spec = specs[0][1]
     if len(starts) > p:
         raise ScenarioError(f"--start: {len(starts)} starting sets, but the population has only {p} members")
     out, stem, work_stem = _output_paths(law, out, work_dir)
     start, clipped, start_in = _starting_gains(law, spec)
-    what = (f"worst case of measured e_rms over {len(specs)} training runs of {sc_path.name}" if robust else
-            f"measured e_rms over {spec['window']} s of {sc_path.name}")
+    what = {"robust": f"worst case of measured e_rms over {len(specs)} training runs of {sc_path.name}",
+            "constrained": f"measured e_rms of {specs[0][0]} subject to {len(specs)} training runs of {sc_path.name}",
+            "nominal": f"measured e_rms over {spec['window']} s of {sc_path.name}"}[objective]
     echo(f"tune {law}: {len(start)} gains, budget {budget} evaluations = population {p} x "
          f"{g + 1} generations ({p * (g + 1)} evaluations, {len(specs)} simulation(s) each), seed {seed}")
     if clipped:
@@ -191,7 +222,7 @@ def tune(law: str, scenario: str | None = None, budget: int = 300, out=None, wor
          + ("native FMUs in the master" if engine == "native" else "in-process cores") + ")")
     t0 = time.perf_counter()
     try:
-        ev = Evaluator(law, specs, ex, Path(f"{work_stem}.evals.jsonl"), echo, robust, engine)
+        ev = Evaluator(law, specs, ex, Path(f"{work_stem}.evals.jsonl"), echo, objective, engine)
         res = _optimise(ev, law, p, g, seed, start_in, starts[1:])
     finally:
         ex.close()
@@ -205,10 +236,8 @@ def tune(law: str, scenario: str | None = None, budget: int = 300, out=None, wor
         best = ev.to_gains(res.x)
     write_ssv(law, best, out)
     summary = {
-        "law": law, ("cases" if robust else "scenario"): str(sc_path),
-        "objective": ("robust: worst case of the measured e_rms [N] over the training runs that pass; each failing run "
-                      f"adds {FAIL_STEP} N (limit cycle, divergence, error, contact overshoot > {OVERSHOOT_CAP} N)"
-                      if robust else "measured e_rms [N] over the metrics window"),
+        "law": law, ("scenario" if objective == "nominal" else "cases"): str(sc_path),
+        "objective": OBJECTIVE_TEXT[objective],
         "training_runs": [cid for cid, _ in specs],
         "window": spec["window"], "engine": ("native FMUs in the master (usmforce.batch.tasks.simulate_spec_fmus)" if engine == "native" else "in-process cores (usmforce.cosim.cores)"), "optimiser":
             "scipy.optimize.differential_evolution best1bin, mutation (0.5, 1), recombination 0.7, tol 0, no polish",
@@ -226,6 +255,15 @@ def tune(law: str, scenario: str | None = None, budget: int = 300, out=None, wor
     echo(f"{law}: objective {start_obj:.6f} N with the starting gains -> {best_rec['objective']:.6f} N tuned "
          f"({len(ev.log)} evaluations, {wall:.0f} s); wrote {out}")
     return TuneResult(law, out, start, start_obj, best, best_rec["objective"], len(ev.log), fmu_e, summary)
+
+
+FAILS = f"limit cycle, divergence, error, contact overshoot > {OVERSHOOT_CAP} N"
+OBJECTIVE_TEXT = {
+    "robust": "robust: worst case of the measured e_rms [N] over the training runs that pass; each failing run "
+              f"adds {FAIL_STEP} N ({FAILS})",
+    "constrained": f"constrained: measured e_rms [N] of the nominal run ({NOMINAL_CASE}, Gauss-Seidel); each failing "
+                   f"run of the set, the nominal one included, adds {FAIL_STEP} N ({FAILS})",
+    "nominal": "measured e_rms [N] over the metrics window"}
 
 
 def _output_paths(law: str, out, work_dir) -> tuple:
