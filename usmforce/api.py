@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from usmforce.paths import check_name
 from usmforce.experiments.scenario import COMPONENT_TABLES, KEYS, Scenario, ScenarioError, from_dict, load_raw, resolve, \
     to_table, with_flavour
 
@@ -183,6 +184,8 @@ def prepare(scenario_or_path, set: dict | None = None, stop_time: float | None =
         raise TypeError(f"scenario_or_path: a scenario file, a name under scenarios/ or a Scenario, "
                         f"got {type(scenario_or_path).__name__}")
     changes = dict(set or {})
+    if name is not None:
+        check_name(name, "name")
     for key, value in (("stop_time", stop_time), ("mode", mode), ("step_size", step_size), ("name", name)):
         if value is not None:
             changes.pop(key, None)

@@ -130,6 +130,8 @@ def _cmd_run(args) -> int:
     from usmforce import paths
     from usmforce.experiments.run import run_scenario
     from usmforce.reports.tables import mn
+    if args.name is not None:
+        paths.check_name(args.name, "--name")
     sc = prepare(args.scenario, _changes(args.set), stop_time=args.stop_time, mode=args.mode,
                  step_size=args.step_size, outputs=args.output_variables, name=args.name, flavour=args.flavour)
     o = run_scenario(sc, Path(args.out) if args.out else paths.results_dir(), progress=REPORTER.callback(sc.name))

@@ -74,3 +74,20 @@ class ParameterValueError(UsmforceError, ValueError):
 
 class MissingDataError(UsmforceError, FileNotFoundError):
     """A file or folder the command needs is not there (results not computed yet, a broken install)."""
+
+
+class ResultsFolderError(UsmforceError, RuntimeError):
+    """A results folder cannot be written: another process is writing it (its lock, usmforce.files.results_lock),
+    a file stands where the folder goes, or a folder usmforce did not write has the results' name (it is never
+    replaced). Refused before anything is simulated (exit 2)."""
+
+
+def shown(value, limit: int = 120) -> str:
+    """repr(value) for a message, shortened to about `limit` characters (a 1 MB list is not echoed whole)."""
+    import reprlib
+    r = reprlib.Repr()
+    r.maxstring = r.maxother = limit
+    r.maxlist = r.maxtuple = r.maxdict = r.maxset = 8
+    r.maxlevel = 3
+    text = r.repr(value)
+    return text if len(text) <= 2 * limit else text[:limit] + f"... ({len(text)} characters)"

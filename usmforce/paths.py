@@ -34,6 +34,38 @@ FMU_PACKAGES = {"runtime": "fmu_runtime", "plant": "plant_fmu", "controllers": "
 ARCHIVE = "usmforce.ssp"
 
 
+#: the longest name of a run, suite or scenario, in UTF-8 bytes: a name is a folder's name (with the project's
+#: hidden siblings such as .NAME.partial-<pid>-<random> far below the file systems' 255 bytes)
+MAX_NAME_BYTES = 128
+
+
+def check_name(name, where: str) -> str:
+    """`name` if it can name a results folder, else ScenarioError "<where>: <name>: <why>" (exit 2). The one
+    rule for run names, suite run ids, `--name` and a scenario's `name`: one path component (no '/' or '\\'),
+    not empty, not '.' or '..' nor starting with '.' (the project's hidden folders), not ending in '.failed' (a
+    failed run's folder), printable, at most MAX_NAME_BYTES bytes."""
+    from usmforce.errors import ScenarioError, shown
+    if not isinstance(name, str):
+        why = f"expected a string, got {type(name).__name__}"
+    elif not name:
+        why = "is empty"
+    elif name in (".", ".."):
+        why = "is not a folder name of its own"
+    elif "/" in name or "\\" in name or (os.altsep and os.altsep in name):
+        why = "contains a path separator ('/' or '\\'); a name is one folder name, not a path"
+    elif not name.isprintable():
+        why = "contains a control character"
+    elif name.startswith("."):
+        why = "starts with '.' (the names of usmforce's hidden temporary folders)"
+    elif name.endswith(".failed"):
+        why = "ends in '.failed' (the folder of a failed run of another name)"
+    elif len(name.encode("utf-8", "surrogatepass")) > MAX_NAME_BYTES:
+        why = f"is longer than {MAX_NAME_BYTES} bytes"
+    else:
+        return name
+    raise ScenarioError(f"{where}: {shown(name, 60)} is not a usable name: {why}")
+
+
 def workspace() -> Path:
     """The folder outputs go to: the current directory."""
     return Path.cwd()

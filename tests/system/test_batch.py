@@ -267,7 +267,7 @@ def test_a_second_batch_on_the_same_results_folder_is_refused(tmp_path):
     """While one batch holds a results folder, another on it is refused with a message naming the holder (before,
     both ran everything into the same folder); once it is released the batch runs."""
     import fcntl
-    from usmforce.batch import BatchError
+    from usmforce.errors import ResultsFolderError
     sweep = _sweep(tmp_path, 'variant = ["PIDC"]')
     out = tmp_path / "out"
     out.mkdir()
@@ -275,7 +275,7 @@ def test_a_second_batch_on_the_same_results_folder_is_refused(tmp_path):
         fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)
         held.write("pid 4242\n")
         held.flush()
-        with pytest.raises(BatchError, match=r"another batch is writing into this results folder \(pid 4242\)"):
+        with pytest.raises(ResultsFolderError, match=r"another process is writing these results \(pid 4242\)"):
             run_batch(sweep, out, workers=1, echo=lambda m: None, plots=False)
         assert not (out / "runs").exists()
     assert run_batch(sweep, out, workers=1, echo=lambda m: None, plots=False).ran == 1

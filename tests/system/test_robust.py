@@ -113,7 +113,8 @@ def test_the_suite_runs_resumes_and_recomputes_stale_runs(tmp_path):
     # a finished run computed from other model code is recomputed, not reused
     info = r.out / "runs" / r.cells[0]["id"] / "run.json"
     doc = json.loads(info.read_text())
-    doc["scenario"]["_code"] = "0" * 16
+    source = next(k for k in doc["files"] if k.endswith("stage.py"))   # the cores engine reads the model sources
+    doc["files"][source] = "0" * 64
     info.write_text(json.dumps(doc))
     third = robust.run_robust(["BCITSMC"], cases, engine="cores", workers=1, out=tmp_path / "out", echo=lambda *a: None)
     assert third.summary.ran == 1

@@ -44,8 +44,9 @@ A run is done iff `runs/<id>/metrics.json` exists and is whole (results.damaged)
 runs that are not done (failed ones are retried). Every finished run is written by the client,
 atomically (temporary folder, then rename), as soon as its result arrives, so an interrupted
 batch (Ctrl-C, a killed worker, a killed client) loses only the runs in flight. `run.json`
-records the run's inputs; a finished run whose inputs differ from the sweep's (the base
-scenario was edited) is an error, not silently reused or overwritten.
+records the run's inputs (axis values, scenario table, the sha256 of every file it reads); a finished
+run whose record differs from its inputs now (an edited .ssv, SSD or base scenario, a rebuilt FMU) or
+that has no record is computed again, with a line saying how many and why (results.status).
 
 Execution. Local (default): `concurrent.futures.ProcessPoolExecutor`, one worker process per
 core (`--workers N`). Chosen over a dask LocalCluster for the default because it starts in

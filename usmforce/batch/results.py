@@ -8,7 +8,6 @@ import logging
 import math
 from pathlib import Path
 
-from usmforce.batch import BatchError
 from usmforce.batch.sweep import Run, Sweep
 from usmforce.files import atomic_write_text
 from usmforce.reports.tables import markdown_table
@@ -28,20 +27,44 @@ def first_difference(old, new, prefix=""):
     return None if old == new else f"{prefix}: {old!r} then, {new!r} now"
 
 
-def run_inputs(run: Run, engine: str) -> dict:
-    return {"id": run.id, "axes": run.params, "engine": engine, "scenario": json.loads(json.dumps(run.raw))}
+def input_files(sweep: Sweep) -> dict:
+    """run id -> {file: sha256} of the files each run reads (usmforce.experiments.provenance.input_hashes), read
+    once per sweep (kept on it: the batch records the hashes its bundle was made from) and once per distinct
+    system, variant, controller FMU and parameter sets."""
+    if sweep.inputs is None:
+        from usmforce.experiments.provenance import input_hashes
+        by_key, sweep.inputs = {}, {}
+        for run in sweep.runs:
+            sc = run.scenario
+            key = (str(sc.system), sc.variant, str(sc.controller_fmu), json.dumps(sc.parameter_sets, sort_keys=True))
+            if key not in by_key:
+                by_key[key] = input_hashes(sc, sweep.engine)
+            sweep.inputs[run.id] = by_key[key]
+    return sweep.inputs
 
 
-def changed_inputs(run: Run, engine: str, out: Path) -> str | None:
-    """The first difference between a finished run's recorded inputs (its run.json) and the run's
-    inputs now, or None (same inputs, or nothing recorded)."""
+def run_inputs(run: Run, sweep: Sweep) -> dict:
+    """What run.json records of a run's inputs: its axis values, engine, scenario table and the files it reads."""
+    return {"id": run.id, "axes": run.params, "engine": sweep.engine, "scenario": json.loads(json.dumps(run.raw)),
+            "files": input_files(sweep)[run.id]}
+
+
+def changed_inputs(run: Run, sweep: Sweep, out: Path) -> str | None:
+    """Why a finished run cannot be reused: its record (run.json) is missing, or records other inputs than the
+    run's now (its axis values, scenario table, or the content of a file it reads: the first difference); None:
+    the same inputs."""
     info = Path(out) / "runs" / run.id / "run.json"
     if not info.is_file():
-        return None
+        return "run.json, the record of its inputs, is missing"
     old = json.loads(info.read_text())
-    old_in = {k: old.get(k) for k in ("axes", "scenario")}
-    new_in = {k: v for k, v in run_inputs(run, engine).items() if k in ("axes", "scenario")}
-    return first_difference(old_in, new_in)
+    if not isinstance(old.get("files"), dict):
+        return "run.json records no hashes of its input files (written by an older usmforce)"
+    new = run_inputs(run, sweep)
+    for key in sorted(set(old["files"]) | set(new["files"])):
+        was, now = old["files"].get(key), new["files"].get(key)
+        if was != now:
+            return f"{key} changed (sha256 {str(was)[:12]} then, {str(now)[:12]} now)"
+    return first_difference({k: old.get(k) for k in ("axes", "scenario")}, {k: new[k] for k in ("axes", "scenario")})
 
 
 def damaged(run_dir: Path) -> str | None:
@@ -61,27 +84,40 @@ def damaged(run_dir: Path) -> str | None:
     return None
 
 
+def run_state(run: Run, sweep: Sweep, out: Path) -> tuple:
+    """(status, why) of a run in the results folder `out`: "done" (runs/<id>/ is whole and was computed from the
+    run's inputs now), "failed" (runs/<id>.failed/error.json), "damaged" or "changed" (runs/<id>/ is there but
+    cannot be used: why says why; both are computed again), or "missing"."""
+    run_dir = Path(out) / "runs" / run.id
+    if (run_dir / "metrics.json").is_file():
+        why = damaged(run_dir)
+        if why is not None:
+            return "damaged", why
+        why = changed_inputs(run, sweep, out)
+        if why is None:
+            return "done", None
+    if (run_dir.with_name(f"{run.id}.failed") / "error.json").is_file():
+        return "failed", None
+    return ("changed", why) if (run_dir / "metrics.json").is_file() else ("missing", None)
+
+
 def status(sweep: Sweep, out: Path) -> dict:
-    """run id -> "done" | "failed" | "missing": a run is done iff runs/<id>/metrics.json exists and is whole
-    (damaged); a damaged one counts as missing, so it is computed again, with a line naming its file."""
-    runs_dir = Path(out) / "runs"
-    st = {}
+    """run id -> "done" | "failed" | "missing" (run_state; a damaged run and one computed from other inputs count
+    as missing: they are computed again). Each damaged one gets a line naming its file, the changed ones one line
+    saying how many and why."""
+    st, changed = {}, []
     for run in sweep.runs:
-        if (runs_dir / run.id / "metrics.json").is_file():
-            why = damaged(runs_dir / run.id)
-            if why is not None:
-                _LOG.warning("%s: damaged (%s): the run is computed again", runs_dir / run.id / "metrics.json", why)
-                st[run.id] = "missing"
-                continue
-            st[run.id] = "done"
-            d = changed_inputs(run, sweep.engine, out)
-            if d:
-                raise BatchError(f"{runs_dir / run.id}: this finished run was computed from other inputs "
-                                 f"({d}); use another --out, or delete the folder to recompute it")
-        elif (runs_dir / f"{run.id}.failed" / "error.json").is_file():
-            st[run.id] = "failed"
-        else:
-            st[run.id] = "missing"
+        state, why = run_state(run, sweep, out)
+        if state == "damaged":
+            _LOG.warning("%s: damaged (%s): the run is computed again", Path(out) / "runs" / run.id / "metrics.json",
+                         why)
+        elif state == "changed":
+            changed.append(f"{run.id}: {why}")
+        st[run.id] = state if state in ("done", "failed") else "missing"
+    if changed:
+        _LOG.warning("%s: %d finished run%s computed from other inputs than now, computed again: %s", Path(out) / "runs",
+                     len(changed), " was" if len(changed) == 1 else "s were",
+                     "; ".join(changed[:3]) + (f"; and {len(changed) - 3} more" if len(changed) > 3 else ""))
     return st
 
 
@@ -101,7 +137,8 @@ def table_rows(sweep: Sweep, out: Path) -> list:
     for run in sweep.runs:
         row = {"id": run.id, "variant": run.variant, **{a.key: run.params[a.key] for a in sweep.axes}}
         mpath, epath = runs_dir / run.id / "metrics.json", runs_dir / f"{run.id}.failed" / "error.json"
-        if mpath.is_file() and damaged(runs_dir / run.id) is None:
+        state = run_state(run, sweep, out)[0]
+        if state == "done":
             m = json.loads(mpath.read_text())
             row["status"] = "done"
             for col, sec, key in METRIC_COLUMNS:
@@ -109,7 +146,7 @@ def table_rows(sweep: Sweep, out: Path) -> list:
             row["wall_s"] = m.get("wall_time_s")
             row["verdict"] = m.get("verdict", "")
             row["error"] = ""
-        elif epath.is_file():
+        elif state == "failed":
             row["status"] = "failed"
             row["error"] = json.loads(epath.read_text()).get("error", "")
         else:

@@ -1,10 +1,7 @@
 """The batch: load a sweep, run what is not done on an executor, write each result as it arrives."""
 from __future__ import annotations
 
-import contextlib
 import json
-import os
-import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,7 +14,7 @@ from usmforce.batch.results import cell, run_inputs, status, write_tables
 from usmforce.batch.sweep import ENGINES, Sweep, load_sweep, precheck
 from usmforce.batch.tasks import core_spec, cores_provenance, task_cores, task_fmu
 from usmforce.experiments.scenario import ScenarioError
-from usmforce.files import write_folder
+from usmforce.files import check_replaceable, remove_folder, remove_stale_partials, results_lock, write_folder
 from usmforce.progress import Tally
 from usmforce.reports.tables import mn
 from usmforce.experiments.verdicts import note
@@ -87,39 +84,10 @@ def run_batch(sweep_path, out=None, workers=None, scheduler=None, engine=None, e
                      metrics_only)
 
 
-@contextlib.contextmanager
-def folder_lock(out: Path):
-    """One batch at a time in a results folder: an exclusive lock on out/.lock (flock, released when the
-    batch ends or its process dies); a second batch on the same folder is refused, naming the holder."""
-    try:
-        import fcntl
-    except ImportError:          # no flock on this platform: no lock
-        yield
-        return
-    out.mkdir(parents=True, exist_ok=True)
-    with open(out / ".lock", "a+") as fh:
-        try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            fh.seek(0)
-            holder = fh.read().strip() or "a process"
-            raise BatchError(f"{out}: another batch is writing into this results folder ({holder}); wait for it "
-                             f"to finish or give another --out") from None
-        fh.seek(0)
-        fh.truncate()
-        fh.write(f"pid {os.getpid()}\n")
-        fh.flush()
-        try:
-            yield
-        finally:
-            fh.seek(0)
-            fh.truncate()
-
-
 def _store(runs_dir: Path, sweep: Sweep, run, res: dict | None, err: str | None, specs_by_id: dict) -> str | None:
     """Write a finished task's files into runs/<id>/ (or runs/<id>.failed/ with error.json); returns its error
     (None: done)."""
-    info = {**run_inputs(run, sweep.engine)}
+    info = run_inputs(run, sweep)
     if err is None and not res["ok"]:
         err = res["error"]
     if res is not None:
@@ -130,7 +98,7 @@ def _store(runs_dir: Path, sweep: Sweep, run, res: dict | None, err: str | None,
         if sweep.engine == "cores":
             files.update(cores_provenance(run.scenario, specs_by_id[run.id]))
         write_folder(runs_dir, run.id, files)
-        shutil.rmtree(runs_dir / f"{run.id}.failed", ignore_errors=True)
+        remove_folder(runs_dir / f"{run.id}.failed")
         return None
     info["error"] = err
     files["run.json"] = (json.dumps(info, indent=2) + "\n").encode()
@@ -147,19 +115,19 @@ def run_sweep(sweep: Sweep, out: Path, workers=None, scheduler=None, echo=print,
     """Run the sweep's runs that are not done into `out` (see usmforce.batch), holding the folder's lock.
     metrics_only: each run keeps metrics.json, provenance and run.json, no time series and no plot (large
     batches)."""
-    with folder_lock(out):
+    with results_lock(out, None, f"usmforce batch {sweep.name}"):
         return _run_unlocked(sweep, out, workers, scheduler, echo, plots, metrics_only)
 
 
 def _run_unlocked(sweep: Sweep, out: Path, workers, scheduler, echo, plots, metrics_only) -> BatchSummary:
     runs_dir = out / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
-    for stale in runs_dir.glob(".*.partial"):
-        shutil.rmtree(stale, ignore_errors=True)
-    for stale in runs_dir.glob(".*.old"):
-        shutil.rmtree(stale, ignore_errors=True)
+    remove_stale_partials(runs_dir)
     st = status(sweep, out)
     todo = [r for r in sweep.runs if st[r.id] != "done"]
+    for r in todo:   # a folder of the user's with a run's id: refused before anything runs
+        check_replaceable(runs_dir / r.id)
+        check_replaceable(runs_dir / f"{r.id}.failed")
     skipped = len(sweep.runs) - len(todo)
     t0 = time.perf_counter()
     echo(f"batch {sweep.name}: {len(sweep.runs)} runs, {skipped} already done, {len(todo)} to run "

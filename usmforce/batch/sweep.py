@@ -44,6 +44,7 @@ class Sweep:
     engine: str
     axes: list
     runs: list = field(default_factory=list)
+    inputs: dict | None = None   # run id -> {file: sha256}: usmforce.batch.results.input_files
 
 
 def _where(path, key=None) -> str:

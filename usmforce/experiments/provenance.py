@@ -175,3 +175,39 @@ def column_units(names, meta: dict) -> dict:
         comp, _, var = n.partition(".")
         out[n] = comps.get(comp, {}).get("units", {}).get(var, "")
     return out
+
+
+def input_hashes(sc, engine: str = "fmu") -> dict:
+    """file -> sha256 of every file a run of the scenario reads besides its table: the SSD of its variant, the
+    FMUs and .ssv sets it names (the SSD's bindings, the parameter sets, a controller_fmu), an .ssp archive as a
+    whole, and for the cores engine the model sources. Files inside the system are named relative to it. A
+    resumed batch reuses a finished run only if these equal the ones recorded with it (usmforce.batch.results)."""
+    from usmforce.ssp.read import SspFolder
+    system = Path(sc.system)
+    files = {}
+    if system.is_file():
+        files[str(system)] = system
+    else:
+        with SspFolder(system) as folder:
+            desc = folder.ssd(sc.variant if sc.controller_fmu is None else None)
+            files[str(desc.path)] = desc.path
+            for comp in desc.components.values():
+                files[str(comp.source)] = comp.source
+                files.update({str(p): Path(p) for p in comp.origins.values()})
+            for names in sc.parameter_sets.values():
+                for n in names:
+                    p = Path(n) if n.endswith(".ssv") else folder.root / "resources" / f"{n}.ssv"
+                    files[str(p)] = p
+    if sc.controller_fmu is not None:
+        files[str(sc.controller_fmu)] = Path(sc.controller_fmu)
+    if engine == "cores":
+        files.update({str(p): p for pkg in paths.FMU_PACKAGES for p in paths.fmu_sources(pkg)})
+    out = {}
+    for key, p in sorted(files.items()):
+        label = os.path.relpath(key, system) if not system.is_file() and Path(key).resolve().is_relative_to(
+            system.resolve()) else key
+        try:
+            out[label] = sha256(p)
+        except OSError:
+            out[label] = None     # missing: the run itself says so
+    return out

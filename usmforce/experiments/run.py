@@ -17,7 +17,9 @@ from pathlib import Path
 
 from usmforce.errors import EXIT_FAILED, EXIT_USAGE, MissingDataError, UsmforceError
 from usmforce.runtime.interface import ParameterError
-from usmforce.files import named, replace_folder, write_csv
+from usmforce.files import check_replaceable, named, partial_folder, remove_folder, remove_stale_partials, replace_folder, \
+    results_lock, write_csv
+from usmforce.paths import check_name
 from usmforce.experiments import metrics as metrics_mod, provenance, verdicts
 from usmforce.fmi.fmu import FmuError
 from usmforce.cosim.master import SimulationError, simulate
@@ -161,17 +163,23 @@ def run_scenario(sc: Scenario, out_dir: Path, progress=None, metrics_only: bool 
     metrics_only: no time series and no figure, for large batches; figure=False: no force.png, which costs
     more than a native run's simulation: suites and batches draw their figures once for all runs). A failure raises RunError after writing
     <name>.failed/ (the rows computed so far, error.json); a write the machine refuses (disk full), an OSError
-    naming out_dir/<name>."""
-    with named(Path(out_dir) / sc.name):
-        return _run_into(sc, Path(out_dir), progress, metrics_only, figure and not metrics_only)
+    naming out_dir/<name>. The name must be a name (usmforce.paths.check_name: the folder stays in out_dir), the
+    results folder is locked while the run writes it (usmforce.files.results_lock: a second run of that name is
+    refused), and a folder of that name usmforce did not write is refused, not replaced."""
+    out_dir = Path(out_dir)
+    check_name(sc.name, f"scenario {sc.name!r} ({sc.path}): key 'name'")
+    with results_lock(out_dir, sc.name, f"usmforce run {sc.name}"), named(out_dir / sc.name):
+        remove_stale_partials(out_dir, sc.name)
+        remove_stale_partials(out_dir, f"{sc.name}.failed")
+        for folder in (out_dir / sc.name, out_dir / f"{sc.name}.failed"):   # refused before simulating
+            check_replaceable(folder)
+        return _run_into(sc, out_dir, progress, metrics_only, figure and not metrics_only)
 
 
 def _run_into(sc: Scenario, out_dir: Path, progress, metrics_only: bool, figure: bool) -> Outcome:
     final = out_dir / sc.name
     failed = out_dir / f"{sc.name}.failed"
-    tmp = out_dir / f".{sc.name}.partial"
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir(parents=True)
+    tmp = partial_folder(out_dir, sc.name)
     t0 = time.perf_counter()
     try:
         try:
@@ -192,14 +200,22 @@ def _run_into(sc: Scenario, out_dir: Path, progress, metrics_only: bool, figure:
             draw_force(result, m, tmp / "force.png")
     except RunError as exc:
         (tmp / "error.json").write_text(json.dumps({"scenario": sc.name, "error": str(exc)}, indent=2) + "\n")
-        replace_folder(tmp, failed)
+        try:
+            replace_folder(tmp, failed)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
         raise
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     replaced = final.is_dir()
-    replace_folder(tmp, final)
-    shutil.rmtree(failed, ignore_errors=True)
+    try:
+        replace_folder(tmp, final)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    remove_folder(failed)
     return Outcome(sc, final, m, wall, result, replaced)
 
 

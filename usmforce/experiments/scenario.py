@@ -243,7 +243,8 @@ def from_dict(raw: dict, where: str, name: str | None = None) -> Scenario:
     if unknown:
         raise ScenarioError(f"{where}: unknown key {unknown[0]!r}; allowed keys: {', '.join(sorted(KEYS))}")
     path = Path(raw["_file"]) if "_file" in raw else None
-    sc = Scenario(name=_string(where, "name", raw.get("name", name or (path.stem if path else "scenario"))), path=path)
+    sc = Scenario(name=paths.check_name(raw.get("name", name or (path.stem if path else "scenario")),
+                                        f"{where}: key 'name'"), path=path)
     sc.description = _string(where, "description", raw.get("description", ""))
     system = _system(raw, where)
     if system is not None:

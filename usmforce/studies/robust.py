@@ -30,20 +30,18 @@ each cell), beside the batch's `batch.csv`/`batch.md` and `runs/`.
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import re
-import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from usmforce import paths
-from usmforce.files import atomic_write_text
+from usmforce.files import atomic_write_text, results_lock
 from usmforce.studies.robust_report import heatmap, markdown
 from usmforce.experiments.verdicts import DEGRADED, F_RUNAWAY, SAT_TAIL, verdict
 from usmforce.batch.sweep import Axis, Run, Sweep
-from usmforce.batch.results import changed_inputs, table_rows
+from usmforce.batch.results import table_rows
 from usmforce.batch.runner import run_sweep
 from usmforce.experiments.scenario import (KEYS, ScenarioError, absolutize, base_path, from_dict, load_raw, load_with_base,
                                            merge, system_of, with_flavour)
@@ -191,24 +189,6 @@ def _apply_case(raw: dict, case: Case, where: str, cache: dict) -> dict:
     return raw
 
 
-def code_digest(system: Path) -> str:
-    """sha256 over the system's FMUs and the model sources: what a run's result depends on
-    beyond its scenario table."""
-    h = hashlib.sha256()
-    files = []
-    system = Path(system)
-    if system.is_dir():
-        files += sorted((system / "resources").glob("*.fmu"))
-    elif system.is_file():
-        files.append(system)
-    for pkg in paths.FMU_PACKAGES:
-        files += paths.fmu_sources(pkg)
-    for f in files:
-        h.update(f.name.encode())
-        h.update(f.read_bytes())
-    return h.hexdigest()[:16]
-
-
 def _rid(*parts) -> str:
     return re.sub(r"[^A-Za-z0-9._+=-]+", "-", "-".join(parts))
 
@@ -224,7 +204,7 @@ def build_sweep(cases: CaseSet, controllers: list, picked=None, base: Path | Non
     base_raw = load_raw(base or cases.base)
     base_raw.pop("name", None)
     runs = []
-    digests, resolved = {}, {}
+    resolved = {}
     for label, over in controllers:
         for case in picked:
             raw0 = load_raw(case.scenario) if case.scenario else base_raw
@@ -240,24 +220,12 @@ def build_sweep(cases: CaseSet, controllers: list, picked=None, base: Path | Non
                     table["metrics_window"] = [min(w[0], stop_time / 2), stop_time]
                 table = with_flavour(_apply_case(table, case, where, resolved), flavour, where)
                 table["name"] = rid
-                system = str(table.get("system", from_dict(table, where).system))
-                if system not in digests:
-                    digests[system] = code_digest(Path(system))
-                table["_code"] = digests[system]
                 sc = from_dict(table, where)
                 runs.append(Run(rid, {"controller": label, "case": case.id, "mode": order}, table, sc))
     axes = [Axis("controller", [], [c[0] for c in controllers]), Axis("case", [], [c.id for c in picked]),
             Axis("mode", [], list(cases.orders))]
     return Sweep(cases.path, "robust", f"robustness suite ({len(picked)} cases x {len(cases.orders)} orders)",
                  engine, axes, runs)
-
-
-def drop_stale(sweep: Sweep, out: Path, echo) -> None:
-    """Delete finished runs computed from other inputs (edited cases, rebuilt FMUs): recomputed."""
-    for run in sweep.runs:
-        if (out / "runs" / run.id / "metrics.json").is_file() and changed_inputs(run, sweep.engine, out):
-            echo(f"  {run.id}: inputs changed since it was computed, recomputing")
-            shutil.rmtree(out / "runs" / run.id, ignore_errors=True)
 
 
 def cells(sweep: Sweep, out: Path) -> list:
@@ -314,8 +282,11 @@ def run_robust(controllers=None, cases_file=None, only=None, engine: str = "fmu"
     native = engine == "fmu" and all(Path(r.scenario.system) == system_of("native") for r in sweep.runs)
     folder = ("native" if native else engine) + (f"_{gains}" if gains else "")
     out = Path(out) if out else paths.results_dir("robust", folder)
-    (out / "runs").mkdir(parents=True, exist_ok=True)
-    drop_stale(sweep, out, echo)
+    with results_lock(out, None, "usmforce robust"):
+        return _robust_locked(sweep, out, workers, scheduler, echo, labels, picked, cases, engine, title, plots)
+
+
+def _robust_locked(sweep, out, workers, scheduler, echo, labels, picked, cases, engine, title, plots) -> RobustResult:
     summary = run_sweep(sweep, out, workers, scheduler, echo, plots=False)
     found = cells(sweep, out)
     case_ids = [c.id for c in picked]

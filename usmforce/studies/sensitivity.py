@@ -42,8 +42,8 @@ from usmforce.batch.runner import run_sweep
 from usmforce.batch.sweep import Axis, Sweep
 from usmforce.experiments.scenario import (ScenarioError, base_path, from_dict, load_raw, load_with_base, merge,
                                            system_of)
-from usmforce.files import atomic_write_text
-from usmforce.studies.robust import (ORDERS, Case, CaseSet, build_sweep, cells, controller_overlay, drop_stale,
+from usmforce.files import atomic_write_text, results_lock
+from usmforce.studies.robust import (ORDERS, Case, CaseSet, build_sweep, cells, controller_overlay,
                                     resolved_parameters)
 from usmforce.studies.sensitivity_report import figure, markdown
 
@@ -315,8 +315,12 @@ def run_sensitivity(controllers=None, study_file=None, engine: str = "fmu", work
     sweep, rows = build(study, ctrl, engine, stop_time, flavour)
     native = engine == "fmu" and all(Path(r.scenario.system) == system_of("native") for r in sweep.runs)
     out = Path(out) if out else paths.results_dir("sensitivity")
-    (out / "runs").mkdir(parents=True, exist_ok=True)
-    drop_stale(sweep, out, echo)
+    with results_lock(out, None, "usmforce sensitivity"):
+        return _sensitivity_locked(sweep, rows, study, labels, engine, native, out, workers, scheduler, echo, plots)
+
+
+def _sensitivity_locked(sweep, rows, study, labels, engine, native, out, workers, scheduler, echo,
+                        plots) -> SensitivityResult:
     summary = run_sweep(sweep, out, workers, scheduler, echo, plots=False, metrics_only=True)
     found = cells(sweep, out)
     agg = aggregate(rows, found, study.orders)

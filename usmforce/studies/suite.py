@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import json
 import re
-import shutil
 from pathlib import Path
 
 from usmforce import paths
@@ -23,7 +22,8 @@ from usmforce.studies import observations
 from usmforce.experiments.run import RunError, read_run, run_scenario
 from usmforce.experiments.verdicts import note
 from usmforce.experiments.scenario import ScenarioError, absolutize, base_path, from_dict, load_raw, load_toml, merge, resolve, to_table, with_flavour
-from usmforce.files import atomic_write_text, write_folder
+from usmforce.files import atomic_write_text, check_replaceable, remove_folder, remove_stale_partials, \
+    results_lock, write_folder
 from usmforce.progress import Tally
 from usmforce.reports.tables import MODE_LABEL, MODE_SUFFIX, markdown_table, mn
 
@@ -78,6 +78,8 @@ def load_suite(name_or_path: str, flavour: str | None = None) -> list:
         where = f"{path}: runs[{i}]"
         if not isinstance(run, dict) or "id" not in run:
             raise ScenarioError(f"{where}: each run needs an 'id'")
+        paths.check_name(run["id"].replace("{variant}", "x") if isinstance(run["id"], str) else run["id"],
+                         f"{where}: key 'id'")
         expanded = []
         for r in _expand_variants(run, where):
             for seed in seeds:  # `seeds`: every run once per noise seed, id suffixed (_seed3)
@@ -106,11 +108,19 @@ def run_suite(name_or_path: str, out_dir: Path | None = None, echo=print, worker
     many local worker processes (usmforce.batch's executor), with the same results as one at a time.
     flavour: the FMUs ("python", "native", "auto"; None: as the suite says). Raises RunError after all
     runs if any failed (the table and summary are written first)."""
-    show = show or echo
     parts = load_suite(name_or_path, flavour)
-    suite_dir = (paths.results_dir() if out_dir is None else Path(out_dir)) / Path(name_or_path).stem
-    suite_dir.mkdir(parents=True, exist_ok=True)
+    name = paths.check_name(Path(name_or_path).stem, f"suite {name_or_path}")
+    out = paths.results_dir() if out_dir is None else Path(out_dir)
+    with results_lock(out, name, f"usmforce suite {name}"), results_lock(out / name, None, f"usmforce suite {name}"):
+        return _run_locked(parts, out / name, echo, workers, show or echo)
+
+
+def _run_locked(parts, suite_dir: Path, echo, workers, show) -> Path:
     flat = [(title, table, run_id, row, sc) for title, table, runs in parts for run_id, row, sc in runs]
+    remove_stale_partials(suite_dir)
+    for *_, run_id, _, _ in flat:   # a folder of the user's with a run's name: refused before anything runs
+        check_replaceable(suite_dir / run_id)
+        check_replaceable(suite_dir / f"{run_id}.failed")
     total = len(flat)
     results = {}                       # index -> (metrics, error)
     tally = Tally(total, echo, width=28)
@@ -177,7 +187,7 @@ def _suite_parallel(flat, suite_dir: Path, workers: int, results: dict, report, 
             files = dict(res["files"]) if res is not None else {}
             if err is None:
                 write_folder(suite_dir, run_id, files)
-                shutil.rmtree(suite_dir / f"{run_id}.failed", ignore_errors=True)
+                remove_folder(suite_dir / f"{run_id}.failed")
                 results[i] = (res["metrics"], None)
                 report(i, res["metrics"], res["wall_s"], None)
             else:

@@ -91,7 +91,7 @@ from pathlib import Path
 import numpy as np
 
 from usmforce import paths
-from usmforce.files import atomic_write_bytes
+from usmforce.files import atomic_write_bytes, check_replaceable, results_lock
 from usmforce.batch.executors import executor
 from usmforce.batch.tasks import core_spec
 from usmforce.experiments.scenario import ScenarioError
@@ -208,53 +208,55 @@ def tune(law: str, scenario: str | None = None, budget: int = 300, out=None, wor
     if len(starts) > p:
         raise ScenarioError(f"--start: {len(starts)} starting sets, but the population has only {p} members")
     out, stem, work_stem = _output_paths(law, out, work_dir)
-    start, clipped, start_in = _starting_gains(law, spec)
-    what = {"robust": f"worst case of measured e_rms over {len(specs)} training runs of {sc_path.name}",
-            "constrained": f"measured e_rms of {specs[0][0]} subject to {len(specs)} training runs of {sc_path.name}",
-            "nominal": f"measured e_rms over {spec['window']} s of {sc_path.name}"}[objective]
-    echo(f"tune {law}: {len(start)} gains, budget {budget} evaluations = population {p} x "
-         f"{g + 1} generations ({p * (g + 1)} evaluations, {len(specs)} simulation(s) each), seed {seed}")
-    if clipped:
-        echo(f"  starting gains outside the search bounds, clipped: {clipped}")
-    engine = _engine(engine, scheduler)
-    ex = executor(workers, scheduler)
-    echo(f"  on {ex.description}; objective: {what} ("
-         + ("native FMUs in the master" if engine == "native" else "in-process cores") + ")")
-    t0 = time.perf_counter()
-    try:
-        ev = Evaluator(law, specs, ex, Path(f"{work_stem}.evals.jsonl"), echo, objective, engine)
-        res = _optimise(ev, law, p, g, seed, start_in, starts[1:])
-    finally:
-        ex.close()
-    wall = time.perf_counter() - t0
-    start_obj = ev.log[0]["objective"]  # member 0 of the initial population: the starting gains
-    if ev.log[0]["gains"] != start_in:  # pragma: no cover - scipy changed its evaluation order
-        raise RuntimeError("differential_evolution did not evaluate the starting gains first")
-    best_rec = min(ev.log, key=lambda r: r["objective"])
-    best = best_rec["gains"]
-    if ev.to_gains(res.x) != best and res.fun < best_rec["objective"]:  # pragma: no cover - defensive
-        best = ev.to_gains(res.x)
-    write_ssv(law, best, out)
-    summary = {
-        "law": law, ("scenario" if objective == "nominal" else "cases"): str(sc_path),
-        "objective": OBJECTIVE_TEXT[objective],
-        "training_runs": [cid for cid, _ in specs],
-        "window": spec["window"], "engine": ("native FMUs in the master (usmforce.batch.tasks.simulate_spec_fmus)" if engine == "native" else "in-process cores (usmforce.cosim.cores)"), "optimiser":
-            "scipy.optimize.differential_evolution best1bin, mutation (0.5, 1), recombination 0.7, tol 0, no polish",
-        "budget": budget, "population": p, "generations": g + 1, "simulations": len(ev.log),
-        "reused_from_cache": ev.reused, "seed": seed, "penalty": PENALTY,
-        "failed_simulations": sum(1 for r in ev.log if r["error"]),
-        "bounds": {n: {"lo": lo, "hi": hi, "scale": s} for n, lo, hi, s in bounds_for(law)},
-        "start_sets": starts, "start_gains": start, "start_objective": start_obj, "best_gains": best,
-        "best_objective": best_rec["objective"], "best_e_max": best_rec["e_max"],
-        "best_cases": best_rec.get("cases"), "start_cases": ev.log[0].get("cases"), "wall_s": wall,
-        "ssv": str(out),
-    }
-    fmu_e = _fmu_check(sc, out, work_stem, specs, best_rec, summary, echo) if check_fmu else None
-    Path(f"{stem}.tune.json").write_text(json.dumps(summary, indent=2) + "\n")
-    echo(f"{law}: objective {start_obj:.6f} N with the starting gains -> {best_rec['objective']:.6f} N tuned "
-         f"({len(ev.log)} evaluations, {wall:.0f} s); wrote {out}")
-    return TuneResult(law, out, start, start_obj, best, best_rec["objective"], len(ev.log), fmu_e, summary)
+    with results_lock(out.parent, out.stem, f"usmforce tune {law}"):   # one tune per output at a time
+        check_replaceable(Path(f"{work_stem}.check") / "tuned")       # the FMU check's folder: refused before the search
+        start, clipped, start_in = _starting_gains(law, spec)
+        what = {"robust": f"worst case of measured e_rms over {len(specs)} training runs of {sc_path.name}",
+                "constrained": f"measured e_rms of {specs[0][0]} subject to {len(specs)} training runs of {sc_path.name}",
+                "nominal": f"measured e_rms over {spec['window']} s of {sc_path.name}"}[objective]
+        echo(f"tune {law}: {len(start)} gains, budget {budget} evaluations = population {p} x "
+             f"{g + 1} generations ({p * (g + 1)} evaluations, {len(specs)} simulation(s) each), seed {seed}")
+        if clipped:
+            echo(f"  starting gains outside the search bounds, clipped: {clipped}")
+        engine = _engine(engine, scheduler)
+        ex = executor(workers, scheduler)
+        echo(f"  on {ex.description}; objective: {what} ("
+             + ("native FMUs in the master" if engine == "native" else "in-process cores") + ")")
+        t0 = time.perf_counter()
+        try:
+            ev = Evaluator(law, specs, ex, Path(f"{work_stem}.evals.jsonl"), echo, objective, engine)
+            res = _optimise(ev, law, p, g, seed, start_in, starts[1:])
+        finally:
+            ex.close()
+        wall = time.perf_counter() - t0
+        start_obj = ev.log[0]["objective"]  # member 0 of the initial population: the starting gains
+        if ev.log[0]["gains"] != start_in:  # pragma: no cover - scipy changed its evaluation order
+            raise RuntimeError("differential_evolution did not evaluate the starting gains first")
+        best_rec = min(ev.log, key=lambda r: r["objective"])
+        best = best_rec["gains"]
+        if ev.to_gains(res.x) != best and res.fun < best_rec["objective"]:  # pragma: no cover - defensive
+            best = ev.to_gains(res.x)
+        write_ssv(law, best, out)
+        summary = {
+            "law": law, ("scenario" if objective == "nominal" else "cases"): str(sc_path),
+            "objective": OBJECTIVE_TEXT[objective],
+            "training_runs": [cid for cid, _ in specs],
+            "window": spec["window"], "engine": ("native FMUs in the master (usmforce.batch.tasks.simulate_spec_fmus)" if engine == "native" else "in-process cores (usmforce.cosim.cores)"), "optimiser":
+                "scipy.optimize.differential_evolution best1bin, mutation (0.5, 1), recombination 0.7, tol 0, no polish",
+            "budget": budget, "population": p, "generations": g + 1, "simulations": len(ev.log),
+            "reused_from_cache": ev.reused, "seed": seed, "penalty": PENALTY,
+            "failed_simulations": sum(1 for r in ev.log if r["error"]),
+            "bounds": {n: {"lo": lo, "hi": hi, "scale": s} for n, lo, hi, s in bounds_for(law)},
+            "start_sets": starts, "start_gains": start, "start_objective": start_obj, "best_gains": best,
+            "best_objective": best_rec["objective"], "best_e_max": best_rec["e_max"],
+            "best_cases": best_rec.get("cases"), "start_cases": ev.log[0].get("cases"), "wall_s": wall,
+            "ssv": str(out),
+        }
+        fmu_e = _fmu_check(sc, out, work_stem, specs, best_rec, summary, echo) if check_fmu else None
+        Path(f"{stem}.tune.json").write_text(json.dumps(summary, indent=2) + "\n")
+        echo(f"{law}: objective {start_obj:.6f} N with the starting gains -> {best_rec['objective']:.6f} N tuned "
+             f"({len(ev.log)} evaluations, {wall:.0f} s); wrote {out}")
+        return TuneResult(law, out, start, start_obj, best, best_rec["objective"], len(ev.log), fmu_e, summary)
 
 
 FAILS = f"limit cycle, divergence, error, contact overshoot > {OVERSHOOT_CAP} N"

@@ -1,0 +1,356 @@
+"""The hostile scenario collection (issue 33): inputs that try to make the host lose or mix a user's results.
+
+- names that leave their folder (an absolute path, `..`, an empty name) as a scenario's `name`, a suite run's
+  `id`, `--name` or a Scenario built in Python: refused with exit 2 naming the key, nothing written outside
+  `--out`, a folder already at that place untouched;
+- a folder of the user's (or a link) with a run's name: never replaced or removed (only folders holding the
+  project's marker file are);
+- inputs edited between a partial batch and its resume (an .ssv's k_e, the SSD, a rebuilt FMU, a deleted
+  run.json): the runs computed from other inputs are computed again, and say so; the resumed batch equals a
+  fresh batch on the edited inputs;
+- concurrent writers on one results folder: the second is refused naming the holder's pid and host, the first
+  one's results are whole;
+- FIFOs, devices and TOML bombs (huge, deep, dotted) in every file a command reads: one line naming the file,
+  in seconds, never a hang or exit 4.
+
+Every refusal is checked against what is on disk afterwards (a sentinel file, the earlier result byte for
+byte), not only the exit code.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from faultkit import BASE, ROOT, cli, one_clear_line
+from usmforce.cli import main
+
+NATIVE = ROOT / "ssp" / "native"
+
+
+def _short(folder: Path, name: str = "short", body: str = "", stop: float = 0.2) -> Path:
+    p = folder / f"{name}.toml"
+    p.write_text(f'base = "{BASE}"\nstop_time = {stop}\nmetrics_window = [0.0, {stop}]\n{body}\n')
+    return p
+
+
+def _tree(folder: Path) -> dict:
+    """Every file below `folder` -> its bytes (what a refusal must leave as it was; the lock files aside)."""
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*"))
+            if p.is_file() and not p.name.endswith(".lock")}
+
+
+@pytest.fixture(scope="module")
+def earlier(tmp_path_factory):
+    """A results folder res/ holding a good run 'kept', and a folder of the user's beside it with a sentinel."""
+    d = tmp_path_factory.mktemp("hostile")
+    assert main(["run", str(_short(d, "kept")), "--out", str(d / "res")]) == 0
+    mine = d / "mine"
+    mine.mkdir()
+    (mine / "thesis.tex").write_text("three years of work\n")
+    return d
+
+
+# -- names ---------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("name,why", [
+    ("{mine}", "contains a path separator"), ("../mine", "contains a path separator"), ("", "is empty"),
+    (".", "is not a folder name of its own"), ("..", "is not a folder name of its own"),
+    ("a\\\\b", "contains a path separator"), (".kept.partial", "starts with '.'"), ("kept.failed", "ends in '.failed'"),
+    ("x" * 129, "is longer than 128 bytes"), ("tab\\there", "contains a control character"),
+])
+def test_a_scenario_name_that_is_not_a_name_is_refused_naming_the_key(earlier, capsys, name, why):
+    """Before: `name = "/abs/dir"` wrote the run over /abs/dir (renamed away and deleted, exit 0), `--name ""`
+    moved the whole --out away."""
+    d = earlier
+    name = name.format(mine=d / "mine")
+    before, mine = _tree(d / "res"), _tree(d / "mine")
+    sc = _short(d, "named", f'name = "{name}"')
+    assert main(["run", str(sc), "--out", str(d / "res")]) == 2
+    err = one_clear_line(capsys.readouterr().err)
+    assert f"{sc}: key 'name': " in err and why in err, err
+    assert len(err) < 400                                           # a 129-character name is shortened
+    name = name.replace("\\\\", "\\").replace("\\t", "\t")
+    assert main(["run", str(_short(d, "plain")), "--out", str(d / "res"), "--name", name]) == 2
+    err = one_clear_line(capsys.readouterr().err)
+    assert "--name: " in err and why in err, err
+    assert _tree(d / "res") == before and _tree(d / "mine") == mine   # nothing written, nothing removed
+    assert sorted(p.name for p in d.iterdir()) == sorted(["res", "mine", "kept.toml", "named.toml", "plain.toml"])
+
+
+def test_a_suite_run_id_that_is_not_a_name_is_refused_naming_the_run(earlier, capsys):
+    d = earlier
+    suite = d / "evil_suite.toml"
+    suite.write_text(f'title = "evil"\nbase = "{BASE}"\n[[runs]]\nid = "fine"\nstop_time = 0.2\n'
+                     f'metrics_window = [0.0, 0.2]\n[[runs]]\nid = "{d / "mine"}"\nstop_time = 0.2\n')
+    mine = _tree(d / "mine")
+    assert main(["suite", str(suite), "--out", str(d / "suite_res")]) == 2
+    err = one_clear_line(capsys.readouterr().err)
+    assert f"{suite}: runs[1]: key 'id': " in err and "contains a path separator" in err, err
+    assert _tree(d / "mine") == mine and not (d / "suite_res").exists()
+
+
+def test_a_scenario_built_in_python_cannot_write_outside_its_folder(earlier):
+    """The names are checked where the folder is written too: a Scenario whose name was set in Python."""
+    import usmforce
+    from usmforce.experiments.run import run_scenario
+    from usmforce.experiments.scenario import load
+    d = earlier
+    sc = load(_short(d, "py"))
+    sc.name = str(d / "mine")
+    mine = _tree(d / "mine")
+    with pytest.raises(usmforce.ScenarioError, match="key 'name'.*contains a path separator"):
+        run_scenario(sc, d / "res")
+    with pytest.raises(usmforce.ScenarioError, match="name: '../mine' is not a usable name"):
+        usmforce.simulate(_short(d, "py"), name="../mine", out=d / "res")
+    assert _tree(d / "mine") == mine
+
+
+# -- a folder the project did not write ---------------------------------------------------------------
+def test_a_folder_of_the_user_with_a_runs_name_is_never_replaced(earlier, capsys):
+    """Before: any folder at <out>/<name> was renamed to .<name>.old and deleted after the run."""
+    d = earlier
+    res = d / "res"
+    (res / "thesis").mkdir()
+    (res / "thesis" / "chapter1.tex").write_text("do not delete\n")
+    (res / "linked").symlink_to(d / "mine")
+    before, mine = _tree(res), _tree(d / "mine")
+    for name in ("thesis", "linked"):
+        assert main(["run", str(_short(d, "plain")), "--out", str(res), "--name", name]) == 2
+        err = one_clear_line(capsys.readouterr().err)
+        assert f"{res / name}: a " in err and "usmforce did not write" in err and "neither replaced nor removed" in err
+    assert _tree(res) == before and _tree(d / "mine") == mine
+    assert not [p for p in res.iterdir() if ".partial" in p.name or p.name.endswith(".old")]
+
+
+def test_replace_and_remove_refuse_a_folder_without_the_marker(tmp_path):
+    from usmforce.errors import ResultsFolderError
+    from usmforce.files import MARKER, partial_folder, remove_folder, replace_folder, write_folder
+    foreign = tmp_path / "data"
+    foreign.mkdir()
+    (foreign / "f.txt").write_text("mine\n")
+    tmp = partial_folder(tmp_path, "data")
+    with pytest.raises(ResultsFolderError, match="usmforce did not write"):
+        replace_folder(tmp, foreign)
+    with pytest.raises(ResultsFolderError, match="usmforce did not write"):
+        remove_folder(foreign)
+    with pytest.raises(ResultsFolderError, match="usmforce did not write"):
+        write_folder(tmp_path, "data", {"x": b"1"})
+    assert (foreign / "f.txt").read_text() == "mine\n" and tmp.is_dir()
+    # a folder the project wrote is replaced, whole
+    written = write_folder(tmp_path, "run", {"a": b"1"})
+    assert (written / MARKER).is_file()
+    write_folder(tmp_path, "run", {"b": b"2"})
+    assert sorted(p.name for p in written.iterdir()) == sorted([MARKER, "b"])
+
+
+def test_partial_folders_are_unique_per_process_and_call(tmp_path):
+    from usmforce.files import partial_folder
+    a, b = partial_folder(tmp_path, "x"), partial_folder(tmp_path, "x")
+    assert a != b and a.name.startswith(f".x.partial-{os.getpid()}-") and b.name.startswith(f".x.partial-{os.getpid()}-")
+
+
+# -- resume by content ---------------------------------------------------------------------------------
+def _batch_lab(tmp_path: Path) -> tuple:
+    """A private copy of the native SSP folder and a 2-run sweep on it (0.3 s runs)."""
+    system = tmp_path / "ssp"
+    shutil.copytree(NATIVE, system)
+    base = _short(tmp_path, "base", f'system = "{system}"', stop=0.3)
+    sweep = tmp_path / "sweep.toml"
+    sweep.write_text(f'base = "{base.name}"\n[axes]\nvariant = ["BCITSMC", "PIDC"]\n')
+    return system, sweep
+
+
+def _batch(sweep: Path, out: Path, caplog=None):
+    from usmforce.batch.runner import run_batch
+    return run_batch(sweep, out, workers=1, echo=lambda m: None, plots=False)
+
+
+def _rows(out: Path) -> dict:
+    import csv
+    with open(out / "batch.csv") as fh:
+        return {r["id"]: (r["status"], r["e_rms"], r["e_max_true"]) for r in csv.DictReader(fh)}
+
+
+def _edit_k_e(ssv: Path, factor: float) -> None:
+    import re
+    text = ssv.read_text()
+    m = re.search(r'(<ssv:Parameter name="k_e">\s*<ssv:Real value=")([^"]+)"', text)
+    ssv.write_text(text[:m.start(2)] + repr(float(m.group(2)) * factor) + text[m.end(2):])
+
+
+def test_a_resume_recomputes_the_runs_whose_inputs_changed_and_equals_a_fresh_batch(tmp_path, caplog):
+    """k_e edited in membrane_1layer.ssv between a partial batch and its resume. Before: the resume kept the finished
+    run (k_e 7000) beside the new one (21000) in batch.csv, without a word, exit 0."""
+    import logging
+    system, sweep = _batch_lab(tmp_path)
+    out = tmp_path / "out"
+    _batch(sweep, out)
+    first = _rows(out)
+    partial = sorted(first)[0]
+    shutil.rmtree(out / "runs" / partial)                  # a partial batch: one run not done yet
+    _edit_k_e(system / "resources" / "membrane_1layer.ssv", 3.0)
+    with caplog.at_level(logging.WARNING, logger="usmforce.batch"):
+        s = _batch(sweep, out)
+    assert (s.ran, s.skipped, s.done) == (2, 0, 2)
+    assert "1 finished run was computed from other inputs than now, computed again" in caplog.text
+    assert "resources/membrane_1layer.ssv changed (sha256" in caplog.text
+    fresh = tmp_path / "fresh"                                 # independent: the edited inputs from scratch
+    _batch(sweep, fresh)
+    assert _rows(out) == _rows(fresh) != first
+    for rid in first:                                          # each run records the inputs it was computed from
+        rec = json.loads((out / "runs" / rid / "run.json").read_text())
+        assert rec["files"] == json.loads((fresh / "runs" / rid / "run.json").read_text())["files"]
+
+
+@pytest.mark.parametrize("edit,changed,reruns", [
+    ("ssd", "SystemStructure.ssd changed", {"BCITSMC"}),
+    ("fmu", "resources/PIDC.fmu changed", {"PIDC"}),
+    ("record", "run.json, the record of its inputs, is missing", {"PIDC"}),
+])
+def test_a_resume_reuses_only_runs_whose_files_are_the_same(tmp_path, caplog, edit, changed, reruns):
+    """An edited SSD, a rebuilt FMU, a deleted run.json: those runs run again (and the line says why), the others are
+    kept untouched. Before: each was reused."""
+    import logging
+    system, sweep = _batch_lab(tmp_path)
+    out = tmp_path / "out"
+    _batch(sweep, out)
+    ids = {json.loads((d / "run.json").read_text())["axes"]["variant"]: d.name for d in (out / "runs").iterdir()}
+    stamps = {v: (out / "runs" / rid / "metrics.json").stat().st_mtime_ns for v, rid in ids.items()}
+    if edit == "ssd":
+        ssd = system / "SystemStructure.ssd"
+        ssd.write_text(ssd.read_text() + "<!-- edited -->\n")
+    elif edit == "fmu":
+        fmu = system / "resources" / "PIDC.fmu"
+        with zipfile.ZipFile(fmu, "a") as zf:                   # same model, other bytes: a rebuild
+            zf.comment = b"rebuilt"
+    else:
+        (out / "runs" / ids["PIDC"] / "run.json").unlink()
+    with caplog.at_level(logging.WARNING, logger="usmforce.batch"):
+        s = _batch(sweep, out)
+    assert s.ran == len(reruns) and s.done == 2
+    assert changed in caplog.text
+    for variant, rid in ids.items():
+        kept = (out / "runs" / rid / "metrics.json").stat().st_mtime_ns == stamps[variant]
+        assert kept == (variant not in reruns), variant
+
+
+def test_a_dry_run_counts_the_runs_computed_from_other_inputs_as_missing(tmp_path):
+    from usmforce.batch.runner import dry_run
+    system, sweep = _batch_lab(tmp_path)
+    out = tmp_path / "out"
+    _batch(sweep, out)
+    assert "2 done, 0 failed, 0 missing" in dry_run(sweep, out)
+    _edit_k_e(system / "resources" / "membrane_1layer.ssv", 2.0)
+    assert "0 done, 0 failed, 2 missing" in dry_run(sweep, out)
+
+
+# -- concurrent writers ---------------------------------------------------------------------------------
+class _Holder:
+    """Another process holding a results folder's lock (usmforce.files.results_lock) until closed."""
+
+    def __init__(self, folder: Path, name: str | None):
+        code = ("import sys\nfrom usmforce.files import results_lock\n"
+                "with results_lock(sys.argv[1], sys.argv[2] or None, 'usmforce holder'):\n"
+                "    print('held', flush=True)\n    sys.stdin.read()\n")
+        self.proc = subprocess.Popen([sys.executable, "-c", code, str(folder), name or ""], stdin=subprocess.PIPE,
+                                     stdout=subprocess.PIPE, text=True, cwd=ROOT)
+        assert self.proc.stdout.readline().strip() == "held"
+
+    def close(self):
+        self.proc.stdin.close()
+        assert self.proc.wait(timeout=30) == 0
+
+
+@pytest.mark.parametrize("writer", ["run", "suite", "batch", "robust", "sensitivity", "tune"])
+def test_every_writer_is_refused_while_another_process_writes_its_results(tmp_path, capsys, writer):
+    """Before: `run` and `suite` had no lock (two runs of one name: one printed its own e_rms for a folder that held
+    the other's; the folder was lost in 2 of 3 tries)."""
+    out = tmp_path / "out"
+    if writer == "run":
+        args, held = ["run", str(_short(tmp_path, "base")), "--name", "same"], (out, "same")
+    elif writer == "suite":
+        suite = tmp_path / "mysuite.toml"
+        suite.write_text(f'title = "t"\nbase = "{BASE}"\n[[runs]]\nid = "one"\nstop_time = 0.2\n'
+                         f'metrics_window = [0.0, 0.2]\n')
+        args, held = ["suite", str(suite)], (out, "mysuite")
+    elif writer == "batch":
+        sweep = tmp_path / "sw.toml"
+        _short(tmp_path, "base")
+        sweep.write_text('base = "base.toml"\n[axes]\nvariant = ["PIDC"]\n')
+        args, held = ["batch", str(sweep)], (out, None)
+    elif writer == "robust":
+        cases = tmp_path / "cases.toml"
+        cases.write_text(f'base = "{BASE}"\n[[case]]\nid = "nominal"\nstop_time = 0.2\nmetrics_window = [0.0, 0.2]\n')
+        args, held = ["robust", "PIDC", "--cases", str(cases), "--engine", "cores"], (out, None)
+    elif writer == "sensitivity":
+        args, held = ["sensitivity", "PIDC", "--engine", "cores", "--stop-time", "0.2"], (out, None)
+    else:
+        args, held = ["tune", "PIDC", "--scenario", str(_short(tmp_path, "base")), "--budget", "10", "--workers", "1",
+                      "--engine", "cores"], (out, "PIDC")
+    args += ["--out", str(out / "PIDC.ssv" if writer == "tune" else out)]
+    holder = _Holder(*held)
+    try:
+        assert main(args) == 2
+        err = one_clear_line(capsys.readouterr().err)
+        assert f"another process is writing these results (pid {holder.proc.pid} on {socket.gethostname()} " \
+               f"(usmforce holder, since " in err, err
+        assert not [p for p in out.rglob("*") if not p.name.endswith(".lock")]   # nothing written
+    finally:
+        holder.close()
+    if writer != "sensitivity":                                                # (its whole study: minutes)
+        assert main(args) in (0, 1)                                            # released: it runs
+    capsys.readouterr()
+
+
+def test_a_run_waits_for_no_run_of_another_name_and_a_batch_for_none_in_its_folder(tmp_path, capsys):
+    """The lock of a run is its name's: other names in the same --out go on; a batch or suite writing the whole
+    folder excludes them."""
+    out = tmp_path / "out"
+    holder = _Holder(out, "other")
+    try:
+        assert main(["run", str(_short(tmp_path, "base")), "--out", str(out), "--name", "mine"]) == 0
+        capsys.readouterr()
+    finally:
+        holder.close()
+    holder = _Holder(out, None)
+    try:
+        assert main(["run", str(_short(tmp_path, "base")), "--out", str(out), "--name", "mine"]) == 2
+        assert f"{out}: another process is writing these results (pid {holder.proc.pid}" in capsys.readouterr().err
+    finally:
+        holder.close()
+
+
+def test_two_runs_of_one_name_at_once_never_mix(tmp_path):
+    """Two `usmforce run` with the same --out and --name started together: each either finishes (its printed
+    e_rms is the one in its folder's metrics, the folder is whole) or is refused naming the other's pid."""
+    fast = _short(tmp_path, "fast", 'variant = "PIDC"\n[reference]\nfrequency = 1.0', stop=1.0)
+    slow = _short(tmp_path, "slow", 'variant = "BCITSMC"', stop=2.0)
+    out = tmp_path / "out"
+    env = dict(os.environ, TMPDIR=str(tmp_path))
+    procs = [subprocess.Popen([sys.executable, "-m", "usmforce.cli", "run", str(sc), "--out", str(out), "--name",
+                               "race", "--flavour", "python"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                              text=True, cwd=ROOT, env=env) for sc in (slow, fast)]
+    done = [(p.pid, *p.communicate(timeout=300), p.returncode) for p in procs]
+    codes = sorted(rc for *_, rc in done)
+    assert codes in ([0, 0], [0, 2]), done
+    by_pid = {pid: rc for pid, _, _, rc in done}
+    for pid, so, se, rc in done:
+        if rc == 2:
+            other = next(p for p in by_pid if p != pid)
+            assert by_pid[other] == 0 and f"(pid {other} on {socket.gethostname()} (usmforce run race" in se, se
+    # the folder is whole and one run's: its rows, its metrics, the numbers that run printed
+    from usmforce.files import read_csv
+    from usmforce.reports.tables import mn
+    metrics = json.loads((out / "race" / "metrics.json").read_text())
+    names, data = read_csv(out / "race" / "timeseries.csv")
+    which = {2.0: 0, 1.0: 1}[metrics["stop_time"]]                 # slow (BCITSMC, 2 s) or fast (PIDC, 1 s)
+    assert data[-1, 0] == metrics["stop_time"] and metrics["variant"] == ("BCITSMC", "PIDC")[which]
+    assert done[which][3] == 0 and f"e_rms {mn(metrics['measured']['e_rms'])} mN" in done[which][1]
+    assert not [p.name for p in out.iterdir() if ".partial" in p.name or p.name.endswith(".old")]
