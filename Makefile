@@ -1,11 +1,11 @@
-# The two commands: `make run` (reproduce the paper's experiments) and `make test`.
-# Both bootstrap .venv on a fresh machine.
+# The commands: `make run` (reproduce the paper's experiments), `make test` (every test) and `make check` (the fast
+# tier for the inner loop). Each bootstraps .venv on a fresh machine.
 PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test build validate bench robust clean
+.PHONY: run test check build validate bench robust clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -15,6 +15,16 @@ $(STAMP): pyproject.toml
 
 build: $(STAMP)
 	$(VENV)/bin/usmforce build
+	touch $(BUILT)
+
+# what the FMUs are built from: `make check` builds again when one of these is newer than the last build
+# (`make build` and `make test` always build)
+BUILT      := fmus/.built
+FMU_INPUTS := pyproject.toml $(shell find fmu_runtime plant_fmu controller_fmu usmforce/tools usmforce/ssp \
+                usmforce/version.py -type f -not -path '*/__pycache__/*' 2>/dev/null)
+$(BUILT): $(STAMP) $(FMU_INPUTS)
+	$(VENV)/bin/usmforce build
+	touch $@
 
 validate: build
 	$(VENV)/bin/usmforce validate
@@ -23,6 +33,12 @@ validate: build
 # tests/fmu/test_validate_flavours.py runs `usmforce validate` on every built FMU
 test: build
 	$(PY) -m pytest -q -n auto
+
+# the fast tier: the cores, the FMUs, bit identity on this platform, the API; not the slow tier (`system`: whole
+# co-simulations, command-line runs, fault injection, the wheel) nor the tests that need an emulator, a cross
+# toolchain or a sanitizer (`platform`: Wine, qemu-user, the cross builds, ASan/UBSan, valgrind)
+check: $(BUILT)
+	$(PY) -m pytest -q -n auto -m "not system and not platform"
 
 # the suite writes its tables and figures (results/paper/table2_0.5Hz.png is the README's picture)
 run: build

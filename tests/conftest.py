@@ -1,10 +1,13 @@
 """Shared test helpers: paths of the built FMUs and a single-FMU stepping loop."""
 from __future__ import annotations
 
+import fcntl
 import math
 import os
 import shutil
+import subprocess
 import tempfile
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -57,9 +60,10 @@ SLOW_TIERS = ("system", "faults", "ux", "packaging")
 
 
 def pytest_collection_modifyitems(config, items):
-    """Mark the slow tiers (folders SLOW_TIERS) `system`, so that `pytest -m "not system"` runs the rest; the tests
-    marked `long` first (a stable sort): the xdist workers take tests in this order, and a test of a minute
-    started last would leave the other worker idle until it ends."""
+    """Mark the slow tiers (folders SLOW_TIERS) `system`, so that `make check` (`pytest -m "not system and not
+    platform"`) runs the rest; the tests that need an emulator, a cross toolchain or a sanitizer are marked
+    `platform` where they are. The tests marked `long` first (a stable sort): the xdist workers take tests in this
+    order, and a test of a minute started last would leave the other worker idle until it ends."""
     for item in items:
         parts = Path(str(item.fspath)).relative_to(ROOT / "tests").parts
         if parts and parts[0] in SLOW_TIERS:
@@ -108,12 +112,12 @@ def build_stamp(fmu: Path) -> str:
 
 def assert_same_build(fresh: Path, shipped: Path) -> None:
     """A build of the same sources as the checkout's FMU `shipped` (and its stamp, build_stamp) is byte-identical to
-    it: the reproducible build, with the checkout's build as the first of the two builds. Sources that differ say
-    that the checkout's build is older than its sources, not that the build is not reproducible."""
-    import zipfile
+    it: the reproducible build, with the checkout's build as the first of the two builds. Sources that differ (a
+    native FMU's sources/, a pythonfmu FMU's resources/: its Python code) say that the checkout's build is older
+    than its sources, not that the build is not reproducible."""
     with zipfile.ZipFile(fresh) as a, zipfile.ZipFile(shipped) as b:
         def sources(zf):
-            return {n: zf.read(n) for n in zf.namelist() if n.startswith("sources/")}
+            return {n: zf.read(n) for n in zf.namelist() if n.startswith(("sources/", "resources/"))}
         if sources(a) != sources(b):
             pytest.fail(f"{shipped} was built from other sources than the checkout's: run `usmforce build` (make test does)")
     assert fresh.read_bytes() == shipped.read_bytes(), f"two builds of {shipped.name} differ"
@@ -237,3 +241,136 @@ def run_host(cmd, out: Path, timeout: float = 300) -> str:
         proc = subprocess.run(cmd, stdout=fp, stderr=subprocess.PIPE, text=True, env={}, timeout=timeout)
     assert proc.returncode == 0 and not proc.stderr, proc.stderr
     return out.read_text()
+
+
+def laws() -> list[str]:
+    """The project's control laws (usmforce.controllers.LAWS, in its order): what every tier that runs each law
+    takes as its parameters."""
+    from usmforce.controllers import LAWS
+    return list(LAWS)
+
+
+MODES = ("gauss-seidel", "jacobi")   # the master orders
+
+
+def session_temp(tmp_path_factory) -> Path:
+    """The session's temporary folder, the same for every xdist worker (the parent of the workers' own)."""
+    base = tmp_path_factory.getbasetemp()
+    return base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+
+
+def made_once(tmp_path_factory, name: str, make) -> Path:
+    """The session's one copy of `name` (a file or folder in session_temp/shared): `make(path)` makes it in the
+    first worker that asks, under a lock; the other worker waits for it and takes the same. A failed `make`
+    leaves no copy (the next one to ask makes it again, and fails with its own message)."""
+    root = session_temp(tmp_path_factory) / "shared"
+    root.mkdir(exist_ok=True)
+    path, done = root / name, root / f"{name}.done"
+    with open(root / f"{name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not done.is_file():
+            if path.is_dir():
+                shutil.rmtree(path)
+            elif path.exists():
+                path.unlink()
+            make(path)
+            done.touch()
+    return path
+
+
+def unzip(fmu: Path, where: Path) -> Path:
+    where.mkdir(parents=True, exist_ok=True)
+    with zipfile.ZipFile(fmu) as zf:
+        zf.extractall(where)
+    return where
+
+
+HOST_CFLAGS = ["-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror"]
+HERE_NATIVE = ROOT / "tests" / "native"
+FMI3_HEADERS = ROOT / "fmu_runtime" / "c" / "fmi3"
+
+
+def compile_host(cc: str, source: str, exe: Path, libs=("-ldl", "-lm")) -> Path:
+    """tests/native/<source>.c (fmi_host, fmi3_host, ssp_host) built by the compiler `cc` with the hosts' flags."""
+    cmd = [cc, *HOST_CFLAGS, "-I", str(FMI3_HEADERS), "-I", str(HERE_NATIVE), "-o", str(exe),
+           str(HERE_NATIVE / f"{source}.c"), *libs]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    assert proc.returncode == 0 and not proc.stderr.strip(), " ".join(cmd) + "\n" + proc.stderr
+    return exe
+
+
+def fmi3_loop_args(dirs, platform: str, path=str) -> list[str]:
+    """tests/native/fmi3_host.c's arguments for the closed loop of unzipped FMI 3.0 FMUs `dirs` in the order
+    controller, plant, reference (as fmi_host_loop_args): `platform` the FMI 3.0 platform folder (x86_64-linux,
+    aarch64-linux, x86_64-windows), `path` how the host names a file (a Wine path)."""
+    from fmpy import read_model_description
+    args = []
+    suffix = ".dll" if platform.endswith("-windows") else ".so"
+    for i, where in enumerate(dirs):
+        md = read_model_description(str(Path(where) / "modelDescription.xml"))
+        args += ["--so", path(Path(where) / "binaries" / platform / f"{md.modelName}{suffix}"), "--token", md.guid,
+                 "--instance", md.modelName, *loop_wiring(i, md)]
+    return args
+
+
+def paper_loop3_args(law: str, dirs: dict, mode: str, platform: str = "x86_64-linux", path=str) -> list[str]:
+    """fmi3_host's arguments for the paper loop (as paper_loop_args) of the unzipped FMI 3.0 FMUs `dirs`."""
+    return (["--steps", str(PAPER_LOOP_STEPS), "--h", "0.001"] + (["--jacobi"] if mode == "jacobi" else [])
+            + fmi3_loop_args([dirs[m] for m in (law, "USMPlant", "ForceReference")], platform, path))
+
+
+class Linux64PaperLoop:
+    """The Linux reference of every platform tier: the checkout's native FMI 2.0 FMUs (fmus/native) unzipped,
+    tests/native/fmi_host.c built by gcc, and the rows of its paper loop (paper_loop_args: 10 s at 1 ms) of each
+    law in each master order on the shipped linux64 binaries, each computed once in the session (made_once) and
+    compared by the win64, aarch64, FMI 3.0 and linked-sources tiers; also the FMI 3.0 FMUs (fmus/fmi3) unzipped."""
+
+    def __init__(self, tmp_path_factory):
+        self._factory = tmp_path_factory
+        self.dirs = self._unzipped("native")
+        self.host = made_once(tmp_path_factory, "fmi_host-linux64",
+                              lambda exe: compile_host(shutil.which("gcc") or "cc", "fmi_host", exe))
+
+    def _unzipped(self, version: str) -> dict:
+        folder = FMU_DIR / version
+        models = sorted(p.stem for p in folder.glob("*.fmu"))
+        if not models:
+            pytest.fail(f"no FMUs in {folder}: run `usmforce build` (make test does)")
+        where = made_once(self._factory, f"unzipped-{version}",
+                          lambda where: [unzip(folder / f"{m}.fmu", where / m) for m in models])
+        return {m: where / m for m in models}
+
+    def fmi3_dirs(self) -> dict:
+        return self._unzipped("fmi3")
+
+    def rows(self, law: str, mode: str) -> str:
+        """The reference rows of the paper loop of `law` in `mode` (fmi_host's CSV: a header, then
+        PAPER_LOOP_STEPS + 1 rows)."""
+        out = made_once(self._factory, f"linux64-{law}-{mode}.csv",
+                        lambda out: run_host([str(self.host), *paper_loop_args(law, self.dirs, mode)], out))
+        text = out.read_text()
+        assert len(text.splitlines()) == PAPER_LOOP_STEPS + 2, f"{out}: not the paper loop's rows"
+        return text
+
+
+@pytest.fixture(scope="session")
+def linux64_paper_loop(tmp_path_factory) -> Linux64PaperLoop:
+    if shutil.which("gcc") is None:
+        pytest.skip("gcc is needed for the C hosts")
+    return Linux64PaperLoop(tmp_path_factory)
+
+
+def first_difference(what: str, expected: str, got: str, skip_header: bool = False) -> str | None:
+    """None if the CSV texts `expected` and `got` are equal (from row 1 on with skip_header: the FMI 2.0 and 3.0
+    hosts name their columns differently), else which row and columns differ first."""
+    a, b = expected.splitlines(), got.splitlines()
+    if skip_header:
+        a, b = a[1:], b[1:]
+    if a == b:
+        return None
+    if len(a) != len(b):
+        return f"{what}: {len(b)} rows, expected {len(a)}"
+    row = next(i for i, (x, y) in enumerate(zip(a, b)) if x != y)
+    cols = [j for j, (x, y) in enumerate(zip(a[row].split(","), b[row].split(","))) if x != y]
+    header = expected.splitlines()[0].split(",")
+    return f"{what}: differs from row {row + (0 if skip_header else -1)} in {[header[j] for j in cols if j < len(header)]}"

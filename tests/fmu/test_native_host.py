@@ -289,6 +289,7 @@ def test_three_different_fmus_in_a_native_host_equal_the_master_and_exit_cleanly
     assert np.ptp(ref.column("plant.f")) > 0.05  # the loop tracks the 1 Hz S-curve, not a constant
 
 
+@pytest.mark.platform   # valgrind's memcheck: not in `make check`
 def test_different_fmus_in_a_native_host_leave_no_memory_error_at_exit(host, libpython, system):
     """Under valgrind's memcheck: no invalid access anywhere, including the exit handlers (before the
     build's fix: 'Invalid read of size 4 at finalizePythonInterpreter ... inside a block of size 128

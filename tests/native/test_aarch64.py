@@ -1,91 +1,87 @@
-"""The native FMUs on aarch64 Linux (issue 24 item 3; docs/native.md "Across platforms"): every model's
-shipped `sources/` compiled by Debian's cross compiler with the build's own flags and link line
-(usmforce.tools.native_build.compile_model), tests/native/fmi_host.c from its one source likewise,
-and the 10 s paper loop of every law in both master orders run under qemu-user against glibc's
-aarch64 libm, compared with the linux64 run of the shipped binaries on this machine: equal bit for
-bit, every row. An FMI 2.0 FMU has no aarch64 platform folder (the standard names win32/64,
-linux32/64, darwin32/64 only): the binaries are built here from `sources/`, as a tool on such a
-machine builds them; they are not shipped.
+"""The native FMUs on aarch64 Linux, both FMI versions (issue 24 item 3; docs/native.md "Across platforms"), under
+qemu-user against glibc's aarch64 libm: the 10 s paper loop of every law in both master orders gives the linux64
+reference rows of the shipped FMI 2.0 binaries on this machine (conftest.linux64_paper_loop), bit for bit, every
+row:
+- FMI 2.0: an FMI 2.0 FMU has no aarch64 platform folder (the standard names win32/64, linux32/64, darwin32/64
+  only), so every model's shipped `sources/` is compiled here by Debian's cross compiler with the build's own
+  flags and link line (usmforce.tools.native_build.compile_model), as a tool on such a machine builds it, and run in
+  tests/native/fmi_host.c built likewise;
+- FMI 3.0: the FMUs ship binaries/aarch64-linux (fmus/fmi3), run in tests/native/fmi3_host.c built likewise.
 
-Needs gcc-aarch64-linux-gnu, libc6-dev-arm64-cross and qemu-user-static (Debian); without them the
-test skips and says which is missing.
+Needs gcc-aarch64-linux-gnu, libc6-dev-arm64-cross and qemu-user-static (Debian); without them the test skips
+and says which is missing, and fails instead when USMF_REQUIRE_AARCH64=1 (.ci/run). Marked `platform`: the
+emulator and the cross build are not in `make check`.
 """
 from __future__ import annotations
 
+import os
 import shutil
-import subprocess
-import zipfile
 from pathlib import Path
 
 import pytest
 
-from conftest import FMU_DIR, PAPER_LOOP_STEPS, paper_loop_args, run_host
+from conftest import (FMU_DIR, MODES, compile_host, first_difference, laws, made_once, paper_loop3_args,
+                      paper_loop_args, run_host, unzip)
 
-HERE = Path(__file__).resolve().parent
+pytestmark = pytest.mark.platform
+
 CROSS_CC = "aarch64-linux-gnu-gcc"
 QEMU = "qemu-aarch64-static"
 SYSROOT = Path("/usr/aarch64-linux-gnu")   # libc6-dev-arm64-cross: the target's libc, libm, ld.so
 
 
-def laws():
-    """BCITSMC (the paper's law) in the fast tier; the other four in the slow tier (`system`): under
-    qemu a 10 s loop takes 2-3 s, the cross build of a model's sources about 5 s."""
-    from usmforce.controllers import LAWS
-    return [pytest.param(law, marks=() if law == "BCITSMC" else pytest.mark.system) for law in LAWS]
-
-
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def aarch64(tmp_path_factory):
-    """binary(model): the model's native FMU unzipped, its sources cross-compiled (once); the two
-    hosts."""
-    missing = [t for t in (CROSS_CC, QEMU, "gcc") if shutil.which(t) is None]
+    """(qemu command, binary(model): the model's FMI 2.0 native FMU unzipped and its sources cross-compiled into
+    binaries/aarch64/<model>.so, hosts {"fmi2": fmi_host, "fmi3": fmi3_host} cross-compiled), each made once in the
+    session (conftest.made_once)."""
+    missing = [f"{tool} ({package})" for tool, package in ((CROSS_CC, "gcc-aarch64-linux-gnu"), (QEMU, "qemu-user-static"))
+               if shutil.which(tool) is None]
     if not (SYSROOT / "lib" / "libm.so.6").is_file():
         missing.append(f"{SYSROOT}/lib/libm.so.6 (libc6-dev-arm64-cross)")
     if missing:
-        pytest.skip(f"not installed: {', '.join(missing)} (Debian: gcc-aarch64-linux-gnu libc6-dev-arm64-cross "
-                    "qemu-user-static)")
+        reason = f"not installed: {', '.join(missing)}"
+        if os.environ.get("USMF_REQUIRE_AARCH64") == "1":
+            pytest.fail(reason + "; USMF_REQUIRE_AARCH64=1")
+        pytest.skip(reason)
     from usmforce.tools.native_build import CFLAGS, LDFLAGS, Platform, compile_model
     platform = Platform("aarch64", CROSS_CC, tuple(CFLAGS), tuple(LDFLAGS), ".so")
-    where = tmp_path_factory.mktemp("aarch64")
-    hosts = {}
-    for name, cc in (("aarch64", CROSS_CC), ("linux64", "gcc")):
-        hosts[name] = where / f"fmi_host_{name}"
-        cmd = [cc, "-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror", "-o", str(hosts[name]),
-               str(HERE / "fmi_host.c"), "-ldl", "-lm"]
-        proc = subprocess.run(cmd, capture_output=True, text=True)
-        assert proc.returncode == 0, " ".join(cmd) + "\n" + proc.stderr
-    built = {}
 
-    def binary(model: str):
-        """(unzipped folder, its aarch64 binary binaries/aarch64/<model>.so)"""
-        if model not in built:
-            with zipfile.ZipFile(FMU_DIR / "native" / f"{model}.fmu") as zf:
-                zf.extractall(where / model)
-            so = where / model / "binaries" / "aarch64" / f"{model}.so"
-            compile_model(where / model / "sources", so, model, platform)
-            elf = so.read_bytes()[:20]
-            assert elf[:4] == b"\x7fELF" and int.from_bytes(elf[18:20], "little") == 183, model   # EM_AARCH64
-            built[model] = (where / model, so)
-        return built[model]
-    return binary, hosts
+    def build(where: Path, model: str) -> None:
+        unzip(FMU_DIR / "native" / f"{model}.fmu", where)
+        so = where / "binaries" / "aarch64" / f"{model}.so"
+        compile_model(where / "sources", so, model, platform)
+        elf = so.read_bytes()[:20]
+        assert elf[:4] == b"\x7fELF" and int.from_bytes(elf[18:20], "little") == 183, model   # EM_AARCH64
+
+    def binary(model: str) -> Path:
+        where = made_once(tmp_path_factory, f"aarch64-fmi2-{model}", lambda where: build(where, model))
+        return where / "binaries" / "aarch64" / f"{model}.so"
+
+    hosts = {version: made_once(tmp_path_factory, f"{source}-aarch64",
+                                lambda exe, source=source: compile_host(CROSS_CC, source, exe))
+             for version, source in (("fmi2", "fmi_host"), ("fmi3", "fmi3_host"))}
+    return [QEMU, "-L", str(SYSROOT)], binary, hosts
 
 
-@pytest.mark.parametrize("mode", ["gauss-seidel", "jacobi"])
+@pytest.mark.parametrize("mode", MODES)
 @pytest.mark.parametrize("law", laws())
-def test_the_paper_loop_on_aarch64_equals_linux64_bit_for_bit(aarch64, law, mode, tmp_path):
-    binary, hosts = aarch64
-    models = [law, "USMPlant", "ForceReference"]
-    dirs = [binary(m)[0] for m in models]
-    args = paper_loop_args(law, dict(zip(models, dirs)), mode)
-    linux = run_host([str(hosts["linux64"]), *args], tmp_path / "linux64.csv")
-    shipped = {str(d / "binaries" / "linux64" / f"{m}.so"): str(binary(m)[1]) for m, d in zip(models, dirs)}
-    arm_args = [shipped.get(a, a) for a in args]
-    assert sum(a in shipped.values() for a in arm_args) == 3
-    arm = run_host([QEMU, "-L", str(SYSROOT), str(hosts["aarch64"]), *arm_args], tmp_path / "aarch64.csv")
-    assert len(linux.splitlines()) == PAPER_LOOP_STEPS + 2
-    if arm != linux:
-        lines_l, lines_a = linux.splitlines(), arm.splitlines()
-        row = next(i for i, (a, b) in enumerate(zip(lines_l, lines_a)) if a != b)
-        header = lines_l[0].split(",")
-        names = [h for h, x, y in zip(header, lines_l[row].split(","), lines_a[row].split(",")) if x != y]
-        pytest.fail(f"{law} {mode}: aarch64 differs from linux64 from row {row - 1} (step {row - 2}), in {names}")
+def test_the_paper_loop_on_aarch64_equals_linux64_bit_for_bit_in_both_fmi_versions(aarch64, law, mode,
+                                                                                   linux64_paper_loop, tmp_path):
+    qemu, binary, hosts = aarch64
+    linux = linux64_paper_loop.rows(law, mode)
+    # FMI 2.0: fmi_host's arguments with the cross-compiled binaries in place of the shipped linux64 ones
+    args = paper_loop_args(law, linux64_paper_loop.dirs, mode)
+    cross = {str(linux64_paper_loop.dirs[m] / "binaries" / "linux64" / f"{m}.so"): str(binary(m))
+             for m in (law, "USMPlant", "ForceReference")}
+    arm_args = [cross.get(a, a) for a in args]
+    assert sum(a in cross.values() for a in arm_args) == 3
+    fmi2 = run_host([*qemu, str(hosts["fmi2"]), *arm_args], tmp_path / "fmi2-aarch64.csv")
+    differs = first_difference(f"{law} {mode}: FMI 2.0 on aarch64 against linux64", linux, fmi2)
+    assert differs is None, differs
+    # FMI 3.0: the shipped aarch64-linux binaries
+    args3 = paper_loop3_args(law, linux64_paper_loop.fmi3_dirs(), mode, "aarch64-linux")
+    fmi3 = run_host([*qemu, str(hosts["fmi3"]), *args3], tmp_path / "fmi3-aarch64.csv")
+    differs = first_difference(f"{law} {mode}: FMI 3.0 on aarch64 against FMI 2.0 on linux64", linux, fmi3,
+                               skip_header=True)
+    assert differs is None, differs

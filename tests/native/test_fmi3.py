@@ -17,18 +17,15 @@ the FMI 2.0 native FMUs (fmus/native/, ssp/native/) and FMPy's FMI 3.0 validator
   and an FMI 2.0 FMU's state is refused; invalid values give the FMI 2.0 FMU's messages;
 - the seven models' sources, compiled with FMI3_FUNCTION_PREFIX, define only model-prefixed names
   and link into one program;
-- two builds are byte-identical, and a missing cross compiler skips its platform with a note;
-  FMPy's builder compiles sources/ from buildDescription.xml alone into a binary with the same rows;
-- the aarch64-linux binaries run under qemu-user in the C host tests/native/fmi3_host.c and give
-  the rows of the x86_64-linux binaries, which give those of the FMI 2.0 FMUs in fmi_host.c. This
-  test skips when the cross tools are missing, and fails instead when USMF_REQUIRE_AARCH64=1 (CI);
-- the x86_64-windows DLLs in fmi3_host.exe under Wine give the rows of the FMI 2.0 win64 DLLs in
-  fmi_host.exe (skipped without mingw-w64 or Wine unless USMF_REQUIRE_WIN64=1).
-The FMUs are the checkout's build (`usmforce build`); the reproducibility test builds its own.
+- the x86_64-linux binaries in the C host tests/native/fmi3_host.c give the rows of the FMI 2.0
+  FMUs in fmi_host.c (conftest.linux64_paper_loop: the 10 s paper loop, every law, both orders).
+Elsewhere: the FMI 3.0 aarch64-linux binaries under qemu-user (test_aarch64.py) and the x86_64-windows
+DLLs under Wine (test_win64.py) against the same rows; the reproducible build (tests/ux/test_reproducible_build.py);
+FMPy's builder compiling sources/ from buildDescription.xml (test_source_build.py).
+The FMUs are the checkout's build (`usmforce build`).
 """
 from __future__ import annotations
 
-import os
 import re
 import shutil
 import struct
@@ -41,28 +38,20 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
-from conftest import FMU_DIR, ROOT, SSP_DIR, assert_same_build, build_stamp, fmi_host_loop_args, loop_wiring
+from conftest import (FMI3_HEADERS, FMU_DIR, MODES, ROOT, SSP_DIR, compile_host, first_difference, laws, made_once,
+                      paper_loop3_args, run_host, unzip)
 from usmforce.cosim import native_loop
 from usmforce.cosim.master import simulate
 from usmforce.cosim.system import component_specs
 from usmforce.fmi.fmu import FmuError, FmuInstance
 from usmforce.ssp.read import SspFolder
 from usmforce.tools import native_build
-from test_win64 import wine_env  # noqa: F401  (the fixture: Wine booted once, its server kept)
 
-HERE = Path(__file__).resolve().parent
-HEADERS = ROOT / "fmu_runtime" / "c" / "fmi3"
-STEPS, H = 2000, 1e-3        # the paper loop: one 2 s period of the 0.5 Hz S-curve
-MODES = ("gauss-seidel", "jacobi")
-REQUIRE_AARCH64 = os.environ.get("USMF_REQUIRE_AARCH64") == "1"
+STEPS, H = 2000, 1e-3        # the master's loop: one 2 s period of the 0.5 Hz S-curve
 
 
 def models() -> list[str]:
     return native_build.native_models()
-
-
-def laws() -> list[str]:
-    return [m for m in models() if m not in ("USMPlant", "ForceReference")]
 
 
 def built(version: str, model: str) -> Path:
@@ -285,7 +274,7 @@ def test_the_calls_allowed_in_each_state_and_the_independent_variable(tmp_path):
 # ---- the binaries: every FMI 3.0 function, nothing else ------------------------------------------------
 def fmi3_functions() -> set[str]:
     """The functions fmi3Functions.h declares (FMI 3.0: an FMU exports all of them)."""
-    return set(re.findall(r"^FMI3_Export\s+fmi3\w+TYPE\s+(fmi3\w+);", (HEADERS / "fmi3Functions.h").read_text(), re.M))
+    return set(re.findall(r"^FMI3_Export\s+fmi3\w+TYPE\s+(fmi3\w+);", (FMI3_HEADERS / "fmi3Functions.h").read_text(), re.M))
 
 
 def elf_exports(data: bytes) -> tuple[int, set[str]]:
@@ -337,7 +326,7 @@ def test_the_sources_of_all_models_link_into_one_program_with_fmi3_function_pref
         pytest.skip("a C compiler and nm (binutils) are needed")
     objs = []
     for model in models():
-        src = _unzip(built("fmi3", model), tmp_path / model) / "sources"
+        src = unzip(built("fmi3", model), tmp_path / model) / "sources"
         mine = []
         for c in sorted(src.glob("*.c")):
             obj = tmp_path / f"{model}_{c.stem}.o"
@@ -356,151 +345,19 @@ def test_the_sources_of_all_models_link_into_one_program_with_fmi3_function_pref
     assert proc.returncode == 0, proc.stderr
 
 
-# ---- the build ---------------------------------------------------------------------------------------
-def test_two_builds_are_byte_identical_and_a_missing_cross_compiler_is_skipped(tmp_path, monkeypatch):
-    shipped = built("fmi3", "PIDC")      # the checkout's build is the first of the two
-    stamp = build_stamp(shipped)
-    one = native_build.build_fmi3(tmp_path / "a", ["PIDC"], stamp=stamp)[0]
-    assert_same_build(one, shipped)
-    with zipfile.ZipFile(one) as zf:
-        names = zf.namelist()
-    assert names[0] == "modelDescription.xml" and "sources/buildDescription.xml" in names
-    assert "binaries/x86_64-linux/PIDC.so" in names
-    monkeypatch.setattr(native_build, "aarch64_compiler", lambda: None)
-    monkeypatch.setattr(native_build, "win64_compiler", lambda: None)
-    assert [p.name for p in native_build.platforms_fmi3()] == ["x86_64-linux"]
-    assert native_build.fmi3_missing() == [native_build.AARCH64_MISSING, native_build.WIN64_MISSING_FMI3]
-    assert "aarch64-linux-gnu-gcc not found" in native_build.AARCH64_MISSING
-    with zipfile.ZipFile(native_build.build_fmi3(tmp_path / "c", ["PIDC"], stamp=stamp)[0]) as zf:
-        assert sorted({n.split("/")[1] for n in zf.namelist() if n.startswith("binaries/")}) == ["x86_64-linux"]
-
-
-def test_fmpy_builds_the_binary_from_the_build_description_and_it_gives_the_shipped_rows(tmp_path):
-    """sources/buildDescription.xml is what a tool on another platform compiles: FMPy's builder
-    (fmpy.build.build_platform_binary, CMake over the build description) makes binaries/x86_64-linux
-    of the plant from it alone, and fmpy.simulate_fmu gives the shipped binary's rows, bit for bit
-    (the same compiler and libm; gcc emits no FMA for x86-64 by default, so -ffp-contract=off, which
-    FMPy's builder does not pass, changes nothing here)."""
-    if shutil.which("cmake") is None or native_build.compiler() is None:
-        pytest.skip("cmake and a C compiler are needed by fmpy.build")
-    from fmpy.build import build_platform_binary
-    fmu = built("fmi3", "USMPlant")
-    where = _unzip(fmu, tmp_path / "USMPlant")
-    shutil.rmtree(where / "binaries")
-    build_platform_binary(str(where.resolve()))
-    assert sorted(p.name for p in (where / "binaries").iterdir()) == ["x86_64-linux"]
-    runs = [simulate_fmu(str(f), fmi_type="CoSimulation", stop_time=0.2, output_interval=H) for f in (fmu, where)]
-    assert_bits_equal("USMPlant rebuilt by fmpy", runs[0].dtype.names, [list(r) for r in runs[0]],
-                      [list(r) for r in runs[1]])
-
-
-# ---- aarch64-linux under qemu-user: the C host --------------------------------------------------------
-def _cross_tools() -> tuple:
-    cc, qemu = native_build.aarch64_compiler(), shutil.which("qemu-aarch64-static")
-    sysroot = Path("/usr/aarch64-linux-gnu")
-    missing = [what for what, ok in (("aarch64-linux-gnu-gcc (gcc-aarch64-linux-gnu)", cc),
-                                     ("qemu-aarch64-static (qemu-user-static)", qemu),
-                                     ("the sysroot /usr/aarch64-linux-gnu (libc6-dev-arm64-cross)",
-                                      (sysroot / "lib").is_dir())) if not ok]
-    if missing:
-        reason = "aarch64 host test needs " + ", ".join(missing) + " (Debian: apt-get install gcc-aarch64-linux-gnu " \
-                 "libc6-dev-arm64-cross qemu-user-static)"
-        if REQUIRE_AARCH64:
-            pytest.fail(reason + "; USMF_REQUIRE_AARCH64=1")
-        pytest.skip(reason)
-    return cc, qemu, sysroot
-
-
-@pytest.fixture(scope="module")
-def hosts(tmp_path_factory) -> dict:
-    """fmi3_host built for x86_64-linux and for aarch64-linux (run under qemu), fmi_host (FMI 2.0)."""
-    cc, qemu, sysroot = _cross_tools()
-    where = tmp_path_factory.mktemp("fmi3_hosts")
-    flags = ["-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Wextra", "-I", str(HEADERS), "-I", str(HERE)]
-    out = {}
-    for name, compiler, src in (("x86_64", native_build.compiler(), "fmi3_host.c"), ("aarch64", cc, "fmi3_host.c"),
-                                ("fmi2", native_build.compiler(), "fmi_host.c")):
-        exe = where / f"{src[:-2]}_{name}"
-        proc = subprocess.run([compiler, *flags, "-o", str(exe), str(HERE / src), "-ldl"], capture_output=True, text=True)
-        assert proc.returncode == 0 and not proc.stderr.strip(), proc.stderr
-        out[name] = [qemu, "-L", str(sysroot), str(exe)] if name == "aarch64" else [str(exe)]
-    return out
-
-
-def _unzip(fmu: Path, where: Path) -> Path:
-    where.mkdir(parents=True, exist_ok=True)
-    with zipfile.ZipFile(fmu) as zf:
-        zf.extractall(where)
-    return where
-
-
-def fmi3_loop_args(dirs, platform: str, path=str) -> list[str]:
-    """fmi3_host's arguments for the closed loop controller, plant, reference (as fmi_host_loop_args);
-    `path`: how the host names a file (winpath under Wine)."""
-    args = []
-    suffix = ".dll" if platform.endswith("-windows") else ".so"
-    for i, where in enumerate(dirs):
-        md = read_model_description(str(where / "modelDescription.xml"))
-        args += ["--so", path(where / "binaries" / platform / f"{md.modelName}{suffix}"), "--token", md.guid,
-                 "--instance", md.modelName, *loop_wiring(i, md)]
-    return args
-
-
+# ---- the C host: the FMI 3.0 binaries of this platform give the linux64 reference rows ---------------------
 @pytest.mark.parametrize("mode", MODES)
 @pytest.mark.parametrize("law", laws())
-def test_aarch64_binaries_under_qemu_give_the_x86_64_rows(law, mode, hosts, tmp_path):
-    loop = [law, "USMPlant", "ForceReference"]
-    dirs3 = [_unzip(built("fmi3", m), tmp_path / "fmi3" / m) for m in loop]
-    dirs2 = [_unzip(built("native", m), tmp_path / "fmi2" / m) for m in loop]
-    common = ["--steps", str(STEPS), "--h", repr(H)] + (["--jacobi"] if mode == "jacobi" else [])
-    rows = {}
-    for name, cmd in (("x86_64", hosts["x86_64"] + fmi3_loop_args(dirs3, "x86_64-linux")),
-                      ("aarch64", hosts["aarch64"] + fmi3_loop_args(dirs3, "aarch64-linux")),
-                      ("fmi2", hosts["fmi2"] + fmi_host_loop_args(dirs2))):
-        proc = subprocess.run(cmd + common, capture_output=True, text=True, timeout=300)
-        assert proc.returncode == 0, f"{name}: {proc.stderr[-2000:]}"
-        rows[name] = proc.stdout.splitlines()
-    assert len(rows["x86_64"]) == STEPS + 2
-    assert rows["aarch64"] == rows["x86_64"], "aarch64-linux (qemu) differs from x86_64-linux"
-    assert rows["x86_64"][1:] == rows["fmi2"][1:], "the FMI 3.0 loop differs from the FMI 2.0 one"
-
-
-# ---- x86_64-windows under Wine: the FMI 3.0 DLLs give the FMI 2.0 DLLs' rows -------------------------
-@pytest.fixture(scope="module")
-def windows_hosts(tmp_path_factory) -> dict:
-    """fmi3_host.exe and fmi_host.exe, built once by mingw-w64."""
-    from test_win64 import need_win64
-    need_win64()
-    where, exes = tmp_path_factory.mktemp("windows_hosts"), {}
-    for src in ("fmi3_host", "fmi_host"):
-        exes[src] = where / f"{src}.exe"
-        proc = subprocess.run([native_build.win64_compiler(), "-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Wextra",
-                               "-Werror", "-I", str(HEADERS), "-I", str(HERE), "-o", str(exes[src]), str(HERE / f"{src}.c")],
-                              capture_output=True, text=True)
-        assert proc.returncode == 0, proc.stderr
-    return exes
-
-
-@pytest.mark.parametrize("law", laws())
-def test_x86_64_windows_dlls_under_wine_give_the_win64_fmi2_rows(law, windows_hosts, wine_env, tmp_path):
-    """fmi3_host.exe on the x86_64-windows DLLs and fmi_host.exe on the FMI 2.0 win64 DLLs, both under
-    Wine (mingw-w64's libm in both: bit equality holds; against linux64 it does not, docs/native.md),
-    the paper loop, Gauss-Seidel. Skips without mingw-w64 or Wine unless USMF_REQUIRE_WIN64=1."""
-    from test_win64 import run_to_file, winpath
-    cmd, env = wine_env
-    exes = windows_hosts
-    loop = [law, "USMPlant", "ForceReference"]
-    dirs3 = [_unzip(built("fmi3", m), tmp_path / "fmi3" / m) for m in loop]
-    dirs2 = [_unzip(built("native", m), tmp_path / "fmi2" / m) for m in loop]
-    # fmi_host's --so arguments name the linux64 .so files: the win64 DLLs beside them instead
-    args2 = [winpath(Path(a).parent.parent / "win64" / (Path(a).stem + ".dll")) if a.endswith(".so") else a
-             for a in fmi_host_loop_args(dirs2)]
-    common = ["--steps", str(STEPS), "--h", repr(H)]
-    rows = {}
-    for name, argv in (("fmi3", [winpath(exes["fmi3_host"]), *fmi3_loop_args(dirs3, "x86_64-windows", winpath)]),
-                       ("fmi2", [winpath(exes["fmi_host"]), *args2])):
-        proc = run_to_file([*cmd, *argv, *common], tmp_path / f"{name}.csv", env=env)
-        assert proc.returncode == 0, f"{name}: {proc.stderr[-2000:]}"
-        rows[name] = (tmp_path / f"{name}.csv").read_text().splitlines()
-    assert len(rows["fmi3"]) == STEPS + 2
-    assert rows["fmi3"][1:] == rows["fmi2"][1:], "the FMI 3.0 DLLs differ from the FMI 2.0 DLLs under Wine"
+def test_the_paper_loop_in_the_fmi3_host_gives_the_fmi2_linux64_rows(law, mode, linux64_paper_loop, tmp_path,
+                                                                      tmp_path_factory):
+    """tests/native/fmi3_host.c (the FMI 3.0 twin of fmi_host.c) on the x86_64-linux binaries: the 10 s paper loop
+    gives the rows of fmi_host on the FMI 2.0 linux64 binaries (conftest.linux64_paper_loop), bit for bit, in both
+    master orders. The other platforms' FMI 3.0 binaries against the same rows: test_aarch64.py (qemu) and
+    test_win64.py (Wine)."""
+    host = made_once(tmp_path_factory, "fmi3_host-x86_64",
+                     lambda exe: compile_host(native_build.compiler(), "fmi3_host", exe))
+    args = paper_loop3_args(law, linux64_paper_loop.fmi3_dirs(), mode)
+    rows = run_host([str(host), *args], tmp_path / "fmi3.csv")
+    differs = first_difference(f"{law} {mode}: FMI 3.0 x86_64-linux against FMI 2.0 linux64",
+                               linux64_paper_loop.rows(law, mode), rows, skip_header=True)
+    assert differs is None, differs

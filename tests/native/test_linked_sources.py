@@ -6,20 +6,19 @@ Every native FMU's `sources/`, as its FMU ships them, compiled with -DFMI2_FUNCT
 (without the macro: none but the 34 fmi2 functions a binary exports); all seven models' objects
 link into ONE executable, tests/native/fmi_host.c built with -DUSMF_HOST_LINKED (host_platform.h,
 linked_fmus.c: the host loads no file), and its paper loop of every law in both master orders
-prints the rows of the same host source loading the shipped linux64 binaries, byte for byte (same
-machine, same libm: docs/native.md "Across platforms"). The check fails on a broken input: a
+prints the rows of the same host source loading the shipped linux64 binaries (the reference rows,
+conftest.linux64_paper_loop), byte for byte (same machine, same libm: docs/native.md "Across platforms"). The check fails on a broken input: a
 helper left out of a header's name list is found by nm, and two models carrying it do not link.
 """
 from __future__ import annotations
 
 import shutil
 import subprocess
-import zipfile
 from pathlib import Path
 
 import pytest
 
-from conftest import FMU_DIR, PAPER_LOOP_STEPS, paper_loop_args, run_host
+from conftest import FMU_DIR, MODES, first_difference, laws, made_once, paper_loop_args, run_host
 
 HERE = Path(__file__).resolve().parent
 CFLAGS = ["-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror"]
@@ -65,32 +64,31 @@ def models() -> list[str]:
     return found
 
 
-@pytest.fixture(scope="module")
-def build(tmp_path_factory) -> dict:
-    """Each native FMU unzipped; its sources compiled with the prefix; the linked host and the
-    loading host (the same fmi_host.c)."""
+@pytest.fixture(scope="session")
+def build(tmp_path_factory, linux64_paper_loop) -> dict:
+    """Each native FMU unzipped (linux64_paper_loop's); its sources compiled with the prefix; the linked host
+    (fmi_host.c, as the reference rows' host); made once in the session (conftest.made_once)."""
     gcc = need_gcc()
-    where = tmp_path_factory.mktemp("linked")
-    out = {"dirs": {}, "objs": {}}
-    for model in models():
-        with zipfile.ZipFile(FMU_DIR / "native" / f"{model}.fmu") as zf:
-            zf.extractall(where / model)
-        out["dirs"][model] = where / model
-        out["objs"][model] = compile_sources(where / model / "sources", where / "obj" / model, f"{model}_")
-    any_sources = where / models()[0] / "sources"   # the standard's fmi2FunctionTypes.h
-    table = where / "linked_fmus.o"
-    listed = " ".join(f"X({m})" for m in models())
-    host = where / "fmi_host_linked.o"
-    for cmd in ([gcc, *CFLAGS, "-I", str(any_sources), f"-DLINKED_MODELS(X)={listed}", "-c", "-o", str(table),
-                 str(HERE / "linked_fmus.c")],
-                [gcc, *CFLAGS, "-DUSMF_HOST_LINKED", "-c", "-o", str(host), str(HERE / "fmi_host.c")],
-                [gcc, "-o", str(where / "fmi_host_linked"), str(host), str(table),
-                 *[str(o) for m in models() for o in out["objs"][m]], "-lm"],
-                [gcc, *CFLAGS, "-o", str(where / "fmi_host"), str(HERE / "fmi_host.c"), "-ldl", "-lm"]):
-        proc = subprocess.run(cmd, capture_output=True, text=True)
-        assert proc.returncode == 0 and not proc.stderr, " ".join(cmd) + "\n" + proc.stderr
-    out["linked"], out["loading"] = where / "fmi_host_linked", where / "fmi_host"
-    return out
+    dirs = linux64_paper_loop.dirs
+
+    def make(where: Path) -> None:
+        for model in models():
+            compile_sources(dirs[model] / "sources", where / "obj" / model, f"{model}_")
+        any_sources = dirs[models()[0]] / "sources"   # the standard's fmi2FunctionTypes.h
+        table = where / "linked_fmus.o"
+        listed = " ".join(f"X({m})" for m in models())
+        host = where / "fmi_host_linked.o"
+        for cmd in ([gcc, *CFLAGS, "-I", str(any_sources), f"-DLINKED_MODELS(X)={listed}", "-c", "-o", str(table),
+                     str(HERE / "linked_fmus.c")],
+                    [gcc, *CFLAGS, "-DUSMF_HOST_LINKED", "-c", "-o", str(host), str(HERE / "fmi_host.c")],
+                    [gcc, "-o", str(where / "fmi_host_linked"), str(host), str(table),
+                     *[str(o) for m in models() for o in sorted((where / "obj" / m).glob("*.o"))], "-lm"]):
+            proc = subprocess.run(cmd, capture_output=True, text=True)
+            assert proc.returncode == 0 and not proc.stderr, " ".join(cmd) + "\n" + proc.stderr
+
+    where = made_once(tmp_path_factory, "linked-sources", make)
+    return {"dirs": dirs, "objs": {m: sorted((where / "obj" / m).glob("*.o")) for m in models()},
+            "linked": where / "fmi_host_linked"}
 
 
 def test_every_external_name_of_each_models_sources_carries_the_model_prefix(build, tmp_path):
@@ -120,17 +118,15 @@ def test_the_check_finds_a_helper_without_the_prefix_and_two_models_with_it_do_n
     assert proc.returncode != 0 and "multiple definition of `usm_half'" in proc.stderr, proc.stderr
 
 
-@pytest.mark.parametrize("mode", ["gauss-seidel", "jacobi"])
-def test_all_models_linked_into_one_host_run_the_paper_loop_of_every_law_as_the_shipped_binaries(build, mode,
-                                                                                                tmp_path):
-    from usmforce.controllers import LAWS
-    dirs = build["dirs"]
-    for law in LAWS:
-        args = paper_loop_args(law, dirs, mode)
-        shipped = run_host([str(build["loading"]), *args], tmp_path / f"{law}_shipped.csv", timeout=120)
-        # the linked host loads nothing: a model is named by its identifier alone
-        linked_args = [Path(a).stem if prev == "--so" else a for prev, a in zip([""] + args, args)]
-        assert linked_args.count("USMPlant") == 1 and not any(a.endswith(".so") for a in linked_args)
-        linked = run_host([str(build["linked"]), *linked_args], tmp_path / f"{law}_linked.csv", timeout=120)
-        assert len(shipped.splitlines()) == PAPER_LOOP_STEPS + 2, law
-        assert linked == shipped, f"{law} {mode}: the linked sources' rows differ from the shipped binaries'"
+@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize("law", laws())
+def test_all_models_linked_into_one_host_run_the_paper_loop_as_the_shipped_binaries(build, law, mode, tmp_path,
+                                                                                    linux64_paper_loop):
+    args = paper_loop_args(law, build["dirs"], mode)
+    # the linked host loads nothing: a model is named by its identifier alone
+    linked_args = [Path(a).stem if prev == "--so" else a for prev, a in zip([""] + args, args)]
+    assert linked_args.count("USMPlant") == 1 and not any(a.endswith(".so") for a in linked_args)
+    linked = run_host([str(build["linked"]), *linked_args], tmp_path / "linked.csv", timeout=120)
+    differs = first_difference(f"{law} {mode}: the linked sources against the shipped binaries",
+                               linux64_paper_loop.rows(law, mode), linked)
+    assert differs is None, differs

@@ -11,7 +11,8 @@ step as IEEE-754 bit patterns (no tolerance), and a mismatch names the variable 
 - (c) a run restored from a saved, serialised and deserialised FMU state (in the same and in a
   fresh instance) continues bit for bit;
 - (d) fmpy's validate_fmu finds no problem; the modelDescription has the pythonfmu FMU's model,
-  variables, units and structure; the shipped sources compile on their own into an equal binary;
+  variables, units and structure (the shipped sources compiled on their own: test_source_build.py;
+  the reproducible build: tests/ux/test_reproducible_build.py);
 - (e) the native FMUs run in the C host tests/native/fmi_host.c with no Python in its process
   (no --libpython, an empty environment) and give the same rows.
 The FMUs of both flavours are the checkout's build (`usmforce build`, which `make test` runs first):
@@ -39,7 +40,7 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
                        fmi2ValueReference)
 from fmpy.validation import validate_fmu
 
-from conftest import assert_same_build, build_stamp, fmi_host_loop_args, fmu_path, native_fmu_path
+from conftest import fmi_host_loop_args, fmu_path, laws, native_fmu_path
 
 HOST_SRC = Path(__file__).resolve().parent / "fmi_host.c"
 H = 1e-3
@@ -51,11 +52,6 @@ _LIBC.calloc.restype = ctypes.c_void_p
 _LIBC.calloc.argtypes = [ctypes.c_size_t, ctypes.c_size_t]
 _LIBC.free.argtypes = [ctypes.c_void_p]
 _KEEP = []   # pythonfmu instances after fmi2Fatal: no further FMI call, never unloaded
-
-
-def laws() -> list[str]:
-    from usmforce.controllers import LAWS
-    return list(LAWS)
 
 
 MODELS = ["USMPlant", "ForceReference"] + laws()
@@ -642,39 +638,6 @@ def test_validates_and_has_the_pythonfmu_interface(model, native):
         assert all(i.date_time == (1980, 1, 1, 0, 0, 0) for i in zf.infolist())
     listed = c.buildConfigurations[0].sourceFileSets[0].sourceFiles
     assert sorted(listed) == shipped and f"{model}_model.c" in listed
-
-
-def test_build_is_reproducible(native, tmp_path):
-    from usmforce.tools.native_build import build_native
-    shipped = native["ForceReference"]
-    assert_same_build(build_native(tmp_path, only=["ForceReference"], stamp=build_stamp(shipped))[0], shipped)
-
-
-def test_shipped_sources_compile_into_an_equal_fmu(native, host, tmp_path):
-    """A tool with only the FMU: compile the listed sources/ with plain flags, run both binaries."""
-    where = tmp_path / "USMPlant"
-    with zipfile.ZipFile(native["USMPlant"]) as zf:
-        zf.extractall(where)
-    md = read_model_description(str(where / "modelDescription.xml"))
-    listed = md.buildConfigurations[0].sourceFileSets[0].sourceFiles
-    so = tmp_path / "rebuilt.so"
-    proc = subprocess.run(["gcc", "-std=c99", "-O2", "-fPIC", "-ffp-contract=off", "-shared", "-o", str(so),
-                           *[str(where / "sources" / s) for s in listed], "-lm"], capture_output=True, text=True)
-    assert proc.returncode == 0, proc.stderr
-    shipped = where / "binaries" / "linux64" / "USMPlant.so"
-    vr = {v.name: v.valueReference for v in md.modelVariables}
-    out = ",".join(f"{n}={vr[n]}" for n in outputs(md))
-    u = tmp_path / "u.txt"
-    rng = random.Random(11)
-    u.write_text("".join(f"{x!r}\n" for x in held_random(rng, 500, -1.0, 2.0)))
-    runs = []
-    for binary in (shipped, so):
-        p = subprocess.run([str(host), "--steps", "500", "--h", "0.001", "--so", str(binary), "--resources",
-                            where.as_uri(), "--guid", md.guid, "--input", f"{vr['u']}@{u}", "--out", out],
-                           capture_output=True, text=True, env={})
-        assert p.returncode == 0, p.stderr
-        runs.append(p.stdout)
-    assert runs[0] == runs[1] and len(runs[0].splitlines()) == 502
 
 
 # ---- (e) the native C host, no Python in its process ----------------------------------------------

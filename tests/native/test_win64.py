@@ -1,8 +1,9 @@
 """The win64 binaries of the native FMUs (issue 24): what the DLLs link against and export, read
 from the PE file itself (parsed here, not by a tool of the build), and the build without the
-cross compiler; the project's C hosts (fmi_host.c, ssp_host.c) built for win64 from their one
-source and run under Wine against their linux64 runs (the paper loop of every law; the whole paper
-suite through the SSP host).
+cross compiler; the project's C hosts (fmi_host.c, fmi3_host.c, ssp_host.c) built for win64 from their one
+source and run under Wine (the tests marked `platform`): the paper loop of every law in both orders, FMI 2.0
+against the linux64 reference rows (conftest.linux64_paper_loop) and FMI 3.0 (x86_64-windows) against FMI 2.0
+(win64) in the same run; the paper suite's sample through the SSP host.
 
 The win64 tests need x86_64-w64-mingw32-gcc (Debian: gcc-mingw-w64-x86-64); without it they skip,
 unless USMF_REQUIRE_WIN64=1 (set by .ci/run), where a missing compiler is a failure.
@@ -21,7 +22,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import FMU_DIR, PAPER_LOOP_STEPS, PAPER_SAMPLE_RUNS, ROOT, paper_loop_args, paper_suite_ssp_host_runs
+from conftest import (FMU_DIR, MODES, PAPER_LOOP_STEPS, PAPER_SAMPLE_RUNS, ROOT, compile_host, first_difference, laws,
+                      made_once, paper_loop3_args, paper_loop_args, paper_suite_ssp_host_runs, session_temp, WHOLE_SUITE)
 
 NATIVE_DIR = FMU_DIR / "native"
 FMI2_HEADER = ROOT / "fmu_runtime" / "c" / "fmi2" / "fmi2Functions.h"
@@ -171,8 +173,7 @@ def wine_env(tmp_path_factory):
     of a process open for seconds after it ends."""
     need_win64()
     cmd = wine()
-    base = tmp_path_factory.getbasetemp()
-    shared = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base   # the session's, above the workers'
+    shared = session_temp(tmp_path_factory)
     prefix = shared / "wine-prefix"
     env = dict(os.environ, WINEDEBUG="-all", WINEPREFIX=str(prefix))
     server = shutil.which("wineserver") or str(Path(cmd[0]).with_name("wineserver"))
@@ -202,7 +203,7 @@ def run_to_file(cmd, out: Path, env=None, timeout=300) -> subprocess.CompletedPr
 # the libraries each host links beyond libc (and libdl, libm on linux64): (linux64, win64). The SSP
 # host's zlib (Debian zlib1g-dev, libz-mingw-w64-dev) is linked statically into the .exe: it
 # imports no zlib1.dll, only KERNEL32.dll and msvcrt.dll
-HOST_LIBS = {"fmi_host": ([], []), "ssp_host": (["-lz"], ["-l:libz.a"])}
+HOST_LIBS = {"fmi_host": ([], []), "fmi3_host": ([], []), "ssp_host": (["-lz"], ["-l:libz.a"])}
 
 
 def need_mingw_zlib():
@@ -217,23 +218,15 @@ def need_mingw_zlib():
 @pytest.fixture(scope="session")
 def hosts(tmp_path_factory):
     """hosts(name, platform): tests/native/<name>.c built from the same source by gcc (linux64) or
-    x86_64-w64-mingw32-gcc (win64), once per session."""
+    x86_64-w64-mingw32-gcc (win64), once per session (conftest.made_once)."""
     need_win64()
     from usmforce.tools.native_build import compiler, win64_compiler
-    where = tmp_path_factory.mktemp("hosts")
-    built = {}
 
     def build(name: str, platform: str) -> Path:
-        if (name, platform) not in built:
-            linux_libs, win_libs = HOST_LIBS[name]
-            cc, exe, libs = ((compiler(), where / name, [*linux_libs, "-ldl", "-lm"]) if platform == "linux64"
-                             else (win64_compiler(), where / f"{name}.exe", win_libs))
-            cmd = [cc, "-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror", "-o", str(exe),
-                   str(HERE / f"{name}.c"), *libs]
-            proc = subprocess.run(cmd, capture_output=True, text=True)
-            assert proc.returncode == 0, " ".join(cmd) + "\n" + proc.stderr
-            built[name, platform] = exe
-        return built[name, platform]
+        linux_libs, win_libs = HOST_LIBS[name]
+        cc, exe, libs = ((compiler(), f"{name}-linux64", [*linux_libs, "-ldl", "-lm"]) if platform == "linux64"
+                         else (win64_compiler(), f"{name}.exe", win_libs))
+        return made_once(tmp_path_factory, exe, lambda path: compile_host(cc, name, path, libs))
     return build
 
 
@@ -287,57 +280,69 @@ def assert_metrics_close(what, names, ref, other, window=(2.0, 10.0)) -> dict:
     return out
 
 
-def laws() -> list[str]:
-    from usmforce.controllers import LAWS
-    return list(LAWS)
-
-
-@pytest.fixture(scope="session")
-def unzipped(tmp_path_factory) -> dict:
-    """Every native FMU of the checkout's build, unzipped: model -> folder."""
-    where = tmp_path_factory.mktemp("native_unzipped")
-    out = {}
-    for model, fmu in native_fmus().items():
-        with zipfile.ZipFile(fmu) as zf:
-            zf.extractall(where / model)
-        out[model] = where / model
-    return out
-
-
 QUANTISED = {"x", "f", "f_ref", "t", "time"}   # the encoder, the ADC, the reference (no libm on its path)
 
 
-@pytest.mark.parametrize("x87", ["64", "53"])
-@pytest.mark.parametrize("mode", ["gauss-seidel", "jacobi"])
-@pytest.mark.parametrize("law", laws())
-def test_the_paper_loop_in_the_win64_fmi_host_equals_linux64_within_the_bound(law, mode, x87, hosts, unzipped,
-                                                                                wine_env, tmp_path):
-    """fmi_host.exe under Wine with the win64 DLLs against fmi_host with the linux64 .so files, 10 s
-    in both master orders; x87 precision 64 bits (mingw's start-up default) and 53 bits (what a
-    process of an MSVC-built tool has): the quantised outputs equal, the rest within REL_BOUND,
-    the metrics close."""
+def win64_paper_loop(law: str, mode: str, x87: str, hosts, linux64_paper_loop, wine_env, tmp_path) -> Path:
+    """fmi_host.exe under Wine with the win64 DLLs: the paper loop of `law` in `mode` at x87 precision `x87`,
+    compared with the linux64 reference rows (the quantised outputs equal, the rest within REL_BOUND, the metrics
+    close); returns the file of its rows."""
     cmd, env = wine_env
     what = f"{law} {mode} x87={x87}"
-    lin = run_to_file([str(hosts("fmi_host", "linux64")), *paper_loop_args(law, unzipped, mode)],
-                      tmp_path / "linux64.csv", env={})
-    assert lin.returncode == 0, lin.stderr
-    win = run_to_file([*cmd, winpath(hosts("fmi_host", "win64")), *paper_loop_args(law, unzipped, mode, "win64", winpath)],
-                      tmp_path / "win64.csv", env=dict(env, USMF_X87_PRECISION=x87))
+    lin, out = tmp_path / "linux64.csv", tmp_path / f"win64-x87-{x87}.csv"
+    lin.write_text(linux64_paper_loop.rows(law, mode))
+    args = paper_loop_args(law, linux64_paper_loop.dirs, mode, "win64", winpath)
+    win = run_to_file([*cmd, winpath(hosts("fmi_host", "win64")), *args], out, env=dict(env, USMF_X87_PRECISION=x87))
     assert win.returncode == 0, win.stderr
-    names, ref = read_csv(tmp_path / "linux64.csv")
-    names_w, other = read_csv(tmp_path / "win64.csv")
+    names, ref = read_csv(lin)
+    names_w, other = read_csv(out)
     assert names_w == names and ref.shape == (PAPER_LOOP_STEPS + 1, len(names))
     report = compare_runs(what, names, ref, other, QUANTISED)
     metrics = assert_metrics_close(what, names, ref, other)
     print(f"{what}: first difference {report['first']}; largest relative "
           + ", ".join(f"{n} {r:.2g}" for n, r in report["rel"].items())
           + f"; e_rms f {metrics['f']['e_rms'] * 1e3:.4f} mN, f_true {metrics['f_true']['e_rms'] * 1e3:.4f} mN")
+    return out
+
+
+@pytest.mark.platform
+@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize("law", laws())
+def test_the_paper_loop_under_wine_fmi2_equals_linux64_within_the_bound_and_fmi3_equals_fmi2(
+        law, mode, hosts, linux64_paper_loop, wine_env, tmp_path):
+    """Both FMI versions' Windows binaries under Wine, 10 s in both master orders, x87 precision 64 bits (mingw's
+    start-up default): fmi_host.exe with the FMI 2.0 win64 DLLs against the linux64 reference rows (fmi_host with
+    the .so files: win64_paper_loop), and fmi3_host.exe with the FMI 3.0 x86_64-windows DLLs against the FMI 2.0
+    DLLs' rows, bit for bit (mingw-w64's libm in both; against linux64 the bound holds, not bit equality:
+    docs/native.md "Across platforms")."""
+    fmi2 = win64_paper_loop(law, mode, "64", hosts, linux64_paper_loop, wine_env, tmp_path)
+    cmd, env = wine_env
+    args = paper_loop3_args(law, linux64_paper_loop.fmi3_dirs(), mode, "x86_64-windows", winpath)
+    fmi3 = run_to_file([*cmd, winpath(hosts("fmi3_host", "win64")), *args], tmp_path / "fmi3.csv", env=env)
+    assert fmi3.returncode == 0, fmi3.stderr[-2000:]
+    differs = first_difference(f"{law} {mode}: the FMI 3.0 DLLs against the FMI 2.0 DLLs under Wine",
+                               fmi2.read_text(), (tmp_path / "fmi3.csv").read_text(), skip_header=True)
+    assert differs is None, differs
+
+
+@pytest.mark.platform
+@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize("law", laws() if WHOLE_SUITE else ["BCITSMC"])
+def test_at_x87_precision_53_bits_the_win64_fmi_host_equals_linux64_within_the_bound(law, mode, hosts,
+                                                                                      linux64_paper_loop, wine_env,
+                                                                                      tmp_path):
+    """As the FMI 2.0 half above at x87 precision 53 bits (what a process of an MSVC-built tool has; the host sets
+    it at start from USMF_X87_PRECISION, host_platform.h), for the paper's law (USMF_WHOLE_SUITE=1: every law, as
+    docs/native.md measured): the setting changes how mingw-w64's libm and the x87 code compute, which every law's
+    DLL shares; every law runs at 64 bits above."""
+    win64_paper_loop(law, mode, "53", hosts, linux64_paper_loop, wine_env, tmp_path)
 
 
 SSP_QUANTISED = {"time", "reference.f_ref", "plant.x", "plant.f"}   # ssp_host's names of QUANTISED
 
 
 @pytest.mark.long
+@pytest.mark.platform
 @pytest.mark.system   # the slow tier: 24 runs of 6-10 s under Wine, about 40 s (the whole suite's 58: 100-150 s)
 def test_the_paper_suite_in_the_win64_ssp_host_equals_linux64_within_the_bound(hosts, wine_env, tmp_path, monkeypatch):
     """The paper suite's sample (conftest.paper_suite_sample: every law in both orders, each part's plant and
@@ -377,6 +382,7 @@ def test_the_paper_suite_in_the_win64_ssp_host_equals_linux64_within_the_bound(h
     print("largest relative difference over the suite: " + ", ".join(f"{k} {r:.2g}" for k, r in worst.items()))
 
 
+@pytest.mark.platform
 def test_wine_runs_in_the_sessions_own_prefix(wine_env):
     """The prefix the win64 tests use is the session's (booted by wine_env), not one in the home folder: a new
     machine has none there (the defect of issue 31: `wineserver: chdir to ~/.wine`)."""

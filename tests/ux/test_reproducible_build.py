@@ -1,7 +1,10 @@
-"""Two builds of the same sources give byte-identical FMUs (content-derived GUID, fixed zip
-timestamps, a version attribute); the FMU still validates and runs as before."""
+"""Two builds of the same sources give byte-identical FMUs (content-derived GUID, fixed zip timestamps, a version
+attribute), one test per FMI version: FMI 2.0 (the pythonfmu and the native flavour) and FMI 3.0. The checkout's
+build (`usmforce build`, with its stamp) is the first of the two builds (conftest.assert_same_build). Marked
+`platform`: the native builds cross-compile the win64 (and FMI 3.0's aarch64-linux) binaries."""
 from __future__ import annotations
 
+import datetime
 import hashlib
 import os
 import re
@@ -11,28 +14,32 @@ import uuid
 import zipfile
 from pathlib import Path
 
+import pytest
 import tomllib
-from conftest import ROOT
+from conftest import FMU_DIR, ROOT, assert_same_build, build_stamp
+from usmforce.tools import native_build
 
 MODELS = ["ForceReference", "PIDC"]
 
 
-def _build(dest: Path, epoch: str) -> None:
-    # a fresh interpreter: pythonfmu cannot build in a process that has run one of its FMUs
-    code = f"from pathlib import Path; from usmforce.tools.build import build; build(Path({str(dest)!r}), {MODELS!r})"
-    env = dict(os.environ, SOURCE_DATE_EPOCH=epoch)
+def _build(dest: Path, stamp: str, models=MODELS) -> None:
+    """The pythonfmu build of `models` with the generationDateAndTime `stamp` (as SOURCE_DATE_EPOCH), in a fresh
+    interpreter: pythonfmu cannot build in a process that has run one of its FMUs."""
+    epoch = int(datetime.datetime.strptime(stamp, "%Y-%m-%dT%H:%M:%SZ").replace(tzinfo=datetime.timezone.utc).timestamp())
+    code = f"from pathlib import Path; from usmforce.tools.build import build; build(Path({str(dest)!r}), {models!r})"
+    env = dict(os.environ, SOURCE_DATE_EPOCH=str(epoch))
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
     assert p.returncode == 0, p.stderr
 
 
-def test_two_builds_are_byte_identical_and_the_guid_is_the_content_hash(tmp_path):
-    _build(tmp_path / "a", "31536000")
-    _build(tmp_path / "b", "31536000")
-    _build(tmp_path / "c", "31622400")     # one day later: other content, other GUID
+@pytest.mark.platform
+def test_fmi2_builds_of_both_flavours_are_byte_identical_and_the_guid_is_the_content_hash(tmp_path):
+    stamp = build_stamp(FMU_DIR / "PIDC.fmu")
+    _build(tmp_path / "a", stamp)
     version = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["version"]
     for model in MODELS:
-        a, b, c = (tmp_path / d / f"{model}.fmu" for d in "abc")
-        assert a.read_bytes() == b.read_bytes(), model
+        a = tmp_path / "a" / f"{model}.fmu"
+        assert_same_build(a, FMU_DIR / f"{model}.fmu")
         with zipfile.ZipFile(a) as zf:
             infos = zf.infolist()
             entries = [(i.filename, zf.read(i)) for i in infos]
@@ -41,7 +48,7 @@ def test_two_builds_are_byte_identical_and_the_guid_is_the_content_hash(tmp_path
         md = entries[0][1]
         root = re.search(rb"<fmiModelDescription[^>]*>", md).group(0).decode()
         assert f'version="{version}"' in root
-        assert 'generationDateAndTime="1971-01-01T00:00:00Z"' in root
+        assert f'generationDateAndTime="{stamp}"' in root
         guid = re.search(r'guid="([^"]*)"', root).group(1)
         # the documented rule, written out here: sha256 over (name, length, bytes) with guid=""
         h = hashlib.sha256()
@@ -50,13 +57,37 @@ def test_two_builds_are_byte_identical_and_the_guid_is_the_content_hash(tmp_path
                 data = data.replace(f'guid="{guid}"'.encode(), b'guid=""', 1)
             h.update(name.encode() + b"\0" + str(len(data)).encode() + b"\0" + data)
         assert guid == "{" + str(uuid.UUID(bytes=h.digest()[:16], version=4)) + "}"
-        with zipfile.ZipFile(c) as zf:
-            other = re.search(r'guid="([^"]*)"', zf.read("modelDescription.xml").decode()).group(1)
-        assert other != guid
+    _build(tmp_path / "c", "1971-01-02T00:00:00Z", ["PIDC"])     # another day: other content, other GUID
+    with zipfile.ZipFile(tmp_path / "c" / "PIDC.fmu") as zf:
+        other = re.search(r'guid="([^"]*)"', zf.read("modelDescription.xml").decode()).group(1)
+    with zipfile.ZipFile(FMU_DIR / "PIDC.fmu") as zf:
+        assert other != re.search(r'guid="([^"]*)"', zf.read("modelDescription.xml").decode()).group(1)
     v = subprocess.run([sys.executable, "-m", "usmforce.cli", "validate", *(str(tmp_path / "a" / f"{m}.fmu")
                                                                            for m in MODELS)],
                        capture_output=True, text=True, timeout=120)
     assert v.returncode == 0, v.stdout + v.stderr
+    shipped = FMU_DIR / "native" / "ForceReference.fmu"      # the native flavour
+    assert_same_build(native_build.build_native(tmp_path / "n", only=["ForceReference"], stamp=build_stamp(shipped))[0],
+                      shipped)
+
+
+@pytest.mark.platform
+def test_fmi3_builds_are_byte_identical_and_a_missing_cross_compiler_is_skipped(tmp_path, monkeypatch):
+    shipped = FMU_DIR / "fmi3" / "PIDC.fmu"
+    stamp = build_stamp(shipped)
+    one = native_build.build_fmi3(tmp_path / "a", ["PIDC"], stamp=stamp)[0]
+    assert_same_build(one, shipped)
+    with zipfile.ZipFile(one) as zf:
+        names = zf.namelist()
+    assert names[0] == "modelDescription.xml" and "sources/buildDescription.xml" in names
+    assert "binaries/x86_64-linux/PIDC.so" in names
+    monkeypatch.setattr(native_build, "aarch64_compiler", lambda: None)
+    monkeypatch.setattr(native_build, "win64_compiler", lambda: None)
+    assert [p.name for p in native_build.platforms_fmi3()] == ["x86_64-linux"]
+    assert native_build.fmi3_missing() == [native_build.AARCH64_MISSING, native_build.WIN64_MISSING_FMI3]
+    assert "aarch64-linux-gnu-gcc not found" in native_build.AARCH64_MISSING
+    with zipfile.ZipFile(native_build.build_fmi3(tmp_path / "c", ["PIDC"], stamp=stamp)[0]) as zf:
+        assert sorted({n.split("/")[1] for n in zf.namelist() if n.startswith("binaries/")}) == ["x86_64-linux"]
 
 
 def test_two_archives_of_the_same_files_are_byte_identical(tmp_path):
