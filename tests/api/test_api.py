@@ -1,6 +1,7 @@
 """The Python API (usmforce.simulate) against the long way round, the example script, the API page."""
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 
@@ -59,9 +60,8 @@ def test_shape_names_work_from_python_as_from_toml(tmp_path):
     ({"mode": "parallel"}, "key 'mode': 'parallel'"),
 ])
 def test_bad_changes_name_the_key(changes, needle):
-    with pytest.raises(usmforce.ScenarioError, match=None) as info:
+    with pytest.raises(usmforce.ScenarioError, match=re.escape(needle)):
         usmforce.simulate("paper/base", set=changes, stop_time=1)
-    assert needle in str(info.value)
 
 
 def test_outputs_and_out_folder(tmp_path):

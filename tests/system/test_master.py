@@ -9,7 +9,7 @@ from usmforce.cosim.cores import COLUMNS, simulate_cores
 from usmforce.cosim.master import simulate
 from usmforce.experiments.run import parameter_overrides
 from usmforce.experiments.scenario import from_dict
-from conftest import SSP_DIR, fmu_path
+from conftest import SSP_DIR, fmu_path, laws
 from usmforce.ssp.read import SspFolder
 from usmforce.cosim.system import component_specs
 
@@ -19,8 +19,12 @@ def _specs(variant="BCITSMC", overrides=None):
         return component_specs(folder.ssd(variant), overrides)
 
 
-@pytest.mark.parametrize("variant", ["BCITSMC", "PIDC"])
+@pytest.mark.parametrize("variant", laws())
 def test_gauss_seidel_equals_inprocess_cores_bit_for_bit(variant):
+    """Every law's controller FMU in the paper loop (the SSD's plant and reference FMUs, 1.5 s) gives the rows of
+    the in-process cores, a second implementation of the loop (usmforce.cosim.cores): what the cores' tests assert
+    of a law in closed loop (tests/unit/test_controllers_closed_loop.py: the output limit, the impedance's static
+    error, anti-windup, recovery) holds for its FMU."""
     res = simulate(_specs(variant), 1.5)
     assert res.names == COLUMNS
     _, ref = simulate_cores(variant, stop=1.5)
@@ -59,21 +63,6 @@ def test_parameter_sets_and_overrides_reach_the_fmus():
             assert inst.get(names) == pytest.approx([expect[spec.name][n] for n in names], rel=1e-15)
             if spec.name == "plant":
                 assert inst.get(["seed"]) == [7]  # an Integer parameter
-
-
-@pytest.mark.parametrize("variant", sorted(__import__("usmforce.controllers", fromlist=["LAWS"]).LAWS))
-def test_every_controller_fmu_tracks_the_paper_s_curve_stably_within_its_limit(variant):
-    """Issue 3: each controller FMU with the plant and reference FMUs at 1 ms, 0.5 Hz S-curve of
-    0.1 N, one layer: bounded tracking error after the start transient, |u| <= u_max, no
-    sustained saturation."""
-    res = simulate(_specs(variant), 4.0)
-    t, u = res.time, res.column("controller.u")
-    e = res.column("plant.f_true") - res.column("reference.f_ref")
-    w = t >= 2.0
-    assert np.all(np.isfinite(res.data))
-    assert np.max(np.abs(e[w])) < 0.2 * 0.1          # within 20 % of the S-curve amplitude
-    assert np.max(np.abs(u)) <= 10.0                  # u_max of every law's table
-    assert np.mean(np.abs(u[w]) >= 10.0 - 1e-9) < 0.01  # not riding the limit (no limit cycle)
 
 
 def test_fmpy_reads_the_built_ssp_against_the_schema():

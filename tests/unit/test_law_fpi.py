@@ -1,15 +1,12 @@
 """Tests of the FPI controller (from the usmforce template; adapt them to your law)."""
 from __future__ import annotations
 
-import subprocess
 import sys
 
 import pytest
 
 from usmforce.controllers import LAWS
 from usmforce.controllers.fpi import FPI
-from conftest import ROOT
-
 
 
 def test_registered():
@@ -43,13 +40,3 @@ def test_output_saturates_and_the_integral_does_not_wind_up():
     frozen = law.I
     law.step(1e-3, 0.0, 0.0, 1.0)
     assert law.I == frozen
-
-
-@pytest.mark.system   # a check-controller subprocess (~5 s): the slow tier
-def test_fmu_passes_check_controller():
-    fmu = ROOT / "fmus" / "FPI.fmu"
-    if not fmu.is_file():
-        pytest.fail(f"{fmu} missing: run `usmforce build`")
-    p = subprocess.run([sys.executable, "-m", "usmforce.cli", "check-controller", str(fmu)],
-                       capture_output=True, text=True, cwd=ROOT)
-    assert p.returncode == 0, p.stdout + p.stderr

@@ -7,6 +7,8 @@ Needs the built system (ssp/), like every run.
 """
 from __future__ import annotations
 
+import re
+
 import pytest
 
 from usmforce.controllers.common import common_parameters
@@ -101,9 +103,9 @@ def test_a_bad_study_file_names_the_field(tmp_path, ssp_folder, body, words):
     from conftest import SCENARIO_DIR
     path = tmp_path / "study.toml"
     path.write_text(STUDY.format(base=SCENARIO_DIR / "paper" / "base.toml", body=body))
-    with pytest.raises(ScenarioError, match=None) as err:
+    with pytest.raises(ScenarioError, match=re.escape(words)) as err:
         sensitivity.build(sensitivity.load_study(path), [("PIDC", {"variant": "PIDC"})], engine="cores")
-    assert words in str(err.value) and str(path) in str(err.value)
+    assert str(path) in str(err.value)
 
 
 def test_an_unknown_ideal_parameter_is_named(tmp_path, ssp_folder):

@@ -85,11 +85,13 @@ def test_quiet_and_verbose(tmp_path):
     assert v.stderr.splitlines()[-1].startswith("usmforce run: error: ")
 
 
-def test_version_is_the_package_version():
+def test_version_is_the_package_version(capsys):
+    """`usmforce --version` (in this process: the parser is the command's) prints pyproject.toml's version."""
     import tomllib
     version = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["version"]
-    p = subprocess.run(CLI + ["--version"], capture_output=True, text=True, timeout=60)
-    assert p.returncode == 0 and p.stdout.strip() == f"usmforce {version}"
+    with pytest.raises(SystemExit) as exit_:
+        main(["--version"])
+    assert exit_.value.code == 0 and capsys.readouterr().out == f"usmforce {version}\n"
 
 
 def test_every_subcommand_has_a_description_and_an_example(capsys):
