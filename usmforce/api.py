@@ -28,8 +28,7 @@ from usmforce.paths import check_name
 from usmforce.experiments.scenario import COMPONENT_TABLES, KEYS, Scenario, ScenarioError, from_dict, load_raw, resolve, \
     to_table, with_flavour
 
-#: Columns the metrics need; always recorded.
-METRIC_COLUMNS = ("reference.f_ref", "controller.u", "plant.f", "plant.f_true")
+from usmforce.experiments.metrics import METRIC_COLUMNS
 
 
 @dataclass

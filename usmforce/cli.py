@@ -132,12 +132,18 @@ def _cmd_run(args) -> int:
     from usmforce.reports.tables import mn
     if args.name is not None:
         paths.check_name(args.name, "--name")
+    if args.output_file and Path(args.output_file).is_dir():
+        raise UsageError(f"--output-file {args.output_file}: is a folder; give the name of a .csv or .mat file")
+    if args.output_file and not Path(args.output_file).absolute().parent.is_dir():
+        raise UsageError(f"--output-file {args.output_file}: no folder {Path(args.output_file).absolute().parent}")
     sc = prepare(args.scenario, _changes(args.set), stop_time=args.stop_time, mode=args.mode,
                  step_size=args.step_size, outputs=args.output_variables, name=args.name, flavour=args.flavour)
     o = run_scenario(sc, Path(args.out) if args.out else paths.results_dir(), progress=REPORTER.callback(sc.name))
     REPORTER.clear()
     if args.output_file:
-        _write_output(o.folder / "timeseries.csv", Path(args.output_file))
+        from usmforce.files import named
+        with named(args.output_file):
+            _write_output(o.folder / "timeseries.csv", Path(args.output_file))
     if o.replaced:
         print(f"usmforce run: note: {o.folder} held an earlier result of {sc.name!r}; replaced it (--name NAME "
               f"or --out FOLDER keeps both)", file=sys.stderr)
@@ -444,6 +450,18 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: the longest error line: a message echoing a huge value (a 1 MB list, name or key) is cut in its middle
+MAX_LINE = 2000
+
+
+def _line(message: str) -> str:
+    """An error message as one line of at most about MAX_LINE characters (its start and end kept)."""
+    text = " ".join(message.split("\n"))
+    if len(text) <= MAX_LINE:
+        return text
+    return f"{text[:MAX_LINE - 500]} ... ({len(text) - MAX_LINE + 100} characters left out) ... {text[-400:]}"
+
+
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     from usmforce.progress import LOG, REPORTER, configure
@@ -459,7 +477,7 @@ def main(argv=None) -> int:
         return 0
     except (UsmforceError, ParameterError) as exc:  # every error reported to the user (usmforce.errors)
         REPORTER.clear()
-        print(f"usmforce {args.command}: error: {exc}", file=sys.stderr)
+        print(f"usmforce {args.command}: error: {_line(str(exc))}", file=sys.stderr)
         return getattr(exc, "exit_code", EXIT_USAGE)
     except Exception as exc:  # the machine's I/O answer (disk full, no permission), else a bug
         REPORTER.clear()

@@ -25,7 +25,10 @@ EXIT_INTERRUPTED = 130
 # system, an I/O error of the device, too many open files. The command line reports them as a failed command
 # (exit 3) naming the path; any other OSError escaping is a bug (exit 4).
 ENVIRONMENT_ERRNOS = frozenset(getattr(errno, n) for n in ("ENOSPC", "EDQUOT", "EACCES", "EPERM", "EROFS", "EIO",
-                                                           "EMFILE", "ENFILE") if hasattr(errno, n))
+                                                           "EMFILE", "ENFILE", "EISDIR", "ENOTDIR")
+                               if hasattr(errno, n))
+#: a folder where a file goes, or a file where a folder goes: another path, not more space, helps
+_PATH_ERRNOS = frozenset((errno.EISDIR, errno.ENOTDIR))
 
 
 def environment_error(exc: BaseException) -> str | None:
@@ -33,9 +36,10 @@ def environment_error(exc: BaseException) -> str | None:
     if not isinstance(exc, OSError) or exc.errno not in ENVIRONMENT_ERRNOS:
         return None
     where = " -> ".join(str(f) for f in (exc.filename, exc.filename2) if f is not None) or "(no path given)"
+    advice = "give another path" if exc.errno in _PATH_ERRNOS else "free space or fix the permission"
     return (f"{where}: {exc.strerror or errno.errorcode.get(exc.errno, exc.errno)} "
-            f"[{errno.errorcode.get(exc.errno, exc.errno)}]; results finished before are kept: free space or fix "
-            f"the permission and run the same command again")
+            f"[{errno.errorcode.get(exc.errno, exc.errno)}]; results finished before are kept: {advice} and run the "
+            f"same command again")
 
 
 class UsmforceError(Exception):

@@ -18,11 +18,13 @@
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import re
 import secrets
 import shutil
 import socket
+import stat
 import time
 from pathlib import Path
 
@@ -46,6 +48,29 @@ def named(path):
         if exc.filename is None and exc.errno is not None:
             raise OSError(exc.errno, exc.strerror, str(path)) from exc
         raise
+
+
+def not_regular(path) -> str | None:
+    """Why `path` cannot be read as a file (None: it is a regular file), found with stat, before anything opens
+    it (opening a FIFO waits for a writer; a device never ends): "no such file", "is a folder, not a file", "not
+    a regular file (a FIFO)" (a device, a socket), "a loop of symbolic links", ... Every file a command reads
+    is checked so (scenario files, SSDs, .ssv sets, FMUs, archives)."""
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        return "no such file"
+    except NotADirectoryError:
+        return "no such file (a part of its path is a file)"
+    except OSError as exc:
+        return "a loop of symbolic links" if exc.errno == errno.ELOOP else f"cannot be read ({exc.strerror})"
+    except ValueError:                 # a NUL in the path
+        return "not a file name (it holds a NUL character)"
+    if stat.S_ISREG(st.st_mode):
+        return None
+    if stat.S_ISDIR(st.st_mode):
+        return "is a folder, not a file"
+    kind = "a FIFO" if stat.S_ISFIFO(st.st_mode) else "a socket" if stat.S_ISSOCK(st.st_mode) else "a device"
+    return f"not a regular file ({kind})"
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> Path:

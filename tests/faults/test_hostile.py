@@ -354,3 +354,192 @@ def test_two_runs_of_one_name_at_once_never_mix(tmp_path):
     assert data[-1, 0] == metrics["stop_time"] and metrics["variant"] == ("BCITSMC", "PIDC")[which]
     assert done[which][3] == 0 and f"e_rms {mn(metrics['measured']['e_rms'])} mN" in done[which][1]
     assert not [p.name for p in out.iterdir() if ".partial" in p.name or p.name.endswith(".old")]
+
+
+# -- FIFOs, devices, links: only regular files are read ------------------------------------------------
+def _cli(*args, tmpdir: Path, timeout: float = 120):
+    """`usmforce ...` in a subprocess; a hang (a FIFO opened before its stat) is a TimeoutExpired, not a stuck test."""
+    tmpdir.mkdir(parents=True, exist_ok=True)
+    return subprocess.run([sys.executable, "-m", "usmforce.cli", *map(str, args)], capture_output=True, text=True,
+                          cwd=ROOT, env=dict(os.environ, TMPDIR=str(tmpdir)), timeout=timeout)
+
+
+@pytest.mark.parametrize("where,kind", [(w, k) for w in ("base", "controller_fmu", "parameter_set", "ssd_binding",
+                                                           "system") for k in ("fifo", "device")
+                                         if (w, k) != ("parameter_set", "device")])   # a device has no .ssv name
+def test_a_fifo_or_device_in_place_of_a_file_is_named_and_never_read(tmp_path, where, kind):
+    """Before: a FIFO `base` blocked for ever (opened before its fstat), a FIFO or device as controller_fmu or .ssv
+    was 'no such file'."""
+    bad = tmp_path / "bad"
+    if kind == "fifo":
+        os.mkfifo(bad)
+    else:
+        bad = Path("/dev/zero")
+    body = {"base": f'base = "{bad}"', "controller_fmu": f'controller_fmu = "{bad}"',
+            "parameter_set": f'[parameter_sets]\nplant = ["{bad}.ssv"]', "ssd_binding": 'system = "ssp"',
+            "system": f'system = "{bad}"'}[where]
+    if where == "parameter_set":
+        os.mkfifo(f"{bad}.ssv")
+    if where == "ssd_binding":       # the SSD binds a FIFO (a device) as its plant's .ssv
+        shutil.copytree(NATIVE, tmp_path / "ssp", ignore=shutil.ignore_patterns("plant_nominal.ssv"))
+        (tmp_path / "ssp" / "resources" / "plant_nominal.ssv").symlink_to(bad)
+    sc = _short(tmp_path, "s", body)
+    if where == "base":
+        sc.write_text(f'{body}\nstop_time = 0.2\n')
+    p = _cli("run", sc, "--out", tmp_path / "res", tmpdir=tmp_path / "tmp")
+    assert p.returncode == 2, p.stderr
+    err = one_clear_line(p.stderr)
+    what = "a FIFO" if kind == "fifo" else "a device"
+    assert f"not a regular file ({what})" in err, err
+    named = {"parameter_set": f"{bad}.ssv", "ssd_binding": "plant_nominal.ssv"}.get(where, str(bad))
+    assert named in err, err
+    assert not (tmp_path / "res" / "s").exists()                  # no result (a refused run's error.json only)
+
+
+def test_a_loop_of_symbolic_links_as_base_is_an_input_error(tmp_path, capsys):
+    """Before: RuntimeError 'Symlink loop', exit 4."""
+    (tmp_path / "a.toml").symlink_to(tmp_path / "b.toml")
+    (tmp_path / "b.toml").symlink_to(tmp_path / "a.toml")
+    sc = _short(tmp_path, "s")
+    sc.write_text(f'base = "a.toml"\nstop_time = 0.2\n')
+    assert main(["run", str(sc), "--out", str(tmp_path / "res")]) == 2
+    err = one_clear_line(capsys.readouterr().err)
+    assert f"{tmp_path / 'a.toml'}: a loop of symbolic links" in err, err
+
+
+# -- TOML bombs and huge sweeps --------------------------------------------------------------------------
+@pytest.mark.parametrize("case,text,needle", [
+    ("dotted_header", "[" + ".".join(["a"] * 300_000) + "]\n", "nested too deeply to read (300000 levels"),
+    ("dotted_key", ".".join(["k"] * 200_000) + " = 1\n", "nested too deeply to read (199999 levels"),
+    ("nested_tables", "a = " + "{b = " * 20_000 + "1" + "}" * 20_000 + "\n", "nested too deeply to read (20000 levels"),
+    ("nested_arrays", "a = " + "[" * 20_000 + "]" * 20_000 + "\n", "nested too deeply to read (20000 levels"),
+])
+@pytest.mark.parametrize("command", ["run", "batch", "suite"])
+def test_toml_bombs_are_refused_before_parsing(tmp_path, case, text, needle, command):
+    """Before: a 600 KB dotted table header parsed for more than 2 minutes (tomllib is quadratic in it), 20,000
+    levels ended in RecursionError, exit 4. Refused before tomllib sees them, in every kind of file."""
+    f = tmp_path / f"{case}.toml"
+    f.write_text(text)
+    p = _cli(command, f, "--out", tmp_path / "res", tmpdir=tmp_path / "tmp", timeout=60)
+    assert p.returncode == 2, p.stderr
+    err = one_clear_line(p.stderr)
+    assert f"{f}: {needle} of tables, arrays or dotted keys; at most 32)" in err, err
+
+
+def test_the_depth_bound_counts_no_less_than_tomllib_nests(tmp_path):
+    """toml_depth against tomllib's own nesting (an independent count) on the shipped files and on nested
+    values: it never says less (so nothing deeper than MAX_DEPTH reaches the parser)."""
+    import tomllib
+    from usmforce.experiments.scenario import toml_depth
+
+    def nesting(v):
+        if isinstance(v, dict):
+            return 1 + max(map(nesting, v.values()), default=0)
+        if isinstance(v, list):
+            return 1 + max(map(nesting, v), default=0)
+        return 0
+
+    texts = [p.read_text() for p in (ROOT / "scenarios").rglob("*.toml")]
+    texts += ['a = "[[[{{{..."\nb = \'x.y\'\n', 'a.b.c = [[1, {d.e = 2}]]\n', '[x.y]\n"q.r".s = """\n[[[\n"""\n']
+    for text in texts:
+        assert toml_depth(text) >= nesting(tomllib.loads(text)) - 1, text
+
+
+def test_a_sweep_of_a_billion_runs_is_counted_and_refused_not_enumerated(tmp_path):
+    """3 axes x 1000 values (27 kB): before, `--dry-run` enumerated them (690 MB after 2 min, growing)."""
+    values = "[" + ", ".join(repr(1000.0 + i) for i in range(1000)) + "]"
+    sweep = tmp_path / "huge.toml"
+    sweep.write_text(f'base = "{BASE}"\n[axes]\n"plant.k_e" = {values}\n"plant.F_c" = {values}\n'
+                     f'"reference.frequency" = {values}\n')
+    p = _cli("batch", sweep, "--dry-run", tmpdir=tmp_path / "tmp", timeout=60)
+    assert p.returncode == 2, p.stderr
+    assert f"{sweep}: 1000000000 runs (1000 'plant.k_e' x 1000 'plant.F_c' x 1000 'reference.frequency'), more " \
+           f"than 100000 in one sweep" in one_clear_line(p.stderr)
+    sweep.write_text(f'base = "{BASE}"\n[axes]\n"plant.k_e" = {{start = 1.0, stop = 2.0, num = 1000000000000}}\n')
+    p = _cli("batch", sweep, "--dry-run", tmpdir=tmp_path / "tmp", timeout=60)
+    assert p.returncode == 2 and "'num' = 1000000000000: more than 100000 values" in one_clear_line(p.stderr)
+
+
+def test_an_error_echoing_a_huge_value_is_one_short_line(tmp_path, capsys):
+    """Before: the 1 MB metrics_window came back whole in the error line."""
+    sc = _short(tmp_path, "s")
+    sc.write_text(f'base = "{BASE}"\nstop_time = 0.2\nmetrics_window = [{", ".join(["1.0"] * 200_000)}]\n')
+    assert main(["run", str(sc)]) == 2
+    err = one_clear_line(capsys.readouterr().err)
+    assert f"{sc}: key 'metrics_window': expected [t0, t1] in seconds, got [1.0, 1.0" in err and len(err) < 300, err
+
+
+# -- outputs that are not where they should be ---------------------------------------------------------
+def test_outputs_in_the_wrong_place_are_named_with_exit_2_or_3(tmp_path, capsys):
+    """--output-file a folder, --out a file (or below one): exit 2 before the run; --output-file /dev/full:
+    exit 3 naming it. Before: exit 4 (IsADirectoryError, NotADirectoryError), '(no path given)'."""
+    sc = _short(tmp_path, "s")
+    (tmp_path / "a_file").write_text("mine\n")
+    (tmp_path / "a_folder").mkdir()
+    for args, code, needle in [
+            (["--output-file", str(tmp_path / "a_folder")], 2, f"--output-file {tmp_path / 'a_folder'}: is a folder"),
+            (["--out", str(tmp_path / "a_file")], 2, f"{tmp_path / 'a_file'}: is a file, not a folder"),
+            (["--out", str(tmp_path / "a_file" / "sub")], 2, f"{tmp_path / 'a_file'}: is a file, not a folder"),
+            (["--output-file", str(tmp_path / "nowhere" / "x.csv")], 2, f"no folder {tmp_path / 'nowhere'}"),
+            (["--out", str(tmp_path / "res"), "--output-file", "/dev/full"], 3,
+             "/dev/full: No space left on device [ENOSPC]")]:
+        assert main(["run", str(sc), *args]) == code, args
+        err = one_clear_line(capsys.readouterr().err)
+        assert needle in err, err
+    assert (tmp_path / "a_file").read_text() == "mine\n" and not any((tmp_path / "a_folder").iterdir())
+
+
+def test_a_record_of_other_columns_keeps_the_ones_the_metrics_need(tmp_path, capsys):
+    """`record = ["plant.x"]` (docs/scenarios.md: the columns the metrics need are always recorded). Before: KeyError
+    'reference.f_ref', exit 4. The metrics equal those of the run that records everything."""
+    rec = _short(tmp_path, "rec", 'record = ["plant.x"]')
+    full = _short(tmp_path, "full")
+    for sc in (rec, full):
+        assert main(["run", str(sc), "--out", str(tmp_path / "res")]) == 0
+    capsys.readouterr()
+    from usmforce.files import read_csv
+    names = read_csv(tmp_path / "res" / "rec" / "timeseries.csv")[0]
+    assert names == ["time", "reference.f_ref", "controller.u", "plant.f", "plant.f_true", "plant.x"]
+    m = {n: json.loads((tmp_path / "res" / n / "metrics.json").read_text()) for n in ("rec", "full")}
+    assert m["rec"]["measured"] == m["full"]["measured"] and m["rec"]["true"] == m["full"]["true"]
+
+
+# -- archives: bounded extraction, no temporary folder left -------------------------------------------
+@pytest.mark.parametrize("limit", ["MAX_ENTRY_BYTES", "MAX_ARCHIVE_BYTES"])
+def test_an_archive_larger_than_the_limits_is_refused_before_extraction(tmp_path, capsys, monkeypatch, limit):
+    """A 4.3 MB controller FMU with a 4 GB entry extracted 3.7 GB into TMPDIR per instance. The limits are lowered
+    here to the size of a real FMU's binary, so that a real FMU stands for the bomb."""
+    import tempfile
+    from usmforce.fmi import fmu as fmu_mod
+    fmu = ROOT / "fmus" / "native" / "PIDC.fmu"
+    with zipfile.ZipFile(fmu) as zf:
+        sizes = [i.file_size for i in zf.infolist() if not i.filename.startswith("sources/")]   # not extracted
+    monkeypatch.setattr(fmu_mod, limit, max(sizes) - 1 if limit == "MAX_ENTRY_BYTES" else sum(sizes) - 1)
+    private = tmp_path / "tmp"
+    private.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(private))
+    sc = _short(tmp_path, "s", f'controller_fmu = "{fmu}"')
+    assert main(["run", str(sc), "--out", str(tmp_path / "res")]) == 2
+    err = one_clear_line(capsys.readouterr().err)
+    assert str(fmu) in err and "refused" in err and (" bytes, more than " in err), err
+    assert list(private.iterdir()) == []
+
+
+def test_an_ssp_archive_that_fills_the_disk_names_its_folder_and_leaves_nothing(tmp_path):
+    """Before: `usmforce_ssp_*` left behind, and the message named out/<name> instead of the temporary folder."""
+    where = tmp_path / "full"
+    where.mkdir()
+    p = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(where)], capture_output=True, text=True)
+    if p.returncode != 0:
+        pytest.skip(f"cannot mount a small tmpfs here ({p.stderr.strip() or p.returncode}): needs root")
+    try:
+        sc = _short(tmp_path, "s", f'system = "{NATIVE / "usmforce.ssp"}"')
+        p = subprocess.run([sys.executable, "-m", "usmforce.cli", "run", str(sc), "--out", str(tmp_path / "res")],
+                           capture_output=True, text=True, cwd=ROOT, env=dict(os.environ, TMPDIR=str(where)),
+                           timeout=120)
+        assert p.returncode == 3, p.stderr
+        err = one_clear_line(p.stderr)
+        assert f"usmforce run: error: {where}/usmforce_ssp_" in err and "[ENOSPC]" in err, err
+        assert list(where.iterdir()) == []
+    finally:
+        subprocess.run(["umount", "-l", str(where)], check=True)

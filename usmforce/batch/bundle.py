@@ -81,8 +81,12 @@ def bundle_root(payload) -> Path | None:
         from multiprocessing import util
         root = Path(tempfile.mkdtemp(prefix="usmforce_batch_"))
         from usmforce.fmi.fmu import extract_zip  # the same rules as every archive: no entry may leave the folder
-        with zipfile.ZipFile(io.BytesIO(data)) as zf:
-            extract_zip(zf, root, "FMU bundle")
+        try:
+            with zipfile.ZipFile(io.BytesIO(data)) as zf:
+                extract_zip(zf, root, "FMU bundle")
+        except BaseException:     # a refused entry, disk full: no folder left behind
+            shutil.rmtree(root, ignore_errors=True)
+            raise
         atexit.register(shutil.rmtree, root, True)   # a dask worker process
         # a multiprocessing worker ends with os._exit, skipping atexit: its exit runs these instead
         util.Finalize(None, shutil.rmtree, args=(root, True), exitpriority=10)

@@ -9,11 +9,15 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from usmforce.errors import shown
 from usmforce.experiments.scenario import (base_path, with_flavour, COMPONENT_TABLES, KEYS, ScenarioError, absolutize, from_dict, load_raw,
                                            load_with_base, merge)
 
 SWEEP_KEYS = {"base", "description", "engine", "axes"}
 ENGINES = ("fmu", "cores")
+#: the most runs one sweep may have (the product of its axes, counted before any run is made: about 12 s and
+#: 250 MB to check them all on the client); also the most values of one range or random axis
+MAX_RUNS = 100_000
 
 @dataclass
 class Axis:
@@ -48,24 +52,34 @@ class Sweep:
 
 
 def _where(path, key=None) -> str:
-    return f"{path}: axis {key!r}" if key is not None else str(path)
+    return f"{path}: axis {shown(key)}" if key is not None else str(path)
 
 
 def _num(path, key, name, value, integer=False):
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(float(value)):
-        raise ScenarioError(f"{_where(path, key)}: {name!r} must be a finite number, got {value!r}")
+        raise ScenarioError(f"{_where(path, key)}: {shown(name)} must be a finite number, got {shown(value)}")
     if integer and (float(value) != int(value) or value < 1):
-        raise ScenarioError(f"{_where(path, key)}: {name!r} must be a whole number >= 1, got {value!r}")
+        raise ScenarioError(f"{_where(path, key)}: {shown(name)} must be a whole number >= 1, got {shown(value)}")
     return int(value) if integer else float(value)
+
+
+def _count(path, key, name, value) -> int:
+    """The number of values of a range or random axis: a whole number from 1 to MAX_RUNS (refused before any
+    value is made)."""
+    n = _num(path, key, name, value, integer=True)
+    if n > MAX_RUNS:
+        raise ScenarioError(f"{_where(path, key)}: {name!r} = {n}: more than {MAX_RUNS} values (usmforce.batch.sweep."
+                            f"MAX_RUNS); split the sweep")
+    return n
 
 
 def _check_table(path, key, table, allowed, required):
     unknown = sorted(set(table) - set(allowed))
     if unknown:
-        raise ScenarioError(f"{_where(path, key)}: unknown key {unknown[0]!r}; allowed: {', '.join(sorted(allowed))}")
+        raise ScenarioError(f"{_where(path, key)}: unknown key {shown(unknown[0])}; allowed: {', '.join(sorted(allowed))}")
     missing = [k for k in required if k not in table]
     if missing:
-        raise ScenarioError(f"{_where(path, key)}: missing {missing[0]!r} (need {', '.join(required)})")
+        raise ScenarioError(f"{_where(path, key)}: missing {shown(missing[0])} (need {', '.join(required)})")
 
 
 def _axis_values(path: Path, key: str, spec) -> list:
@@ -77,26 +91,26 @@ def _axis_values(path: Path, key: str, spec) -> list:
         return list(spec)
     if not isinstance(spec, dict):
         raise ScenarioError(f"{_where(path, key)}: expected a list of values, a range table {{start, stop, num}} "
-                            f"or random samples {{random, low, high, n, seed}}; got {spec!r}")
+                            f"or random samples {{random, low, high, n, seed}}; got {shown(spec)}")
     if "random" in spec:
         _check_table(path, key, spec, ("random", "low", "high", "n", "seed"), ("random", "low", "high", "n", "seed"))
         low, high = (_num(path, key, k, spec[k]) for k in ("low", "high"))
-        n = _num(path, key, "n", spec["n"], integer=True)
+        n = _count(path, key, "n", spec["n"])
         if isinstance(spec["seed"], bool) or not isinstance(spec["seed"], int) or spec["seed"] < 0:
-            raise ScenarioError(f"{_where(path, key)}: 'seed' must be a whole number >= 0, got {spec['seed']!r}")
+            raise ScenarioError(f"{_where(path, key)}: 'seed' must be a whole number >= 0, got {shown(spec['seed'])}")
         if not low < high:
-            raise ScenarioError(f"{_where(path, key)}: need low < high, got low = {low!r}, high = {high!r}")
+            raise ScenarioError(f"{_where(path, key)}: need low < high, got low = {shown(low)}, high = {shown(high)}")
         rng = np.random.default_rng(spec["seed"])
         if spec["random"] == "uniform":
             return [float(v) for v in rng.uniform(low, high, n)]
         if spec["random"] == "loguniform":
             if not low > 0:
-                raise ScenarioError(f"{_where(path, key)}: loguniform needs low > 0, got {low!r}")
+                raise ScenarioError(f"{_where(path, key)}: loguniform needs low > 0, got {shown(low)}")
             return [float(v) for v in np.exp(rng.uniform(math.log(low), math.log(high), n))]
-        raise ScenarioError(f"{_where(path, key)}: 'random' = {spec['random']!r}; use 'uniform' or 'loguniform'")
+        raise ScenarioError(f"{_where(path, key)}: 'random' = {shown(spec['random'])}; use 'uniform' or 'loguniform'")
     _check_table(path, key, spec, ("start", "stop", "num", "scale"), ("start", "stop", "num"))
     start, stop = (_num(path, key, k, spec[k]) for k in ("start", "stop"))
-    num = _num(path, key, "num", spec["num"], integer=True)
+    num = _count(path, key, "num", spec["num"])
     scale = spec.get("scale", "linear")
     if scale == "linear":
         return [float(v) for v in np.linspace(start, stop, num)]
@@ -104,7 +118,7 @@ def _axis_values(path: Path, key: str, spec) -> list:
         if not (start > 0 and stop > 0):
             raise ScenarioError(f"{_where(path, key)}: scale = 'log' needs start > 0 and stop > 0")
         return [float(v) for v in np.geomspace(start, stop, num)]
-    raise ScenarioError(f"{_where(path, key)}: 'scale' = {scale!r}; use 'linear' or 'log'")
+    raise ScenarioError(f"{_where(path, key)}: 'scale' = {shown(scale)}; use 'linear' or 'log'")
 
 
 def _set_dotted(table: dict, key: str, value) -> None:
@@ -119,13 +133,13 @@ def _check_key(path: Path, key: str) -> None:
     head, dot, tail = key.partition(".")
     tables = COMPONENT_TABLES + ("parameter_sets",)
     if head not in KEYS or head in ("base", "name"):
-        raise ScenarioError(f"{_where(path, key)}: {head!r} is not a scenario key that can be swept; "
+        raise ScenarioError(f"{_where(path, key)}: {shown(head)} is not a scenario key that can be swept; "
                             f"use one of {', '.join(sorted(KEYS - {'base', 'name'}))} (dotted for tables, "
                             f"e.g. 'plant.k_e'), or a list of overlay tables with an 'id'")
     if head in tables and (not tail or "." in tail):
-        raise ScenarioError(f"{_where(path, key)}: {head!r} is a table: name one entry, e.g. '{head}.<name>'")
+        raise ScenarioError(f"{_where(path, key)}: {shown(head)} is a table: name one entry, e.g. '{head}.<name>'")
     if head not in tables and dot:
-        raise ScenarioError(f"{_where(path, key)}: {head!r} is not a table; write it without a dot")
+        raise ScenarioError(f"{_where(path, key)}: {shown(head)} is not a table; write it without a dot")
 
 
 def _label(value):
@@ -148,7 +162,7 @@ def _make_axis(path: Path, key: str, spec) -> Axis:
             body = {k: v for k, v in table.items() if k != "id"}
             bad = sorted(k for k in body if k not in KEYS or k in ("base", "name"))
             if bad:
-                raise ScenarioError(f"{_where(path, key)}: overlay {table['id']!r}: {bad[0]!r} is not a scenario key "
+                raise ScenarioError(f"{_where(path, key)}: overlay {shown(table['id'])}: {shown(bad[0])} is not a scenario key "
                                     f"that can be set here")
             absolutize(body, path)
             overlays.append(body)
@@ -164,7 +178,7 @@ def _make_axis(path: Path, key: str, spec) -> Axis:
         if key.startswith("parameter_sets."):
             v = [v] if isinstance(v, str) else v
             if not isinstance(v, list) or not all(isinstance(s, str) for s in v):
-                raise ScenarioError(f"{_where(path, key)}: each value must be a .ssv name or a list of them, got {v!r}")
+                raise ScenarioError(f"{_where(path, key)}: each value must be a .ssv name or a list of them, got {shown(v)}")
         mini = {}
         _set_dotted(mini, key, v)
         absolutize(mini, path)
@@ -208,7 +222,7 @@ def load_sweep(path, flavour: str | None = None) -> Sweep:
     path, raw = load_with_base(path, SWEEP_KEYS, "sweeps")
     engine = raw.get("engine", "fmu")
     if engine not in ENGINES:
-        raise ScenarioError(f"{path}: key 'engine': {engine!r}; use {' or '.join(map(repr, ENGINES))}")
+        raise ScenarioError(f"{path}: key 'engine': {shown(engine)}; use {' or '.join(map(repr, ENGINES))}")
     axes_raw = raw.get("axes")
     if not isinstance(axes_raw, dict) or not axes_raw:
         raise ScenarioError(f"{path}: key 'axes': needs a table with at least one axis (scenario key -> values)")
@@ -218,6 +232,10 @@ def load_sweep(path, flavour: str | None = None) -> Sweep:
     base = load_raw(base_path(path, raw["base"]))
     base.pop("name", None)
     sweep = Sweep(path, path.stem, description, engine, [_make_axis(path, k, v) for k, v in axes_raw.items()])
+    count = math.prod(len(a.values) for a in sweep.axes)
+    if count > MAX_RUNS:    # counted, not enumerated: refused at once, however many
+        raise ScenarioError(f"{path}: {count} runs ({' x '.join(f'{len(a.values)} {shown(a.key)}' for a in sweep.axes)}), "
+                            f"more than {MAX_RUNS} in one sweep (usmforce.batch.sweep.MAX_RUNS); split the sweep")
     seen = {}
     for combo in itertools.product(*(range(len(a.values)) for a in sweep.axes)):
         params = {a.key: a.labels[i] for a, i in zip(sweep.axes, combo)}

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from usmforce.files import not_regular
 from usmforce.errors import ScenarioError, close_matches
 from usmforce.fmi.fmu import REAL_TYPES, FmuError, read_description
 from usmforce.cosim.master import ComponentSpec
@@ -66,8 +67,9 @@ def component_specs(desc: SystemDescription, overrides: dict | None = None,
         params = dict(comp.parameters)
         if name == controller:
             fmu = Path(controller_fmu)
-            if not fmu.is_file():
-                raise FmuError(f"controller FMU {fmu}: no such file")
+            why = not_regular(fmu)
+            if why is not None:
+                raise FmuError(f"controller FMU {fmu}: {why}")
             check_controller_interface(fmu)
             if not keep_bindings:
                 params = {}

@@ -19,6 +19,9 @@ import numpy as np
 
 from usmforce.errors import SettingError
 
+#: the columns the metrics need: always recorded, whatever a scenario's `record` lists
+METRIC_COLUMNS = ("reference.f_ref", "controller.u", "plant.f", "plant.f_true")
+
 
 def window_mask(t: np.ndarray, window) -> np.ndarray:
     """The samples of the metrics window [t0, t1], ends included (to 1e-12 s: times come from k h)."""

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from usmforce.errors import EXIT_FAILED, EXIT_USAGE, MissingDataError, UsmforceError
 from usmforce.runtime.interface import ParameterError
-from usmforce.files import check_replaceable, named, partial_folder, remove_folder, remove_stale_partials, replace_folder, \
+from usmforce.files import check_replaceable, named, not_regular, partial_folder, remove_folder, remove_stale_partials, replace_folder, \
     results_lock, write_csv
 from usmforce.paths import check_name
 from usmforce.experiments import metrics as metrics_mod, provenance, verdicts
@@ -71,8 +71,10 @@ def parameter_overrides(sc: Scenario, folder: SspFolder, origins: dict | None = 
     for comp, names in sc.parameter_sets.items():
         for name in names:
             path = Path(name) if name.endswith(".ssv") else folder.root / "resources" / f"{name}.ssv"
-            if not path.is_file():
-                raise ScenarioError(f"{sc.path}: parameter set {name!r} for {comp!r}: no such .ssv ({path})")
+            why = not_regular(path)
+            if why is not None:
+                raise ScenarioError(f"{sc.path}: parameter set {name!r} for {comp!r}: "
+                                    + (f"no such .ssv ({path})" if why == "no such file" else f"{path}: {why}"))
             values = read_ssv(path)
             out.setdefault(comp, {}).update(values)
             origins.setdefault(comp, {}).update(dict.fromkeys(values, path))
@@ -115,7 +117,8 @@ def simulate_scenario(sc: Scenario, progress=None):
     with SspFolder(sc.system) as folder:
         roles = system_roles(sc, folder)[1]
         specs = scenario_specs(sc, folder, roles)
-        record = None if sc.record is None else [role_column(roles, c) for c in sc.record]
+        record = None if sc.record is None else \
+            [role_column(roles, c) for c in dict.fromkeys([*metrics_mod.METRIC_COLUMNS, *sc.record])]
         result = simulate(specs, sc.stop_time, sc.step_size, mode=sc.mode, record=record, progress=progress,
                           **timing_options(sc, specs, roles))
         result.meta["roles"] = roles

@@ -24,7 +24,8 @@ else:  # pragma: no cover
 
 from usmforce.ssp import DEFAULT_VARIANT
 from usmforce import paths
-from usmforce.errors import ScenarioError
+from usmforce.errors import ScenarioError, shown
+from usmforce.files import not_regular
 
 COMPONENT_TABLES = ("reference", "plant", "controller")
 
@@ -108,11 +109,11 @@ def with_flavour(raw: dict, flavour: str | None, where: str) -> dict:
         controller_ok = "controller_fmu" in raw or (native / f"{raw.get('variant', DEFAULT_VARIANT)}.fmu").is_file()
         flavour = "native" if paths.native_built() and controller_ok else "python"
     elif flavour not in FLAVOURS:
-        raise ScenarioError(f"{where}: flavour {flavour!r}; use {', '.join(map(repr, FLAVOURS))} or 'auto'")
+        raise ScenarioError(f"{where}: flavour {shown(flavour)}; use {', '.join(map(repr, FLAVOURS))} or 'auto'")
     elif "system" in raw:
         raise ScenarioError(f"{where}: names its own system ({raw['system']}); a flavour cannot replace it")
     elif raw.get("flavour", flavour) != flavour:
-        raise ScenarioError(f"{where}: sets flavour {raw['flavour']!r} itself; {flavour!r} cannot replace it")
+        raise ScenarioError(f"{where}: sets flavour {shown(raw['flavour'])} itself; {shown(flavour)} cannot replace it")
     return {**raw, "flavour": flavour}
 
 
@@ -122,40 +123,138 @@ MAX_FILE_BYTES = 1 << 20
 
 def load_toml(path: Path) -> dict:
     """The table of a TOML file; ScenarioError naming the file if it is missing, not a regular file (a folder,
-    a device such as /dev/zero, a pipe), larger than MAX_FILE_BYTES, unreadable, malformed or nested too
-    deeply to parse."""
+    a device such as /dev/zero, a FIFO: found with stat, before it is opened), larger than MAX_FILE_BYTES,
+    unreadable, not UTF-8, malformed, or nested or dotted more deeply than MAX_DEPTH (checked before parsing:
+    tomllib takes quadratic time in a dotted key's length and recurses on nesting)."""
+    why = not_regular(path)
+    if why is not None:
+        raise ScenarioError(f"{path}: " + ("no such scenario file" if why == "no such file" else why))
     try:
-        with open(path, "rb") as fh:
-            st = os.fstat(fh.fileno())
-            if not stat.S_ISREG(st.st_mode):
-                raise ScenarioError(f"{path}: not a regular file (a device, a pipe or a socket), not a scenario file")
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))   # a FIFO put in its place: no wait
+        with open(fd, "rb") as fh:
+            if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
+                raise ScenarioError(f"{path}: not a regular file, not a scenario file")
             data = fh.read(MAX_FILE_BYTES + 1)
-        if len(data) > MAX_FILE_BYTES:
-            raise ScenarioError(f"{path}: larger than {MAX_FILE_BYTES} bytes; a scenario file is a small TOML file")
-        return tomllib.loads(data.decode("utf-8"))
-    except FileNotFoundError:
-        raise ScenarioError(f"{path}: no such scenario file") from None
-    except IsADirectoryError:
-        raise ScenarioError(f"{path}: is a folder, not a scenario file") from None
     except PermissionError:
         raise ScenarioError(f"{path}: not readable (permission denied)") from None
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot be read ({exc.strerror})") from None
+    if len(data) > MAX_FILE_BYTES:
+        raise ScenarioError(f"{path}: larger than {MAX_FILE_BYTES} bytes; a scenario file is a small TOML file")
+    try:
+        text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise ScenarioError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    depth = toml_depth(text)
+    if depth > MAX_DEPTH:
+        raise ScenarioError(f"{path}: nested too deeply to read ({depth} levels of tables, arrays or dotted keys; "
+                            f"at most {MAX_DEPTH})")
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{path}: malformed TOML: {exc}") from None
-    except RecursionError:
+    except RecursionError:  # pragma: no cover - toml_depth refuses such files first
         raise ScenarioError(f"{path}: nested too deeply to read (arrays or tables inside each other)") from None
+
+
+#: the deepest nesting of a scenario, suite, sweep or case file (brackets and braces inside each other, or parts
+#: of one dotted key); the shipped ones reach 4
+MAX_DEPTH = 32
+
+
+def toml_depth(text: str) -> int:
+    """The deepest nesting of a TOML text below its top table, counted before parsing (one pass, linear time): a
+    table header's parts ([a.b]: 2, [[a.b]]: 3, for the keys below it), the parts of a dotted key (a.b.c = 1: 2
+    tables), and the arrays and inline tables open inside a value, outside strings and comments. A lexical bound,
+    not a parser: it never says less than the real depth."""
+    deepest = base = 0
+    cur, value, dots, in_key = 0, 0, 0, True     # the container's level, a value's level, the key's dots
+    stack = []                                   # (bracket, cur of the enclosing container)
+    line_start = True
+    i, n = 0, len(text)
+
+    def skip_string(i):
+        quote = text[i:i + 3] if text[i:i + 3] in ('"""', "'''") else text[i]
+        i += len(quote)
+        while i < n and not text.startswith(quote, i):
+            i += 2 if quote[0] == '"' and text[i] == "\\" else 1
+        return i + len(quote)
+
+    while i < n:
+        c = text[i]
+        if c in "\"'":
+            i = skip_string(i)
+            line_start = False
+            continue
+        if c == "#":
+            while i < n and text[i] != "\n":
+                i += 1
+            continue
+        if c == "\n":
+            if not stack:                         # a key/value pair ends with its line
+                cur, dots, in_key, line_start = base, 0, True, True
+            i += 1
+            continue
+        if c in " \t\r":
+            i += 1
+            continue
+        if c == "[" and line_start and not stack:        # a table header: [a.b] or [[a.b]]
+            brackets = 2 if text.startswith("[[", i) else 1
+            i += brackets
+            parts = 1
+            while i < n and text[i] not in "]\n":
+                if text[i] in "\"'":
+                    i = skip_string(i)
+                    continue
+                parts += text[i] == "."
+                i += 1
+            base = cur = parts + brackets - 1
+            deepest = max(deepest, base)
+            line_start = False
+            i += brackets
+            continue
+        line_start = False
+        if in_key:
+            if c == ".":
+                dots += 1
+            elif c == "=":
+                value, dots, in_key = cur + dots, 0, False
+                deepest = max(deepest, value)
+        elif c in "[{":
+            stack.append((c, cur))
+            cur = value + 1
+            deepest = max(deepest, cur)
+            if c == "[":
+                value = cur                       # its elements
+            else:
+                in_key, dots = True, 0
+        elif c in "]}" and stack:
+            _, cur = stack.pop()
+            value = cur
+        elif c == "," and stack and stack[-1][0] == "{":
+            in_key, dots = True, 0
+        i += 1
+    return deepest
+
+
+def _resolved(path) -> Path:
+    """The path with its links resolved; a loop of symbolic links stays as it is, absolute (reading it then says
+    so, naming the file)."""
+    try:
+        return Path(path).resolve()
+    except (RuntimeError, OSError):     # Python < 3.13 raises RuntimeError for a loop, 3.13 OSError (ELOOP)
+        return Path(os.path.abspath(path))
 
 
 def load_with_base(path, allowed: set, folder: str = "") -> tuple:
     """(absolute path, table) of a TOML file of a format built on a base scenario (a sweep, a
     robustness case set; found like a scenario, under `folder`): only `allowed` keys, and a `base`
     string; ScenarioError naming the key."""
-    path = resolve(str(path), folder).resolve()
+    path = _resolved(resolve(str(path), folder))
     raw = load_toml(path)
     unknown = sorted(set(raw) - set(allowed))
     if unknown:
-        raise ScenarioError(f"{path}: unknown key {unknown[0]!r}; allowed keys: {', '.join(sorted(allowed))}")
+        raise ScenarioError(f"{path}: unknown key {shown(unknown[0])}; allowed keys: {', '.join(sorted(allowed))}")
     if not isinstance(raw.get("base"), str):
         raise ScenarioError(f"{path}: key 'base': needs the path of a base scenario (a string)")
     return path, raw
@@ -173,17 +272,17 @@ def merge(base: dict, top: dict) -> dict:
 
 def load_raw(path: Path, _seen=()) -> dict:
     """The scenario's table with its `base` chain resolved (paths made absolute)."""
-    path = Path(path).resolve()
+    path = _resolved(path)
     if path in _seen:
         raise ScenarioError(f"{path}: `base` chain loops back to this file")
     raw = load_toml(path)
     unknown = sorted(k for k in raw if k not in KEYS)
     if unknown:  # checked per file, so that the message names the file of a `base` chain that has it
-        raise ScenarioError(f"{path}: unknown key {unknown[0]!r}; allowed keys: {', '.join(sorted(KEYS))}")
+        raise ScenarioError(f"{path}: unknown key {shown(unknown[0])}; allowed keys: {', '.join(sorted(KEYS))}")
     absolutize(raw, path)
     if "base" in raw:
         if not isinstance(raw["base"], str):
-            raise ScenarioError(f"{path}: key 'base': expected a string (path of a scenario), got {raw['base']!r}")
+            raise ScenarioError(f"{path}: key 'base': expected a string (path of a scenario), got {shown(raw['base'])}")
         parent = load_raw(Path(raw.pop("base")), _seen + (path,))
         parent.pop("name", None)
         raw = merge(parent, raw)
@@ -197,11 +296,11 @@ def base_path(path: Path, base: str) -> Path:
     near = Path(path).parent / base
     for c in (near, Path(f"{near}.toml")):
         if c.is_file():
-            return c.resolve()
+            return _resolved(c)
     try:
-        return resolve(base).resolve()
+        return _resolved(resolve(base))
     except ScenarioError:
-        return near.resolve()  # missing: the loader's message names it
+        return _resolved(near)  # missing: the loader's message names it
 
 
 def absolutize(raw: dict, path: Path) -> None:
@@ -209,31 +308,31 @@ def absolutize(raw: dict, path: Path) -> None:
     scenario name)."""
     for key in ("base", "system", "controller_fmu"):
         if isinstance(raw.get(key), str):
-            raw[key] = str(base_path(path, raw[key]) if key == "base" else (path.parent / raw[key]).resolve())
+            raw[key] = str(base_path(path, raw[key]) if key == "base" else _resolved(path.parent / raw[key]))
     sets = raw.get("parameter_sets")
     if isinstance(sets, dict):
         for comp, names in sets.items():
             if isinstance(names, list):
-                sets[comp] = [str((path.parent / n).resolve()) if isinstance(n, str) and n.endswith(".ssv") else n
+                sets[comp] = [str(_resolved(path.parent / n)) if isinstance(n, str) and n.endswith(".ssv") else n
                               for n in names]
 
 
 def _number(where, key, value, positive=False, lo=None):
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ScenarioError(f"{where}: key {key!r}: expected a number, got {type(value).__name__} {value!r}")
+        raise ScenarioError(f"{where}: key {shown(key)}: expected a number, got {type(value).__name__} {shown(value)}")
     v = float(value)
     if not math.isfinite(v):
-        raise ScenarioError(f"{where}: key {key!r}: {v!r} is not finite")
+        raise ScenarioError(f"{where}: key {shown(key)}: {shown(v)} is not finite")
     if positive and not v > 0:
-        raise ScenarioError(f"{where}: key {key!r}: must be > 0, got {v!r}")
+        raise ScenarioError(f"{where}: key {shown(key)}: must be > 0, got {shown(v)}")
     if lo is not None and v < lo:
-        raise ScenarioError(f"{where}: key {key!r}: must be >= {lo}, got {v!r}")
+        raise ScenarioError(f"{where}: key {shown(key)}: must be >= {lo}, got {shown(v)}")
     return v
 
 
 def _string(where, key, value):
     if not isinstance(value, str):
-        raise ScenarioError(f"{where}: key {key!r}: expected a string, got {type(value).__name__} {value!r}")
+        raise ScenarioError(f"{where}: key {shown(key)}: expected a string, got {type(value).__name__} {shown(value)}")
     return value
 
 
@@ -241,7 +340,7 @@ def from_dict(raw: dict, where: str, name: str | None = None) -> Scenario:
     """Check a scenario table (already merged with its base) and build the Scenario."""
     unknown = sorted(k for k in raw if k not in KEYS and not k.startswith("_"))
     if unknown:
-        raise ScenarioError(f"{where}: unknown key {unknown[0]!r}; allowed keys: {', '.join(sorted(KEYS))}")
+        raise ScenarioError(f"{where}: unknown key {shown(unknown[0])}; allowed keys: {', '.join(sorted(KEYS))}")
     path = Path(raw["_file"]) if "_file" in raw else None
     sc = Scenario(name=paths.check_name(raw.get("name", name or (path.stem if path else "scenario")),
                                         f"{where}: key 'name'"), path=path)
@@ -269,7 +368,7 @@ def _system(raw: dict, where: str):
     if "flavour" in raw:
         flavour = raw["flavour"]
         if flavour not in FLAVOURS:
-            raise ScenarioError(f"{where}: key 'flavour': {flavour!r}; use {' or '.join(map(repr, FLAVOURS))}")
+            raise ScenarioError(f"{where}: key 'flavour': {shown(flavour)}; use {' or '.join(map(repr, FLAVOURS))}")
         if "system" in raw:
             raise ScenarioError(f"{where}: keys 'system' and 'flavour' both given: 'flavour' picks the system "
                                 f"(./ssp or ./ssp/native); give one of them")
@@ -286,7 +385,7 @@ def _parameter_sets(raw: dict, where: str) -> dict:
         if comp not in COMPONENT_TABLES:
             raise ScenarioError(f"{where}: key 'parameter_sets.{comp}': unknown component; use {', '.join(COMPONENT_TABLES)}")
         if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
-            raise ScenarioError(f"{where}: key 'parameter_sets.{comp}': expected a list of strings, got {names!r}")
+            raise ScenarioError(f"{where}: key 'parameter_sets.{comp}': expected a list of strings, got {shown(names)}")
     return {c: list(n) for c, n in sets.items()}
 
 
@@ -297,12 +396,12 @@ def _overrides(raw: dict, where: str) -> dict:
     for comp in COMPONENT_TABLES:
         table = raw.get(comp, {})
         if not isinstance(table, dict):
-            raise ScenarioError(f"{where}: key {comp!r}: expected a table of parameter values, got {table!r}")
+            raise ScenarioError(f"{where}: key {shown(comp)}: expected a table of parameter values, got {shown(table)}")
         values = {}
         for k, v in table.items():
             if comp == "reference" and k == "shape" and isinstance(v, str):
                 if v not in SHAPES:
-                    raise ScenarioError(f"{where}: key 'reference.shape': unknown shape {v!r}; use {', '.join(SHAPES)}")
+                    raise ScenarioError(f"{where}: key 'reference.shape': unknown shape {shown(v)}; use {', '.join(SHAPES)}")
                 v = SHAPES[v]
             values[k] = _number(where, f"{comp}.{k}", v)
         if values:
@@ -316,32 +415,32 @@ def _timing(sc: Scenario, raw: dict, where: str) -> None:
     sc.step_size = _number(where, "step_size", raw.get("step_size", 1e-3), positive=True)
     n = sc.stop_time / sc.step_size
     if abs(n - round(n)) > 1e-9 * max(1.0, n):
-        raise ScenarioError(f"{where}: key 'step_size': {sc.step_size!r} s does not divide stop_time = {sc.stop_time!r} s")
+        raise ScenarioError(f"{where}: key 'step_size': {shown(sc.step_size)} s does not divide stop_time = {shown(sc.stop_time)} s")
     sc.mode = _string(where, "mode", raw.get("mode", "gauss-seidel"))
     if sc.mode not in ("gauss-seidel", "jacobi"):
-        raise ScenarioError(f"{where}: key 'mode': {sc.mode!r}; use 'gauss-seidel' or 'jacobi'")
+        raise ScenarioError(f"{where}: key 'mode': {shown(sc.mode)}; use 'gauss-seidel' or 'jacobi'")
 
 
 def _interventions(sc: Scenario, raw: dict, where: str) -> None:
     """What the master does to the loop: command_delay, zero_start, dropout (communication points)."""
     delay = raw.get("command_delay", 0)
     if isinstance(delay, bool) or not isinstance(delay, int) or delay < 0:
-        raise ScenarioError(f"{where}: key 'command_delay': expected a whole number of samples >= 0, got {delay!r}")
+        raise ScenarioError(f"{where}: key 'command_delay': expected a whole number of samples >= 0, got {shown(delay)}")
     sc.command_delay = delay
     zs = raw.get("zero_start", False)
     if not isinstance(zs, bool):
-        raise ScenarioError(f"{where}: key 'zero_start': expected true or false, got {zs!r}")
+        raise ScenarioError(f"{where}: key 'zero_start': expected true or false, got {shown(zs)}")
     sc.zero_start = zs
     drops = raw.get("dropout", [])
     if not isinstance(drops, list):
-        raise ScenarioError(f"{where}: key 'dropout': expected a list of times in seconds, got {drops!r}")
+        raise ScenarioError(f"{where}: key 'dropout': expected a list of times in seconds, got {shown(drops)}")
     steps = []
     for d in drops:
         t = _number(where, "dropout", d, lo=0.0)
         k = round(t / sc.step_size)
         if abs(k * sc.step_size - t) > 1e-9 * max(1.0, t) or t > sc.stop_time + 1e-12:
-            raise ScenarioError(f"{where}: key 'dropout': {t!r} s is not a communication point "
-                                f"(a multiple of step_size = {sc.step_size!r} s within 0 .. stop_time = {sc.stop_time!r} s)")
+            raise ScenarioError(f"{where}: key 'dropout': {shown(t)} s is not a communication point "
+                                f"(a multiple of step_size = {shown(sc.step_size)} s within 0 .. stop_time = {shown(sc.stop_time)} s)")
         steps.append(t)
     sc.dropout = tuple(steps)
 
@@ -350,10 +449,10 @@ def _metrics_window(raw: dict, where: str, stop_time: float) -> tuple:
     """metrics_window [t0, t1] within the run (default from min(2 s, half the run) to its end)."""
     window = raw.get("metrics_window", [min(2.0, stop_time / 2), stop_time])
     if not (isinstance(window, list) and len(window) == 2):
-        raise ScenarioError(f"{where}: key 'metrics_window': expected [t0, t1] in seconds, got {window!r}")
+        raise ScenarioError(f"{where}: key 'metrics_window': expected [t0, t1] in seconds, got {shown(window)}")
     t0, t1 = (_number(where, "metrics_window", w, lo=0.0) for w in window)
     if not t0 < t1 <= stop_time + 1e-12:
-        raise ScenarioError(f"{where}: key 'metrics_window': need 0 <= t0 < t1 <= stop_time = {stop_time}, got {window!r}")
+        raise ScenarioError(f"{where}: key 'metrics_window': need 0 <= t0 < t1 <= stop_time = {stop_time}, got {shown(window)}")
     return (t0, t1)
 
 
@@ -362,12 +461,12 @@ def _outputs(sc: Scenario, raw: dict, where: str) -> None:
     roles = raw.get("roles", {})
     if not isinstance(roles, dict) or any(r not in COMPONENT_TABLES or not isinstance(n, str) for r, n in roles.items()):
         raise ScenarioError(f"{where}: key 'roles': expected a table role -> component name with roles "
-                            f"{', '.join(COMPONENT_TABLES)}, got {roles!r}")
+                            f"{', '.join(COMPONENT_TABLES)}, got {shown(roles)}")
     sc.roles = dict(roles)
     if "record" in raw:
         rec = raw["record"]
         if not isinstance(rec, list) or not all(isinstance(r, str) and "." in r for r in rec):
-            raise ScenarioError(f"{where}: key 'record': expected a list of 'component.output' strings, got {rec!r}")
+            raise ScenarioError(f"{where}: key 'record': expected a list of 'component.output' strings, got {shown(rec)}")
         sc.record = list(rec)
 
 

@@ -45,6 +45,7 @@ from fmpy.fmi1 import calloc, free as c_free
 from fmpy.fmi3 import FMU3Slave, fmi3Boolean, fmi3Float64, fmi3Int32, fmi3LogMessageCallback
 
 from usmforce.errors import UsmforceError
+from usmforce.files import named, not_regular
 
 _STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
 #: the variable types that are Real / Integer here: FMI 2.0's names and FMI 3.0's
@@ -92,23 +93,42 @@ def safe_extract(archive: Path, dest: Path, skip: tuple = ()) -> Path:
     """Extract a zip archive (FMU or SSP) into `dest`, refusing entries that would leave it;
     entries under the folders in `skip` (e.g. an FMU's "sources/") are not extracted."""
     archive = Path(archive)
-    if not archive.is_file():
-        raise FmuError(f"{archive}: no such file")
+    why = not_regular(archive)
+    if why is not None:
+        raise FmuError(f"{archive}: {why}")
     if not zipfile.is_zipfile(archive):
         raise FmuError(f"{archive}: not a zip archive (an FMU/SSP must be a zip file)")
     with zipfile.ZipFile(archive) as zf:
         return extract_zip(zf, dest, str(archive), skip)
 
 
+#: the largest entry and the largest total an archive (FMU, SSP, a batch's bundle) may extract to: the project's
+#: own FMUs hold about 5 MB; these bounds refuse an entry that would fill the temporary folder's disk
+MAX_ENTRY_BYTES = 256 << 20
+MAX_ARCHIVE_BYTES = 1 << 30
+
+
 def extract_zip(zf: zipfile.ZipFile, dest: Path, label: str, skip: tuple = ()) -> Path:
-    """Extract an open zip into `dest` after checking that no entry would be written outside it."""
+    """Extract an open zip into `dest` after checking that no entry would be written outside it and that no entry
+    is larger than MAX_ENTRY_BYTES nor all of them larger than MAX_ARCHIVE_BYTES (their declared sizes: zipfile
+    reads an entry no further than its declared size and checks its CRC). A write the machine refuses (disk
+    full) is an OSError naming `dest`."""
     dest = Path(dest).resolve()
-    names = zf.namelist()
-    for name in names:
+    infos = [i for i in zf.infolist() if not (skip and i.filename.startswith(skip))]
+    for name in zf.namelist():
         p = PurePosixPath(name.replace("\\", "/"))
         if p.is_absolute() or ".." in p.parts or ":" in name:
             raise FmuError(f"{label}: entry {name!r} would be written outside the extraction folder; refused")
-    zf.extractall(dest, [n for n in names if not n.startswith(skip)] if skip else None)
+    for info in infos:
+        if info.file_size > MAX_ENTRY_BYTES:
+            raise FmuError(f"{label}: entry {info.filename!r} would extract to {info.file_size} bytes, more than "
+                           f"{MAX_ENTRY_BYTES} (usmforce.fmi.fmu.MAX_ENTRY_BYTES); refused")
+    total = sum(i.file_size for i in infos)
+    if total > MAX_ARCHIVE_BYTES:
+        raise FmuError(f"{label}: would extract to {total} bytes, more than {MAX_ARCHIVE_BYTES} "
+                       f"(usmforce.fmi.fmu.MAX_ARCHIVE_BYTES); refused")
+    with named(dest):
+        zf.extractall(dest, infos)
     return dest
 
 
@@ -135,10 +155,9 @@ def read_description(path):
 
 
 def _read_description(path: Path):
-    if not path.exists():
-        raise FmuError(f"{path}: no such file")
-    if path.is_dir():
-        raise FmuError(f"{path}: is a directory; give the .fmu file")
+    why = not_regular(path)
+    if why is not None:
+        raise FmuError(f"{path}: is a directory; give the .fmu file" if why.startswith("is a folder") else f"{path}: {why}")
     if not zipfile.is_zipfile(path):
         raise FmuError(f"{path}: not a zip archive (an FMU must be a zip file)")
     try:

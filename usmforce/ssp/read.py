@@ -8,6 +8,7 @@ from pathlib import Path
 
 from lxml import etree
 
+from usmforce.files import not_regular
 from usmforce.ssp import NS, STEP, STOP, SspError, find_roles, has_role
 
 @dataclass
@@ -44,10 +45,13 @@ def _validate(root, path: Path, schema: str) -> None:
 
 
 def _parse(path: Path):
+    why = not_regular(path)
+    if why is not None:
+        raise SspError(f"{path}: {why}")
     try:
         return etree.parse(str(path)).getroot()
-    except OSError:
-        raise SspError(f"{path}: no such file") from None
+    except OSError as exc:
+        raise SspError(f"{path}: cannot be read ({exc})") from None
     except etree.XMLSyntaxError as exc:
         raise SspError(f"{path}: not well-formed XML: {exc}") from None
 
@@ -82,9 +86,12 @@ def read_ssd(path: Path) -> SystemDescription:
     for c in system.findall("ssd:Elements/ssd:Component", NS):
         name, src = c.get("name"), c.get("source")
         source = (base / src).resolve()
-        if not source.is_file():
+        why = not_regular(source)
+        if why == "no such file":
             raise SspError(f"{path}: component {name!r} references {src!r}, which does not exist ({source})"
                            + build_hint(source))
+        if why is not None:
+            raise SspError(f"{path}: component {name!r} references {src!r} ({source}): {why}")
         comp = Component(name, source)
         for conn in c.findall("ssd:Connectors/ssd:Connector", NS):
             real = conn.find("ssc:Real", NS)
@@ -146,7 +153,12 @@ class SspFolder:
             except FmuError as exc:
                 self.close()
                 raise SspError(str(exc)) from None
+            except BaseException:     # disk full (an OSError naming the temporary folder), Ctrl-C: nothing left
+                self.close()
+                raise
             self.root = self._tmp
+        elif not_regular(path) != "no such file":
+            raise SspError(f"{path}: {not_regular(path)}; need an SSD folder or an .ssp archive")
         else:
             raise SspError(f"{path}: no such SSD folder or .ssp archive" + build_hint(path))
 
