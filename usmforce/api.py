@@ -243,6 +243,8 @@ def simulate(scenario_or_path, set: dict | None = None, stop_time: float | None 
         FmuError: a controller FMU that is missing or not the interface, or a value an FMU refuses at set-up.
         RunError: the run failed while simulating; with `out`, its rows and error.json are in
             `<out>/<name>.failed/`.
+        usmforce.errors.ResultsFolderError: with `out`: another process writes `<out>/<name>/`, or a folder
+            usmforce did not write has that name (never replaced), or `out` is a file (exit 2).
     """
     from usmforce.experiments.run import RunError, refused_error, run_metrics, run_scenario, simulate_scenario
     from usmforce.experiments.provenance import column_units

@@ -210,6 +210,10 @@ def results_lock(folder: Path, name: str | None = None, what: str = "usmforce"):
         bad = next((p for p in [folder, *folder.parents] if p.exists() and not p.is_dir()), folder)
         raise ResultsFolderError(f"{bad}: is a file, not a folder; the results folder {folder} cannot be made "
                                  f"there: give --out a folder") from None
+    if name is None and ours(folder):     # a run's folder: replaced whole by the next run of its name
+        raise ResultsFolderError(f"{folder}: is the results folder of one run (it holds {MARKER}); a batch or suite "
+                                 f"that wrote into it would be deleted with it by that run's next result: give "
+                                 f"--out a folder of its own")
     try:
         import fcntl  # noqa: F401
     except ImportError:          # no flock on this platform: no lock

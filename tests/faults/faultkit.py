@@ -12,6 +12,7 @@ module) name, so that two of them never clash.
 """
 from __future__ import annotations
 
+import contextlib
 import os
 import subprocess
 import sys
@@ -87,12 +88,13 @@ def build_fault_fmu(kind: int, folder: Path, label: str) -> Path:
     return fmu
 
 
-def cli(*args, tmpdir: Path):
-    """`usmforce ...` in a subprocess whose temporary folder is `tmpdir` (so it can be inspected)."""
+def cli(*args, tmpdir: Path, timeout: float = 300):
+    """`usmforce ...` in a subprocess whose temporary folder is `tmpdir` (so it can be inspected); a hang (a FIFO
+    opened before its stat) ends as subprocess.TimeoutExpired after `timeout` seconds, not as a stuck test."""
     tmpdir.mkdir(parents=True, exist_ok=True)
     env = dict(os.environ, TMPDIR=str(tmpdir))
     return subprocess.run([sys.executable, "-m", "usmforce.cli", *map(str, args)], capture_output=True, text=True,
-                          cwd=ROOT, env=env, timeout=300)
+                          cwd=ROOT, env=env, timeout=timeout)
 
 
 def leftovers(tmpdir: Path) -> list:
@@ -133,3 +135,19 @@ def with_entry(src: Path, dest: Path, name: str, data: bytes = b"written outside
     with zipfile.ZipFile(dest) as zf:
         assert name in zf.namelist()
     return dest
+
+
+@contextlib.contextmanager
+def small_tmpfs(where: Path, size: str):
+    """A tmpfs of `size` (e.g. "512k") mounted on the new folder `where` (a full disk on demand; mounting needs
+    root: the test is skipped without it)."""
+    import pytest
+    where.mkdir()
+    p = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(where)], capture_output=True,
+                       text=True)
+    if p.returncode != 0:
+        pytest.skip(f"cannot mount a small tmpfs here ({p.stderr.strip() or p.returncode}): needs root")
+    try:
+        yield where
+    finally:
+        subprocess.run(["umount", "-l", str(where)], check=True)

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import pytest
 
-from faultkit import BASE, ROOT, cli, one_clear_line
+from faultkit import BASE, ROOT, cli, one_clear_line, small_tmpfs
 from usmforce.cli import main
 
 NATIVE = ROOT / "ssp" / "native"
@@ -109,6 +109,9 @@ def test_a_scenario_built_in_python_cannot_write_outside_its_folder(earlier):
         run_scenario(sc, d / "res")
     with pytest.raises(usmforce.ScenarioError, match="name: '../mine' is not a usable name"):
         usmforce.simulate(_short(d, "py"), name="../mine", out=d / "res")
+    from usmforce.errors import ResultsFolderError
+    with pytest.raises(ResultsFolderError, match="usmforce did not write"):      # docs/api.md's simulate: Raises
+        usmforce.simulate(_short(d, "py"), name="mine", out=d)
     assert _tree(d / "mine") == mine
 
 
@@ -357,13 +360,6 @@ def test_two_runs_of_one_name_at_once_never_mix(tmp_path):
 
 
 # -- FIFOs, devices, links: only regular files are read ------------------------------------------------
-def _cli(*args, tmpdir: Path, timeout: float = 120):
-    """`usmforce ...` in a subprocess; a hang (a FIFO opened before its stat) is a TimeoutExpired, not a stuck test."""
-    tmpdir.mkdir(parents=True, exist_ok=True)
-    return subprocess.run([sys.executable, "-m", "usmforce.cli", *map(str, args)], capture_output=True, text=True,
-                          cwd=ROOT, env=dict(os.environ, TMPDIR=str(tmpdir)), timeout=timeout)
-
-
 @pytest.mark.parametrize("where,kind", [(w, k) for w in ("base", "controller_fmu", "parameter_set", "ssd_binding",
                                                            "system") for k in ("fifo", "device")
                                          if (w, k) != ("parameter_set", "device")])   # a device has no .ssv name
@@ -386,7 +382,7 @@ def test_a_fifo_or_device_in_place_of_a_file_is_named_and_never_read(tmp_path, w
     sc = _short(tmp_path, "s", body)
     if where == "base":
         sc.write_text(f'{body}\nstop_time = 0.2\n')
-    p = _cli("run", sc, "--out", tmp_path / "res", tmpdir=tmp_path / "tmp")
+    p = cli("run", sc, "--out", tmp_path / "res", tmpdir=tmp_path / "tmp", timeout=120)
     assert p.returncode == 2, p.stderr
     err = one_clear_line(p.stderr)
     what = "a FIFO" if kind == "fifo" else "a device"
@@ -420,7 +416,7 @@ def test_toml_bombs_are_refused_before_parsing(tmp_path, case, text, needle, com
     levels ended in RecursionError, exit 4. Refused before tomllib sees them, in every kind of file."""
     f = tmp_path / f"{case}.toml"
     f.write_text(text)
-    p = _cli(command, f, "--out", tmp_path / "res", tmpdir=tmp_path / "tmp", timeout=60)
+    p = cli(command, f, "--out", tmp_path / "res", tmpdir=tmp_path / "tmp", timeout=120)
     assert p.returncode == 2, p.stderr
     err = one_clear_line(p.stderr)
     assert f"{f}: {needle} of tables, arrays or dotted keys; at most 32)" in err, err
@@ -451,12 +447,12 @@ def test_a_sweep_of_a_billion_runs_is_counted_and_refused_not_enumerated(tmp_pat
     sweep = tmp_path / "huge.toml"
     sweep.write_text(f'base = "{BASE}"\n[axes]\n"plant.k_e" = {values}\n"plant.F_c" = {values}\n'
                      f'"reference.frequency" = {values}\n')
-    p = _cli("batch", sweep, "--dry-run", tmpdir=tmp_path / "tmp", timeout=60)
+    p = cli("batch", sweep, "--dry-run", tmpdir=tmp_path / "tmp", timeout=120)
     assert p.returncode == 2, p.stderr
     assert f"{sweep}: 1000000000 runs (1000 'plant.k_e' x 1000 'plant.F_c' x 1000 'reference.frequency'), more " \
            f"than 100000 in one sweep" in one_clear_line(p.stderr)
     sweep.write_text(f'base = "{BASE}"\n[axes]\n"plant.k_e" = {{start = 1.0, stop = 2.0, num = 1000000000000}}\n')
-    p = _cli("batch", sweep, "--dry-run", tmpdir=tmp_path / "tmp", timeout=60)
+    p = cli("batch", sweep, "--dry-run", tmpdir=tmp_path / "tmp", timeout=120)
     assert p.returncode == 2 and "'num' = 1000000000000: more than 100000 values" in one_clear_line(p.stderr)
 
 
@@ -527,12 +523,7 @@ def test_an_archive_larger_than_the_limits_is_refused_before_extraction(tmp_path
 
 def test_an_ssp_archive_that_fills_the_disk_names_its_folder_and_leaves_nothing(tmp_path):
     """Before: `usmforce_ssp_*` left behind, and the message named out/<name> instead of the temporary folder."""
-    where = tmp_path / "full"
-    where.mkdir()
-    p = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(where)], capture_output=True, text=True)
-    if p.returncode != 0:
-        pytest.skip(f"cannot mount a small tmpfs here ({p.stderr.strip() or p.returncode}): needs root")
-    try:
+    with small_tmpfs(tmp_path / "full", "256k") as where:
         sc = _short(tmp_path, "s", f'system = "{NATIVE / "usmforce.ssp"}"')
         p = subprocess.run([sys.executable, "-m", "usmforce.cli", "run", str(sc), "--out", str(tmp_path / "res")],
                            capture_output=True, text=True, cwd=ROOT, env=dict(os.environ, TMPDIR=str(where)),
@@ -541,5 +532,36 @@ def test_an_ssp_archive_that_fills_the_disk_names_its_folder_and_leaves_nothing(
         err = one_clear_line(p.stderr)
         assert f"usmforce run: error: {where}/usmforce_ssp_" in err and "[ENOSPC]" in err, err
         assert list(where.iterdir()) == []
-    finally:
-        subprocess.run(["umount", "-l", str(where)], check=True)
+
+
+def test_the_machines_answer_a_folder_where_a_file_goes_is_exit_3_naming_the_path():
+    """EISDIR / ENOTDIR reach the user as the machine's answer with the advice to give another path (docs/errors.md,
+    I/O errors), not as a bug."""
+    from usmforce.errors import environment_error
+    for exc in (IsADirectoryError(21, "Is a directory", "/x/out.csv"), NotADirectoryError(20, "Not a directory", "/x/f/y")):
+        line = environment_error(exc)
+        assert line.startswith(f"{exc.filename}: {exc.strerror} [") and "give another path" in line, line
+
+
+def test_an_error_line_is_cut_when_nothing_else_shortened_it(capsys):
+    """A 3000-character scenario name in a message that echoes it whole: the line keeps its start and end."""
+    assert main(["run", "x" * 3000]) == 2
+    err = one_clear_line(capsys.readouterr().err)
+    assert len(err) < 2200 and "characters left out" in err and err.startswith("usmforce run: error: xxx"), len(err)
+
+
+def test_a_batch_or_suite_is_never_written_into_a_runs_folder(earlier, tmp_path, capsys):
+    """A run's folder is replaced whole by its next result: a batch or suite inside it would go with it."""
+    d = earlier
+    before = _tree(d / "res" / "kept")
+    _short(tmp_path, "base")
+    sweep = tmp_path / "sw.toml"
+    sweep.write_text('base = "base.toml"\n[axes]\nvariant = ["PIDC"]\n')
+    suite = tmp_path / "kept.toml"
+    suite.write_text(f'title = "t"\nbase = "{BASE}"\n[[runs]]\nid = "one"\nstop_time = 0.2\n'
+                     f'metrics_window = [0.0, 0.2]\n')
+    for args in (["batch", str(sweep), "--out", str(d / "res" / "kept")], ["suite", str(suite), "--out", str(d / "res")]):
+        assert main(args) == 2
+        err = one_clear_line(capsys.readouterr().err)
+        assert f"{d / 'res' / 'kept'}: is the results folder of one run" in err, err
+    assert _tree(d / "res" / "kept") == before

@@ -4,11 +4,10 @@ OSError: [Errno 28] No space left on device`, exit 4."""
 from __future__ import annotations
 
 import json
-import subprocess
 
 import pytest
 
-from faultkit import cli, one_clear_line
+from faultkit import cli, one_clear_line, small_tmpfs
 
 
 def test_a_results_folder_without_permission_is_named(tmp_path):
@@ -23,13 +22,8 @@ def test_a_results_folder_without_permission_is_named(tmp_path):
 @pytest.fixture
 def full_disk(tmp_path):
     """A 512 KiB tmpfs: room for a short run with its figure, not for a 10 s time series (mounting needs root)."""
-    where = tmp_path / "full"
-    where.mkdir()
-    p = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=512k", "tmpfs", str(where)], capture_output=True, text=True)
-    if p.returncode != 0:
-        pytest.skip(f"cannot mount a small tmpfs here ({p.stderr.strip() or p.returncode}): needs root")
-    yield where
-    subprocess.run(["umount", "-l", str(where)], check=True)
+    with small_tmpfs(tmp_path / "full", "512k") as where:
+        yield where
 
 
 def test_a_full_disk_is_named_and_the_runs_before_are_kept(tmp_path, full_disk):

@@ -295,7 +295,7 @@ def base_path(path: Path, base: str) -> Path:
     .toml), else a scenario name found like any scenario (e.g. "paper/base")."""
     near = Path(path).parent / base
     for c in (near, Path(f"{near}.toml")):
-        if c.is_file():
+        if not_regular(c) is None:
             return _resolved(c)
     try:
         return _resolved(resolve(base))
@@ -495,7 +495,7 @@ def resolve(name_or_path: str, folder: str = "") -> Path:
         inner = Path(*p.parts[1:]) if p.parts[0] == "scenarios" else p
         candidates += [c for d in roots for c in (d / inner, d / f"{inner}.toml")]
     for c in candidates:
-        if c.is_file():
+        if not_regular(c) is None:
             return c
     known = sorted({str(f.relative_to(d).with_suffix("")) for d in dirs if d.is_dir() for f in d.rglob("*.toml")})
     near = difflib.get_close_matches(str(p.with_suffix("")) if p.suffix == ".toml" else str(p), known, n=3, cutoff=0.5)
