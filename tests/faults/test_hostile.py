@@ -565,3 +565,14 @@ def test_a_batch_or_suite_is_never_written_into_a_runs_folder(earlier, tmp_path,
         err = one_clear_line(capsys.readouterr().err)
         assert f"{d / 'res' / 'kept'}: is the results folder of one run" in err, err
     assert _tree(d / "res" / "kept") == before
+
+
+@pytest.mark.parametrize("command", ["run", "batch", "suite", "robust"])
+def test_a_fifo_named_on_the_command_line_is_named_and_never_read(tmp_path, command):
+    """The file a command is given: a FIFO is 'not a regular file', not 'no such file', and never opened."""
+    fifo = tmp_path / "x.toml"
+    os.mkfifo(fifo)
+    args = ["robust", "PIDC", "--cases", fifo] if command == "robust" else [command, fifo]
+    p = cli(*args, "--out", tmp_path / "res", tmpdir=tmp_path / "tmp", timeout=120)
+    assert p.returncode == 2, p.stderr
+    assert f"{fifo}: not a regular file (a FIFO)" in one_clear_line(p.stderr)

@@ -497,6 +497,9 @@ def resolve(name_or_path: str, folder: str = "") -> Path:
     for c in candidates:
         if not_regular(c) is None:
             return c
+    why = not_regular(p)
+    if not why.startswith("no such file"):     # there, but not a file to read (a folder, a FIFO, a loop)
+        raise ScenarioError(f"{name_or_path}: {why}")
     known = sorted({str(f.relative_to(d).with_suffix("")) for d in dirs if d.is_dir() for f in d.rglob("*.toml")})
     near = difflib.get_close_matches(str(p.with_suffix("")) if p.suffix == ".toml" else str(p), known, n=3, cutoff=0.5)
     hint = f"; did you mean {' or '.join(map(repr, near))}?" if near else ""
