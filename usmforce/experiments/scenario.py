@@ -56,7 +56,9 @@ FLAVOURS = ("python", "native")   # the pythonfmu FMUs (./ssp) or the native C o
 
 #: every key of a scenario file: (what it holds, its default); the one list (docs/scenarios.md is generated from it)
 KEY_DOCS = {
-    "name": ("string: the run's name, its folder under the results folder", "the file name without .toml"),
+    "name": ("string: the run's name, its folder under the results folder: one folder name (no '/' or '\\\\', not "
+             "empty, not starting with '.', not ending in '.failed', at most 128 bytes; docs/errors.md)",
+             "the file name without .toml"),
     "description": ("string", '""'),
     "base": ("string: path of a scenario this one inherits (tables merged key by key, this file's values win)",
              "none"),
