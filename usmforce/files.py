@@ -93,7 +93,14 @@ def ours(folder: Path) -> bool:
 
 
 def check_replaceable(folder: Path) -> None:
-    """Nothing, or nothing but a results folder usmforce wrote, at `folder`; else ResultsFolderError."""
+    """Nothing, or nothing but a results folder usmforce wrote, at `folder` and at its hidden .NAME.old (where a
+    replace moves it); else ResultsFolderError."""
+    folder = Path(folder)
+    for f in (folder, folder.with_name(f".{folder.name}.old")):
+        _refuse_foreign(f)
+
+
+def _refuse_foreign(folder: Path) -> None:
     if (folder.exists() or folder.is_symlink()) and not ours(folder):
         what = "a link" if folder.is_symlink() else "a folder" if folder.is_dir() else "a file"
         raise ResultsFolderError(f"{folder}: {what} that usmforce did not write (no {MARKER} file in it) is in the "
@@ -104,7 +111,7 @@ def check_replaceable(folder: Path) -> None:
 def remove_folder(folder: Path) -> None:
     """Remove a results folder usmforce wrote (nothing if there is none); ResultsFolderError for anything else."""
     folder = Path(folder)
-    check_replaceable(folder)
+    _refuse_foreign(folder)
     shutil.rmtree(folder, ignore_errors=True)
 
 

@@ -151,6 +151,12 @@ def test_replace_and_remove_refuse_a_folder_without_the_marker(tmp_path):
     assert (written / MARKER).is_file()
     write_folder(tmp_path, "run", {"b": b"2"})
     assert sorted(p.name for p in written.iterdir()) == sorted([MARKER, "b"])
+    # ... but not while a folder of someone else's sits where the replace moves it (its hidden .NAME.old)
+    (tmp_path / ".run.old").mkdir()
+    (tmp_path / ".run.old" / "f.txt").write_text("mine\n")
+    with pytest.raises(ResultsFolderError, match=r"\.run\.old: a folder that usmforce did not write"):
+        write_folder(tmp_path, "run", {"c": b"3"})
+    assert (tmp_path / ".run.old" / "f.txt").read_text() == "mine\n" and (written / "b").read_bytes() == b"2"
 
 
 def test_partial_folders_are_unique_per_process_and_call(tmp_path):

@@ -170,7 +170,7 @@ def run_scenario(sc: Scenario, out_dir: Path, progress=None, metrics_only: bool 
     results folder is locked while the run writes it (usmforce.files.results_lock: a second run of that name is
     refused), and a folder of that name usmforce did not write is refused, not replaced."""
     out_dir = Path(out_dir)
-    check_name(sc.name, f"scenario {sc.name!r} ({sc.path}): key 'name'")
+    check_name(sc.name, f"scenario ({sc.path}): key 'name'")
     with results_lock(out_dir, sc.name, f"usmforce run {sc.name}"), named(out_dir / sc.name):
         remove_stale_partials(out_dir, sc.name)
         remove_stale_partials(out_dir, f"{sc.name}.failed")
