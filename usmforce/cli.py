@@ -310,6 +310,12 @@ def _cluster_options(p) -> None:
     p.add_argument("--scheduler", help="address of a dask.distributed scheduler, e.g. tcp://host:8786")
 
 
+def _wait_option(p) -> None:
+    """--wait of the commands that write a results folder (usmforce.files.results_lock)."""
+    p.add_argument("--wait", action="store_true", help="wait for another process writing the same results to finish, "
+                                                        "instead of refusing (docs/errors.md, locks)")
+
+
 def _verbosity_options(parser, default):
     g = parser.add_mutually_exclusive_group()
     g.add_argument("-q", "--quiet", action="store_const", const=-1, dest="verbosity", default=default,
@@ -378,6 +384,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="results folder (default: results/)")
     _flavour_option(p, "the FMUs: python (pythonfmu, ./ssp), native (C, ./ssp/native), auto (native when built, "
                        "unless the scenario names its system or flavour); the same numbers either way (default: auto)")
+    _wait_option(p)
     p.set_defaults(func=_cmd_run)
     p = _sub(sub, "suite", "run a suite (scenarios/suites/NAME.toml) and print the table beside the paper's", common)
     p.add_argument("suite", help="suite name (table1, table2, table3, fig7, paper) or file")
@@ -385,6 +392,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=_positive_int,
                    help="run the runs in this many local worker processes (default: one at a time, in this process)")
     _flavour_option(p)
+    _wait_option(p)
     p.set_defaults(func=_cmd_suite)
     p = _sub(sub, "plot", "draw the figures of a suite's results folder or a run folder again (PNG, SVG, PDF)", common)
     p.add_argument("folder", help="a suite's results folder (results/paper) or a run's (results/base)")
@@ -401,6 +409,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--metrics-only", action="store_true",
                    help="each run keeps metrics.json, provenance.json and run.json only (no timeseries.csv, no "
                         "force.png): for large batches")
+    _wait_option(p)
     p.set_defaults(func=_cmd_batch)
     p = _sub(sub, "tune", "tune a controller's gains (differential evolution, fixed budget) -> .ssv", common)
     p.add_argument("controller", help="a registered controller (controller_fmu.LAWS), e.g. BCITSMC")
@@ -422,6 +431,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--engine", choices=["auto", "cores", "native"], default="auto",
                    help="where the training runs run: cores (the Python cores in-process), native (the native FMUs "
                         "in the master, several times faster), auto (native when built; the same objective)")
+    _wait_option(p)
     p.set_defaults(func=_cmd_tune)
     p = _sub(sub, "robust", "every controller over the perturbation set, both master orders: verdict table, "
                             "heat-map, JSON", common)
@@ -435,6 +445,7 @@ def build_parser() -> argparse.ArgumentParser:
                                     "paper; default: the FMUs' own gains)")
     p.add_argument("--out", help="results folder (default: results/robust/<engine>/, <engine>_GAINS/ with --gains)")
     _flavour_option(p)
+    _wait_option(p)
     p.set_defaults(func=_cmd_robust)
     p = _sub(sub, "sensitivity", "each plant feature alone and scaled against every law's errors, both master "
                                  "orders: table, figure, JSON", common)
@@ -446,6 +457,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--stop-time", type=float, help="shorten every run [s] (the metrics window follows)")
     p.add_argument("--out", help="results folder (default: results/sensitivity/)")
     _flavour_option(p)
+    _wait_option(p)
     p.set_defaults(func=_cmd_sensitivity)
     return parser
 
@@ -466,6 +478,8 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     from usmforce.progress import LOG, REPORTER, configure
     configure(args.verbosity)
+    from usmforce.files import WAIT
+    WAIT["on"] = getattr(args, "wait", False)
     try:
         return args.func(args)
     except KeyboardInterrupt:

@@ -170,19 +170,29 @@ def write_folder(parent: Path, name: str, files: dict) -> Path:
 #: runs) takes the lock it holds already
 _HELD: dict = {}
 
+#: whether results_lock waits for another process's lock (the command line's --wait) instead of refusing
+WAIT = {"on": False}
+
 
 def _flock(path: Path, exclusive: bool, what: str):
-    """Take the flock of `path` (created if missing) without waiting; the open file, or None if another process
-    holds it. An exclusive holder writes who it is into the file."""
+    """Take the flock of `path` (created if missing): at once, or (WAIT) after the holder, with a line saying whom
+    it waits for; the open file, or (None, holder) if another process holds it. An exclusive holder writes who it
+    is into the file."""
     import fcntl
+    import logging
     fh = open(path, "a+")
+    mode = fcntl.LOCK_EX if exclusive else fcntl.LOCK_SH
     try:
-        fcntl.flock(fh, (fcntl.LOCK_EX if exclusive else fcntl.LOCK_SH) | fcntl.LOCK_NB)
+        fcntl.flock(fh, mode | fcntl.LOCK_NB)
     except BlockingIOError:
         fh.seek(0)
         holder = fh.read(500).strip()
-        fh.close()
-        return None, holder
+        if not WAIT["on"]:
+            fh.close()
+            return None, holder
+        logging.getLogger("usmforce.files").warning("%s: waiting for %s to finish writing these results", path.parent,
+                                                    holder or "another process")
+        fcntl.flock(fh, mode)
     if exclusive:
         fh.seek(0)
         fh.truncate()
@@ -208,7 +218,8 @@ def results_lock(folder: Path, name: str | None = None, what: str = "usmforce"):
     """The lock of a results folder, held while writing it: `folder` itself (name None: a batch's, a suite's
     folder; the lock file folder/.lock, exclusive), or the results folder folder/NAME of a run (folder/.NAME.lock
     exclusive, folder/.lock shared: runs of other names go on, a batch or suite on `folder` waits for none of
-    them). Another process holding it: ResultsFolderError naming the holder (pid, host, command). flock
+    them). Another process holding it: ResultsFolderError naming the holder (pid, host, command), or with
+    WAIT["on"] (`usmforce --wait`) a line naming it and a wait until it is released. flock
     locks end with their process, also a killed one. `folder` is created; a file in its place is refused."""
     folder = Path(folder)
     try:
@@ -247,7 +258,7 @@ def results_lock(folder: Path, name: str | None = None, what: str = "usmforce"):
                 target = folder / name if name is not None and path.name != ".lock" else folder
                 raise ResultsFolderError(
                     f"{target}: another process is writing these results ({holder or 'a run into ' + str(folder)}); "
-                    f"two writers would mix them: wait for it to finish, or give another --out"
+                    f"two writers would mix them: wait for it to finish (--wait waits), or give another --out"
                     + (" or --name" if name is not None else ""))
             _HELD[key] = [fh, 1, exclusive]
             taken.append(key)

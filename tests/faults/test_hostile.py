@@ -582,3 +582,22 @@ def test_a_fifo_named_on_the_command_line_is_named_and_never_read(tmp_path, comm
     p = cli(*args, "--out", tmp_path / "res", tmpdir=tmp_path / "tmp", timeout=120)
     assert p.returncode == 2, p.stderr
     assert f"{fifo}: not a regular file (a FIFO)" in one_clear_line(p.stderr)
+
+
+def test_wait_waits_for_the_holder_and_then_writes(tmp_path):
+    """`usmforce run --wait`: a line naming the holder, nothing written while it holds the lock, the run once it is
+    released (issue 33: 'the second is refused naming the holder, or waits if asked to')."""
+    out = tmp_path / "out"
+    holder = _Holder(out, "same")
+    proc = subprocess.Popen([sys.executable, "-m", "usmforce.cli", "run", str(_short(tmp_path, "base")), "--out",
+                             str(out), "--name", "same", "--wait"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, cwd=ROOT)
+    try:
+        line = proc.stderr.readline()             # printed when it starts to wait
+        assert f"{out}: waiting for pid {holder.proc.pid} on {socket.gethostname()} (usmforce holder" in line, line
+        assert proc.poll() is None and not (out / "same").exists()
+    finally:
+        holder.close()
+    stdout, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 0, stderr
+    assert (out / "same" / "metrics.json").is_file() and "results in" in stdout
