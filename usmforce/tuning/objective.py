@@ -5,7 +5,9 @@ client-side `Evaluator` that evaluates populations and caches every result. Thre
 - robust: FAIL_STEP per failing run plus the worst measured e_rms of the others (min-max over the training set);
 - constrained: the measured e_rms of the case set's `nominal` run, plus FAIL_STEP per failing run of the whole
   set (the nominal run and its constraint runs: other master orders, a zero first sample, modest plant
-  variation, the approach with its overshoot cap): nominal accuracy subject to stability constraints."""
+  variation, a slower S-curve, the approach with its overshoot cap), where a constraint run also fails when
+  it is "degraded" (its true-force e_rms above DEGRADED x the nominal run's, the robustness suite's verdict):
+  nominal accuracy subject to stability constraints."""
 from __future__ import annotations
 
 import hashlib
@@ -60,7 +62,7 @@ def task_objective(payload, key: str, specs: list, gains: dict, objective: str =
         raise ValueError(f"objective {objective!r}: one of {OBJECTIVES}")
     run = simulate_spec_fmus if engine == "native" else simulate_spec
     t0 = time.perf_counter()
-    cases, failures, worst, e_max, scored = {}, {}, 0.0, None, None
+    cases, failures, worst, e_max, scored, true = {}, {}, 0.0, None, None, {}
     for cid, spec in specs:
         try:
             _, m = run(spec, gains)
@@ -70,23 +72,29 @@ def task_objective(payload, key: str, specs: list, gains: dict, objective: str =
                 break
             continue
         e = m["measured"]["e_rms"]
-        cases[cid] = e
+        cases[cid], true[cid] = e, m["true"]["e_rms"]
         why = case_failure(m) if objective != "nominal" else None
         if why is not None:
             failures[cid] = why
         elif e >= worst:
             worst, e_max = e, m["measured"]["e_max"]
         if objective == "constrained" and cid.startswith(NOMINAL_CASE + "/"):
-            scored = (e, m["measured"]["e_max"])
+            scored = (e, m["measured"]["e_max"], m["true"]["e_rms"])
+    if objective == "constrained" and scored is not None:
+        # a constraint run that tracks far worse than the nominal one fails too: the robustness suite's
+        # "degraded" verdict (true-force e_rms above DEGRADED x the nominal's), e.g. a slow limit cycle that
+        # stays below the saturation criterion of case_failure
+        from usmforce.experiments.verdicts import DEGRADED
+        for cid, e_true in true.items():
+            if cid not in failures and e_true > DEGRADED * scored[2]:
+                failures[cid] = f"degraded: true-force e_rms {e_true:.3g} N above {DEGRADED:g}x the nominal's"
     error = "; ".join(f"{c}: {w}" for c, w in failures.items()) or None
     if objective == "nominal":
         value = PENALTY if failures else worst
     elif objective == "robust":
         value = FAIL_STEP * len(failures) + worst
     else:
-        if scored is None:   # the scored run did not complete
-            scored = (PENALTY, None)
-        worst, e_max = scored
+        worst, e_max = (PENALTY, None) if scored is None else scored[:2]   # None: the scored run did not complete
         value = FAIL_STEP * len(failures) + worst
     return {"objective": value, "e_rms": None if failures else worst, "e_max": None if failures else e_max,
             "error": error, "failed": len(failures), "cases": cases, "wall_s": time.perf_counter() - t0}
