@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
@@ -234,3 +235,25 @@ def test_seeds_key_is_checked(tmp_path):
     from usmforce.experiments.scenario import ScenarioError
     with pytest.raises(ScenarioError, match="'seeds': a list of distinct non-negative integers"):
         load_suite(str(tmp_path / "bad.toml"))
+
+
+def test_a_contact_figure_wraps_its_runs_into_lines_of_five():
+    """Ten contact runs (Fig. 7: five laws x two gain sets) in two lines of five, each line a row of whole runs
+    and a row of contact transients, not one strip of ten panels; the unused places of a short last line are
+    hidden."""
+    from usmforce.reports.suite_figures import CONTACT_PER_LINE, Part, figure
+    for n, lines in ((7, 2), (10, 2), (3, 1)):
+        part = Part("t", "c", "contact", [f"run{i}" for i in range(n)], [""], {}, meta={"band": 0.005})
+        fig = figure(part)
+        titled = [ax for ax in fig.axes if ax.get_title()]
+        assert [ax.get_title() for ax in titled] == [f"run{i}" for i in range(n)]
+        visible = [ax for ax in fig.axes if ax.get_visible()]
+        assert len(visible) == 2 * n
+        cols = min(n, CONTACT_PER_LINE)
+        x = sorted({round(ax.get_position().x0, 3) for ax in visible})
+        y = sorted({round(ax.get_position().y0, 3) for ax in visible})
+        assert len(x) == cols and len(y) == 2 * lines
+        # the runs of one line share a top, the next line's lie below it
+        tops = [round(ax.get_position().y0, 3) for ax in titled]
+        assert tops[:cols] == [tops[0]] * cols and all(t < tops[0] for t in tops[cols:])
+        plt.close(fig)

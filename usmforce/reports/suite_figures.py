@@ -125,14 +125,25 @@ def _tracking(part: Part):
     return fig
 
 
+CONTACT_PER_LINE = 5   # contact panels side by side; more wrap into further lines (each a full and a zoomed row)
+
+
 def _contact(part: Part):
     keys = [(r, c) for r in part.rows for c in part.cols]
-    fig, axes = _grid(part, 2, len(keys), 2.3)
+    lines = -(-len(keys) // CONTACT_PER_LINE)
+    cols = min(len(keys), CONTACT_PER_LINE)
+    fig, grid = _grid(part, 2 * lines, cols, 2.3)
+    # axes[0][j], axes[1][j]: the full and the zoomed panel of run j
+    axes = [[grid[2 * (j // cols), j % cols] for j in range(len(keys))],
+            [grid[2 * (j // cols) + 1, j % cols] for j in range(len(keys))]]
+    for j in range(len(keys), lines * cols):
+        grid[2 * (j // cols), j % cols].set_visible(False)
+        grid[2 * (j // cols) + 1, j % cols].set_visible(False)
     band = part.meta["band"] * 1e3
     shared = [], []                 # the stable runs' full and zoomed y ranges
     own = []
     for j, key in enumerate(keys):
-        full, zoom = axes[0, j], axes[1, j]
+        full, zoom = axes[0][j], axes[1][j]
         full.set_title(", ".join(x for x in key if x), fontsize=9)
         panel = part.panels.get(key)
         for ax in (full, zoom):
@@ -174,13 +185,14 @@ def _contact(part: Part):
     for row, ranges in enumerate(shared):
         if ranges:
             a, b = min(r[0] for r in ranges), max(r[1] for r in ranges)
-            for j, key in enumerate(keys):
-                if not any(ax is axes[row, j] for ax, _, _ in own):
-                    axes[row, j].set_ylim(*_padded(a, b))
+            for ax in axes[row]:
+                if not any(ax is o for o, _, _ in own):
+                    ax.set_ylim(*_padded(a, b))
     for ax, a, b in own:
         ax.set_ylim(*_padded(a, b))
-    axes[0, 0].set_ylabel("f_true [mN]", fontsize=8)
-    axes[1, 0].set_ylabel("f_true, contact [mN]", fontsize=8)
+    for line in range(lines):
+        grid[2 * line, 0].set_ylabel("f_true [mN]", fontsize=8)
+        grid[2 * line + 1, 0].set_ylabel("f_true, contact [mN]", fontsize=8)
     for ax in axes[1]:
         ax.set_xlabel("time [s]", fontsize=8)
     rect = _caption(fig, part, f"true contact force f_true, dashed: f_ref, green: the settling band +/-{band:g} mN; "
