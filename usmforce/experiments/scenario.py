@@ -162,10 +162,13 @@ def load_with_base(path, allowed: set, folder: str = "") -> tuple:
 
 
 def merge(base: dict, top: dict) -> dict:
-    out = dict(base)
+    """A new table: `top` over `base`, tables merged key by key. The result shares no table with its inputs:
+    a sweep merges one overlay into many runs and then sets each run's own values in it (a shared table once
+    gave every run of a sweep the last run's plant.seed)."""
+    out = {k: merge(v, {}) if isinstance(v, dict) else v for k, v in base.items()}
     for k, v in top.items():
-        if isinstance(v, dict) and isinstance(out.get(k), dict):
-            out[k] = merge(out[k], v)
+        if isinstance(v, dict):
+            out[k] = merge(out[k] if isinstance(out.get(k), dict) else {}, v)
         else:
             out[k] = v
     return out
