@@ -94,6 +94,12 @@ F_NOISE_ADC = ADC_FULL_SCALE / math.sqrt(2.0) * 10.0 ** (-ADC_SNR_DB / 20.0) * F
 # command at once, the force sampled without the sensor chain's filter, 1 mN of noise
 IDEAL_CHAIN = {"tau_u": 0.0, "f_filter": 0.0, "f_noise": 1.0e-3}
 
+# the calibrated plant (parameter set plant_calibrated.ssv; docs/calibration.md): the sourced plant with the one
+# parameter the paper's numbers identify, the measured force noise, calibrated on one cell (BCITSMC's Table II
+# e_rms at 0.5 Hz, Gauss-Seidel: 1.6 mN) within its sourced range (the DS1104's converters: <= 1.04 mN for the
+# 16-bit, <= 5.8 mN for the 12-bit ones), interpolated in scenarios/sweeps/calibration_noise.toml
+CALIBRATED = {"f_noise": 1.34e-3}
+
 
 def static_position(force: float, k_e: float, n: float, x_e: float = 0.0) -> float:
     """Static contact position for a contact force, eq. (7): x_s = x_e + (f / k_e)^(1/n)."""

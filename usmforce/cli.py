@@ -207,7 +207,7 @@ def _cmd_tune(args) -> int:
     from usmforce.tuning.tune import tune
     tune(args.controller, args.scenario, args.budget, args.out, workers=args.workers, scheduler=args.scheduler,
          seed=args.seed, start_set=args.start, cases=args.cases, echo=REPORTER, engine=args.engine,
-         objective=args.objective)
+         objective=args.objective, base=args.base)
     return 0
 
 
@@ -403,6 +403,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cases", help="training case set of the robust and constrained objectives (default: "
                                     "scenarios/training/robust.toml, constrained.toml)")
     p.add_argument("--scenario", help="nominal objective: one training scenario (file, or name under scenarios/)")
+    p.add_argument("--base", help="robust, constrained: the training scenario the cases apply to instead of the case "
+                                  "set's base (e.g. training/scurve_0.75Hz_calibrated.toml: another plant)")
     p.add_argument("--budget", type=int, required=True, help="number of evaluations (>= 10); robust: each is "
                                                              "one simulation per training run")
     p.add_argument("--out", help="tuned parameter set (default: results/tuned/CONTROLLER.ssv)")

@@ -124,6 +124,10 @@ def write_sources(dest: Path | None = None) -> list[Path]:
     path = dest / "resources" / "plant_ideal_chain.ssv"
     _write(ssv_tree("plant_ideal_chain", plant, stage.IDEAL_CHAIN), path)
     out.append(path)
+    # the sourced plant with its noise calibrated on one cell of the paper (docs/calibration.md)
+    path = dest / "resources" / "plant_calibrated.ssv"
+    _write(ssv_tree("plant_calibrated", plant, stage.CALIBRATED), path)
+    out.append(path)
     from usmforce.controllers.common import EXACT_NOMINAL
     path = dest / "resources" / "nominal_exact.ssv"
     _write(ssv_tree("nominal_exact", next(iter(laws.values())), EXACT_NOMINAL), path)

@@ -1,24 +1,28 @@
 """Fair auto-tuning: every controller's gains searched with one optimiser and the same budget.
 
-`usmforce tune CONTROLLER --budget N [--cases F.toml | --scenario S] [--out F.ssv]` searches the
-law's gains with scipy.optimize.differential_evolution and writes the best as an SSP parameter
-set (`F.ssv`, applied after the SSD's `<LAW>_gains.ssv`, e.g. with a scenario's
-`parameter_sets.controller = ["F.ssv"]`). Two objectives:
+`usmforce tune CONTROLLER --budget N [--objective robust|constrained|nominal] [--cases F.toml | --scenario S]
+[--base S] [--out F.ssv]` searches the law's gains with scipy.optimize.differential_evolution and writes the best
+as an SSP parameter set (`F.ssv`, applied after the SSD's `<LAW>_gains.ssv`, e.g. with a scenario's
+`parameter_sets.controller = ["F.ssv"]`). Three objectives (usmforce.tuning.objective):
 
-- robust (the default; `--cases`, default scenarios/training/robust.toml): the worst case over a
-  training set of perturbations (timing, kicks, plant variation, an approach from free space; a
+- robust (the default without --scenario; `--cases`, default scenarios/training/robust.toml): the worst case
+  over a training set of perturbations (timing, kicks, plant variation, an approach from free space; a
   case set in the format of usmforce.studies.robust, distinct from the evaluation suite
   scenarios/robust/cases.toml). Each run scores its measured-force e_rms over its metrics
   window, unless it fails: an FMU/law error, a divergence, a limit cycle (more than
   verdicts.SAT_TAIL of its last 2 s at the actuator limit), a true force beyond verdicts.F_RUNAWAY,
   or a contact overshoot above OVERSHOOT_CAP. The objective is FAIL_STEP = 0.1 N per failing
   run plus the largest e_rms of the others: fewer failures always win, and among gain sets
-  without failures the worst case decides, so the optimiser buys nominal accuracy only where no
-  run breaks. The FMUs' default gains are
-  tuned this way (docs/tuning.md): they are swapped into hosts with unknown timing.
+  without failures the worst case decides. The FMUs' default gains are tuned this way
+  (docs/tuning.md): they are swapped into hosts with unknown timing.
+- constrained (`--objective constrained`; `--cases`, default scenarios/training/constrained.toml): the
+  measured e_rms of the case set's `nominal` run (Gauss-Seidel) plus FAIL_STEP per failing run of the set,
+  where a constraint run also fails when degraded (true-force e_rms above verdicts.DEGRADED x the nominal
+  run's). The paper gain set (scenarios/tuned/paper/) is tuned this way: nominal accuracy under declared
+  stability constraints. `--base S` runs a case set's cases on another training scenario (another plant).
 - nominal (`--scenario S`): the measured-force e_rms of that one scenario (the paper's Table II
   metric), as the first tuning round did; kept to reproduce the nominal-tuned gain sets
-  (scenarios/tuned/nominal/) and to show what the robust objective costs.
+  (scenarios/tuned/nominal/) and to show what the constraints cost.
 
 Fairness: the same optimiser, settings and number of closed-loop simulations for every law.
 - Population P = clip(N // 5, 5, 20) members for every law (not scipy's popsize x dimension,
@@ -74,6 +78,7 @@ its design values (`--start <LAW>_design`) with the same budget (docs/tuning.md)
 | ITSMC   | Lambda   | 0      | 200    | lin   | 1/s; design 0 (exact reaching law); up to 1/(5 ms)       |
 | ITSMC   | gamma    | 1      | 1e4    | log   | design 100 +- 2 decades                                  |
 | ITSMC   | K_s_max  | 0.03   | 1      | log   | N; design 0.3 (friction + hysteresis + disturbance); >= K_s0 = 0.02, <= 10x the S-curve amplitude |
+| ITSMC   | K_s0     | 1e-3   | 0.03   | log   | N; design 0.02; (41) adapts slowly, so the law runs on K_s0; hi = K_s_max's lo: every candidate admissible (searched since round 4) |
 | SMCC    | k_s      | 0.5    | 50     | log   | N s/m; design 5 +- decade (sigma decays at 10..1000 1/s)  |
 | SMCC    | d        | 1e-3   | 0.2    | log   | N; design 0.02; up to twice the S-curve amplitude        |
 | SMCC    | alpha    | 0.1    | 80     | log   | 1/s; design 10, -2 decades (lo was 1: reached); below c_i/m_i so k_v = c_i/m_i - alpha > 0 |
@@ -138,19 +143,25 @@ def objective_of(scenario, cases, objective: str | None) -> str:
     return objective
 
 
-def training_runs(law: str, scenario, cases, start_set, objective: str | None = None):
+def training_runs(law: str, scenario, cases, start_set, objective: str | None = None, base=None):
     """(scenario for the FMU check, [(case id, core spec)], the objective, label of the training set).
-    The constrained objective's case set must hold a case NOMINAL_CASE in Gauss-Seidel order: the scored run."""
+    The constrained objective's case set must hold a case NOMINAL_CASE in Gauss-Seidel order: the scored run.
+    base: another base scenario for the case set's cases (e.g. the training scenario on another plant)."""
     from usmforce.experiments.scenario import load, resolve
     start = {"parameter_sets": {"controller": [start_set]}} if start_set is not None else {}
     if scenario is not None and cases is not None:
         raise ScenarioError("give --scenario (nominal objective) or --cases (robust, constrained), not both")
+    if scenario is not None and base is not None:
+        raise ScenarioError("--base sets the training scenario of a case set (--cases); with --scenario, tune that")
     objective = objective_of(scenario, cases, objective)
     if objective != "nominal":
         from usmforce.studies.robust import build_sweep, load_cases
         case_set = load_cases(Path(cases) if cases is not None else
                               paths.shipped_scenarios() / "training" / DEFAULT_CASES[objective])
-        sweep = build_sweep(case_set, [(law, {"variant": law, **start})], engine="cores")
+        if base is not None:
+            from usmforce.experiments.scenario import resolve
+            base = resolve(base)
+        sweep = build_sweep(case_set, [(law, {"variant": law, **start})], base=base, engine="cores")
         for run in sweep.runs:
             if run.scenario.controller_fmu is not None:
                 raise ScenarioError(f"{case_set.path}: tuning runs the registered laws; drop 'controller_fmu'")
@@ -193,7 +204,7 @@ def start_gains(law: str, name: str, fallback: dict) -> dict:
 
 def tune(law: str, scenario: str | None = None, budget: int = 300, out=None, workers=None, scheduler=None,
          seed: int = 1, check_fmu: bool = True, echo=print, work_dir=None, start_set=None,
-         cases=None, engine: str = "auto", objective: str | None = None) -> TuneResult:
+         cases=None, engine: str = "auto", objective: str | None = None, base=None) -> TuneResult:
     """Tune `law`: robust objective over the training case set `cases` (default), or nominal
     objective on `scenario`; writes `out` (.ssv) and `<out stem>.tune.json` beside it, the
     evaluation cache and the FMU check run into `work_dir` (default results/tuned/).
@@ -203,7 +214,7 @@ def tune(law: str, scenario: str | None = None, budget: int = 300, out=None, wor
     check_bounds(law)
     p, g = population(budget)
     starts = [start_set] if isinstance(start_set, str) or start_set is None else list(start_set)
-    sc, specs, objective, sc_path = training_runs(law, scenario, cases, starts[0], objective)
+    sc, specs, objective, sc_path = training_runs(law, scenario, cases, starts[0], objective, base)
     spec = specs[0][1]
     if len(starts) > p:
         raise ScenarioError(f"--start: {len(starts)} starting sets, but the population has only {p} members")
@@ -237,6 +248,7 @@ def tune(law: str, scenario: str | None = None, budget: int = 300, out=None, wor
     write_ssv(law, best, out)
     summary = {
         "law": law, ("scenario" if objective == "nominal" else "cases"): str(sc_path),
+        **({"base": str(base)} if base is not None else {}),
         "objective": OBJECTIVE_TEXT[objective],
         "training_runs": [cid for cid, _ in specs],
         "window": spec["window"], "engine": ("native FMUs in the master (usmforce.batch.tasks.simulate_spec_fmus)" if engine == "native" else "in-process cores (usmforce.cosim.cores)"), "optimiser":
