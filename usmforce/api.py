@@ -24,11 +24,11 @@ from pathlib import Path
 
 import numpy as np
 
+from usmforce.paths import check_name
 from usmforce.experiments.scenario import COMPONENT_TABLES, KEYS, Scenario, ScenarioError, from_dict, load_raw, resolve, \
     to_table, with_flavour
 
-#: Columns the metrics need; always recorded.
-METRIC_COLUMNS = ("reference.f_ref", "controller.u", "plant.f", "plant.f_true")
+from usmforce.experiments.metrics import METRIC_COLUMNS
 
 
 @dataclass
@@ -183,6 +183,8 @@ def prepare(scenario_or_path, set: dict | None = None, stop_time: float | None =
         raise TypeError(f"scenario_or_path: a scenario file, a name under scenarios/ or a Scenario, "
                         f"got {type(scenario_or_path).__name__}")
     changes = dict(set or {})
+    if name is not None:
+        check_name(name, "name")
     for key, value in (("stop_time", stop_time), ("mode", mode), ("step_size", step_size), ("name", name)):
         if value is not None:
             changes.pop(key, None)
@@ -241,6 +243,8 @@ def simulate(scenario_or_path, set: dict | None = None, stop_time: float | None 
         FmuError: a controller FMU that is missing or not the interface, or a value an FMU refuses at set-up.
         RunError: the run failed while simulating; with `out`, its rows and error.json are in
             `<out>/<name>.failed/`.
+        usmforce.errors.ResultsFolderError: with `out`: another process writes `<out>/<name>/`, or a folder
+            usmforce did not write has that name (never replaced), or `out` is a file (exit 2).
     """
     from usmforce.experiments.run import RunError, refused_error, run_metrics, run_scenario, simulate_scenario
     from usmforce.experiments.provenance import column_units
