@@ -205,8 +205,9 @@ def start_gains(law: str, name: str, fallback: dict) -> dict:
 def tune(law: str, scenario: str | None = None, budget: int = 300, out=None, workers=None, scheduler=None,
          seed: int = 1, check_fmu: bool = True, echo=print, work_dir=None, start_set=None,
          cases=None, engine: str = "auto", objective: str | None = None, base=None) -> TuneResult:
-    """Tune `law`: robust objective over the training case set `cases` (default), or nominal
-    objective on `scenario`; writes `out` (.ssv) and `<out stem>.tune.json` beside it, the
+    """Tune `law` on the objective `objective` (OBJECTIVES; None: nominal with a `scenario`, else robust): robust
+    and constrained over the training case set `cases` (default scenarios/training/<objective>.toml; its cases on
+    the scenario `base` if given), nominal on `scenario`; writes `out` (.ssv) and `<out stem>.tune.json` beside it, the
     evaluation cache and the FMU check run into `work_dir` (default results/tuned/).
     start_set: a controller parameter set (a name in the system's resources, e.g. "BCITSMC_design",
     or an .ssv path) applied before the scenario's own overrides: the starting gains; or a list of
