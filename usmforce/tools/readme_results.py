@@ -1,10 +1,12 @@
-"""The README's results block: the tables `usmforce suite paper` writes (results/paper/table.md: Tables I-III,
-Fig. 7, the observations, what the errors are made of), between the README's markers BEGIN and END, verbatim.
+"""The result blocks of the README and docs/results.md: what `usmforce suite paper` writes into
+results/paper/table.md (Tables I-III, Fig. 7, the observations, what the errors are made of), verbatim between
+each page's markers BEGIN and END. docs/results.md holds the whole file; the README its Table II and the count
+line of the observations.
 
-`python -m usmforce.tools.readme_results [SUITE_FOLDER]` rewrites the block from a suite's results (default
-results/paper/, after `make run`); tests/system/test_readme_results.py runs the suite and compares the block
-with its table.md, so that no number the README quotes about results is older than the code (a development
-tool: the README belongs to the source checkout)."""
+`python -m usmforce.tools.readme_results [SUITE_FOLDER]` rewrites both blocks from a suite's results (default
+results/paper/, after `make run`); tests/system/test_readme_results.py runs the suite and compares, so that no
+number the pages quote about the paper's experiments is older than the code (a development tool: the pages
+belong to the source checkout)."""
 from __future__ import annotations
 
 import sys
@@ -13,24 +15,60 @@ from pathlib import Path
 from usmforce import paths
 from usmforce.errors import UsmforceError
 
-README = (paths.CHECKOUT or Path.cwd()) / "README.md"
+ROOT = paths.CHECKOUT or Path.cwd()
+README = ROOT / "README.md"
+RESULTS_PAGE = ROOT / "docs" / "results.md"
 BEGIN = "<!-- paper-results:begin (python -m usmforce.tools.readme_results; checked by tests/system/test_readme_results.py) -->"
 END = "<!-- paper-results:end -->"
+README_TABLE = "Table II:"                      # the section of table.md the README quotes whole
+OBSERVATIONS = "The paper's observations"       # ... and of this one its count line
 
 
-def block(readme: str) -> str:
+def sections(table_md: str) -> dict:
+    """table.md's sections: heading (without '### ') -> the section's text, heading included."""
+    out, title = {}, None
+    for line in table_md.splitlines(keepends=True):
+        if line.startswith("### "):
+            title = line[4:].strip()
+            out[title] = ""
+        if title is not None:
+            out[title] += line
+    return out
+
+
+def _section(found: dict, prefix: str, source: str) -> str:
+    hits = [text for title, text in found.items() if title.startswith(prefix)]
+    if len(hits) != 1:
+        raise UsmforceError(f"{source}: expected one section titled '{prefix}...', found {len(hits)}")
+    return hits[0]
+
+
+def readme_part(table_md: str, source: str = "table.md") -> str:
+    """The README's block: the Table II section and the observations' count line (docs/results.md has the rest)."""
+    found = sections(table_md)
+    table2 = _section(found, README_TABLE, source).rstrip("\n")
+    count = next(p for p in _section(found, OBSERVATIONS, source).split("\n\n")[1:] if p.strip())
+    return f"{table2}\n\n**The paper's observations:** {count.strip()} (docs/results.md lists them)\n"
+
+
+def page_parts(table_md: str) -> dict:
+    """page -> the text its block holds."""
+    return {README: readme_part(table_md), RESULTS_PAGE: table_md.strip("\n") + "\n"}
+
+
+def block(text: str, page: Path = README) -> str:
     """The text between the markers (UsmforceError without both, in that order)."""
-    i, j = readme.find(BEGIN), readme.find(END)
+    i, j = text.find(BEGIN), text.find(END)
     if i < 0 or j < i:
-        raise UsmforceError(f"{README}: no results block (the lines {BEGIN!r} ... {END!r})")
-    return readme[i + len(BEGIN):j].strip("\n") + "\n"
+        raise UsmforceError(f"{page}: no results block (the lines {BEGIN!r} ... {END!r})")
+    return text[i + len(BEGIN):j].strip("\n") + "\n"
 
 
-def with_block(readme: str, tables: str) -> str:
-    """The README with its results block replaced by `tables` (a suite's table.md)."""
-    block(readme)
-    i, j = readme.find(BEGIN) + len(BEGIN), readme.find(END)
-    return readme[:i] + "\n" + tables.strip("\n") + "\n" + readme[j:]
+def with_block(text: str, content: str, page: Path = README) -> str:
+    """The page's text with its block replaced by `content`."""
+    block(text, page)
+    i, j = text.find(BEGIN) + len(BEGIN), text.find(END)
+    return text[:i] + "\n" + content.strip("\n") + "\n" + text[j:]
 
 
 def main(argv=None) -> int:
@@ -39,8 +77,9 @@ def main(argv=None) -> int:
     table = folder / "table.md"
     if not table.is_file():
         raise UsmforceError(f"{table}: no such file; run `usmforce suite paper` (make run) first")
-    README.write_text(with_block(README.read_text(), table.read_text()))
-    print(f"wrote the results block of {README} from {table}")
+    for page, content in page_parts(table.read_text()).items():
+        page.write_text(with_block(page.read_text(), content, page))
+        print(f"wrote the results block of {page} from {table}")
     return 0
 
 
