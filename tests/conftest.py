@@ -323,25 +323,28 @@ class Linux64PaperLoop:
     """The Linux reference of every platform tier: the checkout's native FMI 2.0 FMUs (fmus/native) unzipped,
     tests/native/fmi_host.c built by gcc, and the rows of its paper loop (paper_loop_args: 10 s at 1 ms) of each
     law in each master order on the shipped linux64 binaries, each computed once in the session (made_once) and
-    compared by the win64, aarch64, FMI 3.0 and linked-sources tiers; also the FMI 3.0 FMUs (fmus/fmi3) unzipped."""
+    compared by the win64, aarch64, FMI 3.0 and linked-sources tiers; also the FMI 3.0 FMUs (fmus/fmi3) unzipped.
+    The tiers build what they compile from these folders' sources/, so that one session compares one build."""
+
+    VERSIONS = ("native", "fmi3")   # fmus/native (FMI 2.0), fmus/fmi3
 
     def __init__(self, tmp_path_factory):
         self._factory = tmp_path_factory
-        self.dirs = self._unzipped("native")
+        models = {v: sorted(p.stem for p in (FMU_DIR / v).glob("*.fmu")) for v in self.VERSIONS}
+        for version, found in models.items():
+            if not found:
+                pytest.fail(f"no FMUs in {FMU_DIR / version}: run `usmforce build` (make test does)")
+        # both versions unzipped at once: every tier then compares the same build, even if fmus/ is built again
+        # while the session runs
+        where = made_once(tmp_path_factory, "unzipped",
+                          lambda where: [unzip(FMU_DIR / v / f"{m}.fmu", where / v / m) for v in models for m in models[v]])
+        self._dirs = {v: {m: where / v / m for m in found} for v, found in models.items()}
+        self.dirs = self._dirs["native"]
         self.host = made_once(tmp_path_factory, "fmi_host-linux64",
                               lambda exe: compile_host(shutil.which("gcc") or "cc", "fmi_host", exe))
 
-    def _unzipped(self, version: str) -> dict:
-        folder = FMU_DIR / version
-        models = sorted(p.stem for p in folder.glob("*.fmu"))
-        if not models:
-            pytest.fail(f"no FMUs in {folder}: run `usmforce build` (make test does)")
-        where = made_once(self._factory, f"unzipped-{version}",
-                          lambda where: [unzip(folder / f"{m}.fmu", where / m) for m in models])
-        return {m: where / m for m in models}
-
     def fmi3_dirs(self) -> dict:
-        return self._unzipped("fmi3")
+        return self._dirs["fmi3"]
 
     def rows(self, law: str, mode: str) -> str:
         """The reference rows of the paper loop of `law` in `mode` (fmi_host's CSV: a header, then

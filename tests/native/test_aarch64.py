@@ -20,8 +20,8 @@ from pathlib import Path
 
 import pytest
 
-from conftest import (FMU_DIR, MODES, compile_host, first_difference, laws, made_once, paper_loop3_args,
-                      paper_loop_args, run_host, unzip)
+from conftest import (MODES, compile_host, first_difference, laws, made_once, paper_loop3_args, paper_loop_args,
+                      run_host)
 
 pytestmark = pytest.mark.platform
 
@@ -31,10 +31,10 @@ SYSROOT = Path("/usr/aarch64-linux-gnu")   # libc6-dev-arm64-cross: the target's
 
 
 @pytest.fixture(scope="session")
-def aarch64(tmp_path_factory):
-    """(qemu command, binary(model): the model's FMI 2.0 native FMU unzipped and its sources cross-compiled into
-    binaries/aarch64/<model>.so, hosts {"fmi2": fmi_host, "fmi3": fmi3_host} cross-compiled), each made once in the
-    session (conftest.made_once)."""
+def aarch64(tmp_path_factory, linux64_paper_loop):
+    """(qemu command, binary(model): the sources/ of the model's FMI 2.0 native FMU (linux64_paper_loop's unzipped
+    folder) cross-compiled into <model>.so, hosts {"fmi2": fmi_host, "fmi3": fmi3_host} cross-compiled), each made
+    once in the session (conftest.made_once)."""
     missing = [f"{tool} ({package})" for tool, package in ((CROSS_CC, "gcc-aarch64-linux-gnu"), (QEMU, "qemu-user-static"))
                if shutil.which(tool) is None]
     if not (SYSROOT / "lib" / "libm.so.6").is_file():
@@ -47,16 +47,13 @@ def aarch64(tmp_path_factory):
     from usmforce.tools.native_build import CFLAGS, LDFLAGS, Platform, compile_model
     platform = Platform("aarch64", CROSS_CC, tuple(CFLAGS), tuple(LDFLAGS), ".so")
 
-    def build(where: Path, model: str) -> None:
-        unzip(FMU_DIR / "native" / f"{model}.fmu", where)
-        so = where / "binaries" / "aarch64" / f"{model}.so"
-        compile_model(where / "sources", so, model, platform)
+    def build(so: Path, model: str) -> None:
+        compile_model(linux64_paper_loop.dirs[model] / "sources", so, model, platform)   # objects: beside sources/
         elf = so.read_bytes()[:20]
         assert elf[:4] == b"\x7fELF" and int.from_bytes(elf[18:20], "little") == 183, model   # EM_AARCH64
 
     def binary(model: str) -> Path:
-        where = made_once(tmp_path_factory, f"aarch64-fmi2-{model}", lambda where: build(where, model))
-        return where / "binaries" / "aarch64" / f"{model}.so"
+        return made_once(tmp_path_factory, f"aarch64-fmi2-{model}.so", lambda so: build(so, model))
 
     hosts = {version: made_once(tmp_path_factory, f"{source}-aarch64",
                                 lambda exe, source=source: compile_host(CROSS_CC, source, exe))

@@ -7,10 +7,11 @@ and the paper loop with the other shipped FMUs in the C host gives the linux64 r
 from __future__ import annotations
 
 import shutil
+from pathlib import Path
 
 import pytest
 
-from conftest import FMU_DIR, compile_host, first_difference, paper_loop3_args, paper_loop_args, run_host, unzip
+from conftest import compile_host, first_difference, paper_loop3_args, paper_loop_args, run_host
 
 # FMPy 0.3.32's CMake project links no libm: its binary loads only into a process that has libm already (Python,
 # and the host here, linked with -lm kept)
@@ -26,7 +27,7 @@ def test_fmpy_builds_the_deleted_binary_from_sources_and_the_paper_loop_gives_th
         pytest.skip("cmake and gcc are needed by fmpy.build")
     from fmpy.build import build_platform_binary
     dirs = dict(linux64_paper_loop.dirs if version == "native" else linux64_paper_loop.fmi3_dirs())
-    plant = dirs["USMPlant"] = unzip(FMU_DIR / version / "USMPlant.fmu", tmp_path / "USMPlant")
+    plant = dirs["USMPlant"] = Path(shutil.copytree(dirs["USMPlant"], tmp_path / "USMPlant"))   # the session's build
     binary = plant / "binaries" / platform / "USMPlant.so"
     shipped = binary.read_bytes()
     shutil.rmtree(plant / "binaries")
