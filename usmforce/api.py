@@ -157,11 +157,11 @@ def _window_for(old: tuple, old_stop: float, new_stop: float) -> list:
 
 def prepare(scenario_or_path, set: dict | None = None, stop_time: float | None = None, mode: str | None = None,
              step_size: float | None = None, metrics_window=None, outputs=None, name: str | None = None,
-             flavour: str | None = None) -> Scenario:
+             flavour: str | None = "auto") -> Scenario:
     """The checked Scenario `simulate` would run (same arguments); nothing is simulated.
 
-    `flavour`: the FMUs, "python" (./ssp), "native" (./ssp/native) or "auto" (native when built and the
-    scenario names no system or flavour of its own; `usmforce run`'s default); None: as the scenario says.
+    `flavour`: the FMUs, "python" (./ssp), "native" (./ssp/native) or "auto" (the default, as `usmforce run`'s:
+    native when built and the scenario names no system or flavour of its own); None: as the scenario says.
 
     `set` maps dotted keys to values: "controller.k_1", "plant.seed", "reference.shape" (a name
     such as "step" or its number), "parameter_sets.plant" (a .ssv name or a list), or any
@@ -216,7 +216,7 @@ def prepare(scenario_or_path, set: dict | None = None, stop_time: float | None =
 
 def simulate(scenario_or_path, set: dict | None = None, stop_time: float | None = None, mode: str | None = None,
              outputs=None, step_size: float | None = None, metrics_window=None, out=None, name: str | None = None,
-             progress=None, flavour: str | None = None) -> SimulationResult:
+             progress=None, flavour: str | None = "auto") -> SimulationResult:
     """Run a scenario with changes; return a `SimulationResult`.
 
     Args:
@@ -234,7 +234,8 @@ def simulate(scenario_or_path, set: dict | None = None, stop_time: float | None 
             metrics.json, provenance.json, columns.json, force.png) under the scenario's name.
         name: the run's name (its folder under `out`).
         progress: a callback (k, n) called during the run (e.g. usmforce.progress.REPORTER.callback()).
-        flavour: the FMUs, "python", "native" or "auto" (see `prepare`); None: as the scenario says.
+        flavour: the FMUs, "python", "native" or "auto" (the default: native when built; see `prepare`); None:
+            as the scenario says.
 
     Raises (docs/errors.md; the command line's exit 2 for the first three, 3 for RunError):
         ScenarioError: a wrong key or value, an override naming a parameter the FMU does not have

@@ -59,7 +59,7 @@ def test_the_api_raises_the_documented_class_and_the_cli_exits_with_its_code(row
 
 
 def test_a_scenario_file_that_does_not_exist_is_a_scenario_error_with_close_matches(capsys):
-    with pytest.raises(ScenarioError, match=r"paper/bse: no such file .*; did you mean 'paper/base'\?"):
+    with pytest.raises(ScenarioError, match=r"paper/bse: no such file .*; did you mean 'paper/base'( or '[^']+')?\?"):
         usmforce.simulate("paper/bse")
     assert main(["run", "paper/bse"]) == 2
 

@@ -56,12 +56,13 @@ def _model_cached(key) -> dict:
 
 
 def flavour_of_tool(tool: str) -> str:
-    """The FMU flavour its generationTool names: "native" (usmforce's C build), "pythonfmu", else the tool."""
-    return "native" if tool.startswith("usmforce") else "pythonfmu" if tool.startswith("PythonFMU") else tool or "unknown"
+    """The FMU flavour its generationTool names, by the names the --flavour option uses: "native" (usmforce's C
+    build), "python" (pythonfmu), else the tool."""
+    return "native" if tool.startswith("usmforce") else "python" if tool.startswith("PythonFMU") else tool or "unknown"
 
 
 def flavour(components_info: dict) -> str:
-    """The flavours of a run's FMUs (components(...)), e.g. "native" or "native + pythonfmu"."""
+    """The flavours of a run's FMUs (components(...)), e.g. "native" or "native + python"."""
     return " + ".join(sorted({c.get("flavour", "unknown") for c in components_info.values()})) or "unknown"
 
 
