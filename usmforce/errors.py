@@ -11,6 +11,8 @@ model core (usmforce.cosim.cores).
 """
 from __future__ import annotations
 
+import difflib
+
 import errno
 
 EXIT_OK = 0
@@ -54,12 +56,35 @@ class ScenarioError(UsmforceError, ValueError):
     against an FMU (usmforce.cosim.system) raises it too; re-exported by usmforce.experiments.scenario."""
 
 
-def close_matches(name: str, known) -> str:
-    """"; did you mean 'k_1'? known: a, b, ..." for an unknown name among `known` (difflib)."""
-    import difflib
+def _folded(name: str) -> str:
+    """A name with the slips a keyboard or a font makes alike: case, l for 1, o for 0, - for _."""
+    return name.lower().replace("l", "1").replace("o", "0").replace("-", "_")
+
+
+def near_names(name: str, known, n: int = 3) -> list:
+    """Up to n of `known` that `name` was probably meant to be: those equal to it but for a slip (_folded:
+    k_l -> k_1) first, then difflib's closest (cutoff 0.6)."""
     known = sorted(known)
-    near = difflib.get_close_matches(name, known, n=3, cutoff=0.6)
+    slips = [k for k in known if k != name and _folded(k) == _folded(name)]
+    rest = [k for k in difflib.get_close_matches(name, known, n=n, cutoff=0.6) if k not in slips]
+    return (slips + rest)[:n]
+
+
+def close_matches(name: str, known) -> str:
+    """"; did you mean 'k_1'? known: a, b, ..." for an unknown name among `known` (near_names)."""
+    known = sorted(known)
+    near = near_names(name, known)
     return (f"; did you mean {' or '.join(map(repr, near))}?" if near else ";") + f" known: {', '.join(known)}"
+
+
+def unknown_names(names, known) -> str:
+    """Every unknown name of `names`, each with its likely meaning: "'controler' (did you mean 'controller'?),
+    'stop_tme' (did you mean 'stop_time'?)"."""
+    out = []
+    for name in names:
+        near = near_names(str(name), known)
+        out.append(shown(name) + (f" (did you mean {' or '.join(map(repr, near))}?)" if near else ""))
+    return ", ".join(out)
 
 
 class UsageError(UsmforceError, ValueError):

@@ -10,7 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from usmforce.files import not_regular
-from usmforce.errors import ScenarioError, close_matches
+from usmforce.errors import ScenarioError, close_matches, unknown_names
 from usmforce.fmi.fmu import REAL_TYPES, FmuError, read_description
 from usmforce.cosim.master import ComponentSpec
 from usmforce.ssp.read import SspFolder, SystemDescription
@@ -61,7 +61,7 @@ def component_specs(desc: SystemDescription, overrides: dict | None = None,
     for a, ac, b, bc in desc.connections:
         inputs[b].append((bc, a, ac))
     controller = (roles or desc.roles())["controller"] if controller_fmu is not None else None
-    specs = []
+    specs, unknown = [], []          # unknown: (component, FMU, names it does not have, its parameters)
     for name, comp in desc.components.items():
         fmu = comp.source
         params = dict(comp.parameters)
@@ -78,21 +78,31 @@ def component_specs(desc: SystemDescription, overrides: dict | None = None,
             if pname not in variables:
                 raise SspError(f"{desc.path}: a parameter binding of component {name!r} "
                                f"({comp.origins.get(pname, desc.path)}) sets {pname!r}, which {fmu.name} does not have")
-        for pname, value in overrides.get(name, {}).items():
-            v = variables.get(pname)
-            if v is None or v.causality != "parameter":
-                origin = origins.get(name, {}).get(pname)
-                where = f" (set by {origin})" if origin else ""
-                known = [n for n, var in variables.items() if var.causality == "parameter"]
-                raise ScenarioError(f"override {name}.{pname}{where}: {fmu.name} has no parameter {pname!r}"
-                                    + close_matches(pname, known))
-            params[pname] = value
+        known = [n for n, var in variables.items() if var.causality == "parameter"]
+        bad = [pname for pname in overrides.get(name, {}) if pname not in known]
+        if bad:
+            unknown.append((name, fmu, bad, known))
+        params.update(overrides.get(name, {}))
         outputs = [c for c, (kind, _) in comp.connectors.items() if kind == "output"]
         for c in outputs + [i[0] for i in inputs[name]]:
             if c not in variables:
                 raise SspError(f"{desc.path}: connector {name}.{c} does not exist in {fmu.name}")
         specs.append(ComponentSpec(name, fmu, params, outputs, inputs[name]))
+    if unknown:
+        raise ScenarioError(_unknown_overrides(unknown, origins))
     return specs
+
+
+def _unknown_overrides(unknown: list, origins: dict) -> str:
+    """One message for every override that names a parameter its FMU does not have, each with its likely
+    meaning (a single one keeps its FMU's whole parameter list)."""
+    if len(unknown) == 1 and len(unknown[0][2]) == 1:
+        name, fmu, (pname,), known = unknown[0]
+        origin = origins.get(name, {}).get(pname)
+        where = f" (set by {origin})" if origin else ""
+        return f"override {name}.{pname}{where}: {fmu.name} has no parameter {pname!r}" + close_matches(pname, known)
+    return "overrides name parameters the FMUs do not have: " + "; ".join(
+        f"{name} ({fmu.name}): {unknown_names(bad, known)}" for name, fmu, bad, known in unknown)
 
 
 # ---- FMPy's own SSP runner (fmpy.ssp.simulation.simulate_ssp) -------------------------------------
