@@ -47,10 +47,10 @@ BCITSMC 1.61 s co-simulated vs 0.63 s in process, PIDC 0.98 s vs 0.22 s, metrics
 docs/tuning.md), and no CSV or plot is written per candidate. The candidates of each generation run in
 parallel through the batch engine (usmforce.batch.sweep: local worker processes, or `--scheduler`
 for a dask cluster). The best gains are then re-run once as a co-simulation of the FMUs from
-the written .ssv (`results/tuned/<F stem>.check/`): its e_rms must equal the in-process objective; a difference
+the written .ssv (`<F stem>.check/` beside it): its e_rms must equal the in-process objective; a difference
 means the built FMUs are older than the controller sources (rebuild), and is reported.
 
-Every evaluation is appended to `results/tuned/<F stem>.evals.jsonl` as it finishes (keyed by the scenario's
+Every evaluation is appended to `<F stem>.evals.jsonl` beside the .ssv as it finishes (keyed by the scenario's
 parameters and the gains): an interrupted tuning run, restarted with the same command, replays
 the evaluations it already has (same seed, same candidates) instead of recomputing them.
 `<F>.tune.json` holds the summary (bounds, budget, start and best gains and objective).
@@ -208,7 +208,7 @@ def tune(law: str, scenario: str | None = None, budget: int = 300, out=None, wor
     """Tune `law` on the objective `objective` (OBJECTIVES; None: nominal with a `scenario`, else robust): robust
     and constrained over the training case set `cases` (default scenarios/training/<objective>.toml; its cases on
     the scenario `base` if given), nominal on `scenario`; writes `out` (.ssv) and `<out stem>.tune.json` beside it, the
-    evaluation cache and the FMU check run into `work_dir` (default results/tuned/).
+    evaluation cache and the FMU check run into `work_dir` (default: the folder of `out`).
     start_set: a controller parameter set (a name in the system's resources, e.g. "BCITSMC_design",
     or an .ssv path) applied before the scenario's own overrides: the starting gains; or a list of
     them: the first is the start, the others' gains are further members of the initial population."""
@@ -287,7 +287,7 @@ def _output_paths(law: str, out, work_dir) -> tuple:
     if out.suffix != ".ssv":
         raise ScenarioError(f"--out {out}: the tuned parameter set is written as an .ssv file")
     out.parent.mkdir(parents=True, exist_ok=True)
-    work = Path(work_dir) if work_dir else paths.results_dir("tuned")
+    work = Path(work_dir) if work_dir else out.parent     # everything of one tuning beside its .ssv
     work.mkdir(parents=True, exist_ok=True)
     return out, out.with_suffix(""), work / out.stem
 
