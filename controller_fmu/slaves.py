@@ -17,6 +17,7 @@ class ControllerSlave(TableSlave):
     """Base of every controller FMU: u = law.step(h, x, f, f_ref) at each communication point."""
 
     FEEDTHROUGH = True  # u depends directly on x, f and f_ref
+    INITIAL_FROM_PARAMETERS = False  # u holds its start value 0 V until the first step (publish)
     LAW = None
 
     def make_core(self, params):

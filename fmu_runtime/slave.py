@@ -54,6 +54,10 @@ class TableSlave(Fmi2Slave):
     DESCRIPTION = ""
     #: True for models whose outputs depend directly on the inputs (controllers).
     FEEDTHROUGH = False
+    #: the outputs after initialisation are computed from the parameters (publish() after the core
+    #: is built); False: they keep their start values until the first step (the InitialUnknowns'
+    #: dependencies: every parameter, or none)
+    INITIAL_FROM_PARAMETERS = True
 
     author = "usmforce developers"
     license = "MIT"
@@ -349,9 +353,17 @@ class TableSlave(Fmi2Slave):
                 if deps:
                     attrs["dependenciesKind"] = " ".join("dependent" for _ in self._inputs)
                 SubElement(node, "Unknown", attrs)
-            # outputs are initial="calculated": FMI 2.0 lists them as InitialUnknowns; no
-            # dependencies attribute = they may depend on every known (here: the parameters)
+            # outputs are initial="calculated": FMI 2.0 lists them as InitialUnknowns, each with the
+            # knowns it depends on in Initialization Mode (section 2.2.8: inputs, the variables with
+            # initial="exact", the independent variable). Without the attribute it would depend on
+            # every known, the inputs too, and an importer would see a start-up loop through the
+            # controller (OMSimulator: "Alg. loop", solved with KINSOL). The outputs after
+            # initialisation come from the core built from the parameters, never from an input:
+            # they depend on the parameters (all: a core is built from all of them), or on nothing
+            # (INITIAL_FROM_PARAMETERS False: the output keeps its start value until the first step)
             init = SubElement(structure, "InitialUnknowns")
+            params = " ".join(str(index[v.name]) for v in self.VARIABLES if v.causality == PARAMETER)
             for v in outputs:
-                SubElement(init, "Unknown", {"index": str(index[v.name])})
+                SubElement(init, "Unknown", {"index": str(index[v.name]),
+                                             "dependencies": params if self.INITIAL_FROM_PARAMETERS else ""})
         return root

@@ -16,7 +16,8 @@ output is a connector with its ssc:Real unit; the noise-free plant outputs are c
 applies only the first binding of a component): the plant binds plant_nominal.ssv (every plant
 parameter, one membrane layer), the controller its <LAW>_gains.ssv; the membrane_<n>layer.ssv
 sets are overlays for scenarios (`parameter_sets`). A libcosim fixed-step annotation
-(1 ms) sits in the default experiment; other tools ignore it.
+(1 ms) sits in the default experiment, an OpenModelica one (OMSimulator's fixed-step master, the
+same step) at the end of the system; each tool ignores the other's.
 """
 from __future__ import annotations
 
@@ -31,6 +32,8 @@ NS = {
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
     "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
     "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
+    # OMSimulator's annotation schema (its oms.xsd); OMSimulator matches the prefix "oms:" literally
+    "oms": "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd",
 }
 CONNECTIONS = (
     ("reference", "f_ref", "controller", "f_ref"),

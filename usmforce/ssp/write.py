@@ -41,7 +41,27 @@ def _binding(parent, *sources):
         etree.SubElement(pbs, _q("ssd", "ParameterBinding"), source=f"resources/{src}")
 
 
-def ssd_tree(variant: str, law_table, plant_table, ref_table):
+def _omsimulator_annotation(system, step: float) -> None:
+    """OMSimulator's system settings: its fixed-step master ("oms-ma") at the SSD's step.
+
+    OMSimulator (3.0) adds a system only when it finds its `org.openmodelica` annotation in the
+    system: without it the C++ program fails (`[NewSystem] internal error`, then aborts). It reads
+    the first ssc:Annotation of the system and matches the element names with their prefixes
+    (`ssc:`, `oms:`) literally, so the annotation is the system's only one, written with those
+    prefixes. The C++ program takes the step from here; its Python interface uses its own default
+    (1 ms, = STEP) or `setFixedStepSize`. Both take the stop time from the DefaultExperiment, the
+    C++ program only when told (`--stopTime`; it defaults to 1 s whatever the SSD says).
+    """
+    ann = etree.SubElement(etree.SubElement(system, _q("ssd", "Annotations")), _q("ssc", "Annotation"),
+                           type="org.openmodelica")
+    info = etree.SubElement(etree.SubElement(ann, _q("oms", "Annotations"), nsmap={"oms": NS["oms"]}),
+                            _q("oms", "SimulationInformation"))
+    etree.SubElement(info, _q("oms", "FixedStepMaster"), description="oms-ma", stepSize=repr(step),
+                     absoluteTolerance="0.0001", relativeTolerance="0.0001")
+
+
+def ssd_tree(variant: str, law_table, plant_table, ref_table, step: float = STEP):
+    """The SSD of one variant; `step`: the fixed step both masters' annotations give (default STEP)."""
     root = etree.Element(_q("ssd", "SystemStructureDescription"), nsmap={k: NS[k] for k in ("ssd", "ssc")},
                          version="1.0", name=f"usmforce_{variant}")
     system = etree.SubElement(root, _q("ssd", "System"), name="usmforce",
@@ -60,6 +80,7 @@ def ssd_tree(variant: str, law_table, plant_table, ref_table):
     for a, ac, b, bc in CONNECTIONS:
         etree.SubElement(conns, _q("ssd", "Connection"), startElement=a, startConnector=ac,
                          endElement=b, endConnector=bc)
+    _omsimulator_annotation(system, step)
     units = etree.SubElement(root, _q("ssd", "Units"))
     used = sorted({v.unit for t in (law_table, plant_table, ref_table) for v in t if v.causality != PARAMETER})
     for u in used:
@@ -75,7 +96,7 @@ def ssd_tree(variant: str, law_table, plant_table, ref_table):
     # numWorkerThreads 0: libcosim steps the FMUs in its own thread. pythonfmu FMUs share one
     # interpreter (no gain from threads), and libcosim 0.11 aborts the process (std::terminate)
     # when an FMU fails in a worker thread during initialisation, e.g. on an invalid parameter.
-    etree.SubElement(algo, _q("osp", "FixedStepAlgorithm"), baseStepSize=repr(STEP), numWorkerThreads="0")
+    etree.SubElement(algo, _q("osp", "FixedStepAlgorithm"), baseStepSize=repr(step), numWorkerThreads="0")
     return root
 
 

@@ -272,7 +272,8 @@ FMI3_TIME = "time"   # the independent variable; its value reference is the firs
 def model_description_fmi3(spec: NativeSpec, sources: list[str], stamp: str, guid: str = GUID_PLACEHOLDER) -> bytes:
     """The FMI 3.0 modelDescription of the native FMU, from the same table-driven writer as the FMI 2.0
     one (`model_description`: names, value references, descriptions, units, start values,
-    causality, variability, initial, output dependencies) in FMI 3.0's form: Float64 (Real) and
+    causality, variability, initial, output dependencies; an output that depends on inputs without
+    the list, see below) in FMI 3.0's form: Float64 (Real) and
     Int32 (Integer) variables, the independent variable `time` at value reference len(table),
     <ModelStructure> of <Output> and <InitialUnknown> by value reference, the co-simulation
     capabilities (FMU state get/set/serialise, no event mode), instantiationToken = the GUID.
@@ -319,6 +320,17 @@ def model_description_fmi3(spec: NativeSpec, sources: list[str], stamp: str, gui
         node = fmi2_structure.find(group)
         for unknown in (node if node is not None else []):
             out = {"valueReference": vr_of_index[unknown.get("index")]}
+            if group == "Outputs" and unknown.get("dependencies"):
+                # An output that depends on inputs (the controller's u on x, f, f_ref) gets no list:
+                # FMI 3.0 then reads "depends on every known" (2.4.8), true for u. The list by value
+                # reference ("0 1 2") is correct FMI 3.0, but OMSimulator 3.0 reads an FMI 3.0
+                # <Output>'s dependencies as FMI 2.0 1-based indices into the variable list (its
+                # defect): value reference 0 fails ("bad dependency on variable with index 0",
+                # "erroneous dependencies detected", the FMU is not added) and the others name
+                # the wrong variables. Without the attribute both readings agree. The outputs
+                # without dependencies keep their empty list, read alike by both.
+                SubElement(structure, tag, out)
+                continue
             if unknown.get("dependencies") is not None:
                 out["dependencies"] = " ".join(vr_of_index[i] for i in unknown.get("dependencies").split())
             if unknown.get("dependenciesKind") is not None:
