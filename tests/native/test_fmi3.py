@@ -104,6 +104,8 @@ def test_model_description_has_the_fmi2_interface(model):
         as_vrs = [(u.variable.valueReference, None if u.dependencies is None else
                    [d.valueReference for d in u.dependencies], u.dependenciesKind)
                   for u in getattr(md2, group)]
+        if group == "outputs":  # one that depends on inputs has no list in FMI 3.0 (model_description_fmi3)
+            as_vrs = [(vr, None, None) if deps else (vr, deps, kind) for vr, deps, kind in as_vrs]
         assert as_vrs == [(u.variable.valueReference, None if u.dependencies is None else
                            [d.valueReference for d in u.dependencies], u.dependenciesKind)
                           for u in getattr(md3, group)], group
