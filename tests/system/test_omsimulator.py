@@ -149,8 +149,7 @@ def run_cpp(oms: Path, ssp: Path, stop: float, where: Path, pythonfmu: bool = Fa
     where.mkdir(parents=True, exist_ok=True)
     env = {"PATH": "/usr/bin:/bin", "HOME": str(where)}   # OMSimulator saves a settings.json there
     if pythonfmu:  # a non-Python host: the FMUs' interpreter is this Python, loaded first
-        env.update(LD_PRELOAD=str(_libpython()), PYTHONHOME=_python_home(),
-                   PYTHONPATH=os.pathsep.join(p for p in sys.path if p.endswith("site-packages")))
+        env.update(LD_PRELOAD=str(_libpython()), PYTHONHOME=_python_home())   # no PYTHONPATH: none needed
     proc = subprocess.run([str(oms / "bin" / "OMSimulator"), f"--stopTime={stop!r}", "--resultFile=r.mat",
                            f"--tempDir={where}", str(ssp)], cwd=where, env=env, capture_output=True, text=True,
                           timeout=300)

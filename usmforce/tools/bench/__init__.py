@@ -9,6 +9,8 @@ best of `repeat` runs. Measured:
 - loop_cores: the same loop on the pure cores in-process (usmforce.cosim.cores): the FMI overhead
   ratio fmu / cores;
 - libcosim: the same SSP in libcosim (Jacobi): ratio to the project's Jacobi master;
+- omsimulator: the native SSP in OMSimulator's C++ program, whole process, when $OMSIMULATOR_HOME
+  names an installation (else "not installed");
 - plant: the plant FMU alone (one 1 ms communication step through FMI) and its core (one step,
   and one inner integration step);
 - batch: throughput (runs per second) of a 12-run sweep (5 s each) on 1 and 2 worker processes,
@@ -84,7 +86,24 @@ def loop_timings(repeat: int) -> dict:
     except ImportError as exc:  # libcosimpy is a test extra
         out["libcosim_s"] = None
         out["libcosim_note"] = f"not measured: {exc}"
+    out.update(omsimulator_timing(repeat))
     return out
+
+
+def omsimulator_timing(repeat: int) -> dict:
+    """OMSimulator's C++ program (the installation $OMSIMULATOR_HOME names) on the native SSP as built:
+    10 s at the SSD's 1 ms, whole process (start-up, unpacking, a .mat result written), best of `repeat`."""
+    home = os.environ.get("OMSIMULATOR_HOME")
+    exe = Path(home) / "bin" / "OMSimulator" if home else None
+    if exe is None or not exe.is_file():
+        return {"omsimulator_s": None, "omsimulator_note": "not installed (set OMSIMULATOR_HOME)"}
+    ssp = paths.ssp_dir() / "native" / paths.ARCHIVE
+    with tempfile.TemporaryDirectory(prefix="usmforce_bench_oms_") as tmp:
+        def run_once():
+            subprocess.run([str(exe), f"--stopTime={STOP!r}", "--resultFile=r.mat", f"--tempDir={tmp}", str(ssp)],
+                           cwd=tmp, env={"PATH": os.environ.get("PATH", "/usr/bin:/bin"), "HOME": tmp},
+                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=True, timeout=300)
+        return {"omsimulator_s": _best(run_once, repeat)}
 
 
 def plant_timings(repeat: int) -> dict:
@@ -261,6 +280,9 @@ def render(d: dict) -> str:
         ("same loop, pure cores in-process", f"{lp['cores_s']:.3f} s",
          f"FMI overhead {100 * (lp['fmi_overhead_ratio'] - 1):.0f} % (goal <= 25 %)"),
         ("same SSP in libcosim (Jacobi)", lc, f"libcosim / master (Jacobi) = {lc_ratio} (goal >= 1)"),
+        ("native SSP in OMSimulator's C++ program (its Jacobi-like master)",
+         lp.get("omsimulator_note", "not measured") if lp.get("omsimulator_s") is None else f"{lp['omsimulator_s']:.3f} s",
+         "whole process: start-up, unpacking the .ssp, a .mat written (docs/other-tools.md)"),
         ("plant FMU, one 1 ms step", f"{pl['fmu_step_us']:.1f} us", f"{pl['fmu_over_core']:.2f}x its core"),
         ("plant core: drive lag + sensor filter vs without (plant_ideal_chain)",
          f"{pl['lag_filter_over_ideal_chain']:.2f}x",
