@@ -355,5 +355,5 @@ def test_the_numbers_in_docs_other_tools_are_the_measured_ones(oms, tmp_path):
     table = "\n".join([f"| `{n}` | {found[n]:.2g} {units[n]} |" for n in TRUE]
                       + [f"| time: largest drift from k h | {found['drift']:.2g} s (bound {found['drift bound']:.2g} s) |",
                          f"| time: the last step | {found['last step']:.2g} s |"])
-    doc = (ROOT / "docs" / "other-tools.md").read_text()
+    doc = "\n".join(line.strip() for line in (ROOT / "docs" / "other-tools.md").read_text().splitlines())
     assert table in doc, f"docs/other-tools.md: the OMSimulator table is not the measured one:\n{table}"
