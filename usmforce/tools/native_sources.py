@@ -331,6 +331,9 @@ def model_description_fmi3(spec: NativeSpec, sources: list[str], stamp: str, gui
                 # without dependencies keep their empty list, read alike by both.
                 SubElement(structure, tag, out)
                 continue
+            # <InitialUnknown>: the FMI 2.0 lists by value reference (the parameters', or none). OMSimulator
+            # 3.0 does not read them (its reader looks for FMI 2.0's <InitialUnknowns>) and takes every
+            # output to depend on every input at start-up: its "Alg. loop" message for the FMI 3.0 system
             if unknown.get("dependencies") is not None:
                 out["dependencies"] = " ".join(vr_of_index[i] for i in unknown.get("dependencies").split())
             if unknown.get("dependenciesKind") is not None:
