@@ -1,5 +1,5 @@
 """The result blocks of the README and docs/results.md are what `usmforce suite paper` (make run) computes now: the
-suite is run (290 runs on the native FMUs, about a minute) and its table.md compared with both blocks, line for
+suite is run (340 runs on the native FMUs, about a minute) and its table.md compared with both blocks, line for
 line. The numbers are rounded to 0.01 mN or three digits, so this holds across the x86_64 Linux machines the
 project is run on (the rows are bit for bit on one platform, libm and CPU class). A failure means the code
 changed the results: `make run`, then `python -m usmforce.tools.readme_results`, and read what changed."""

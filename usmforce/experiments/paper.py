@@ -7,11 +7,15 @@ with the number of layers, by a very small amount).
 
 FREQUENCIES = (0.25, 0.5, 1.0)
 
-# Table I: BCITSMC e_rms with k_i = 3947.61 and with k_i = 0
+# Table I: BCITSMC e_rms with k_i = 3947.61 and with k_i = 0 (the row labels of the suites' Table I runs)
+WITH_KI, KI_0 = "k_i = 3947.61", "k_i = 0"
 TABLE1 = {
-    "with_ki": {"e_rms": (0.0023, 0.0033, 0.0039)},
-    "ki_0": {"e_rms": (0.0016, 0.0016, 0.0017)},
+    WITH_KI: {"e_rms": (0.0023, 0.0033, 0.0039)},
+    KI_0: {"e_rms": (0.0016, 0.0016, 0.0017)},
 }
+
+# Table III: the row labels of the suites' runs on 1, 2 and 3 membrane layers (values lost)
+LAYERS = ("1 layer", "2 layers", "3 layers")
 
 # Table II: k_i = 3947.61 for PIDC and SMCC, k_i = 0 for ITSMC and BCITSMC
 TABLE2 = {

@@ -1,7 +1,7 @@
 """The figures of a suite, one per part (a paper table, Fig. 7), drawn once when the suite's runs are done.
 
-A part's figure is a grid laid out like its table: one row per table row (the controller, or "with_ki" /
-"ki_0"), one column per reference frequency (or per run, when the part has one frequency), every
+A part's figure is a grid laid out like its table: one row per table row (the controller, or "k_i = 3947.61" /
+"k_i = 0"), one column per reference frequency (or per run, when the part has one frequency), every
 panel on the same y scale, both master orders in each panel (Gauss-Seidel above Jacobi).
 - tracking parts (Tables I-III): the tables' error, the measured force f - f_ref [mN], over the
   metrics window, with each order's e_rms of the drawn run in the panel;
@@ -86,7 +86,9 @@ def _caption(fig, part: Part, what: str) -> tuple:
                ncol=2, frameon=False)
     caption = textwrap.wrap(f"{what}; {part.note}", 190)
     fig.text(0.01, 0.05 / height, "\n".join(caption), fontsize=8, color="0.35", va="bottom")
-    return (0, (0.1 + 0.16 * len(caption)) / height, 1, 1 - (title_in + 0.3) / height)
+    # tight_layout keeps the panels below the suptitle itself (it adds the title's height to the rect's top): the
+    # rect leaves the legend's row (0.25 in) under it, and the caption its room at the bottom
+    return (0, (0.1 + 0.16 * len(caption)) / height, 1, 1 - 0.25 / height)
 
 
 def _tracking(part: Part):

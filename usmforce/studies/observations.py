@@ -11,10 +11,12 @@ rise [0, 1/4), plateau [1/4, 1/2), fall [1/2, 3/4), low hold [3/4, 1).
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import numpy as np
 
+from usmforce.experiments import paper
 from usmforce.experiments.metrics import window_mask
 from usmforce.files import read_csv
 from usmforce.reports.tables import markdown_table
@@ -112,10 +114,11 @@ class Cells:
 
 
 def _layers_label(sc) -> str:
-    sets = sc.parameter_sets.get("plant", [])
-    for name in sets:
-        if name.startswith("membrane_"):
-            return name[len("membrane_"):]
+    """A Table III run without a row label: its membrane parameter set's layers, as paper.LAYERS names them."""
+    for name in sc.parameter_sets.get("plant", []):
+        found = re.fullmatch(r"membrane_(\d)layer", Path(name).stem)
+        if found and 1 <= int(found.group(1)) <= len(paper.LAYERS):
+            return paper.LAYERS[int(found.group(1)) - 1]
     return "?"
 
 
@@ -203,14 +206,14 @@ def observe(cells: Cells) -> list:
                               f"{_mn(cells.metric('table2', law, 'gauss-seidel', 1.0))} ({grow[law]})" for law in laws),
                     all_of(grow.values())))
     t1 = cells.frequencies("table1")
-    if t1 and cells.metric("table1", "ki_0", "gauss-seidel", t1[0]):
-        v = [less(cells.metric("table1", "ki_0", "gauss-seidel", fq), cells.metric("table1", "with_ki", "gauss-seidel", fq))
-             for fq in t1]
+    if t1 and cells.metric("table1", paper.KI_0, "gauss-seidel", t1[0]):
+        v = [less(cells.metric("table1", paper.KI_0, "gauss-seidel", fq),
+                  cells.metric("table1", paper.WITH_KI, "gauss-seidel", fq)) for fq in t1]
         out.append(("Table I: k_i = 0 gives a lower e_rms than k_i = 3947.61 at every frequency (gauss-seidel)",
                     "1.6 < 2.3, 1.6 < 3.3, 1.7 < 3.9 mN",
-                    " / ".join(f"{_mn(cells.metric('table1', 'ki_0', 'gauss-seidel', fq))} vs "
-                               f"{_mn(cells.metric('table1', 'with_ki', 'gauss-seidel', fq))}" for fq in t1), all_of(v)))
-    layers = [lab for lab in ("1layer", "2layer", "3layer") if cells.metric("table3", lab, "gauss-seidel", 0.5)]
+                    " / ".join(f"{_mn(cells.metric('table1', paper.KI_0, 'gauss-seidel', fq))} vs "
+                               f"{_mn(cells.metric('table1', paper.WITH_KI, 'gauss-seidel', fq))}" for fq in t1), all_of(v)))
+    layers = [lab for lab in paper.LAYERS if cells.metric("table3", lab, "gauss-seidel", 0.5)]
     if len(layers) == 3:
         for name in ("e_rms", "e_max"):
             vals = [cells.metric("table3", lab, "gauss-seidel", 0.5, name) for lab in layers]
