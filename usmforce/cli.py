@@ -174,6 +174,15 @@ def _cmd_suite(args) -> int:
     return 0
 
 
+def _cmd_compare(args) -> int:
+    from usmforce.progress import REPORTER
+    from usmforce.studies.compare import run_compare
+    d = run_compare(args.controllers, Path(args.out) if args.out else None, gains=args.gains, workers=args.workers,
+                    flavour=args.flavour, echo=REPORTER, show=print)
+    print(f"results in {d} (table.md, compare.png, compare.toml: the suite it ran)")
+    return 0
+
+
 def _cmd_plot(args) -> int:
     from usmforce.errors import MissingDataError
     from usmforce.experiments.run import plot_run
@@ -275,6 +284,10 @@ _EXAMPLES = {
               "  usmforce batch scenarios/sweeps/layers.toml --workers 2"),
     "tune": ("Tune a controller's gains with a fixed budget of evaluations (differential evolution) -> .ssv.",
              "usmforce tune ITSMC --scenario training/scurve_0.75Hz --budget 200"),
+    "compare": ("Controllers side by side on the paper's Table II scenarios (three frequencies, both master orders,\n"
+                "five noise seeds), beside the paper's numbers: OUT/compare/table.md, compare.png, and compare.toml,\n"
+                "the suite it ran (registered laws with the paper gain set unless --gains defaults).",
+                "usmforce compare BCITSMC ITSMC ../ForcePI.fmu --workers 2"),
     "robust": ("Every controller over the perturbation set in both master orders: verdicts, heat-map, JSON.",
                "usmforce robust BCITSMC ITSMC --engine cores"),
     "sensitivity": ("Each plant feature switched on alone on the ideal plant and scaled (scenarios/sensitivity/\n"
@@ -289,6 +302,7 @@ _AFTER_INTERRUPT = {
     "robust": "; finished runs are kept (runs/<id>/); the same command again resumes: it skips the runs already done",
     "tune": "; nothing of this search is kept; the same command starts it again",
     "suite": "; finished runs are kept in their folders; the same command runs the suite again from its first run",
+    "compare": "; finished runs are kept in OUT/compare/; the same command runs the comparison again from its first run",
     "run": "; nothing of this run is written (an earlier result in its folder is kept)",
 }
 
@@ -394,6 +408,17 @@ def build_parser() -> argparse.ArgumentParser:
     _flavour_option(p)
     _wait_option(p)
     p.set_defaults(func=_cmd_suite)
+    p = _sub(sub, "compare", "controllers (registered laws and/or controller FMUs) side by side on the Table II "
+                             "scenarios, beside the paper's numbers: table and figure", common)
+    p.add_argument("controllers", nargs="+", help="registered laws (BCITSMC, ...) and/or controller FMU files")
+    p.add_argument("--gains", choices=["paper", "defaults"], default="paper",
+                   help="the registered laws' gains: the paper set (scenarios/tuned/paper/, as make run; default) or "
+                        "the FMUs' defaults; an FMU from elsewhere runs with its own")
+    p.add_argument("--out", help="results folder (default: results/; the comparison goes to OUT/compare/)")
+    p.add_argument("--workers", type=_positive_int, help="local worker processes (default: one at a time)")
+    _flavour_option(p)
+    _wait_option(p)
+    p.set_defaults(func=_cmd_compare)
     p = _sub(sub, "plot", "draw the figures of a suite's results folder or a run folder again (PNG, SVG, PDF)", common)
     p.add_argument("folder", help="a suite's results folder (results/paper) or a run's (results/base)")
     p.add_argument("--format", choices=["png", "svg", "pdf"], default="png", help="image format (default png)")
