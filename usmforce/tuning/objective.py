@@ -49,15 +49,17 @@ def case_failure(m: dict) -> str | None:
 ENGINES = ("cores", "native")   # the in-process loop of the Python cores, or the native FMUs in the master
 OBJECTIVES = ("nominal", "robust", "constrained")
 NOMINAL_CASE = "nominal"         # the constrained objective's scored run: the case of this id (Gauss-Seidel)
+SCORED_RUN = f"{NOMINAL_CASE}/gauss-seidel"
 
 
 def task_objective(payload, key: str, specs: list, gains: dict, objective: str = "nominal",
                    engine: str = "cores") -> dict:
     """Objective of one gain set over [(case id, core spec)] (OBJECTIVES): nominal, the single run's e_rms
     (PENALTY if it fails); robust, FAIL_STEP per failing run plus the worst e_rms of the others; constrained,
-    the e_rms of the run whose id starts with NOMINAL_CASE + "/" (PENALTY if that run fails) plus FAIL_STEP per
-    failing run (case_failure) of all of them. engine: "cores" (the Python cores in-process) or "native" (the
-    native FMUs through the master's compiled loop, several times faster): the same rows, so the same objective."""
+    the e_rms of the run SCORED_RUN (PENALTY if it fails to complete) plus FAIL_STEP per failing run of all of
+    them: case_failure, or degraded (true-force e_rms above verdicts.DEGRADED x the scored run's). engine: "cores"
+    (the Python cores in-process) or "native" (the native FMUs through the master's compiled loop, several times
+    faster): the same rows, so the same objective."""
     if objective not in OBJECTIVES:
         raise ValueError(f"objective {objective!r}: one of {OBJECTIVES}")
     run = simulate_spec_fmus if engine == "native" else simulate_spec
@@ -78,7 +80,7 @@ def task_objective(payload, key: str, specs: list, gains: dict, objective: str =
             failures[cid] = why
         elif e >= worst:
             worst, e_max = e, m["measured"]["e_max"]
-        if objective == "constrained" and cid.startswith(NOMINAL_CASE + "/"):
+        if objective == "constrained" and cid == SCORED_RUN:
             scored = (e, m["measured"]["e_max"], m["true"]["e_rms"])
     if objective == "constrained" and scored is not None:
         # a constraint run that tracks far worse than the nominal one fails too: the robustness suite's

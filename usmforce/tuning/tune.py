@@ -101,7 +101,7 @@ from usmforce.batch.executors import executor
 from usmforce.batch.tasks import core_spec
 from usmforce.experiments.scenario import ScenarioError
 from usmforce.tuning.objective import (ENGINES, FAIL_STEP, NOMINAL_CASE, OBJECTIVES, OVERSHOOT_CAP, PENALTY,
-                                      Evaluator)
+                                      SCORED_RUN, Evaluator)
 from usmforce.tuning.space import bounds_for, check_bounds, law_table, population
 
 @dataclass
@@ -168,7 +168,7 @@ def training_runs(law: str, scenario, cases, start_set, objective: str | None = 
         specs = [(f"{r.params['case']}/{r.params['mode']}", core_spec(r.scenario)) for r in sweep.runs]
         first = 0
         if objective == "constrained":
-            scored = [i for i, (cid, _) in enumerate(specs) if cid == f"{NOMINAL_CASE}/gauss-seidel"]
+            scored = [i for i, (cid, _) in enumerate(specs) if cid == SCORED_RUN]
             if not scored:
                 raise ScenarioError(f"{case_set.path}: the constrained objective scores the case "
                                     f"{NOMINAL_CASE!r} in Gauss-Seidel order; the set has none")
