@@ -100,6 +100,7 @@ from usmforce.files import atomic_write_bytes, check_replaceable, results_lock
 from usmforce.batch.executors import executor
 from usmforce.batch.tasks import core_spec
 from usmforce.experiments.scenario import ScenarioError
+from usmforce.experiments.verdicts import DEGRADED
 from usmforce.tuning.objective import (ENGINES, FAIL_STEP, NOMINAL_CASE, OBJECTIVES, OVERSHOOT_CAP, PENALTY,
                                       SCORED_RUN, Evaluator)
 from usmforce.tuning.space import bounds_for, check_bounds, law_table, population
@@ -277,7 +278,8 @@ OBJECTIVE_TEXT = {
     "robust": "robust: worst case of the measured e_rms [N] over the training runs that pass; each failing run "
               f"adds {FAIL_STEP} N ({FAILS})",
     "constrained": f"constrained: measured e_rms [N] of the nominal run ({NOMINAL_CASE}, Gauss-Seidel); each failing "
-                   f"run of the set, the nominal one included, adds {FAIL_STEP} N ({FAILS})",
+                   f"run of the set, the nominal one included, adds {FAIL_STEP} N ({FAILS}, or a true-force e_rms above "
+                   f"{DEGRADED:g}x the nominal run's)",
     "nominal": "measured e_rms [N] over the metrics window"}
 
 
