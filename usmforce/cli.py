@@ -52,12 +52,27 @@ def _cmd_info(args) -> int:
     return 0
 
 
+def _ports(pairs) -> dict:
+    """--ports x=In1 f=In2 ... as the scenario key `ports`; UsageError for a pair without '='."""
+    from usmforce.errors import UsageError
+    out = {}
+    for pair in pairs or ():
+        role, eq, own = pair.partition("=")
+        if not eq or not role or not own:
+            raise UsageError(f"--ports {pair!r}: write ROLE=NAME, e.g. x=In1 (roles: x, f, f_ref, u)")
+        out[role] = own
+    if out:   # the scenario's own check of the names, with its messages
+        from usmforce.experiments.scenario import _ports as check
+        check({"ports": out}, "--ports", "(given)")
+    return out
+
+
 def _cmd_check_controller(args) -> int:
     from usmforce.tools.check import check_controller
     from usmforce.experiments.scenario import resolve
     rep = check_controller(Path(args.fmu), resolve(args.scenario) if args.scenario else None,
                            Path(args.parameter_set) if args.parameter_set else None, args.full, args.workers,
-                           flavour=args.flavour)
+                           flavour=args.flavour, ports=_ports(args.ports))
     print(rep.text())
     if args.json:
         import json
@@ -367,6 +382,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("fmu")
     p.add_argument("--scenario", help="closed-loop scenario (default: scenarios/check/standard.toml)")
     p.add_argument("--parameter-set", help="an .ssv applied to the controller FMU (e.g. a gain set to check)")
+    p.add_argument("--ports", nargs="+", metavar="ROLE=NAME",
+                   help="the FMU's own names of the interface variables, e.g. x=In1 f=In2 f_ref=In3 u=Out1 "
+                        "(the others keep their names; SI units or none)")
     p.add_argument("--full", action="store_true", help="every case of the robustness suite, not the short screen")
     p.add_argument("--json", help="also write the report as JSON to this file")
     p.add_argument("--workers", type=_positive_int, help="local worker processes (default: one per core)")

@@ -104,6 +104,7 @@ class ComponentSpec:
     parameters: dict
     outputs: list                 # output variable names to read every step
     inputs: list                  # (input name, source component, source output)
+    ports: dict = field(default_factory=dict)   # interface name -> the FMU's own (a controller from elsewhere)
 
 
 def step_count(start: float, stop: float, step: float, minimum: int = 0) -> int:
@@ -126,7 +127,7 @@ def _check_options(n_steps, delays, zero_inputs) -> None:
 
 
 def _instantiate(spec: ComponentSpec, clock, step: float) -> Unit:
-    inst = FmuInstance(spec.fmu, spec.name)
+    inst = FmuInstance(spec.fmu, spec.name, ports=spec.ports)
     try:
         inst.set(spec.parameters)
         calls = inst.lean_calls([i[0] for i in spec.inputs], spec.outputs, clock, step)

@@ -25,32 +25,41 @@ def model_variables(fmu: Path) -> dict:
     return {v.name: v for v in read_description(fmu).modelVariables}
 
 
-def check_controller_interface(fmu: Path) -> None:
-    """Raise FmuError unless `fmu` has the controller interface (names, causality, units)."""
+def check_controller_interface(fmu: Path, ports: dict | None = None) -> None:
+    """Raise FmuError unless `fmu` has the controller interface (names, causality, units); ports: the FMU's own
+    names of interface variables (a scenario's `ports`), the others keep theirs. The values cross as they are: a
+    variable in other units than the interface's SI ones (mm, mN, ...) is refused, not converted."""
     variables = model_variables(fmu)
+    ports = ports or {}
     problems = []
-    for name, (causality, unit) in CONTROLLER_INTERFACE.items():
+    for role, (causality, unit) in CONTROLLER_INTERFACE.items():
+        name = ports.get(role, role)
+        label = repr(name) if name == role else f"{name!r} (the interface's {role})"
         v = variables.get(name)
         if v is None:
-            problems.append(f"missing {causality} {name!r} [{unit}]")
+            problems.append(f"missing {causality} {label} [{unit}]"
+                            + ("" if role in ports else "; map the FMU's own name with the scenario's ports"))
         elif v.causality != causality:
-            problems.append(f"{name!r} is {v.causality}, must be {causality}")
+            problems.append(f"{label} is {v.causality}, must be {causality}")
         elif v.type not in REAL_TYPES:   # FMI 2.0 Real, FMI 3.0 Float64
-            problems.append(f"{name!r} is {v.type}, must be Real")
+            problems.append(f"{label} is {v.type}, must be Real")
         elif v.unit not in (None, unit):
-            problems.append(f"{name!r} has unit {v.unit!r}, must be {unit!r}")
+            problems.append(f"{label} has unit {v.unit!r}, must be {unit!r} (values are not converted: export the "
+                            f"FMU with SI units)")
     if problems:
         raise FmuError(f"{fmu}: not a controller FMU with the usmforce interface: " + "; ".join(problems))
 
 
 def component_specs(desc: SystemDescription, overrides: dict | None = None,
                     controller_fmu: Path | None = None, keep_bindings: bool = True,
-                    origins: dict | None = None, roles: dict | None = None) -> list[ComponentSpec]:
+                    origins: dict | None = None, roles: dict | None = None,
+                    ports: dict | None = None) -> list[ComponentSpec]:
     """ComponentSpecs in SSD order; `controller_fmu` replaces the FMU of the component with the
     controller interface. `overrides` and `origins` are keyed by component name.
 
     origins: component -> {parameter: file} for overrides that came from a .ssv (named in errors);
-    roles: the system's role -> component map (default: by interface, SystemDescription.roles).
+    roles: the system's role -> component map (default: by interface, SystemDescription.roles);
+    ports: the controller_fmu's own names of interface variables (check_controller_interface).
     """
     overrides = overrides or {}
     origins = origins or {}
@@ -70,7 +79,7 @@ def component_specs(desc: SystemDescription, overrides: dict | None = None,
             why = not_regular(fmu)
             if why is not None:
                 raise FmuError(f"controller FMU {fmu}: {why}")
-            check_controller_interface(fmu)
+            check_controller_interface(fmu, ports)
             if not keep_bindings:
                 params = {}
         variables = model_variables(fmu)
@@ -84,10 +93,12 @@ def component_specs(desc: SystemDescription, overrides: dict | None = None,
             unknown.append((name, fmu, bad, known))
         params.update(overrides.get(name, {}))
         outputs = [c for c, (kind, _) in comp.connectors.items() if kind == "output"]
+        own = (ports or {}) if name == controller else {}   # the connectors under the FMU's own names
         for c in outputs + [i[0] for i in inputs[name]]:
-            if c not in variables:
+            if own.get(c, c) not in variables:
                 raise SspError(f"{desc.path}: connector {name}.{c} does not exist in {fmu.name}")
-        specs.append(ComponentSpec(name, fmu, params, outputs, inputs[name]))
+        specs.append(ComponentSpec(name, fmu, params, outputs, inputs[name],
+                                   dict(ports or {}) if name == controller else {}))
     if unknown:
         raise ScenarioError(_unknown_overrides(unknown, origins))
     return specs

@@ -107,7 +107,7 @@ def scenario_specs(sc: Scenario, folder: SspFolder, roles: dict | None = None) -
     by_role = parameter_overrides(sc, folder, origins)
     return component_specs(desc, {roles[r]: v for r, v in by_role.items()}, controller_fmu=sc.controller_fmu,
                            keep_bindings=sc.controller_fmu is None,
-                           origins={roles[r]: v for r, v in origins.items()}, roles=roles)
+                           origins={roles[r]: v for r, v in origins.items()}, roles=roles, ports=sc.ports)
 
 
 def simulate_scenario(sc: Scenario, progress=None):

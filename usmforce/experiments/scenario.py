@@ -38,6 +38,7 @@ class Scenario:
     system: Path = field(default_factory=paths.ssp_dir)   # default ./ssp
     variant: str = DEFAULT_VARIANT
     controller_fmu: Path | None = None
+    ports: dict = field(default_factory=dict)       # controller role variable -> the controller FMU's own name
     parameter_sets: dict = field(default_factory=dict)
     overrides: dict = field(default_factory=dict)   # component -> {name: value}
     stop_time: float = 10.0
@@ -69,6 +70,9 @@ KEY_DOCS = {
                 "with the controller interface: inputs x, f, f_ref, output u), e.g. PIDC for PIDC.fmu, whatever the "
                 "SSD file or the component is called", '"BCITSMC"'),
     "controller_fmu": ("string: path of a controller FMU that replaces the variant's controller", "none"),
+    "ports": ("table: the controller FMU's own names of the controller interface, e.g. { x = \"In1\", f = \"In2\", "
+              "f_ref = \"In3\", u = \"Out1\" } (keys x, f, f_ref, u; the others keep their names); needs "
+              "controller_fmu; the FMU's variables must be in SI units (m, N, V) or declare none", "{}"),
     "parameter_sets": ("table: component -> list of .ssv names (in the system's resources/) or paths, applied "
                        "after the SSD's own", "none"),
     "reference": ("table: ForceReference parameters (docs/parameters.md); shape also by name: \"scurve\", "
@@ -337,6 +341,29 @@ def _number(where, key, value, positive=False, lo=None):
     return v
 
 
+def _ports(raw: dict, where: str, controller_fmu) -> dict:
+    """The scenario's `ports`: role variable (x, f, f_ref, u) -> the controller FMU's own name."""
+    from usmforce.cosim.system import CONTROLLER_INTERFACE
+    ports = raw.get("ports", {})
+    if not isinstance(ports, dict):
+        raise ScenarioError(f"{where}: key 'ports': expected a table such as {{ x = \"In1\", u = \"Out1\" }}, "
+                            f"got {shown(ports)}")
+    if ports and controller_fmu is None:
+        raise ScenarioError(f"{where}: key 'ports' names a controller FMU's own variables: set controller_fmu too")
+    bad = [k for k in ports if k not in CONTROLLER_INTERFACE]
+    if bad:
+        raise ScenarioError(f"{where}: key 'ports': {unknown_names(bad, CONTROLLER_INTERFACE)} is not a variable of "
+                            f"the controller interface ({', '.join(CONTROLLER_INTERFACE)})")
+    for k, v in ports.items():
+        if not isinstance(v, str) or not v:
+            raise ScenarioError(f"{where}: key 'ports.{k}': expected the FMU's variable name, got {shown(v)}")
+    names = list(ports.values())
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise ScenarioError(f"{where}: key 'ports': {twice[0]!r} stands for two interface variables")
+    return dict(ports)
+
+
 def _string(where, key, value):
     if not isinstance(value, str):
         raise ScenarioError(f"{where}: key {shown(key)}: expected a string, got {type(value).__name__} {shown(value)}")
@@ -359,6 +386,7 @@ def from_dict(raw: dict, where: str, name: str | None = None) -> Scenario:
     sc.variant = _string(where, "variant", raw.get("variant", DEFAULT_VARIANT))
     if "controller_fmu" in raw:
         sc.controller_fmu = Path(_string(where, "controller_fmu", raw["controller_fmu"]))
+    sc.ports = _ports(raw, where, sc.controller_fmu)
     sc.parameter_sets = _parameter_sets(raw, where)
     sc.overrides = _overrides(raw, where)
     _timing(sc, raw, where)
@@ -525,6 +553,8 @@ def to_table(sc: Scenario) -> dict:
         raw[comp] = dict(values)
     if sc.controller_fmu is not None:
         raw["controller_fmu"] = str(sc.controller_fmu)
+    if sc.ports:
+        raw["ports"] = dict(sc.ports)
     if sc.settle_band is not None:
         raw["settle_band"] = sc.settle_band
     if sc.record is not None:

@@ -221,7 +221,7 @@ class StepCalls:
 
 
 class FmuInstance:
-    def __init__(self, path: Path, name: str, logging_on: bool = True):
+    def __init__(self, path: Path, name: str, logging_on: bool = True, ports: dict | None = None):
         self.path = Path(path)
         self.name = name
         self.messages: list[tuple[str, str]] = []
@@ -238,6 +238,8 @@ class FmuInstance:
             if self.md.coSimulation is None:
                 raise FmuError(f"{self.path}: not a co-simulation FMU")
             self.variables = {v.name: v for v in self.md.modelVariables}
+            for role, own in (ports or {}).items():   # a controller from elsewhere: its own names under the roles'
+                self.variables[role] = self.var(own)
             self.fmi = 3 if self.md.fmiVersion.startswith("3.") else 2
             self.calls = _CALLS[self.fmi]
             from fmpy import platform, platform_tuple, sharedLibraryExtension   # linux64 / FMI 3.0's x86_64-linux

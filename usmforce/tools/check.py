@@ -49,11 +49,12 @@ FIXES = {
     "file": "an FMU is a zip archive (modelDescription.xml, binaries/, resources/): export it again from your tool, "
             "or build a pythonfmu one with `python -m pythonfmu build -f Controller.py`",
     "modelDescription": "the archive needs a well-formed modelDescription.xml at its root: export the FMU again",
-    "FMI 2.0 co-simulation": "export the FMU for FMI 2.0 Co-Simulation (not Model Exchange, not FMI 1.0 or 3.0)",
+    "FMI co-simulation": "export the FMU for FMI 2.0 or 3.0 Co-Simulation (not Model Exchange, not FMI 1.0)",
     "binary": "build or export the FMU for this platform; an FMU that ships sources/ can be compiled for it "
               "(fmpy.util.compile_platform_binary)",
     "fmpy validate": "correct the modelDescription as the message says (`usmforce info FILE` lists the variables)",
-    "interface": "declare Real inputs x, f, f_ref and a Real output u, in m, N, N and V (or with no units)",
+    "interface": "declare Real inputs x, f, f_ref and a Real output u, in m, N, N and V (or with no units); an FMU "
+                 "with other names: map them with --ports x=In1 f=In2 f_ref=In3 u=Out1 (the scenario key `ports`)",
     "runs": "the standard loop stopped early: the message above names the FMI call and the FMU's own reason; "
             "`usmforce run check/standard --set controller_fmu=FILE -v` shows the FMU's log",
     "stable": "the loop does not follow the reference: raise the integral action or the gain, then check again",
@@ -113,7 +114,7 @@ class Report:
         return "\n".join(lines)
 
 
-def static_checks(fmu: Path, rep: Report) -> bool:
+def static_checks(fmu: Path, rep: Report, ports: dict | None = None) -> bool:
     from usmforce.fmi.tools import problems
     from usmforce.cosim.system import CONTROLLER_INTERFACE, check_controller_interface, model_variables
     if not rep.add("file", fmu.is_file() and zipfile.is_zipfile(fmu),
@@ -124,12 +125,13 @@ def static_checks(fmu: Path, rep: Report) -> bool:
     except FmuError as exc:
         rep.add("modelDescription", False, str(exc).split(": ", 1)[-1])
         return False
-    if not rep.add("FMI 2.0 co-simulation", md.fmiVersion == "2.0" and md.coSimulation is not None,
+    fmi3 = md.fmiVersion.startswith("3.")
+    if not rep.add("FMI co-simulation", (md.fmiVersion == "2.0" or fmi3) and md.coSimulation is not None,
                    f"fmiVersion {md.fmiVersion}, co-simulation {'yes' if md.coSimulation else 'no'}"):
         return False
     ident = md.coSimulation.modelIdentifier
-    from fmpy import platform, sharedLibraryExtension  # the platform folder FMPy loads from
-    binary = f"binaries/{platform}/{ident}{sharedLibraryExtension}"
+    from fmpy import platform, platform_tuple, sharedLibraryExtension  # the platform folders FMPy loads from
+    binary = f"binaries/{platform_tuple if fmi3 else platform}/{ident}{sharedLibraryExtension}"
     with zipfile.ZipFile(fmu) as zf:
         has_binary = binary in zf.namelist()
     if not rep.add("binary", has_binary, binary + (" present" if has_binary else " missing: cannot run on this platform")):
@@ -137,12 +139,17 @@ def static_checks(fmu: Path, rep: Report) -> bool:
     found = problems(fmu)
     rep.add("fmpy validate", not found, "no problems" if not found else "; ".join(found[:5]),
             fix=INITIAL_UNKNOWNS_FIX if any("InitialUnknowns" in p for p in found) else None)
+    ports = ports or {}
     try:
-        check_controller_interface(fmu)
+        check_controller_interface(fmu, ports)
     except FmuError as exc:
         rep.add("interface", False, str(exc).split(": ", 1)[-1])
         return False
-    declared = {name: v.unit for name, v in model_variables(fmu).items() if name in CONTROLLER_INTERFACE}
+    if ports:
+        rep.add("ports", True, ", ".join(f"{role} = {own}" for role, own in ports.items())
+                + " (the FMU's own names; the scenario key `ports`)", passed="info")
+    variables = model_variables(fmu)
+    declared = {role: variables[ports.get(role, role)].unit for role in CONTROLLER_INTERFACE}
     names = "inputs x, f, f_ref; output u"
     missing = [n for n in CONTROLLER_INTERFACE if declared[n] is None]
     if not missing:
@@ -158,13 +165,14 @@ def static_checks(fmu: Path, rep: Report) -> bool:
 
 
 def closed_loop(fmu: Path, rep: Report, scenario: Path | None = None, parameter_set: Path | None = None,
-                full: bool = False, workers=None, echo=None, flavour: str | None = "auto") -> None:
+                full: bool = False, workers=None, echo=None, flavour: str | None = "auto",
+                ports: dict | None = None) -> None:
     from usmforce.studies.robust import build_sweep, cells, load_cases
     from usmforce.batch.runner import run_sweep
     cases = load_cases()
     picked = cases.cases if full else cases.pick(cases.screen if "nominal" in cases.screen
                                                  else ("nominal",) + cases.screen)
-    over = {"controller_fmu": str(fmu.resolve())}
+    over = {"controller_fmu": str(fmu.resolve()), **({"ports": dict(ports)} if ports else {})}
     if parameter_set is not None:
         over["parameter_sets"] = {"controller": [str(Path(parameter_set).resolve())]}
     label = fmu.stem
@@ -203,14 +211,15 @@ def closed_loop(fmu: Path, rep: Report, scenario: Path | None = None, parameter_
 
 
 def check_controller(fmu: Path, scenario: Path | None = None, parameter_set: Path | None = None, full: bool = False,
-                     workers=None, flavour: str | None = "auto") -> Report:
-    """The report on a controller FMU; the plant and reference of the loop are the `flavour`'s FMUs
-    ("auto": the native ones when built; the same numbers either way)."""
+                     workers=None, flavour: str | None = "auto", ports: dict | None = None) -> Report:
+    """The report on a controller FMU (FMI 2.0 or 3.0); the plant and reference of the loop are the `flavour`'s
+    FMUs ("auto": the native ones when built; the same numbers either way); ports: the FMU's own names of the
+    interface variables (the scenario key `ports`)."""
     fmu = Path(fmu)
     rep = Report(fmu)
     if parameter_set is not None and not Path(parameter_set).is_file():
         rep.add("parameter set", False, f"{parameter_set}: no such .ssv file")
         return rep
-    if static_checks(fmu, rep):
-        closed_loop(fmu, rep, scenario, parameter_set, full, workers, flavour=flavour)
+    if static_checks(fmu, rep, ports):
+        closed_loop(fmu, rep, scenario, parameter_set, full, workers, flavour=flavour, ports=ports)
     return rep
