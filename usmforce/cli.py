@@ -62,8 +62,8 @@ def _ports(pairs) -> dict:
             raise UsageError(f"--ports {pair!r}: write ROLE=NAME, e.g. x=In1 (roles: x, f, f_ref, u)")
         out[role] = own
     if out:   # the scenario's own check of the names, with its messages
-        from usmforce.experiments.scenario import _ports as check
-        check({"ports": out}, "--ports", "(given)")
+        from usmforce.experiments.scenario import check_ports
+        check_ports({"ports": out}, "--ports", "(given)")
     return out
 
 

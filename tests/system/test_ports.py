@@ -53,7 +53,8 @@ def test_a_renamed_controller_runs_under_its_own_names_bit_for_bit(tmp_path):
 
 
 def test_without_the_mapping_the_missing_names_are_named_with_the_way_out(tmp_path):
-    with pytest.raises(FmuError, match="missing input 'x' \\[m\\]; map the FMU's own name with the scenario's ports"):
+    with pytest.raises(FmuError, match="missing input 'x' \\[m\\]; .* \\(an FMU's own names are mapped with the scenario "
+                                       "key ports, check-controller --ports\\)"):
         run(renamed_fmu(tmp_path))
 
 

@@ -31,14 +31,14 @@ def check_controller_interface(fmu: Path, ports: dict | None = None) -> None:
     variable in other units than the interface's SI ones (mm, mN, ...) is refused, not converted."""
     variables = model_variables(fmu)
     ports = ports or {}
-    problems = []
+    problems, unmapped = [], False
     for role, (causality, unit) in CONTROLLER_INTERFACE.items():
         name = ports.get(role, role)
         label = repr(name) if name == role else f"{name!r} (the interface's {role})"
         v = variables.get(name)
         if v is None:
-            problems.append(f"missing {causality} {label} [{unit}]"
-                            + ("" if role in ports else "; map the FMU's own name with the scenario's ports"))
+            problems.append(f"missing {causality} {label} [{unit}]")
+            unmapped |= role not in ports
         elif v.causality != causality:
             problems.append(f"{label} is {v.causality}, must be {causality}")
         elif v.type not in REAL_TYPES:   # FMI 2.0 Real, FMI 3.0 Float64
@@ -47,7 +47,8 @@ def check_controller_interface(fmu: Path, ports: dict | None = None) -> None:
             problems.append(f"{label} has unit {v.unit!r}, must be {unit!r} (values are not converted: export the "
                             f"FMU with SI units)")
     if problems:
-        raise FmuError(f"{fmu}: not a controller FMU with the usmforce interface: " + "; ".join(problems))
+        hint = " (an FMU's own names are mapped with the scenario key ports, check-controller --ports)" if unmapped else ""
+        raise FmuError(f"{fmu}: not a controller FMU with the usmforce interface: " + "; ".join(problems) + hint)
 
 
 def component_specs(desc: SystemDescription, overrides: dict | None = None,

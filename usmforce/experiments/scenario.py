@@ -341,7 +341,7 @@ def _number(where, key, value, positive=False, lo=None):
     return v
 
 
-def _ports(raw: dict, where: str, controller_fmu) -> dict:
+def check_ports(raw: dict, where: str, controller_fmu) -> dict:
     """The scenario's `ports`: role variable (x, f, f_ref, u) -> the controller FMU's own name."""
     from usmforce.cosim.system import CONTROLLER_INTERFACE
     ports = raw.get("ports", {})
@@ -386,7 +386,7 @@ def from_dict(raw: dict, where: str, name: str | None = None) -> Scenario:
     sc.variant = _string(where, "variant", raw.get("variant", DEFAULT_VARIANT))
     if "controller_fmu" in raw:
         sc.controller_fmu = Path(_string(where, "controller_fmu", raw["controller_fmu"]))
-    sc.ports = _ports(raw, where, sc.controller_fmu)
+    sc.ports = check_ports(raw, where, sc.controller_fmu)
     sc.parameter_sets = _parameter_sets(raw, where)
     sc.overrides = _overrides(raw, where)
     _timing(sc, raw, where)
