@@ -239,7 +239,7 @@ def _cmd_tune(args) -> int:
     from usmforce.tuning.tune import tune
     tune(args.controller, args.scenario, args.budget, args.out, workers=args.workers, scheduler=args.scheduler,
          seed=args.seed, start_set=args.start, cases=args.cases, echo=REPORTER, engine=args.engine,
-         objective=args.objective, base=args.base)
+         objective=args.objective, base=args.base, tune_params=args.tune, ports=_ports(args.ports))
     return 0
 
 
@@ -455,7 +455,11 @@ def build_parser() -> argparse.ArgumentParser:
     _wait_option(p)
     p.set_defaults(func=_cmd_batch)
     p = _sub(sub, "tune", "tune a controller's gains (differential evolution, fixed budget) -> .ssv", common)
-    p.add_argument("controller", help="a registered controller (controller_fmu.LAWS), e.g. BCITSMC")
+    p.add_argument("controller", help="a registered controller (controller_fmu.LAWS), e.g. BCITSMC, or a controller "
+                                      "FMU's path (then --tune names its parameters to search)")
+    p.add_argument("--tune", nargs="+", metavar="NAME[=LO:HI[:log|lin]]",
+                   help="a controller FMU's parameters to search, with their bounds (default: the FMU's min and max)")
+    p.add_argument("--ports", nargs="+", metavar="ROLE=NAME", help="a controller FMU's own names of x, f, f_ref, u")
     p.add_argument("--objective", choices=["robust", "constrained", "nominal"],
                    help="robust: the worst case over the training cases (default without --scenario); constrained: "
                         "the nominal case's e_rms, 0.1 N per failing case (the paper gain sets); nominal: one "

@@ -70,6 +70,24 @@ def core_spec(sc) -> dict:
             "window": list(sc.metrics_window), "settle_band": sc.settle_band}
 
 
+def fmu_spec(sc) -> dict:
+    """core_spec's dict for a scenario whose controller is a controller FMU (`controller_fmu`, `ports`), for
+    simulate_spec_fmus: the plant's and reference's values as the FMU path sets them, and as "law" the
+    controller's values from the scenario's parameter sets and overrides (the FMU's own defaults otherwise)."""
+    from usmforce.experiments.run import parameter_overrides
+    from usmforce.ssp.read import SspFolder
+    with SspFolder(sc.system) as folder:
+        desc = folder.ssd(None)
+        roles = desc.roles(sc.roles)
+        over = parameter_overrides(sc, folder)
+        params = {c: {**desc.components[roles[c]].parameters, **over.get(c, {})} for c in ("plant", "reference")}
+    return {"variant": None, "controller_fmu": str(sc.controller_fmu), "ports": dict(sc.ports),
+            "plant": params["plant"], "law": dict(over.get("controller", {})), "reference": params["reference"],
+            "stop": sc.stop_time, "step": sc.step_size, "mode": sc.mode, "command_delay": sc.command_delay,
+            "zero_start": sc.zero_start, "dropout_steps": dropout_steps(sc), "window": list(sc.metrics_window),
+            "settle_band": sc.settle_band}
+
+
 def simulate_spec(spec: dict, law_overrides: dict | None = None):
     """(Result, metrics) of a core spec on the in-process loop; raises on failure."""
     from usmforce.experiments import metrics as metrics_mod
@@ -98,9 +116,12 @@ def simulate_spec_fmus(spec: dict, law_overrides: dict | None = None, system=Non
     from usmforce.experiments.scenario import system_of
     from usmforce.ssp.read import SspFolder
     law = dict(spec["law"], **(law_overrides or {}))
+    fmu = spec.get("controller_fmu")     # a controller FMU from elsewhere (fmu_spec), else the variant's
     with SspFolder(system or system_of("native")) as folder:
-        specs = component_specs(folder.ssd(spec["variant"]),
-                                {"plant": spec["plant"], "controller": law, "reference": spec["reference"]})
+        specs = component_specs(folder.ssd(spec["variant"] if fmu is None else None),
+                                {"plant": spec["plant"], "controller": law, "reference": spec["reference"]},
+                                controller_fmu=None if fmu is None else Path(fmu), keep_bindings=fmu is None,
+                                ports=spec.get("ports"))
         delay = spec.get("command_delay", 0)
         result = simulate(specs, spec["stop"], spec["step"], mode=spec["mode"],
                           delays={"plant.u": delay} if delay else None, zero_start=spec.get("zero_start", False),

@@ -16,6 +16,52 @@ BOUNDS = {
 }
 
 
+_FMU_SPACES = {}    # a controller FMU's path -> (its parameters as Vars, the bounds): set by fmu_space
+
+
+def is_fmu(law) -> bool:
+    """Whether the controller under tuning is a controller FMU (a path), not a registered law."""
+    return str(law).endswith(".fmu")
+
+
+def fmu_space(fmu, tune: list) -> str:
+    """Register the search space of a controller FMU and return its key (the resolved path): `tune` names the
+    parameters to search, each "NAME" (bounds: the FMU's min and max) or "NAME=LO:HI" or "NAME=LO:HI:log|lin"
+    (default scale: log when 0 < LO and HI >= 10 LO). ScenarioError naming the entry for an unknown or non-tunable
+    name, missing or wrong bounds."""
+    from pathlib import Path
+    from fmpy import read_model_description
+    from usmforce.runtime.interface import PARAMETER, Var
+    key = str(Path(fmu).resolve())
+    if not tune:
+        raise ScenarioError(f"{fmu}: name the parameters to tune (--tune NAME or NAME=LO:HI[:log|lin])")
+    md = read_model_description(key)
+    params = {v.name: v for v in md.modelVariables if v.causality == "parameter" and v.type in ("Real", "Float64")}
+    table, bounds = [], []
+    for entry in tune:
+        name, eq, spec = str(entry).partition("=")
+        v = params.get(name)
+        if v is None:
+            from usmforce.errors import close_matches
+            raise ScenarioError(f"--tune {entry}: {Path(fmu).name} has no Real parameter {name!r}"
+                                + close_matches(name, params))
+        parts = spec.split(":") if eq else []
+        try:
+            lo, hi = (float(parts[0]), float(parts[1])) if parts else (float(v.min), float(v.max))
+        except (TypeError, ValueError, IndexError):
+            raise ScenarioError(f"--tune {entry}: give its bounds as {name}=LO:HI (the FMU declares "
+                                f"{'no min/max' if v.min is None or v.max is None else 'them, but they are not numbers'})") from None
+        scale = parts[2] if len(parts) > 2 else ("log" if 0 < lo and hi >= 10 * lo else "lin")
+        if scale not in ("log", "lin") or not lo < hi or (scale == "log" and lo <= 0):
+            raise ScenarioError(f"--tune {entry}: need LO < HI (and 0 < LO for log scale), scale log or lin")
+        start = float(v.start) if v.start is not None else lo
+        table.append(Var(name, PARAMETER, v.unit or "", start, v.description or name, f"{Path(fmu).name}",
+                         lo=lo, hi=hi))
+        bounds.append((name, lo, hi, scale))
+    _FMU_SPACES[key] = (tuple(table), tuple(bounds))
+    return key
+
+
 def law_module(law: str):
     import importlib
     from usmforce.controllers import LAWS
@@ -25,6 +71,8 @@ def law_module(law: str):
 
 
 def law_table(law: str):
+    if is_fmu(law):
+        return _FMU_SPACES[str(law)][0]
     return law_module(law).PARAMETERS
 
 
@@ -33,6 +81,8 @@ def bounds_for(law: str) -> tuple:
     with `usmforce new-controller`) declares `TUNE_BOUNDS` in its module, same format."""
     if law in BOUNDS:
         return BOUNDS[law]
+    if is_fmu(law):
+        return _FMU_SPACES[str(law)][1]
     found = getattr(law_module(law), "TUNE_BOUNDS", None)
     if not found:
         raise ScenarioError(f"controller {law!r} has no search bounds: add TUNE_BOUNDS = ((name, lo, hi, "

@@ -98,12 +98,12 @@ import numpy as np
 from usmforce import paths
 from usmforce.files import atomic_write_bytes, check_replaceable, results_lock
 from usmforce.batch.executors import executor
-from usmforce.batch.tasks import core_spec
+from usmforce.batch.tasks import core_spec, fmu_spec
 from usmforce.experiments.scenario import ScenarioError
 from usmforce.experiments.verdicts import DEGRADED
 from usmforce.tuning.objective import (ENGINES, FAIL_STEP, NOMINAL_CASE, OBJECTIVES, OVERSHOOT_CAP, PENALTY,
                                       SCORED_RUN, Evaluator)
-from usmforce.tuning.space import bounds_for, check_bounds, law_table, population
+from usmforce.tuning.space import bounds_for, check_bounds, fmu_space, is_fmu, law_table, population
 
 @dataclass
 class TuneResult:
@@ -121,7 +121,7 @@ class TuneResult:
 def write_ssv(law: str, gains: dict, path: Path) -> None:
     from lxml import etree
     from usmforce.ssp.write import ssv_tree
-    tree = ssv_tree(f"{law}_tuned", law_table(law), only=gains)
+    tree = ssv_tree(f"{Path(law).stem if is_fmu(law) else law}_tuned", law_table(law), only=gains)
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_bytes(path, etree.tostring(tree, pretty_print=True, xml_declaration=True, encoding="UTF-8"))
 
@@ -144,10 +144,11 @@ def objective_of(scenario, cases, objective: str | None) -> str:
     return objective
 
 
-def training_runs(law: str, scenario, cases, start_set, objective: str | None = None, base=None):
+def training_runs(law: str, scenario, cases, start_set, objective: str | None = None, base=None, ports=None):
     """(scenario for the FMU check, [(case id, core spec)], the objective, label of the training set).
     The constrained objective's case set must hold a case NOMINAL_CASE in Gauss-Seidel order: the scored run.
-    base: another base scenario for the case set's cases (e.g. the training scenario on another plant)."""
+    base: another base scenario for the case set's cases (e.g. the training scenario on another plant); law: a
+    registered law, or a controller FMU's path (usmforce.tuning.space.fmu_space; ports: its own names)."""
     from usmforce.experiments.scenario import load, resolve
     start = {"parameter_sets": {"controller": [start_set]}} if start_set is not None else {}
     if scenario is not None and cases is not None:
@@ -162,11 +163,14 @@ def training_runs(law: str, scenario, cases, start_set, objective: str | None = 
         if base is not None:
             from usmforce.experiments.scenario import resolve
             base = resolve(base)
-        sweep = build_sweep(case_set, [(law, {"variant": law, **start})], base=base, engine="cores")
+        fmu = is_fmu(law)
+        over = {"controller_fmu": law, **({"ports": dict(ports)} if ports else {})} if fmu else {"variant": law}
+        sweep = build_sweep(case_set, [(Path(law).stem if fmu else law, {**over, **start})], base=base, engine="cores")
         for run in sweep.runs:
-            if run.scenario.controller_fmu is not None:
+            if not fmu and run.scenario.controller_fmu is not None:
                 raise ScenarioError(f"{case_set.path}: tuning runs the registered laws; drop 'controller_fmu'")
-        specs = [(f"{r.params['case']}/{r.params['mode']}", core_spec(r.scenario)) for r in sweep.runs]
+        spec_of = fmu_spec if fmu else core_spec
+        specs = [(f"{r.params['case']}/{r.params['mode']}", spec_of(r.scenario)) for r in sweep.runs]
         first = 0
         if objective == "constrained":
             scored = [i for i, (cid, _) in enumerate(specs) if cid == SCORED_RUN]
@@ -185,11 +189,14 @@ def training_runs(law: str, scenario, cases, start_set, objective: str | None = 
     sc = load(sc_path)
     if sc.controller_fmu is not None:
         raise ScenarioError(f"{sc_path}: tuning runs the registered laws; drop 'controller_fmu'")
-    sc.variant = law
+    if is_fmu(law):
+        sc.controller_fmu, sc.ports = Path(law), dict(ports or {})
+    else:
+        sc.variant = law
     if start_set is not None:
         sc.parameter_sets = {**sc.parameter_sets,
                              "controller": list(sc.parameter_sets.get("controller", [])) + [start_set]}
-    return sc, [("nominal", core_spec(sc))], objective, sc_path
+    return sc, [("nominal", (fmu_spec if is_fmu(law) else core_spec)(sc))], objective, sc_path
 
 
 def start_gains(law: str, name: str, fallback: dict) -> dict:
@@ -205,7 +212,8 @@ def start_gains(law: str, name: str, fallback: dict) -> dict:
 
 def tune(law: str, scenario: str | None = None, budget: int = 300, out=None, workers=None, scheduler=None,
          seed: int = 1, check_fmu: bool = True, echo=print, work_dir=None, start_set=None,
-         cases=None, engine: str = "auto", objective: str | None = None, base=None) -> TuneResult:
+         cases=None, engine: str = "auto", objective: str | None = None, base=None, tune_params=None,
+         ports=None) -> TuneResult:
     """Tune `law` on the objective `objective` (OBJECTIVES; None: nominal with a `scenario`, else robust): robust
     and constrained over the training case set `cases` (default scenarios/training/<objective>.toml; its cases on
     the scenario `base` if given), nominal on `scenario`; writes `out` (.ssv) and `<out stem>.tune.json` beside it, the
@@ -213,10 +221,22 @@ def tune(law: str, scenario: str | None = None, budget: int = 300, out=None, wor
     start_set: a controller parameter set (a name in the system's resources, e.g. "BCITSMC_design",
     or an .ssv path) applied before the scenario's own overrides: the starting gains; or a list of
     them: the first is the start, the others' gains are further members of the initial population."""
+    if is_fmu(law):   # a controller FMU from elsewhere: the parameters `tune_params` names, on its native loop
+        law = fmu_space(law, tune_params)
+        if engine == "cores":
+            raise ScenarioError("--engine cores runs the registered laws only: a controller FMU is tuned on the "
+                                "native FMUs' loop (engine native)")
+        if not paths.native_built():
+            raise ScenarioError("a controller FMU is tuned in the native FMUs' loop: run `usmforce build` first "
+                                "(./ssp/native)")
+        engine = "native"
+    elif tune_params:
+        raise ScenarioError(f"--tune: {law}'s search space is fixed (usmforce.tuning.space.BOUNDS); --tune is for a "
+                            f"controller FMU")
     check_bounds(law)
     p, g = population(budget)
     starts = [start_set] if isinstance(start_set, str) or start_set is None else list(start_set)
-    sc, specs, objective, sc_path = training_runs(law, scenario, cases, starts[0], objective, base)
+    sc, specs, objective, sc_path = training_runs(law, scenario, cases, starts[0], objective, base, ports)
     spec = specs[0][1]
     if len(starts) > p:
         raise ScenarioError(f"--start: {len(starts)} starting sets, but the population has only {p} members")
@@ -285,7 +305,7 @@ OBJECTIVE_TEXT = {
 
 def _output_paths(law: str, out, work_dir) -> tuple:
     """(the .ssv to write, its stem for <stem>.tune.json, the stem of the evaluation cache and the FMU check)."""
-    out = Path(out) if out else paths.results_dir("tuned", f"{law}.ssv")
+    out = Path(out) if out else paths.results_dir("tuned", f"{Path(law).stem if is_fmu(law) else law}.ssv")
     if out.suffix != ".ssv":
         raise ScenarioError(f"--out {out}: the tuned parameter set is written as an .ssv file")
     out.parent.mkdir(parents=True, exist_ok=True)
