@@ -24,6 +24,17 @@ from usmforce.reports.tables import markdown_table
 PHASES = ("rise", "plateau", "fall", "low hold")
 PAPER_LAWS = ("BCITSMC", "ITSMC", "SMCC", "PIDC")
 HOLDS, FAILS, OPEN = "holds", "does not hold", "within the spread"
+UNMEASURABLE = "not measurable"   # the suite's runs cannot decide it (a claim about every frequency, fewer run)
+
+
+def _every_frequency(freqs, measured: str, verdict: str) -> tuple:
+    """(measured, verdict) of a claim about every frequency of the paper's tables: not measurable on a suite that
+    runs only some of them (one frequency cannot show "at every frequency")."""
+    missing = [f for f in paper.FREQUENCIES if f not in freqs]
+    if not missing:
+        return measured, verdict
+    ran = ", ".join(f"{f:g}" for f in freqs) or "none"
+    return f"{measured} (run at {ran} Hz only, not at {', '.join(f'{f:g}' for f in missing)} Hz)", UNMEASURABLE
 
 
 def phase(t, frequency: float, t_start: float = 0.0):
@@ -159,13 +170,13 @@ def observe(cells: Cells) -> list:
                 f"{law} {_mn(cells.metric('table2', law, mode, fq))}"
                 for law in sorted(laws, key=lambda lw: stats(cells.metric("table2", lw, mode, fq))[0])) for fq in freqs)
             out.append((f"Table II ranking in e_rms, {mode}: BCITSMC < ITSMC < SMCC, PIDC at every frequency",
-                        "1.6 < 2.7 < 5.9, 6.3 / 1.6 < 2.7 < 5.3, 7.1 / 1.7 < 3.4 < 8.9, 10.8 mN", measured,
-                        all_of(rank)))
+                        "1.6 < 2.7 < 5.9, 6.3 / 1.6 < 2.7 < 5.3, 7.1 / 1.7 < 3.4 < 8.9, 10.8 mN",
+                        *_every_frequency(freqs, measured, all_of(rank))))
         ratios = [stats(cells.metric("table2", "ITSMC", "gauss-seidel", fq))[0]
                   / stats(cells.metric("table2", "BCITSMC", "gauss-seidel", fq))[0] for fq in freqs]
         out.append(("ITSMC's e_rms over BCITSMC's between 1.35 and 3 at every frequency (gauss-seidel)",
-                    "1.69 / 1.69 / 2.0", " / ".join(f"{r:.2f}" for r in ratios),
-                    HOLDS if all(1.35 <= r <= 3.0 for r in ratios) else FAILS))
+                    "1.69 / 1.69 / 2.0", *_every_frequency(freqs, " / ".join(f"{r:.2f}" for r in ratios),
+                                                           HOLDS if all(1.35 <= r <= 3.0 for r in ratios) else FAILS)))
     if "PIDC" in laws and 0.25 in freqs:
         counts = _phase_counts(cells, "PIDC", 0.25)
         out.append(("PIDC's largest error during the rise (0.25 Hz, gauss-seidel)", "rise (\"limited position bandwidth\")",
@@ -176,8 +187,8 @@ def observe(cells: Cells) -> list:
             for ph, k in _phase_counts(cells, "SMCC", fq).items():
                 counts[ph] = counts.get(ph, 0) + k
         out.append(("SMCC's largest error at the rise or the fall (every frequency, gauss-seidel)",
-                    "rise or fall (\"the impact of friction is significant\")", _counts_text(counts),
-                    majority(counts, ("rise", "fall"))))
+                    "rise or fall (\"the impact of friction is significant\")",
+                    *_every_frequency(freqs, _counts_text(counts), majority(counts, ("rise", "fall")))))
     if "PIDC" in laws and 1.0 in freqs:
         amps = []
         for run_id, sc, m in cells.get("table2", "PIDC", "gauss-seidel", 1.0):
@@ -192,7 +203,7 @@ def observe(cells: Cells) -> list:
                         HOLDS if mean + sd < 0.95 * amplitude else (FAILS if mean - sd > 0.95 * amplitude else OPEN)))
         else:
             out.append(("PIDC at 1 Hz falls short of the 0.1 N step on the plateau (more than 5 % short)",
-                        "0.088 N", "not measurable: the metrics window holds no plateau and low hold", OPEN))
+                        "0.088 N", "the metrics window holds no plateau and low hold", UNMEASURABLE))
         e1 = {law: cells.metric("table2", law, "gauss-seidel", 1.0) for law in laws}
         out.append(("PIDC has the largest e_rms at 1 Hz (gauss-seidel)", "10.8 mN, the largest",
                     ", ".join(f"{law} {_mn(e1[law])}" for law in laws),
@@ -211,8 +222,8 @@ def observe(cells: Cells) -> list:
                   cells.metric("table1", paper.WITH_KI, "gauss-seidel", fq)) for fq in t1]
         out.append(("Table I: k_i = 0 gives a lower e_rms than k_i = 3947.61 at every frequency (gauss-seidel)",
                     "1.6 < 2.3, 1.6 < 3.3, 1.7 < 3.9 mN",
-                    " / ".join(f"{_mn(cells.metric('table1', paper.KI_0, 'gauss-seidel', fq))} vs "
-                               f"{_mn(cells.metric('table1', paper.WITH_KI, 'gauss-seidel', fq))}" for fq in t1), all_of(v)))
+                    *_every_frequency(t1, " / ".join(f"{_mn(cells.metric('table1', paper.KI_0, 'gauss-seidel', fq))} vs "
+                               f"{_mn(cells.metric('table1', paper.WITH_KI, 'gauss-seidel', fq))}" for fq in t1), all_of(v))))
     layers = [lab for lab in paper.LAYERS if cells.metric("table3", lab, "gauss-seidel", 0.5)]
     if len(layers) == 3:
         for name in ("e_rms", "e_max"):
@@ -248,9 +259,12 @@ def composition(cells: Cells, freq: float = 0.5, mode: str = "gauss-seidel") -> 
 def render(observations, parts=()) -> str:
     head = ["observation", "paper", "measured (mean±sd over the seeds, mN unless stated)", "verdict"]
     held = sum(1 for *_, v in observations if v == HOLDS)
+    unmeasurable = any(v == UNMEASURABLE for *_, v in observations)
     lines = ["### The paper's observations, measured", "",
              f"{held} of {len(observations)} hold. \"holds\": beyond the spread (the mean±sd intervals do not "
-             "overlap); \"within the spread\": not decided by these runs.", ""]
+             "overlap); \"within the spread\": not decided by these runs."
+             + (" \"not measurable\": these runs cannot show it (e.g. a claim about every frequency, fewer run)."
+                if unmeasurable else ""), ""]
     lines += markdown_table(head, [list(o) for o in observations])
     if parts:
         lines += ["", "What the errors are made of (Table II, 0.5 Hz, gauss-seidel, mean±sd over the seeds, mN): the "
