@@ -70,6 +70,11 @@ def _ports(pairs) -> dict:
 def _cmd_check_controller(args) -> int:
     from usmforce.tools.check import check_controller
     from usmforce.experiments.scenario import resolve
+    from usmforce.errors import UsageError
+    from usmforce.files import not_regular
+    why = not_regular(Path(args.fmu))
+    if why is not None:   # nothing to check: a usage error, not a failed check
+        raise UsageError(f"{args.fmu}: {why}")
     rep = check_controller(Path(args.fmu), resolve(args.scenario) if args.scenario else None,
                            Path(args.parameter_set) if args.parameter_set else None, args.full, args.workers,
                            flavour=args.flavour, ports=_ports(args.ports))

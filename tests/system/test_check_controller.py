@@ -114,7 +114,15 @@ def test_not_an_fmu(tmp_path):
     bad = tmp_path / "Bad.fmu"
     bad.write_text("not a zip")
     p = check(bad)
-    assert p.returncode == 1 and "[FAIL] file: missing or not a zip archive" in p.stdout
+    assert p.returncode == 1 and "[FAIL] file: not a zip archive" in p.stdout
+
+
+def test_a_missing_file_is_a_usage_error_not_a_failed_check(tmp_path, capsys):
+    from usmforce.cli import main
+    assert main(["check-controller", str(tmp_path / "nosuch.fmu")]) == 2
+    assert capsys.readouterr().err.strip().endswith("nosuch.fmu: no such file")
+    assert main(["check-controller", str(tmp_path)]) == 2
+    assert "is a folder, not a file" in capsys.readouterr().err
 
 
 def test_a_controller_stable_only_in_gauss_seidel_fails_with_the_jacobi_case_named(tmp_path):

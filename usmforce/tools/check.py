@@ -118,7 +118,7 @@ def static_checks(fmu: Path, rep: Report, ports: dict | None = None) -> bool:
     from usmforce.fmi.tools import problems
     from usmforce.cosim.system import CONTROLLER_INTERFACE, check_controller_interface, model_variables
     if not rep.add("file", fmu.is_file() and zipfile.is_zipfile(fmu),
-                   "a zip archive" if fmu.is_file() and zipfile.is_zipfile(fmu) else "missing or not a zip archive"):
+                   "a zip archive" if fmu.is_file() and zipfile.is_zipfile(fmu) else "not a zip archive"):
         return False
     try:
         md = read_description(fmu)
