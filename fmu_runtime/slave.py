@@ -33,8 +33,9 @@ ALLOWED = {
     "fmi2SetInteger": {INSTANTIATED, INIT, STEP},
     "fmi2DoStep": {STEP},
 }
-#: a step must start where the last one ended, within this relative tolerance (of the larger of
-#: that time and the step: the rounding of a master computing t_k = t0 + k h)
+#: a step must start where the last one ended, within this relative tolerance of the scale of the
+#: run's times, the larger of |that time| and |the start time| (the rounding of a master computing
+#: t_k = t0 + k h); not of the new step size, which would let a huge h stretch it (usmf_core.c)
 STEP_TOLERANCE = 1e-9
 
 
@@ -68,6 +69,7 @@ class TableSlave(Fmi2Slave):
         self.core = None
         self._mode = INSTANTIATED
         self._time = 0.0          # the communication point the outputs belong to
+        self._start_time = 0.0    # setupExperiment's start time: the scale of the step tolerance
         self._previewed = False   # the outputs hold the values of the current parameters at t0
         self._value = {v.name: (int(v.start) if v.type == INTEGER else float(v.start)) for v in self.VARIABLES}
         self._inputs = [v.name for v in self.VARIABLES if v.causality == INPUT]
@@ -187,7 +189,7 @@ class TableSlave(Fmi2Slave):
                       f"{start_time!r} s")
         if tolerance is not None and not (math.isfinite(tolerance) and tolerance > 0.0):
             self.fail(f"fmi2SetupExperiment: tolerance {tolerance!r} is not finite and > 0")
-        self._time = start_time
+        self._time = self._start_time = start_time
         self._previewed = False
 
     def enter_initialization_mode(self):
@@ -221,9 +223,12 @@ class TableSlave(Fmi2Slave):
         self._allow("fmi2DoStep")
         if not step_size > 0.0:
             self.fail(f"communication step size {step_size!r} s must be > 0")
-        if not abs(current_time - self._time) <= STEP_TOLERANCE * max(abs(self._time), step_size):
+        if not abs(current_time - self._time) <= STEP_TOLERANCE * max(abs(self._time), abs(self._start_time)):
             self.fail(f"doStep at t = {current_time!r} s: the last communication point is {self._time!r} s "
                       f"(a step starts where the last one ended)")
+        if current_time + step_size == current_time:
+            self.fail(f"doStep at t = {current_time!r} s: communication step size {step_size!r} s does not advance "
+                      f"the time (t + h == t)")
         when = f"step at t = {current_time:.6g} s"
         try:
             self.step(current_time, step_size)

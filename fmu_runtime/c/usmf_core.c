@@ -251,9 +251,12 @@ void usmf_reset(usmf_Instance *c) {
 }
 
 /* Communication point continuity: a step must start where the last one ended, within
-   STEP_TOLERANCE relative to the larger of that time and the step (the rounding of a master that
-   computes t_k = t0 + k h instead of summing); going back, jumping ahead, NaN or inf are refused
-   (an FMU state restores an earlier point). */
+   STEP_TOLERANCE relative to the scale of the run's times, the larger of |last point| and |start
+   time| (the rounding of a master that computes t_k = t0 + k h instead of summing: a few ulps of
+   the larger of t0 and t_k); the tolerance does not depend on the new step size, so a huge h
+   cannot stretch it; going back, jumping ahead, NaN or inf are refused (an FMU state restores an
+   earlier point). A step that does not advance the time (t + h == t in double precision: h below
+   half an ulp of t, e.g. at a start time of 1e308) is refused: the FMU's time would never move. */
 #define STEP_TOLERANCE 1e-9
 
 int usmf_do_step(usmf_Instance *c, double t, double h) {
@@ -263,9 +266,12 @@ int usmf_do_step(usmf_Instance *c, double t, double h) {
     if (hd->failed)
         return usmf_fail(c, "doStep after a failed step: restore an FMU state (%s) or reset the instance",
                          c->api->set_state);
-    if (!(fabs(t - hd->time) <= STEP_TOLERANCE * fmax(fabs(hd->time), h)))
+    if (!(fabs(t - hd->time) <= STEP_TOLERANCE * fmax(fabs(hd->time), fabs(hd->start_time))))
         return usmf_fail(c, "doStep at t = %s s: the last communication point is %s s (a step starts where the last "
                          "one ended)", usmf_repr(t, b, sizeof b), usmf_repr(hd->time, g, sizeof g));
+    if (t + h == t)
+        return usmf_fail(c, "doStep at t = %s s: communication step size %s s does not advance the time (t + h == t)",
+                         usmf_repr(t, b, sizeof b), usmf_repr(h, g, sizeof g));
     if (publish_checked(c, core(c), t, h, msg, sizeof msg)) {
         hd->failed = 1;
         return usmf_fail(c, "%s", msg);

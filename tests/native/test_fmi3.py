@@ -217,6 +217,37 @@ def test_invalid_values_and_calls_give_the_fmi2_fmus_messages(model):
     assert said["fmi3"][0].startswith(f"dut: invalid parameter: {name} = ")
 
 
+@pytest.mark.parametrize("model", ["USMPlant", "ForceReference", "PIDC"])
+def test_communication_points_have_a_fixed_tolerance_and_time_advances(model):
+    """Issue 33 (D10), in both FMI versions: the tolerance of a step's start is of the run's time scale, not of
+    the new step (h = 1e10 s once stretched it to 10 s: a step at t = 5 s was accepted after the point
+    0.002 s); a step that does not move the time (t + h == t; at a start time of 1e308 every step of 1 ms) is
+    refused, where it used to be accepted with a time that never advanced. A start off by rounding is
+    accepted, and a refused step changes nothing (the next one at the last point is accepted)."""
+    jitter = H * (1 + 1e-15)                          # the rounding of a master computing t_k = k h
+    runs = ((0.0, [(0.0, H, True), (jitter, H, True), (5.0, 1e10, False), (2 * H, 1e-30, False),
+                   (2 * H, H, True)]),
+            (1e308, [(1e308, H, False)]))
+    said = {}
+    for version in ("native", "fmi3"):
+        said[version] = []
+        for t0, steps in runs:
+            with FmuInstance(built(version, model), "dut") as inst:
+                inst.initialize(t0)
+                for t, h, accepted in steps:
+                    if accepted:
+                        inst.do_step(t, h)
+                    else:
+                        with pytest.raises(FmuError):
+                            inst.do_step(t, h)
+                said[version] += [m for s, m in inst.messages if s == "error"]
+    assert said["native"] == said["fmi3"] == [
+        f"dut: doStep at t = 5.0 s: the last communication point is {jitter + H!r} s (a step starts where the last "
+        f"one ended)",
+        "dut: doStep at t = 0.002 s: communication step size 1e-30 s does not advance the time (t + h == t)",
+        "dut: doStep at t = 1e+308 s: communication step size 0.001 s does not advance the time (t + h == t)"]
+
+
 # ---- the FMI 3.0 state machine (co-simulation without event mode) --------------------------------------
 def test_the_calls_allowed_in_each_state_and_the_independent_variable(tmp_path):
     """FMI 3.0 section 4.2's co-simulation states without event mode: each call outside its states

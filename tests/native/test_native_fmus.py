@@ -924,6 +924,15 @@ MISUSE = {   # calls after instantiation; the last one is the misuse, refused wi
                       "doStep at t = -5.0 s: the last communication point is 0.0 s (a step starts where the last one ended)"),
     "step_nan": ([("step", math.nan)],
                  "doStep at t = nan s: the last communication point is 0.0 s (a step starts where the last one ended)"),
+    # the tolerance is of the run's time scale, not of the new step: h = 1e10 s once stretched it to 10 s (issue 33)
+    "step_jump_huge_h": ([("step", 0.0), ("step", 0.001), ("step", 5.0, 1e10)],
+                         "doStep at t = 5.0 s: the last communication point is 0.002 s (a step starts where the last one "
+                         "ended)"),
+    # a step that does not move the time (t + h == t) was accepted, and the FMU's time stood still (issue 33)
+    "step_not_advancing": ([("step", 0.0), ("step", 0.001), ("step", 0.002, 1e-30)],
+                           "doStep at t = 0.002 s: communication step size 1e-30 s does not advance the time (t + h == t)"),
+    "start_1e308": ([("start", 1e308), ("step", 1e308)],
+                    "doStep at t = 1e+308 s: communication step size 0.001 s does not advance the time (t + h == t)"),
     "step_after_terminate": ([("step", 0.0), ("call", "fmi2Terminate"), ("step", 0.001)],
                              "fmi2DoStep is not allowed in state Terminated"),
     "enter_init_twice": ([("call", "fmi2EnterInitializationMode")],
@@ -941,16 +950,18 @@ def test_misuse_gives_the_same_status_and_message_in_both_flavours(case, native,
     (pythonfmu: fatal, native: error) with the same logged reason."""
     calls, reason = MISUSE[case]
     initialised = case not in ("enter_init_twice",)
+    t0 = calls[0][1] if calls[0][0] == "start" else 0.0   # ("start", t0): the start time of fmi2SetupExperiment
+    calls = [call for call in calls if call[0] != "start"]
     py, c = open_pair("FPI", native, unzip_dir)
     try:
         for f in (py, c):
-            f.enter_init()
+            f.enter_init(t0)
             if initialised:
                 assert f.call("fmi2ExitInitializationMode") == OK
             statuses = []
             for call in calls:
-                if call[0] == "step":
-                    statuses.append(f.step(call[1], 0.001))
+                if call[0] == "step":   # ("step", t) with h = 1 ms, or ("step", t, h)
+                    statuses.append(f.step(call[1], call[2] if len(call) > 2 else 0.001))
                 elif call[0] == "get":
                     statuses.append(f.call("fmi2GetReal", (fmi2ValueReference * 1)(call[1]), 1, (fmi2Real * 1)()))
                 elif call[0] == "set":
