@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import ctypes
 import datetime
+import json
 import math
+import weakref
 from xml.etree.ElementTree import Element, SubElement
 
 from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real
@@ -48,8 +50,17 @@ def _donate_reference(obj) -> None:
     ctypes.pythonapi.Py_IncRef(ctypes.py_object(obj))
 
 
+#: every live slave instance, for the refusals pythonfmu calls on the class (see _refuse_in_class)
+_LIVE = weakref.WeakSet()
+
+
 class TableSlave(Fmi2Slave):
-    """Abstract base; subclasses set VARIABLES, DESCRIPTION and implement make_core / step."""
+    """Abstract base; subclasses set VARIABLES, DESCRIPTION and implement make_core / step.
+
+    Every refused call goes through fail() (or _refuse_in_class for the calls pythonfmu makes on the
+    class): none of pythonfmu's own methods that raise (its typed getters and setters, its JSON state
+    parser) is reached, since pythonfmu 0.7's error path after them crashes the host within a few calls.
+    """
 
     VARIABLES: tuple = ()
     DESCRIPTION = ""
@@ -65,6 +76,7 @@ class TableSlave(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        _LIVE.add(self)
         self.description = self.DESCRIPTION
         self.core = None
         self._mode = INSTANTIATED
@@ -132,11 +144,17 @@ class TableSlave(Fmi2Slave):
         if self._mode not in ALLOWED[call]:
             self.fail(f"{call} is not allowed in state {self._mode}")
 
-    def _check_vrs(self, vrs, call: str) -> None:
-        """Every value reference names a variable (pythonfmu may pass 0xFFFFFFFF as -1: never an index)."""
+    def _check_vrs(self, vrs, call: str, integer: bool = None) -> None:
+        """Every value reference names a variable (pythonfmu may pass 0xFFFFFFFF as -1: never an index) of the
+        call's type (`integer`: True for fmi2*Integer, False for fmi2*Real; the native flavour's check_vrs)."""
+        n = len(self.VARIABLES)
         for vr in vrs:
-            if not 0 <= vr < len(self.VARIABLES):
+            if not 0 <= vr < n:
                 self.fail(f"{call}: no variable has value reference {vr & 0xFFFFFFFF}")
+            var = self.VARIABLES[vr]
+            if integer is not None and (var.type == INTEGER) != integer:
+                self.fail(f"{call}: variable {var.name} (value reference {vr}) is not "
+                          f"{'an Integer' if integer else 'a Real'}")
 
     def _publish_checked(self, when: str) -> None:
         """publish(); the outputs are kept only if all are finite (no NaN is given with OK)."""
@@ -157,6 +175,21 @@ class TableSlave(Fmi2Slave):
         # live objects and crash the host. Give each of them the reference that will be taken.
         for obj in (self, type(self), self.log_queue):
             _donate_reference(obj)
+        raise SlaveFault(msg)
+
+    @classmethod
+    def _refuse_in_class(cls, msg: str):
+        """fail() for the calls pythonfmu makes on the class (fmi2DeSerializeFMUstate, the state's size and
+        bytes), which do not say which instance they are for: pythonfmu's error path then still releases
+        the calling instance's references (class, instance, log queue). Each live instance of the class is
+        given them: the caller is among them; any other instance of this class in the process keeps one
+        reference too many (it is never freed: a bounded leak, against a crash). No instance's log queue
+        is known, so the reason is in the exception, which pythonfmu logs with status fatal."""
+        _donate_reference(cls)
+        for inst in list(_LIVE):
+            if type(inst) is cls:
+                _donate_reference(inst)
+                _donate_reference(inst.log_queue)
         raise SlaveFault(msg)
 
     def _guarded(self, what: str, fn, *args):
@@ -247,8 +280,8 @@ class TableSlave(Fmi2Slave):
     # -- FMU state: not offered (canGetAndSetFMUstate="false") ------------------------------------
     # pythonfmu's default would save the variables only, not the core (a restored instance would step from
     # the wrong state), and its restore sets any attribute a (deserialized, crafted) state names. Its
-    # fmi2DeSerializeFMUstate only parses JSON into a state object (refusing there, in a static method,
-    # would take pythonfmu's error path without an instance to keep alive); setting that state is refused.
+    # fmi2DeSerializeFMUstate parses JSON into a state object in a method of the class (no instance):
+    # a JSON body gives a state object, which setting refuses; any other body is refused there.
     def _get_fmu_state(self):
         self.fail("fmi2GetFMUstate is not supported by this FMU (canGetAndSetFMUstate=\"false\"; the native "
                   "flavour supports it)")
@@ -257,41 +290,72 @@ class TableSlave(Fmi2Slave):
         self.fail("fmi2SetFMUstate is not supported by this FMU (canGetAndSetFMUstate=\"false\"; the native "
                   "flavour supports it)")
 
-    # -- fast value access (pythonfmu's generic versions check every variable's type per call) --
+    @classmethod
+    def _fmu_state_from_bytes(cls, state: bytes):
+        try:
+            return json.loads(state.decode("utf-8"))   # pythonfmu's format
+        except (ValueError, RecursionError) as exc:     # UnicodeDecodeError and JSONDecodeError are ValueErrors
+            cls._refuse_in_class(f"fmi2DeSerializeFMUstate: the {len(state)} bytes are not a state of this FMU "
+                                 f"(not JSON: {type(exc).__name__}: {str(exc)[:200]})")
+
+    @classmethod
+    def _fmu_state_to_bytes(cls, state) -> bytes:
+        try:
+            return json.dumps(state).encode("utf-8")
+        except (TypeError, ValueError, RecursionError) as exc:
+            cls._refuse_in_class(f"fmi2SerializeFMUstate: the state cannot be written as JSON "
+                                 f"({type(exc).__name__}: {str(exc)[:200]})")
+
+    # -- value access: every call checked here (pythonfmu's generic versions raise their own TypeError,
+    # which crashes the host within a few calls, and check every variable's type per call) ------------------
     def get_real(self, vrs):
-        self._check_vrs(vrs, "fmi2GetReal")
+        self._check_vrs(vrs, "fmi2GetReal", integer=False)
         if self._mode == INIT and not self._previewed:
             self._preview()
         value, names = self._value, self._real_names
-        try:
-            return [value[names[vr]] for vr in vrs]
-        except (KeyError, TypeError):
-            return super().get_real(vrs)  # not a Real: pythonfmu raises its error
+        return [value[names[vr]] for vr in vrs]
 
     def get_integer(self, vrs):
-        self._check_vrs(vrs, "fmi2GetInteger")
+        self._check_vrs(vrs, "fmi2GetInteger", integer=True)
         if self._mode == INIT and not self._previewed:
             self._preview()
-        return super().get_integer(vrs)
+        value, variables = self._value, self.VARIABLES
+        return [int(value[variables[vr].name]) for vr in vrs]
 
     def set_real(self, vrs, values):
         """All or nothing: every value is checked before any is stored."""
         self._allow("fmi2SetReal")
-        self._check_values(vrs, values, "fmi2SetReal")
+        self._check_values(vrs, values, "fmi2SetReal", integer=False)
         setters = self._real_setters
-        try:
-            for vr, val in zip(vrs, values):
-                setters[vr](val)
-        except TypeError:
-            super().set_real(vrs, values)
+        for vr, val in zip(vrs, values):
+            setters[vr](val)
 
     def set_integer(self, vrs, values):
         self._allow("fmi2SetInteger")
-        self._check_values(vrs, values, "fmi2SetInteger")
-        super().set_integer(vrs, values)
+        self._check_values(vrs, values, "fmi2SetInteger", integer=True)
+        for vr, val in zip(vrs, values):
+            self.vars[vr].setter(val)
 
-    def _check_values(self, vrs, values, call: str) -> None:
-        self._check_vrs(vrs, call)
+    def _no_variables_of(self, call: str, kind: str, vrs) -> list:
+        """fmi2Get/SetBoolean and String: the models have none (the native flavour's message)."""
+        if len(vrs):
+            self.fail(f"{call}: {type(self).__name__} has no {kind} variables")
+        return []
+
+    def get_boolean(self, vrs):
+        return self._no_variables_of("fmi2GetBoolean", "Boolean", vrs)
+
+    def get_string(self, vrs):
+        return self._no_variables_of("fmi2GetString", "String", vrs)
+
+    def set_boolean(self, vrs, values):
+        self._no_variables_of("fmi2SetBoolean", "Boolean", vrs)
+
+    def set_string(self, vrs, values):
+        self._no_variables_of("fmi2SetString", "String", vrs)
+
+    def _check_values(self, vrs, values, call: str, integer: bool) -> None:
+        self._check_vrs(vrs, call, integer)
         for vr, val in zip(vrs, values):
             var = self.VARIABLES[vr]
             if var.causality == PARAMETER:

@@ -35,8 +35,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fmpy import read_model_description
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Integer, fmi2Real,
+from fmpy.fmi2 import (FMU2Slave, fmi2Boolean, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Integer, fmi2Real, fmi2String,
                        fmi2ValueReference)
 from fmpy.validation import validate_fmu
 
@@ -1043,20 +1043,46 @@ def test_fmu_state_calls_are_answered_as_each_model_description_declares(native,
 
 
 REPEATED_FAILURES = """
-import gc, sys
+import ctypes, gc, json, sys
 from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave
-md = read_model_description(sys.argv[1])
-s = FMU2Slave(guid=md.guid, unzipDirectory=extract(sys.argv[1]), modelIdentifier=md.coSimulation.modelIdentifier,
+from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2CallbackAllocateMemoryTYPE, \\
+    fmi2CallbackFreeMemoryTYPE
+path, case = sys.argv[1], sys.argv[2]
+md = read_model_description(path)
+vr = {v.name: v.valueReference for v in md.modelVariables}
+real = next(v.valueReference for v in md.modelVariables if v.type == "Real")
+integer = next((v.valueReference for v in md.modelVariables if v.type == "Integer"), None)
+said = []
+libc = ctypes.CDLL(None)
+libc.calloc.restype = ctypes.c_void_p
+libc.calloc.argtypes = [ctypes.c_size_t, ctypes.c_size_t]
+libc.free.argtypes = [ctypes.c_void_p]
+cb = fmi2CallbackFunctions()
+cb.logger = fmi2CallbackLoggerTYPE(lambda env, inst, status, cat, msg: said.append((status, msg.decode())))
+cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(libc.calloc)
+cb.freeMemory = fmi2CallbackFreeMemoryTYPE(libc.free)
+s = FMU2Slave(guid=md.guid, unzipDirectory=extract(path), modelIdentifier=md.coSimulation.modelIdentifier,
               instanceName="dut")
-s.instantiate()
+s.instantiate(callbacks=cb, loggingOn=True)
 s.setupExperiment(startTime=0.0)
 s.enterInitializationMode()
 s.exitInitializationMode()
+call = {
+    "get_real_999": lambda: s.getReal([999]),
+    "get_real_of_an_integer": lambda: s.getReal([integer]),
+    "get_integer_of_a_real": lambda: s.getInteger([real]),
+    "set_real_of_an_integer": lambda: s.setReal([integer], [1.0]),
+    "set_integer_of_a_real": lambda: s.setInteger([real], [1]),
+    "get_boolean": lambda: s.getBoolean([real]),
+    "set_boolean": lambda: s.setBoolean([real], [True]),
+    "get_string": lambda: s.getString([real]),
+    "set_string": lambda: s.setString([real], ["a"]),
+    "deserialize_not_json": lambda: s.deSerializeFMUstate(b"USMFSTAT not a pythonfmu state"),
+}[case]
 failed = 0
 for _ in range(10):
     try:
-        s.getReal([999])
+        call()
     except Exception:
         failed += 1
 gc.collect()
@@ -1066,21 +1092,65 @@ gc.collect()
 s.terminate()
 s.freeInstance()
 print("freed")
+print(json.dumps(sorted({m for st, m in said if st in (3, 4)})))
 """
 
+#: each refused call of the pythonfmu flavour -> the reason it logs (the native flavour's, where it has the call)
+REFUSED_CALLS = {
+    "get_real_999": "dut: fmi2GetReal: no variable has value reference 999",
+    "get_real_of_an_integer": "dut: fmi2GetReal: variable adc_bits (value reference {integer}) is not a Real",
+    "get_integer_of_a_real": "dut: fmi2GetInteger: variable m (value reference 0) is not an Integer",
+    "set_real_of_an_integer": "dut: fmi2SetReal: variable adc_bits (value reference {integer}) is not a Real",
+    "set_integer_of_a_real": "dut: fmi2SetInteger: variable m (value reference 0) is not an Integer",
+    "get_boolean": "dut: fmi2GetBoolean: USMPlant has no Boolean variables",
+    "set_boolean": "dut: fmi2SetBoolean: USMPlant has no Boolean variables",
+    "get_string": "dut: fmi2GetString: USMPlant has no String variables",
+    "set_string": "dut: fmi2SetString: USMPlant has no String variables",
+    "deserialize_not_json": "fmi2DeSerializeFMUstate: the 30 bytes are not a state of this FMU (not JSON: "
+                            "JSONDecodeError: Expecting value",
+}
 
-@pytest.mark.parametrize("model", ["FPI", "USMPlant"])
-def test_repeated_failed_calls_leave_a_pythonfmu_instance_alive(model):
-    """Ten refused calls on one pythonfmu instance, then good ones, a garbage collection and the end of the
-    instance: no crash (before: SIGSEGV in fmi2GetReal after six failed calls, because pythonfmu 0.7's
-    error path releases references it did not take; the slave now refuses through fail(), which keeps
-    them alive). In a subprocess, so that a crash fails this test and not the test run."""
+
+@pytest.mark.parametrize("model,case", [("USMPlant", case) for case in REFUSED_CALLS]
+                         + [("FPI", "get_real_999"), ("FPI", "deserialize_not_json")])
+def test_repeated_refused_calls_leave_a_pythonfmu_instance_alive(model, case, native, unzip_dir):
+    """Ten refused calls of one kind on one pythonfmu instance, then good ones, a garbage collection and the
+    end of the instance: no crash, each refused with its reason (issue 33, D8). Before: SIGSEGV in the 2nd-6th
+    repetition of every refusal pythonfmu made itself (getInteger of a Real, getReal of an Integer,
+    Boolean/String access, a non-JSON fmi2DeSerializeFMUstate), because pythonfmu 0.7's error path releases
+    references it did not take; now every refusal goes through the slave's fail(), which keeps them alive
+    (and getReal of value reference 999, the first fixed). In a subprocess, so that a crash fails this test
+    and not the test run. The reasons are the native flavour's, where it has the call (compared below)."""
+    import json
     import sys
-    p = subprocess.run([sys.executable, "-c", REPEATED_FAILURES, str(fmu_path(model))], capture_output=True, text=True,
-                       timeout=60)
+    md = read_model_description(str(fmu_path("USMPlant")))
+    integer = next(v.valueReference for v in md.modelVariables if v.type == "Integer")
+    assert next(v for v in md.modelVariables if v.valueReference == integer).name == "adc_bits"
+    assert next(v for v in md.modelVariables if v.valueReference == 0).name == "m"
+    reason = REFUSED_CALLS[case].format(integer=integer)
+    p = subprocess.run([sys.executable, "-c", REPEATED_FAILURES, str(fmu_path(model)), case], capture_output=True,
+                       text=True, timeout=60)
     assert p.returncode == 0, (p.returncode, p.stderr[-2000:])
     lines = p.stdout.split("\n")
     assert lines[0].startswith("10 [") and lines[1] == "freed", p.stdout
+    said = json.loads(lines[2])
+    assert any(reason in m for m in said), (reason, said)
+    if case.startswith("deserialize"):
+        return
+    c = Fmu(native[model], unzip_dir(), "dut")   # the native flavour gives the same reason
+    try:
+        c.enter_init()
+        assert c.call("fmi2ExitInitializationMode") == OK
+        vr1 = (fmi2ValueReference * 1)(999 if case == "get_real_999" else integer if "of_an_integer" in case else 0)
+        fn = {"get_real": "fmi2GetReal", "get_integer": "fmi2GetInteger", "set_real": "fmi2SetReal",
+              "set_integer": "fmi2SetInteger", "get_boolean": "fmi2GetBoolean", "set_boolean": "fmi2SetBoolean",
+              "get_string": "fmi2GetString", "set_string": "fmi2SetString"}["_".join(case.split("_")[:2])]
+        buf = {"Real": fmi2Real, "Integer": fmi2Integer, "Boolean": fmi2Boolean,
+               "String": fmi2String}[fn[len("fmi2Get"):]] * 1
+        assert c.call(fn, vr1, 1, buf()) == ERROR
+        assert c.errors() == [reason], (c.errors(), reason)
+    finally:
+        c.free()
 
 
 def test_native_set_real_is_all_or_nothing_and_get_real_waits_for_initialisation(native, unzip_dir):
