@@ -268,6 +268,18 @@ int usm_base_check_state(const usm_Base *b, const usm_Base *fresh, char *msg, si
     return 0;
 }
 
+int usm_base_check_command(const usm_Base *b, double u_max, char *msg, size_t n)
+{
+    double u = usm_saturate(b->u_unsat, u_max);
+    char a[USMF_NUM_LEN], c[USMF_NUM_LEN];
+    if (memcmp(&u, &b->u, sizeof u) != 0 || b->saturated != (fabs(b->u_unsat) > u_max)) {
+        snprintf(msg, n, "its command u = %s V (saturated %d) is not its unsaturated command %s V limited to "
+                 "+/- u_max", usmf_repr(b->u, a, sizeof a), b->saturated, usmf_repr(b->u_unsat, c, sizeof c));
+        return 1;
+    }
+    return 0;
+}
+
 int usm_check_adaptive_gain(double K_s_hat, double K_s_min, double K_s_max, char *msg, size_t n)
 {
     if (!(K_s_min <= K_s_hat && K_s_hat <= K_s_max)) {

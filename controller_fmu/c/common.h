@@ -59,6 +59,7 @@
 #define usm_check_common USMF_NS(usm_check_common)
 #define usm_check_adaptive_bounds USMF_NS(usm_check_adaptive_bounds)
 #define usm_base_check_state USMF_NS(usm_base_check_state)
+#define usm_base_check_command USMF_NS(usm_base_check_command)
 #define usm_check_adaptive_gain USMF_NS(usm_check_adaptive_gain)
 #define usm_sliding USMF_NS(usm_sliding)
 #define usm_sliding_reset USMF_NS(usm_sliding_reset)
@@ -207,6 +208,9 @@ int usm_check_adaptive_bounds(double K_s_min, double K_s_max, double K_s0, char 
  * the flags 0 or 1, the impedance pieces and omega_d equal, a cached transition matrix that of
  * its h. 0 if valid, else 1 and the reason. */
 int usm_base_check_state(const usm_Base *b, const usm_Base *fresh, char *msg, size_t n);
+/* The last command of a state against its own pieces: u the unsaturated u_unsat limited to +/- u_max,
+   `saturated` whether it was (LawBase.step); 0 if so, else 1 and the reason. */
+int usm_base_check_command(const usm_Base *b, double u_max, char *msg, size_t n);
 /* An adaptive gain K_s_hat of a state inside its projection bounds [K_s_min, K_s_max] (41). */
 int usm_check_adaptive_gain(double K_s_hat, double K_s_min, double K_s_max, char *msg, size_t n);
 
@@ -262,7 +266,8 @@ usm_Update usm_sliding_update(usm_Sliding *sl, double h, double z, double k_2, d
     int L##_check(const L##_Params *p, char *msg, size_t n); \
     void L##_init(L##_State *s, const L##_Params *p); \
     int L##_step(L##_State *s, const L##_Params *p, double h, double x, double f, double f_ref, double *u); \
-    int L##_check_state(const L##_State *s, const L##_Params *p, char *msg, size_t n);
+    int L##_check_state(const L##_State *s, const L##_Params *p, char *msg, size_t n); \
+    double L##_output(const L##_State *s);   /* the last command u (0 before the first step) */
 
 /* <L>_step and <L>_check_state of an impedance law L (its state starts with the usm_Base `base`) from
  * its own pieces: `control` (usm_Control), `adapt` (usm_Adapt or NULL) and `check_own` (usm_StateCheck
@@ -279,7 +284,9 @@ usm_Update usm_sliding_update(usm_Sliding *sl, double h, double z, double k_2, d
         L##_State fresh; \
         L##_init(&fresh, p); \
         if (usm_base_check_state(&s->base, &fresh.base, msg, n)) return 1; \
+        if (usm_base_check_command(&s->base, p->u_max, msg, n)) return 1; \
         return own ? own(s, &fresh, p, msg, n) : 0; \
-    }
+    } \
+    double L##_output(const L##_State *s) { return s->base.u; }
 
 #endif

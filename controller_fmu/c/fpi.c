@@ -16,6 +16,7 @@
 #include "fpi.h"
 
 #include <math.h>
+#include <stdio.h>
 #include <string.h>
 
 /* FPI_check (no cross checks) is generated from the Python validator: usmforce.tools.native_sources.law_check */
@@ -46,6 +47,14 @@ int FPI_step(FPI_State *s, const FPI_Params *p, double h, double x, double f, do
 /* ---- a state from an FMU state ------------------------------------------------------------- */
 int FPI_check_state(const FPI_State *s, const FPI_Params *p, char *msg, size_t n)
 {
-    (void)s; (void)p; (void)msg; (void)n;
+    if (fabs(s->u) > p->u_max) {   /* u is saturated (a NaN u: a failed step) */
+        snprintf(msg, n, "its command |u| is above u_max");
+        return 1;
+    }
     return 0;
+}
+
+double FPI_output(const FPI_State *s)
+{
+    return s->u;
 }

@@ -73,6 +73,12 @@ static void start_values(usmf_Instance *c) {
     for (size_t i = 0; i < usmf_model.n_vars; i++) v[i] = usmf_model.vars[i].start;
 }
 
+static void start_outputs(usmf_Instance *c) {
+    double *v = values_of(c);
+    for (size_t i = 0; i < usmf_model.n_vars; i++)
+        if (usmf_model.vars[i].causality == USMF_OUTPUT) v[i] = usmf_model.vars[i].start;
+}
+
 int usmf_new_block(usmf_Instance *c, const char *name) {
     c->name = malloc(strlen(name) + 1);
     c->values_offset = ALIGN16(sizeof(usmf_Head));
@@ -199,10 +205,15 @@ int usmf_set(usmf_Instance *c, const char *fn, const unsigned int vr[], size_t n
     if (!check_vrs(c, vr, nvr, type, fn)) return 1;
     for (size_t i = 0; i < nvr; i++)
         if (check_value(c, vr[i], value ? value[i] : (double)ivalue[i], fn)) return 1;
+    int parameter = 0;
     for (size_t i = 0; i < nvr; i++) {
         values_of(c)[vr[i]] = value ? value[i] : (double)ivalue[i];
-        if (usmf_model.vars[vr[i]].causality == USMF_PARAMETER)
-            usmf_head(c)->previewed = 0;   /* outputs read in Initialization Mode are computed again */
+        parameter |= usmf_model.vars[vr[i]].causality == USMF_PARAMETER;
+    }
+    if (parameter) {   /* outputs read in Initialization Mode are computed again; until then they hold their
+                          start values (what check_block expects of a state that is not previewed) */
+        usmf_head(c)->previewed = 0;
+        start_outputs(c);
     }
     return 0;
 }
@@ -299,9 +310,66 @@ static int ours(const State *s, const usmf_Instance *c) {
     return strncmp(s->guid, usmf_model.guid, GUID_LEN) == 0 && s->size == c->block_size;
 }
 
+static int same_bits(double a, double b) { return memcmp(&a, &b, sizeof a) == 0; }
+
+/* The outputs of a state (issue 33) are those the FMU would give in it, so that a restored state
+   never hands out an output its core does not have (a NaN with OK, or any other number):
+   - finite, in every state (publish_checked keeps only finite outputs): check_block, before the core;
+   - Instantiated, or Initialization Mode before a preview: the start values (nothing has computed
+     an output yet; usmf_set puts them back when a parameter changes after a preview);
+   - Initialization Mode after a preview: the preview of its parameters (a core built from them,
+     published over the start values), computed again here;
+   - after the exit from Initialization Mode, while the last step has not failed: what publish writes
+     from the state's core, computed again here from a copy of it (the plant's sensor values, the
+     reference's f_ref); an output publish does not write (a controller's u: the step writes it) and the
+     core's own output values are checked by the model's check_core against its state (the plant's
+     true values from x and v, its measured force as far as the noise allows: core/model checks);
+   - after a failed step: finite only. They are the outputs of the last successful step, which the
+     core (advanced into the failed step) no longer holds, and no step follows before a restore.
+   0 if they are, else 1 and the reason. */
+static int check_outputs(const usmf_Instance *c, const unsigned char *block, const usmf_Head *h, char *msg, size_t n) {
+    const double *v = (const double *)(block + c->values_offset);
+    size_t bytes = usmf_model.n_vars * sizeof(double);
+    char a[USMF_NUM_LEN], b[USMF_NUM_LEN], m[USMF_MSG_LEN - 128];
+    if (h->built && h->failed) return 0;   /* finite: check_block */
+    const char *what = "";
+    double *expect = malloc(bytes ? bytes : 1);
+    void *tmp = calloc(1, usmf_model.core_size ? usmf_model.core_size : 1);
+    int rc = !expect || !tmp;
+    if (rc) snprintf(msg, n, "out of memory");
+    if (!rc) memcpy(expect, v, bytes);
+    if (!rc && !h->built) {   /* the start values, then in a previewed state the preview over them */
+        for (size_t i = 0; i < usmf_model.n_vars; i++)
+            if (usmf_model.vars[i].causality == USMF_OUTPUT) expect[i] = usmf_model.vars[i].start;
+        what = h->previewed ? "the preview of its parameters" : "its start value (no output is computed yet)";
+        if (h->previewed && (usmf_model.init(tmp, expect, h->start_time, m, sizeof m)
+                             || usmf_model.publish(tmp, expect, m, sizeof m))) {
+            snprintf(msg, n, "its outputs are marked as previewed, but its parameters give no preview (%s)", m);
+            rc = 1;
+        }
+    } else if (!rc) {         /* publish from a copy of the core */
+        what = "the value its core gives";
+        memcpy(tmp, block + c->core_offset, usmf_model.core_size);
+        if (usmf_model.publish(tmp, expect, m, sizeof m)) {
+            snprintf(msg, n, "its core gives no outputs (%s)", m);
+            rc = 1;
+        }
+    }
+    for (size_t i = 0; !rc && i < usmf_model.n_vars; i++)
+        if (usmf_model.vars[i].causality == USMF_OUTPUT && !same_bits(v[i], expect[i])) {
+            snprintf(msg, n, "output %s = %s is not %s, %s", usmf_model.vars[i].name, usmf_repr(v[i], a, sizeof a),
+                     what, usmf_repr(expect[i], b, sizeof b));
+            rc = 1;
+        }
+    free(expect);
+    free(tmp);
+    return rc;
+}
+
 /* A block (head, values, core) from a state, checked before anything uses it: every field of the
-   head, every value as the setters check it (parameters: Var.check; inputs: finite), and the core
-   through the model's check_core. Hostile or corrupted bytes give a reason, never a read outside
+   head, every value as the setters check it (parameters: Var.check; inputs: finite; outputs: finite),
+   the core through the model's check_core, and the outputs against what the FMU computes
+   (check_outputs). Hostile or corrupted bytes give a reason, never a read outside
    the instance or a step that does not end. 0 if valid, else 1 and the reason. */
 static int check_block(const usmf_Instance *c, const unsigned char *block, char *msg, size_t n) {
     usmf_Head h;
@@ -337,12 +405,16 @@ static int check_block(const usmf_Instance *c, const unsigned char *block, char 
             snprintf(msg, n, "input %s = %s is not finite", var->name, usmf_repr(v[i], m, sizeof m));
             return 1;
         }
+        if (var->causality == USMF_OUTPUT && !isfinite(v[i])) {   /* in every state (publish_checked) */
+            snprintf(msg, n, "output %s = %s is not finite", var->name, usmf_repr(v[i], m, sizeof m));
+            return 1;
+        }
     }
-    if (h.built && usmf_model.check_core(block + c->core_offset, v, !h.failed, m, sizeof m)) {
+    if (h.built && usmf_model.check_core(block + c->core_offset, v, h.time, !h.failed, m, sizeof m)) {
         snprintf(msg, n, "core: %s", m);
         return 1;
     }
-    return 0;
+    return check_outputs(c, block, &h, msg, n);
 }
 
 static State *new_state(usmf_Instance *c, unsigned char *data) {

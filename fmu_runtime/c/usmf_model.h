@@ -51,9 +51,12 @@ typedef struct {
        value array has passed the table checks. The core's parameters must be those of `values`
        (what init loaded), the model's cross checks must hold and the model's <Model>_check_state
        must accept the rest (indices, counts, flags, the values init derives); `stepping`: the state
-       may be stepped (its last step did not fail), so what a step reads must be finite.
+       may be stepped (its last step did not fail), so what a step reads must be finite, and the
+       outputs of `values` are those of the core at `time` (the communication point): the FMI layer
+       compares those publish writes with publish's; check_core checks the others (an output a step
+       writes, such as a controller's u) and the core's own output values against its state.
        0 if valid, else 1 and the reason. */
-    int (*check_core)(const void *core, const double *values, int stepping, char *msg, size_t n);
+    int (*check_core)(const void *core, const double *values, double time, int stepping, char *msg, size_t n);
 } usmf_Model;
 
 extern const usmf_Model usmf_model;

@@ -258,6 +258,39 @@ int USMPlant_step(USMPlant_State *s, const USMPlant_Params *p, double t, double 
 /* ---- a state from an FMU state (fmi2SetFMUstate, fmi2DeSerializeFMUstate) ---------------------- */
 #define SAME(field) (memcmp(&s->field, &fresh.field, sizeof s->field) == 0)
 
+static int same_bits(double a, double b) { return memcmp(&a, &b, sizeof a) == 0; }
+
+/* The sensor values of a state that may be stepped (issue 33): those sample() gave at its last
+   communication point. The true values and the encoder's x are functions of x and v, computed again;
+   the measured force f_meas is the converter's value of the sensor chain's force (the filter's y, or
+   f_true) plus a noise sample, which cannot be drawn again: without noise it is computed again, with
+   noise it must be a value the converter gives (within +/- f_range and, with adc_bits > 0, on its grid:
+   a multiple of lsb, never -0.0), which is as far as the model defines it. */
+static int check_sensors(const USMPlant_State *s, const USMPlant_Params *p, char *msg, size_t n) {
+    usmf_PyError e = {NULL, NULL};
+    char a[USMF_NUM_LEN], b[USMF_NUM_LEN];
+    double f_true = contact_force(p, s->x, s->v, &e);
+    double res = p->x_resolution;
+    double x_meas = res > 0.0 ? usmf_py_round(s->x / res, &e) * res : s->x;
+    if (e.type || !same_bits(s->x_true, s->x) || !same_bits(s->v_true, s->v) || !same_bits(s->f_true, f_true)
+        || !same_bits(s->x_meas, x_meas)) {
+        snprintf(msg, n, "its sensor values (x_true %s m, v_true, f_true, x) are not those of its position x = %s m "
+                 "and velocity", usmf_repr(s->x_true, a, sizeof a), usmf_repr(s->x, b, sizeof b));
+        return 1;
+    }
+    double f = p->f_noise > 0.0 ? s->f_meas : (s->filter ? s->y : s->f_true);   /* as sample() */
+    double lsb = s->lsb, rng = p->f_range;
+    if (lsb > 0.0) f = usmf_py_round(f / lsb, &e) * lsb;
+    f = f > rng ? rng : (f < -rng ? -rng : f);
+    if (e.type || !same_bits(s->f_meas, f)) {
+        snprintf(msg, n, "its measured force f = %s N is not %s (%s N)", usmf_repr(s->f_meas, a, sizeof a),
+                 p->f_noise > 0.0 ? "a value of the force converter" : "the converter's value of its force",
+                 usmf_repr(f, b, sizeof b));
+        return 1;
+    }
+    return 0;
+}
+
 int USMPlant_check_state(const USMPlant_State *s, const USMPlant_Params *p, int stepping, char *msg, size_t n) {
     USMPlant_State fresh;
     char m[512];
@@ -286,5 +319,5 @@ int USMPlant_check_state(const USMPlant_State *s, const USMPlant_Params *p, int 
             snprintf(msg, n, "a dynamic value (x, v, z, w, u_a, y, y', f_dist or a sensor value) is not finite");
             return 1;
         }
-    return 0;
+    return stepping ? check_sensors(s, p, msg, n) : 0;
 }

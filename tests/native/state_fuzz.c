@@ -9,16 +9,23 @@
  *   field with hostile doubles (NaN, inf, huge, tiny, subnormal, -0.0);
  * - header damage (size field, GUID, a truncated buffer);
  * - random bodies behind a valid header, and the base body with a few random words;
- * - the serialised states of other models given with --foreign (their GUID, then ours patched in).
+ * - the serialised states of other models given with --foreign (their GUID, then ours patched in);
+ * - every output (--output) forged in the value array: hostile doubles and values next to the base's
+ *   (issue 33). The base state was made by the FMU, so its outputs are what its core computes: any
+ *   other value must be refused (even the plant's noisy measured force, which its core holds).
+ * The base state is taken after STEPS steps, or with --init in Initialization Mode after the outputs
+ * were read (the preview).
  * A variant refused by fmi2DeSerializeFMUstate or fmi2SetFMUstate must leave the instance and the
- * FMU state it was asked to overwrite as they were; an accepted one is used (outputs read, steps
- * from the last successful time, a serialise round trip must give the same bytes) and the base
- * state is restored after it. Any status other than fmi2OK or fmi2Error, or a broken promise, is a
+ * FMU state it was asked to overwrite as they were; an accepted one is used (outputs read: every
+ * one finite, steps from the last successful time, a serialise round trip must give the same bytes)
+ * and the base state is restored after it. Any status other than fmi2OK or fmi2Error, or a broken promise, is a
  * "VIOLATION" line and exit status 1; the sanitizers end the process on the first memory or
  * undefined-behaviour error.
  *
- * usage: state_fuzz GUID OUT_STATE [--dump-only] [--param VR=VALUE]... [--input VR=VALUE]... [--read VR]... [--foreign FILE]...
- * (--read: the Real variables read from an accepted state; --dump-only: write OUT_STATE, fuzz nothing)
+ * usage: state_fuzz GUID OUT_STATE [--dump-only] [--init] [--param VR=VALUE]... [--input VR=VALUE]... [--read VR]...
+ *                   [--output VR]... [--foreign FILE]...
+ * (--read: the Real variables read from an accepted state; --output: those of them that are outputs;
+ * --dump-only: write OUT_STATE, fuzz nothing)
  * writes the base serialised state to OUT_STATE; prints one line per class of variants:
  *   "<class> variants <n> refused <r> accepted <a>"
  */
@@ -58,7 +65,8 @@ static const fmi2CallbackFunctions CALLBACKS = {logger, calloc, free, NULL, NULL
 typedef struct { fmi2ValueReference vr; double value; } Setting;
 static Setting params[MAX_ARGS], inputs[MAX_ARGS];
 static fmi2ValueReference reals[MAX_ARGS];   /* the Real variables an accepted state's use reads */
-static size_t n_params = 0, n_inputs = 0, n_reals = 0;
+static fmi2ValueReference outs[MAX_ARGS];    /* those of them that are outputs */
+static size_t n_params = 0, n_inputs = 0, n_reals = 0, n_outs = 0;
 
 static void check_status(fmi2Status s, const char *what) {
     if (s != fmi2OK && s != fmi2Error) violation("%s returned status %d", what, (int)s);
@@ -95,6 +103,15 @@ static int state_bytes_equal(fmi2Component c, fmi2FMUstate st, const unsigned ch
     int same = buf && fmi2SerializeFMUstate(c, st, (fmi2Byte *)buf, m) == fmi2OK && memcmp(buf, expect, n) == 0;
     free(buf);
     return same;
+}
+
+/* the outputs of an accepted state, read at once: no NaN or infinity is ever given with fmi2OK (issue 33) */
+static void outputs_finite(fmi2Component c, const char *label, long where) {
+    fmi2Real v[MAX_ARGS];
+    fmi2Status s = fmi2GetReal(c, outs, n_outs, v);
+    check_status(s, "fmi2GetReal");
+    for (size_t i = 0; s == fmi2OK && i < n_outs; i++)
+        if (!isfinite(v[i])) violation("%s %ld: an accepted state gives output %u = %g with fmi2OK", label, where, outs[i], v[i]);
 }
 
 /* use an accepted state: read every Real, step from the last successful time, round trip */
@@ -141,6 +158,7 @@ static void try_variant(fmi2Component c, fmi2FMUstate base_state, fmi2FMUstate *
     } else {
         t->accepted++;
         if (!same_state(c, buf, n)) violation("%s %ld: an accepted state does not serialise to its bytes", label, where);
+        outputs_finite(c, label, where);
         exercise(c);
         if (fmi2SetFMUstate(c, base_state) != fmi2OK || !same_state(c, base, base_n))
             violation("%s %ld: the base state could not be restored", label, where);
@@ -186,27 +204,29 @@ static int parse_setting(const char *s, Setting *out) {
 
 int main(int argc, char **argv) {
     if (argc < 3) {
-        fprintf(stderr, "usage: state_fuzz GUID OUT_STATE [--param VR=VALUE]... [--input VR=VALUE]... "
-                        "[--read VR]... [--foreign FILE]...\n");
+        fprintf(stderr, "usage: state_fuzz GUID OUT_STATE [--dump-only] [--init] [--param VR=VALUE]... "
+                        "[--input VR=VALUE]... [--read VR]... [--output VR]... [--foreign FILE]...\n");
         return 2;
     }
     const char *guid = argv[1], *out = argv[2];
     const char *foreign[MAX_ARGS];
     size_t n_foreign = 0;
-    int dump_only = 0;
+    int dump_only = 0, base_in_init = 0;
     for (int i = 3; i < argc; i += 2) {
         int ok = 1;
         if (!strcmp(argv[i], "--dump-only")) { dump_only = 1; i--; continue; }
+        if (!strcmp(argv[i], "--init")) { base_in_init = 1; i--; continue; }
         if (i + 1 >= argc) { fprintf(stderr, "state_fuzz: %s needs a value\n", argv[i]); return 2; }
         if (!strcmp(argv[i], "--param") && n_params < MAX_ARGS) ok = parse_setting(argv[i + 1], &params[n_params++]);
         else if (!strcmp(argv[i], "--input") && n_inputs < MAX_ARGS) ok = parse_setting(argv[i + 1], &inputs[n_inputs++]);
         else if (!strcmp(argv[i], "--read") && n_reals < MAX_ARGS) reals[n_reals++] = (fmi2ValueReference)atol(argv[i + 1]);
+        else if (!strcmp(argv[i], "--output") && n_outs < MAX_ARGS) outs[n_outs++] = (fmi2ValueReference)atol(argv[i + 1]);
         else if (!strcmp(argv[i], "--foreign") && n_foreign < MAX_ARGS) foreign[n_foreign++] = argv[i + 1];
         else ok = 0;
         if (!ok) { fprintf(stderr, "state_fuzz: bad argument %s %s\n", argv[i], argv[i + 1]); return 2; }
     }
 
-    /* the base: a healthy run of STEPS steps */
+    /* the base: a healthy run of STEPS steps, or (--init) Initialization Mode after the outputs were read */
     fmi2Component c = fmi2Instantiate("fuzz", fmi2CoSimulation, guid, "", &CALLBACKS, fmi2False, fmi2False);
     if (!c) { fprintf(stderr, "state_fuzz: fmi2Instantiate failed (GUID %s)\n", guid); return 2; }
     for (size_t i = 0; i < n_params; i++)
@@ -217,15 +237,18 @@ int main(int argc, char **argv) {
                 return 2;
             }
         }
+    fmi2Real read[MAX_ARGS];
     if (fmi2SetupExperiment(c, fmi2False, 0.0, 0.0, fmi2False, 0.0) != fmi2OK || fmi2EnterInitializationMode(c) != fmi2OK
-        || fmi2ExitInitializationMode(c) != fmi2OK) {
+        || (base_in_init && fmi2GetReal(c, reals, n_reals, read) != fmi2OK)
+        || (!base_in_init && fmi2ExitInitializationMode(c) != fmi2OK)) {
         fprintf(stderr, "state_fuzz: initialisation failed\n");
         return 2;
     }
-    for (int k = 0; k < STEPS; k++) {
+    for (int k = 0; !base_in_init && k < STEPS; k++) {
         for (size_t i = 0; i < n_inputs; i++) fmi2SetReal(c, &inputs[i].vr, 1, &inputs[i].value);
         if (fmi2DoStep(c, k * H, H, fmi2True) != fmi2OK) { fprintf(stderr, "state_fuzz: step %d failed\n", k); return 2; }
     }
+    if (fmi2GetReal(c, reals, n_reals, read) != fmi2OK) { fprintf(stderr, "state_fuzz: fmi2GetReal failed\n"); return 2; }
     size_t base_n;
     unsigned char *base = serialise(c, &base_n);
     FILE *f = fopen(out, "wb");
@@ -296,6 +319,37 @@ int main(int argc, char **argv) {
     }
     report(&random_bodies);
     report(&random_words);
+
+    /* every output forged: where the value array is in the body is found from the values read (value
+       reference = index, 8 bytes each), not from the FMU's layout */
+    size_t values_at = 0;
+    fmi2ValueReference top = 0;
+    for (size_t i = 0; i < n_reals; i++) if (reals[i] > top) top = reals[i];
+    for (size_t o = SER_HEADER; !values_at && o + 8 * ((size_t)top + 1) <= base_n; o += 8) {
+        size_t i = 0;
+        while (i < n_reals && memcmp(base + o + 8 * reals[i], &read[i], 8) == 0) i++;
+        if (i == n_reals) values_at = o;
+    }
+    if (n_outs && !values_at) { fprintf(stderr, "state_fuzz: the values read are not in the state\n"); return 2; }
+    Tally forged = {"outputs", 0, 0, 0};
+    for (size_t i = 0; i < n_outs; i++) {
+        size_t off = values_at + 8 * outs[i];
+        double was;
+        memcpy(&was, base + off, 8);
+        const double near[] = {nextafter(was, INFINITY), nextafter(was, -INFINITY), was * (1 + 1e-9), was + 1e-3,
+                               was - 1.0, 0.0, 2.0 * was};
+        for (size_t k = 0; k < sizeof DOUBLES / sizeof DOUBLES[0] + sizeof near / sizeof near[0]; k++) {
+            double forge = k < sizeof DOUBLES / sizeof DOUBLES[0] ? DOUBLES[k] : near[k - sizeof DOUBLES / sizeof DOUBLES[0]];
+            memcpy(buf, base, base_n);
+            memcpy(buf + off, &forge, 8);
+            if (memcmp(buf, base, base_n) == 0) continue;
+            size_t accepted = forged.accepted;
+            try_variant(c, base_state, &probe, base, base_n, buf, base_n, &forged, "output", (long)outs[i]);
+            if (forged.accepted != accepted)
+                violation("output %u: forged to %.17g (the FMU's is %.17g), accepted", outs[i], forge, was);
+        }
+    }
+    report(&forged);
 
     /* other models' states: as they are (their GUID), then with this model's GUID and size patched in */
     Tally as_is = {"foreign_as_is", 0, 0, 0}, patched_tally = {"foreign_patched", 0, 0, 0};

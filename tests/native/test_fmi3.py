@@ -26,6 +26,7 @@ The FMUs are the checkout's build (`usmforce build`).
 """
 from __future__ import annotations
 
+import math
 import re
 import shutil
 import struct
@@ -246,6 +247,126 @@ def test_communication_points_have_a_fixed_tolerance_and_time_advances(model):
         f"one ended)",
         "dut: doStep at t = 0.002 s: communication step size 1e-30 s does not advance the time (t + h == t)",
         "dut: doStep at t = 1e+308 s: communication step size 0.001 s does not advance the time (t + h == t)"]
+
+
+def _enter_init(inst: FmuInstance, version: str) -> None:
+    """Initialization Mode at t0 = 0, without leaving it (FmuInstance.initialize does both)."""
+    if version == "fmi3":
+        inst._fmu.enterInitializationMode(startTime=0.0)
+    else:
+        inst._fmu.setupExperiment(startTime=0.0)
+        inst._fmu.enterInitializationMode()
+
+
+def _values_at(data: bytes, values: dict) -> int:
+    """The offset of the value array in a serialised state: where every Real read (value reference -> value) is,
+    8 bytes each at value reference x 8 (found from the values, not from the FMU's layout); exactly one."""
+    top = 8 * (max(values) + 1)
+    found = [o for o in range(80, len(data) - top + 1, 8)
+             if all(data[o + 8 * vr:o + 8 * vr + 8] == struct.pack("=d", x) for vr, x in values.items())]
+    assert len(found) == 1, found
+    return found[0]
+
+
+def _serialised(inst: FmuInstance) -> bytes:
+    return bytes(inst._fmu.serializeFMUState(inst._fmu.getFMUState()))
+
+
+def _refusal(inst: FmuInstance, data: bytes) -> list:
+    n = len(inst.messages)
+    with pytest.raises(Exception):
+        inst._fmu.deserializeFMUState(data)
+    return [m for s, m in inst.messages[n:] if s == "error"]
+
+
+def _forged(data: bytes, off: int, x: float) -> bytes:
+    return data[:off] + struct.pack("=d", x) + data[off + 8:]
+
+
+@pytest.mark.parametrize("model", models())
+def test_a_state_with_forged_outputs_is_refused_in_both_versions(model):
+    """Issue 33 (D3): a serialised state whose outputs are not those its core gives was accepted (NaN outputs
+    passed fmi2DeSerializeFMUstate and fmi2SetFMUstate, and the next fmi2GetReal/fmi3GetFloat64 gave NaN with
+    OK). The base states are the FMU's own (Initialization Mode after the outputs were read, and Step Mode
+    after 25 steps), so their outputs are what the core computes; each output forged to NaN and to the next
+    double is refused, naming the output and the value the FMU has, in both FMI versions. The base itself is
+    accepted."""
+    md = read_model_description(str(built("native", model)))
+    reals = [v for v in md.modelVariables if v.type == "Real"]
+    outputs = [v for v in reals if v.causality == "output"]
+    said = {}
+    for version, fn in (("native", "fmi2DeSerializeFMUstate"), ("fmi3", "fmi3DeserializeFMUState")):
+        for mode in ("init", "step"):
+            with FmuInstance(built(version, model), "dut") as inst:
+                if mode == "init":
+                    _enter_init(inst, version)
+                else:
+                    inst.initialize(0.0)
+                    for k in range(25):
+                        _drive(inst, model, k)
+                        inst.do_step(k * H, H)
+                values = dict(zip([v.valueReference for v in reals], inst.get([v.name for v in reals])))
+                data = _serialised(inst)
+                inst._fmu.deserializeFMUState(data)   # the FMU's own state is accepted
+                at = _values_at(data, values)
+                got = []
+                for v in outputs:
+                    was = values[v.valueReference]
+                    nearby = math.nextafter(was, math.inf)
+                    for x in (math.nan, nearby):
+                        got += _refusal(inst, _forged(data, at + 8 * v.valueReference, x))
+                    if mode == "init":
+                        wrong = f"is not the preview of its parameters, {was!r}"
+                    elif v.name == "u":   # a controller's command: the step writes it, the law keeps it
+                        wrong = None
+                        expect_u = f"core: output u = {nearby!r} V is not the law's last command u = {was!r} V"
+                    else:
+                        wrong = f"is not the value its core gives, {was!r}"
+                    assert got[-2:] == [f"dut: {fn}: invalid state: output {v.name} = nan is not finite",
+                                        f"dut: {fn}: invalid state: " + (f"output {v.name} = {nearby!r} {wrong}"
+                                                                          if wrong else expect_u)], got
+                said[version, mode] = [m.split(": invalid state: ")[1] for m in got]
+    assert said["native", "init"] == said["fmi3", "init"] and said["native", "step"] == said["fmi3", "step"]
+
+
+def test_the_plant_state_measured_force_is_checked_as_far_as_the_noise_allows():
+    """Issue 33 (D3): the plant's measured force f is a converter value of the sensor chain's force plus a noise
+    sample, which its state cannot draw again. Forged in both the output and the core (so that the two agree),
+    a value off the converter's grid (the next double), beyond its range or -0.0 is refused; the next
+    converter value (what another noise sample gives) is accepted, the limit of what the model defines.
+    Without noise f is the converter's value of the force, computed again: the next converter value is
+    refused too."""
+    md = read_model_description(str(built("native", "USMPlant")))
+    start = {v.name: float(v.start) for v in md.modelVariables if v.start is not None}
+    lsb = 2.0 * start["f_range"] / 2 ** int(start["adc_bits"])
+    reals = [v for v in md.modelVariables if v.type == "Real"]
+    f_vr = next(v.valueReference for v in reals if v.name == "f")
+    for version in ("native", "fmi3"):
+        for noise in (start["f_noise"], 0.0):
+            with FmuInstance(built(version, "USMPlant"), "dut") as inst:
+                inst.set({"f_noise": noise})
+                inst.initialize(0.0)
+                for k in range(25):
+                    inst.set_inputs(["u"], [5.0])   # into contact: a force well above the noise
+                    inst.do_step(k * H, H)
+                values = dict(zip([v.valueReference for v in reals], inst.get([v.name for v in reals])))
+                data = _serialised(inst)
+                at = _values_at(data, values)
+                f = values[f_vr]
+                assert f > 10 * lsb, f
+                core = [o for o in range(at + 8 * len(md.modelVariables), len(data) - 7, 8)
+                        if data[o:o + 8] == struct.pack("=d", f)]
+                assert len(core) == 1, core          # the core's f_meas
+
+                def both(x):
+                    return _forged(_forged(data, at + 8 * f_vr, x), core[0], x)
+
+                step_up = (round(f / lsb) + 1) * lsb   # the next converter value, as the converter computes it
+                for x in (math.nextafter(f, math.inf), 2.0 * start["f_range"], -0.0) + ((step_up,) if not noise else ()):
+                    said = _refusal(inst, both(x))
+                    assert len(said) == 1 and "core: its measured force f = " in said[0], said
+                if noise:
+                    inst._fmu.deserializeFMUState(both(step_up))   # another noise sample gives it
 
 
 # ---- the FMI 3.0 state machine (co-simulation without event mode) --------------------------------------

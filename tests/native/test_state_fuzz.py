@@ -10,6 +10,11 @@ overwrite unchanged, an accepted one serialises back to its bytes and can be use
 certainly not a state of this model (an out-of-range mode, a random body, a damaged header, another
 model's state) is refused.
 
+Every output of the base state forged in its value array (hostile doubles and the values next to the
+FMU's own) is refused (issue 33: a state with NaN outputs passed, and fmi2GetReal gave NaN with OK),
+from a base in Step Mode and one in Initialization Mode after the preview; no accepted state gives a
+non-finite output. Every class runs from both bases.
+
 Besides: fmi2SetFMUstate with a state of another model of the same size (SMCC's into PIDC, both
 the same bytes long) is refused with a reason and the instance goes on as before.
 """
@@ -104,7 +109,7 @@ def drivers(tmp_path_factory) -> dict:
 
 
 def _args(spec) -> list[str]:
-    from usmforce.runtime.interface import INPUT, INTEGER
+    from usmforce.runtime.interface import INPUT, INTEGER, OUTPUT
     inputs = INPUTS.get(spec.model, LAW_INPUTS)
     args = []
     for vr, v in enumerate(spec.variables):
@@ -112,6 +117,8 @@ def _args(spec) -> list[str]:
             args += ["--input", f"{vr}={inputs[v.name]!r}"]
         if v.type != INTEGER:
             args += ["--read", str(vr)]
+        if v.causality == OUTPUT:
+            args += ["--output", str(vr)]
     return args
 
 
@@ -141,11 +148,12 @@ def _tallies(stdout: str) -> dict:
             for m in re.finditer(r"^(\w+) variants (\d+) refused (\d+) accepted (\d+)$", stdout, re.M)}
 
 
+@pytest.mark.parametrize("base", ["step", "init"])
 @pytest.mark.parametrize("model", ["USMPlant", "ForceReference", "BCITSMC", "FPI", "ITSMC", "PIDC", "SMCC"])
-def test_hostile_states_are_refused_or_harmless(model, drivers, base_states, tmp_path):
+def test_hostile_states_are_refused_or_harmless(model, base, drivers, base_states, tmp_path):
     spec, exe = drivers[model]
     foreign = [a for m, p in base_states.items() if m != model for a in ("--foreign", str(p))]
-    proc = _run(exe, spec, tmp_path / "base.state", *foreign)
+    proc = _run(exe, spec, tmp_path / "base.state", *foreign, *(["--init"] if base == "init" else []))
     report = "\n".join(proc.stderr.splitlines()[:40])
     assert "Sanitizer" not in proc.stderr and "runtime error" not in proc.stderr, f"{model}:\n{report}"
     violations = [line for line in proc.stdout.splitlines() if line.startswith("VIOLATION")]
@@ -161,6 +169,10 @@ def test_hostile_states_are_refused_or_harmless(model, drivers, base_states, tmp
     # a run could reach) may be accepted; both happen
     n, refused, accepted = t["fields"]
     assert n > 500 and refused > 0 and accepted > 0, (model, t["fields"])
+    # a forged output: refused (the driver also reports an accepted one as a violation)
+    from usmforce.runtime.interface import OUTPUT
+    n, refused, _ = t["outputs"]
+    assert n >= 10 * sum(v.causality == OUTPUT for v in spec.variables) and refused == n, (model, t["outputs"])
 
 
 def test_set_state_of_another_model_is_refused(tmp_path):

@@ -37,11 +37,21 @@ static int step(void *core, double *v, double t, double h, char *msg, size_t n) 
     return 0;
 }
 
-static int check_core(const void *core, const double *v, int stepping, char *msg, size_t n) {
+/* u is not published but written by each step: while the last step did not fail it is the law's last
+   command (<L>_output; its start value 0 V, which init gives it too, before the first step); after a failed
+   step it is the last finite one (the FMI layer checks it is finite) */
+static int check_core(const void *core, const double *v, double t, int stepping, char *msg, size_t n) {
     const Core *c = core;
-    char m[USMF_MSG_LEN];
-    (void)stepping;   /* a law's dynamic values need not be finite: a NaN u is a failed step */
+    char m[USMF_MSG_LEN], a[USMF_NUM_LEN], b[USMF_NUM_LEN];
+    (void)t;   /* a law's dynamic values need not be finite: a NaN u is a failed step */
     if (!same_params(&c->p, v)) { snprintf(msg, n, "its parameters are not the parameter values"); return 1; }
     if (@L@_check(&c->p, m, sizeof m)) { snprintf(msg, n, "invalid parameters: %s", m); return 1; }
-    return @L@_check_state(&c->s, &c->p, msg, n);
+    if (@L@_check_state(&c->s, &c->p, msg, n)) return 1;
+    double u = @L@_output(&c->s);
+    if (stepping && memcmp(&v[VR_u], &u, sizeof u) != 0) {
+        snprintf(msg, n, "output u = %s V is not the law's last command u = %s V", usmf_repr(v[VR_u], a, sizeof a),
+                 usmf_repr(u, b, sizeof b));
+        return 1;
+    }
+    return 0;
 }

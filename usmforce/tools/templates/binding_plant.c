@@ -32,9 +32,12 @@ static int step(void *core, double *v, double t, double h, char *msg, size_t n) 
     return publish(core, v, msg, n);
 }
 
-static int check_core(const void *core, const double *v, int stepping, char *msg, size_t n) {
+/* the outputs themselves are publish's copies of the core's (compared by the FMI layer); the core's
+   output values against its state: USMPlant_check_state */
+static int check_core(const void *core, const double *v, double t, int stepping, char *msg, size_t n) {
     const Core *c = core;
     char m[USMF_MSG_LEN];
+    (void)t;
     if (!same_params(&c->p, v)) { snprintf(msg, n, "its parameters are not the parameter values"); return 1; }
     if (USMPlant_check(&c->p, m, sizeof m)) { snprintf(msg, n, "invalid parameters: %s", m); return 1; }
     return USMPlant_check_state(&c->s, &c->p, stepping, msg, n);

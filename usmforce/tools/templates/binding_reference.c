@@ -33,9 +33,16 @@ static int step(void *core, double *v, double t, double h, char *msg, size_t n) 
     return 0;
 }
 
-static int check_core(const void *core, const double *v, int stepping, char *msg, size_t n) {
+/* f_ref is publish's value at the core's time (compared by the FMI layer), which must be the state's
+   communication point `t` (init: the start time; a step: t + h, as the FMI layer computes it) */
+static int check_core(const void *core, const double *v, double t, int stepping, char *msg, size_t n) {
     const Core *c = core;
+    char a[USMF_NUM_LEN], b[USMF_NUM_LEN];
     if (!same_params(&c->p, v)) { snprintf(msg, n, "its parameters are not the parameter values"); return 1; }
-    if (stepping && !isfinite(c->t)) { snprintf(msg, n, "its time is not finite"); return 1; }
+    if (stepping && memcmp(&c->t, &t, sizeof t) != 0) {
+        snprintf(msg, n, "its time %s s is not the communication point %s s", usmf_repr(c->t, a, sizeof a),
+                 usmf_repr(t, b, sizeof b));
+        return 1;
+    }
     return ForceReference_check_state(&c->s, &c->p, msg, n);
 }
