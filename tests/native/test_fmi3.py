@@ -329,6 +329,47 @@ def test_a_state_with_forged_outputs_is_refused_in_both_versions(model):
     assert said["native", "init"] == said["fmi3", "init"] and said["native", "step"] == said["fmi3", "step"]
 
 
+@pytest.mark.parametrize("model", models())
+def test_every_state_the_fmu_makes_is_accepted(model):
+    """The other side of the output checks (issue 33): a state the FMU itself made, in every state an instance
+    can be in, deserialises and sets, in both FMI versions; among them Initialization Mode after the
+    outputs were read and then a parameter set (the outputs are read again; the state must say so), and
+    the state after a failed step (h = inf: its outputs are the last step's)."""
+    md = read_model_description(str(built("native", model)))
+    outputs = [v.name for v in md.modelVariables if v.causality == "output"]
+    param = next(v for v in md.modelVariables if v.causality == "parameter" and v.type == "Real")
+    for version in ("native", "fmi3"):
+        with FmuInstance(built(version, model), "dut") as inst:
+            def accepted(where):
+                data = _serialised(inst)
+                try:
+                    inst._fmu.setFMUState(inst._fmu.deserializeFMUState(data))
+                except Exception:
+                    pytest.fail(f"{version} {model}: its own state {where} is refused: {inst.messages[-1:]}")
+                assert _serialised(inst) == data
+
+            accepted("after instantiation")
+            _enter_init(inst, version)
+            accepted("in Initialization Mode")
+            inst.get(outputs)
+            accepted("after the preview")
+            inst.set({param.name: float(param.start)})
+            accepted("after a parameter set after the preview")
+            inst._fmu.exitInitializationMode()
+            accepted("after initialisation")
+            for k in range(5):
+                _drive(inst, model, k)
+                inst.do_step(k * H, H)
+            accepted("after 5 steps")
+            with pytest.raises(FmuError):
+                inst.do_step(5 * H, math.inf)
+            accepted("after a failed step")
+            inst._fmu.terminate()
+            accepted("after terminate")
+            inst._fmu.reset()
+            accepted("after reset")
+
+
 def test_the_plant_state_measured_force_is_checked_as_far_as_the_noise_allows():
     """Issue 33 (D3): the plant's measured force f is a converter value of the sensor chain's force plus a noise
     sample, which its state cannot draw again. Forged in both the output and the core (so that the two agree),
