@@ -17,21 +17,21 @@ build: $(STAMP)
 	$(VENV)/bin/usmforce build
 	touch $(BUILT)
 
-# what the FMUs are built from: `make check` builds again when one of these is newer than the last build
-# (`make build` and `make test` always build)
+# what the FMUs and the compiled loop are built from: every target but `make build` builds again only when one
+# of these is newer than the last build (`make build` always builds)
 BUILT      := fmus/.built
 FMU_INPUTS := pyproject.toml $(shell find fmu_runtime plant_fmu controller_fmu usmforce/tools usmforce/ssp \
-                usmforce/version.py -type f -not -path '*/__pycache__/*' 2>/dev/null)
+                usmforce/cosim/c usmforce/version.py -type f -not -path '*/__pycache__/*' 2>/dev/null)
 $(BUILT): $(STAMP) $(FMU_INPUTS)
 	$(VENV)/bin/usmforce build
 	touch $@
 
-validate: build
+validate: $(BUILT)
 	$(VENV)/bin/usmforce validate
 
 # the tests in one worker process per core (pytest-xdist); `pytest -p no:xdist` runs them in one process;
 # tests/fmu/test_validate_flavours.py runs `usmforce validate` on every built FMU
-test: build
+test: $(BUILT)
 	$(PY) -m pytest -q -n auto
 
 # the fast tier: the cores, the FMUs, bit identity on this platform, the API; not the slow tier (`system`: whole
@@ -41,7 +41,7 @@ check: $(BUILT)
 	$(PY) -m pytest -q -n auto -m "not system and not platform"
 
 # the suite writes its tables and figures (results/paper/table2_0.5Hz.png is the README's picture)
-run: build
+run: $(BUILT)
 	$(VENV)/bin/usmforce suite paper --workers 2
 
 # every build output: the FMUs (both flavours, also those of removed controllers), the .ssp archive and its
@@ -49,8 +49,8 @@ run: build
 clean:
 	rm -rf fmus build dist results ssp/usmforce.ssp ssp/resources/*.fmu ssp/native ssp/fmi3 *.egg-info
 
-bench: build
+bench: $(BUILT)
 	$(VENV)/bin/usmforce bench
 
-robust: build
+robust: $(BUILT)
 	$(VENV)/bin/usmforce robust
