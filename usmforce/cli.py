@@ -75,6 +75,8 @@ def _cmd_check_controller(args) -> int:
     why = not_regular(Path(args.fmu))
     if why is not None:   # nothing to check: a usage error, not a failed check
         raise UsageError(f"{args.fmu}: {why}")
+    from usmforce.tools.system_cache import use_cached_system
+    use_cached_system(lambda text: print(text, file=sys.stderr))   # outside a build: the user's cached one
     rep = check_controller(Path(args.fmu), resolve(args.scenario) if args.scenario else None,
                            Path(args.parameter_set) if args.parameter_set else None, args.full, args.workers,
                            flavour=args.flavour, ports=_ports(args.ports))
@@ -197,6 +199,8 @@ def _cmd_suite(args) -> int:
 def _cmd_compare(args) -> int:
     from usmforce.progress import REPORTER
     from usmforce.studies.compare import run_compare
+    from usmforce.tools.system_cache import use_cached_system
+    use_cached_system(REPORTER)   # outside a build: the user's cached one
     d = run_compare(args.controllers, Path(args.out) if args.out else None, gains=args.gains, workers=args.workers,
                     flavour=args.flavour, echo=REPORTER, show=print)
     print(f"results in {d} (table.md, compare.png, compare.toml: the suite it ran)")

@@ -71,14 +71,25 @@ def workspace() -> Path:
     return Path.cwd()
 
 
+#: the folder whose fmus/ and ssp/ the system comes from when it is not the workspace (set by
+#: usmforce.tools.system_cache.use_cached_system for check-controller and compare run outside a build)
+SYSTEM_ENV = "USMF_SYSTEM_HOME"
+
+
+def system_home() -> Path:
+    """The folder whose fmus/ and ssp/ hold the built system: $USMF_SYSTEM_HOME if set, else the workspace."""
+    home = os.environ.get(SYSTEM_ENV)
+    return Path(home) if home else workspace()
+
+
 def fmu_dir() -> Path:
-    """Where `usmforce build` writes the FMUs and where runs look for them: ./fmus."""
-    return workspace() / "fmus"
+    """Where `usmforce build` writes the FMUs and where runs look for them: ./fmus (system_home)."""
+    return system_home() / "fmus"
 
 
 def ssp_dir() -> Path:
-    """The generated SSD/.ssv sources and the .ssp archive: ./ssp."""
-    return workspace() / "ssp"
+    """The generated SSD/.ssv sources and the .ssp archive: ./ssp (system_home)."""
+    return system_home() / "ssp"
 
 
 def native_built() -> bool:
