@@ -53,39 +53,35 @@ def task_fmu(payload, rid: str, table: dict, metrics_only: bool = False) -> dict
 
 
 def core_spec(sc) -> dict:
-    """The in-process loop's inputs for a scenario: parameter values as the FMU path would set them."""
-    from usmforce.experiments.run import parameter_overrides
-    from usmforce.ssp.read import SspFolder
+    """The in-process loop's inputs for a scenario: parameter values as the FMU path would set them (loop_spec);
+    ScenarioError for a controller_fmu, which the cores engine cannot run."""
     if sc.controller_fmu is not None:
         raise ScenarioError(f"{sc.path}: the 'cores' engine runs the registered laws only, not controller_fmu")
+    return loop_spec(sc)
+
+
+def loop_spec(sc) -> dict:
+    """A scenario's closed loop as simulate_spec (the cores) and simulate_spec_fmus (the native FMUs) take it:
+    parameter values as the FMU path would set them, the timing and the interventions. For a controller FMU from
+    elsewhere (`controller_fmu`, `ports`; the native FMUs' loop only) "law" holds the controller's values from the
+    scenario's parameter sets and overrides (the FMU's own defaults otherwise), "variant" is None."""
+    from usmforce.experiments.run import parameter_overrides
+    from usmforce.ssp.read import SspFolder
+    fmu = sc.controller_fmu is not None
     with SspFolder(sc.system) as folder:
-        desc = folder.ssd(sc.variant)
+        desc = folder.ssd(None if fmu else sc.variant)
         roles = desc.roles(sc.roles)
         over = parameter_overrides(sc, folder)
         params = {c: {**desc.components[roles[c]].parameters, **over.get(c, {})} for c in ("plant", "controller", "reference")}
-    return {"variant": sc.variant, "plant": params["plant"], "law": params["controller"],
+    spec = {"variant": sc.variant, "plant": params["plant"], "law": params["controller"],
             "reference": params["reference"], "stop": sc.stop_time, "step": sc.step_size, "mode": sc.mode,
             "command_delay": sc.command_delay, "zero_start": sc.zero_start,
             "dropout_steps": dropout_steps(sc),
             "window": list(sc.metrics_window), "settle_band": sc.settle_band}
-
-
-def fmu_spec(sc) -> dict:
-    """core_spec's dict for a scenario whose controller is a controller FMU (`controller_fmu`, `ports`), for
-    simulate_spec_fmus: the plant's and reference's values as the FMU path sets them, and as "law" the
-    controller's values from the scenario's parameter sets and overrides (the FMU's own defaults otherwise)."""
-    from usmforce.experiments.run import parameter_overrides
-    from usmforce.ssp.read import SspFolder
-    with SspFolder(sc.system) as folder:
-        desc = folder.ssd(None)
-        roles = desc.roles(sc.roles)
-        over = parameter_overrides(sc, folder)
-        params = {c: {**desc.components[roles[c]].parameters, **over.get(c, {})} for c in ("plant", "reference")}
-    return {"variant": None, "controller_fmu": str(sc.controller_fmu), "ports": dict(sc.ports),
-            "plant": params["plant"], "law": dict(over.get("controller", {})), "reference": params["reference"],
-            "stop": sc.stop_time, "step": sc.step_size, "mode": sc.mode, "command_delay": sc.command_delay,
-            "zero_start": sc.zero_start, "dropout_steps": dropout_steps(sc), "window": list(sc.metrics_window),
-            "settle_band": sc.settle_band}
+    if fmu:
+        spec.update(variant=None, controller_fmu=str(sc.controller_fmu), ports=dict(sc.ports),
+                    law=dict(over.get("controller", {})))
+    return spec
 
 
 def simulate_spec(spec: dict, law_overrides: dict | None = None):
@@ -116,7 +112,7 @@ def simulate_spec_fmus(spec: dict, law_overrides: dict | None = None, system=Non
     from usmforce.experiments.scenario import system_of
     from usmforce.ssp.read import SspFolder
     law = dict(spec["law"], **(law_overrides or {}))
-    fmu = spec.get("controller_fmu")     # a controller FMU from elsewhere (fmu_spec), else the variant's
+    fmu = spec.get("controller_fmu")     # a controller FMU from elsewhere (loop_spec), else the variant's
     with SspFolder(system or system_of("native")) as folder:
         specs = component_specs(folder.ssd(spec["variant"] if fmu is None else None),
                                 {"plant": spec["plant"], "controller": law, "reference": spec["reference"]},

@@ -94,12 +94,11 @@ def component_specs(desc: SystemDescription, overrides: dict | None = None,
             unknown.append((name, fmu, bad, known))
         params.update(overrides.get(name, {}))
         outputs = [c for c, (kind, _) in comp.connectors.items() if kind == "output"]
-        own = (ports or {}) if name == controller else {}   # the connectors under the FMU's own names
+        own = dict(ports or {}) if name == controller else {}   # the connectors under the FMU's own names
         for c in outputs + [i[0] for i in inputs[name]]:
             if own.get(c, c) not in variables:
                 raise SspError(f"{desc.path}: connector {name}.{c} does not exist in {fmu.name}")
-        specs.append(ComponentSpec(name, fmu, params, outputs, inputs[name],
-                                   dict(ports or {}) if name == controller else {}))
+        specs.append(ComponentSpec(name, fmu, params, outputs, inputs[name], own))
     if unknown:
         raise ScenarioError(_unknown_overrides(unknown, origins))
     return specs

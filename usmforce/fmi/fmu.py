@@ -220,6 +220,14 @@ class StepCalls:
             self.do_step = partial(do_step, component, clock, fmi2Real(step), _TRUE)
 
 
+def binary_path(md) -> str:
+    """The archive path of a co-simulation FMU's binary for this platform, where FMPy loads it from: FMI 2.0's
+    binaries/linux64/, FMI 3.0's binaries/x86_64-linux/ (md: its fmpy model description)."""
+    from fmpy import platform, platform_tuple, sharedLibraryExtension
+    folder = platform_tuple if md.fmiVersion.startswith("3.") else platform
+    return f"binaries/{folder}/{md.coSimulation.modelIdentifier}{sharedLibraryExtension}"
+
+
 class FmuInstance:
     def __init__(self, path: Path, name: str, logging_on: bool = True, ports: dict | None = None):
         self.path = Path(path)
@@ -242,9 +250,7 @@ class FmuInstance:
                 self.variables[role] = self.var(own)
             self.fmi = 3 if self.md.fmiVersion.startswith("3.") else 2
             self.calls = _CALLS[self.fmi]
-            from fmpy import platform, platform_tuple, sharedLibraryExtension   # linux64 / FMI 3.0's x86_64-linux
-            binary = Path("binaries", platform_tuple if self.fmi == 3 else platform,
-                          self.md.coSimulation.modelIdentifier + sharedLibraryExtension)
+            binary = Path(binary_path(self.md))
             if not (self._tmp / binary).is_file():
                 have = sorted(p.name for p in (self._tmp / "binaries").iterdir()) if (self._tmp / "binaries").is_dir() else []
                 raise FmuError(f"{self.path}: has no binary for this platform ({binary.as_posix()} missing; "

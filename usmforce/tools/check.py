@@ -35,7 +35,7 @@ import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from usmforce.fmi.fmu import FmuError, read_description
+from usmforce.fmi.fmu import FmuError, binary_path, read_description
 from usmforce import paths
 
 
@@ -129,9 +129,7 @@ def static_checks(fmu: Path, rep: Report, ports: dict | None = None) -> bool:
     if not rep.add("FMI co-simulation", (md.fmiVersion == "2.0" or fmi3) and md.coSimulation is not None,
                    f"fmiVersion {md.fmiVersion}, co-simulation {'yes' if md.coSimulation else 'no'}"):
         return False
-    ident = md.coSimulation.modelIdentifier
-    from fmpy import platform, platform_tuple, sharedLibraryExtension  # the platform folders FMPy loads from
-    binary = f"binaries/{platform_tuple if fmi3 else platform}/{ident}{sharedLibraryExtension}"
+    binary = binary_path(md)
     with zipfile.ZipFile(fmu) as zf:
         has_binary = binary in zf.namelist()
     if not rep.add("binary", has_binary, binary + (" present" if has_binary else " missing: cannot run on this platform")):

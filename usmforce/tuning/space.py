@@ -24,6 +24,12 @@ def is_fmu(law) -> bool:
     return str(law).endswith(".fmu")
 
 
+def label(law) -> str:
+    """The name a tuning writes under: the law's, or a controller FMU's file name without .fmu."""
+    from pathlib import Path
+    return Path(law).stem if is_fmu(law) else law
+
+
 def fmu_space(fmu, tune: list) -> str:
     """Register the search space of a controller FMU and return its key (the resolved path): `tune` names the
     parameters to search, each "NAME" (bounds: the FMU's min and max) or "NAME=LO:HI" or "NAME=LO:HI:log|lin"

@@ -98,12 +98,12 @@ import numpy as np
 from usmforce import paths
 from usmforce.files import atomic_write_bytes, check_replaceable, results_lock
 from usmforce.batch.executors import executor
-from usmforce.batch.tasks import core_spec, fmu_spec
+from usmforce.batch.tasks import loop_spec
 from usmforce.experiments.scenario import ScenarioError
 from usmforce.experiments.verdicts import DEGRADED
 from usmforce.tuning.objective import (ENGINES, FAIL_STEP, NOMINAL_CASE, OBJECTIVES, OVERSHOOT_CAP, PENALTY,
                                       SCORED_RUN, Evaluator)
-from usmforce.tuning.space import bounds_for, check_bounds, fmu_space, is_fmu, law_table, population
+from usmforce.tuning.space import bounds_for, check_bounds, fmu_space, is_fmu, label, law_table, population
 
 @dataclass
 class TuneResult:
@@ -121,7 +121,7 @@ class TuneResult:
 def write_ssv(law: str, gains: dict, path: Path) -> None:
     from lxml import etree
     from usmforce.ssp.write import ssv_tree
-    tree = ssv_tree(f"{Path(law).stem if is_fmu(law) else law}_tuned", law_table(law), only=gains)
+    tree = ssv_tree(f"{label(law)}_tuned", law_table(law), only=gains)
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_bytes(path, etree.tostring(tree, pretty_print=True, xml_declaration=True, encoding="UTF-8"))
 
@@ -161,16 +161,14 @@ def training_runs(law: str, scenario, cases, start_set, objective: str | None = 
         case_set = load_cases(Path(cases) if cases is not None else
                               paths.shipped_scenarios() / "training" / DEFAULT_CASES[objective])
         if base is not None:
-            from usmforce.experiments.scenario import resolve
             base = resolve(base)
         fmu = is_fmu(law)
         over = {"controller_fmu": law, **({"ports": dict(ports)} if ports else {})} if fmu else {"variant": law}
-        sweep = build_sweep(case_set, [(Path(law).stem if fmu else law, {**over, **start})], base=base, engine="cores")
+        sweep = build_sweep(case_set, [(label(law), {**over, **start})], base=base, engine="cores")
         for run in sweep.runs:
             if not fmu and run.scenario.controller_fmu is not None:
                 raise ScenarioError(f"{case_set.path}: tuning runs the registered laws; drop 'controller_fmu'")
-        spec_of = fmu_spec if fmu else core_spec
-        specs = [(f"{r.params['case']}/{r.params['mode']}", spec_of(r.scenario)) for r in sweep.runs]
+        specs = [(f"{r.params['case']}/{r.params['mode']}", loop_spec(r.scenario)) for r in sweep.runs]
         first = 0
         if objective == "constrained":
             scored = [i for i, (cid, _) in enumerate(specs) if cid == SCORED_RUN]
@@ -196,7 +194,7 @@ def training_runs(law: str, scenario, cases, start_set, objective: str | None = 
     if start_set is not None:
         sc.parameter_sets = {**sc.parameter_sets,
                              "controller": list(sc.parameter_sets.get("controller", [])) + [start_set]}
-    return sc, [("nominal", (fmu_spec if is_fmu(law) else core_spec)(sc))], objective, sc_path
+    return sc, [("nominal", loop_spec(sc))], objective, sc_path
 
 
 def start_gains(law: str, name: str, fallback: dict) -> dict:
@@ -305,7 +303,7 @@ OBJECTIVE_TEXT = {
 
 def _output_paths(law: str, out, work_dir) -> tuple:
     """(the .ssv to write, its stem for <stem>.tune.json, the stem of the evaluation cache and the FMU check)."""
-    out = Path(out) if out else paths.results_dir("tuned", f"{Path(law).stem if is_fmu(law) else law}.ssv")
+    out = Path(out) if out else paths.results_dir("tuned", f"{label(law)}.ssv")
     if out.suffix != ".ssv":
         raise ScenarioError(f"--out {out}: the tuned parameter set is written as an .ssv file")
     out.parent.mkdir(parents=True, exist_ok=True)
