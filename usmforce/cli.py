@@ -298,7 +298,8 @@ _EXAMPLES = {
             "  usmforce run paper/base --set reference.shape=step --mode jacobi --output-file step.csv"),
     "suite": ("Run a suite (scenarios/suites/NAME.toml), print its tables (mN, the paper's values beside) and\n"
               "write them as OUT/NAME/table.md, with summary.json and one figure per table (table2.png, fig7.png, ...;\n"
-              "`usmforce plot OUT/NAME --format svg` draws them again).",
+              "`usmforce plot OUT/NAME --format svg` draws them again). A suite resumes as a batch does: the same\n"
+              "command again runs only the runs not done from the inputs of now (after Ctrl-C, an edited file).",
               "usmforce suite table2 --workers 2\n  usmforce suite paper"),
     "plot": ("Draw the figures again from the files of a results folder: a suite's (one figure per table,\n"
              "laid out as the table) or one run's (force.png: force, error, command; batches and suites draw\n"
@@ -325,8 +326,8 @@ _AFTER_INTERRUPT = {
     "batch": "; finished runs are kept (runs/<id>/); the same command again resumes: it skips the runs already done",
     "robust": "; finished runs are kept (runs/<id>/); the same command again resumes: it skips the runs already done",
     "tune": "; nothing of this search is kept; the same command starts it again",
-    "suite": "; finished runs are kept in their folders; the same command runs the suite again from its first run",
-    "compare": "; finished runs are kept in OUT/compare/; the same command runs the comparison again from its first run",
+    "suite": "; finished runs are kept in their folders; the same command again resumes: it skips the runs already done",
+    "compare": "; finished runs are kept in OUT/compare/; the same command again resumes: it skips the runs already done",
     "run": "; nothing of this run is written (an earlier result in its folder is kept)",
 }
 
@@ -431,7 +432,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("suite", help="suite name (table1, table2, table3, fig7, paper) or file")
     p.add_argument("--out", help="results folder (default: results/)")
     p.add_argument("--workers", type=_positive_int,
-                   help="run the runs in this many local worker processes (default: one at a time, in this process)")
+                   help="run the runs in this many local worker processes (default: one per core)")
     _flavour_option(p)
     _wait_option(p)
     p.set_defaults(func=_cmd_suite)

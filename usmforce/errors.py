@@ -87,6 +87,14 @@ def unknown_names(names, known) -> str:
     return ", ".join(out)
 
 
+def unknown_keys(names, allowed) -> str:
+    """"unknown keys 'controler' (did you mean 'controller'?), 'x'; allowed keys: a, b" for the keys `names` of
+    a file that are not among `allowed`: every one at once, each with its likely meaning (unknown_names)."""
+    names = sorted(map(str, names))
+    return (f"unknown key{'s' * (len(names) > 1)} {unknown_names(names, allowed)}; "
+            f"allowed keys: {', '.join(sorted(map(str, allowed)))}")
+
+
 class UsageError(UsmforceError, ValueError):
     """A wrong command-line value found after argparse (e.g. a malformed --set)."""
 

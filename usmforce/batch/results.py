@@ -53,7 +53,7 @@ def changed_inputs(run: Run, sweep: Sweep, out: Path) -> str | None:
     """Why a finished run cannot be reused: its record (run.json) is missing, or records other inputs than the
     run's now (its axis values, scenario table, or the content of a file it reads: the first difference); None:
     the same inputs."""
-    info = Path(out) / "runs" / run.id / "run.json"
+    info = sweep.runs_dir(out) / run.id / "run.json"
     if not info.is_file():
         return "run.json, the record of its inputs, is missing"
     old = json.loads(info.read_text())
@@ -88,7 +88,7 @@ def run_state(run: Run, sweep: Sweep, out: Path) -> tuple:
     """(status, why) of a run in the results folder `out`: "done" (runs/<id>/ is whole and was computed from the
     run's inputs now), "failed" (runs/<id>.failed/error.json), "damaged" or "changed" (runs/<id>/ is there but
     cannot be used: why says why; both are computed again), or "missing"."""
-    run_dir = Path(out) / "runs" / run.id
+    run_dir = sweep.runs_dir(out) / run.id
     if (run_dir / "metrics.json").is_file():
         why = damaged(run_dir)
         if why is not None:
@@ -109,13 +109,13 @@ def status(sweep: Sweep, out: Path) -> dict:
     for run in sweep.runs:
         state, why = run_state(run, sweep, out)
         if state == "damaged":
-            _LOG.warning("%s: damaged (%s): the run is computed again", Path(out) / "runs" / run.id / "metrics.json",
+            _LOG.warning("%s: damaged (%s): the run is computed again", sweep.runs_dir(out) / run.id / "metrics.json",
                          why)
         elif state == "changed":
             changed.append(f"{run.id}: {why}")
         st[run.id] = state if state in ("done", "failed") else "missing"
     if changed:
-        _LOG.warning("%s: %d finished run%s computed from other inputs than now, computed again: %s", Path(out) / "runs",
+        _LOG.warning("%s: %d finished run%s computed from other inputs than now, computed again: %s", sweep.runs_dir(out),
                      len(changed), " was" if len(changed) == 1 else "s were",
                      "; ".join(changed[:3]) + (f"; and {len(changed) - 3} more" if len(changed) > 3 else ""))
     return st
@@ -132,7 +132,7 @@ def cell(v):
 
 
 def table_rows(sweep: Sweep, out: Path) -> list:
-    runs_dir = Path(out) / "runs"
+    runs_dir = sweep.runs_dir(out)
     rows = []
     for run in sweep.runs:
         row = {"id": run.id, "variant": run.variant, **{a.key: run.params[a.key] for a in sweep.axes}}

@@ -120,7 +120,41 @@ def run_sweep(sweep: Sweep, out: Path, workers=None, scheduler=None, echo=print,
 
 
 def _run_unlocked(sweep: Sweep, out: Path, workers, scheduler, echo, plots, metrics_only) -> BatchSummary:
-    runs_dir = out / "runs"
+    t0 = time.perf_counter()
+    try:
+        skipped, ran = execute(sweep, out, workers, scheduler, echo, metrics_only,
+                               on_progress=lambda: write_tables(sweep, out))
+    except ClusterLost as lost:
+        rows = write_tables(sweep, out)
+        n_done = sum(r["status"] == "done" for r in rows)
+        raise ClusterLost(f"{lost}; {n_done} of {len(rows)} runs are done and kept in {out}; the same command "
+                          f"resumes with the missing ones") from None
+    except BaseException:   # Ctrl-C, a refused input: the table says what is done
+        if sweep.runs_dir(out).is_dir():
+            write_tables(sweep, out)
+        raise
+    rows = write_tables(sweep, out)
+    if plots:
+        from usmforce.reports.sweep_plots import sweep_plots
+        for p in sweep_plots(sweep, rows, out):
+            echo(f"  plot {p}")
+    n_done = sum(r["status"] == "done" for r in rows)
+    n_failed = sum(r["status"] == "failed" for r in rows)
+    unstable = [r for r in rows if r.get("verdict") not in (None, "", "stable")]
+    summary = BatchSummary(out, len(rows), skipped, ran, n_done, n_failed, len(rows) - n_done - n_failed,
+                           time.perf_counter() - t0, len(unstable))
+    echo(f"batch {sweep.name}: {n_done} of {len(rows)} runs done, {n_failed} failed; table {out / 'batch.md'}")
+    return summary
+
+
+def execute(sweep: Sweep, out: Path, workers=None, scheduler=None, echo=print, metrics_only: bool = False,
+            on_progress=None, what: str = "batch") -> tuple:
+    """Run the sweep's runs that are not done into sweep.runs_dir(out) on an executor, writing each finished
+    run at once (runs/<id>/ or runs/<id>.failed/ with error.json and run.json): the one way every collection of
+    runs is run (batch, robust, sensitivity, check-controller, suite). The caller holds the folder's lock.
+    on_progress() is called at most every 2 s while runs finish. Returns (runs already done, runs run now);
+    raises ClusterLost (the finished runs kept) when a dask cluster goes away."""
+    runs_dir = sweep.runs_dir(out)
     runs_dir.mkdir(parents=True, exist_ok=True)
     remove_stale_partials(runs_dir)
     st = status(sweep, out)
@@ -129,51 +163,32 @@ def _run_unlocked(sweep: Sweep, out: Path, workers, scheduler, echo, plots, metr
         check_replaceable(runs_dir / r.id)
         check_replaceable(runs_dir / f"{r.id}.failed")
     skipped = len(sweep.runs) - len(todo)
-    t0 = time.perf_counter()
-    echo(f"batch {sweep.name}: {len(sweep.runs)} runs, {skipped} already done, {len(todo)} to run "
+    echo(f"{what} {sweep.name}: {len(sweep.runs)} runs, {skipped} already done, {len(todo)} to run "
          f"(engine {sweep.engine}{systems_note(sweep)}); results in {out}")
-    lost = None
-    if todo:
-        if sweep.engine == "fmu":
-            precheck(sweep)
-            digest, data, tables = make_bundle(todo)
-            payload, fn = (digest, data), task_fmu
-            specs_by_id = {}
-            items = [(r.id, (r.id, tables[r.id], metrics_only)) for r in todo]
-        else:
-            payload, fn = None, task_cores
-            specs_by_id = {r.id: core_spec(r.scenario) for r in todo}
-            items = [(r.id, (r.id, specs_by_id[r.id], metrics_only)) for r in todo]
-        by_id = {r.id: r for r in todo}
-        ex = executor(workers, scheduler, payload)
-        echo(f"  on {ex.description}")
-        tally = Tally(len(todo), echo, already=skipped)
-        last_table = 0.0
-        try:
-            for rid, res, err in ex.imap(fn, items):
-                err = _store(runs_dir, sweep, by_id[rid], res, err, specs_by_id)
-                tally.finished(rid, run_line(res) if err is None else "", err)
-                if time.perf_counter() - last_table > 2.0:
-                    write_tables(sweep, out)
-                    last_table = time.perf_counter()
-        except ClusterLost as exc:
-            lost = exc
-        finally:
-            ex.close()
-            write_tables(sweep, out)
-    rows = write_tables(sweep, out)
-    if lost is not None:
-        n_done = sum(r["status"] == "done" for r in rows)
-        raise ClusterLost(f"{lost}; {n_done} of {len(rows)} runs are done and kept in {out}; the same command "
-                          f"resumes with the missing ones") from None
-    if plots:
-        from usmforce.reports.sweep_plots import sweep_plots
-        for p in sweep_plots(sweep, rows, out):
-            echo(f"  plot {p}")
-    n_done = sum(r["status"] == "done" for r in rows)
-    n_failed = sum(r["status"] == "failed" for r in rows)
-    unstable = [r for r in rows if r.get("verdict") not in (None, "", "stable")]
-    summary = BatchSummary(out, len(rows), skipped, len(todo), n_done, n_failed, len(rows) - n_done - n_failed,
-                           time.perf_counter() - t0, len(unstable))
-    echo(f"batch {sweep.name}: {n_done} of {len(rows)} runs done, {n_failed} failed; table {out / 'batch.md'}")
-    return summary
+    if not todo:
+        return skipped, 0
+    if sweep.engine == "fmu":
+        precheck(sweep)
+        digest, data, tables = make_bundle(todo)
+        payload, fn = (digest, data), task_fmu
+        specs_by_id = {}
+        items = [(r.id, (r.id, tables[r.id], metrics_only)) for r in todo]
+    else:
+        payload, fn = None, task_cores
+        specs_by_id = {r.id: core_spec(r.scenario) for r in todo}
+        items = [(r.id, (r.id, specs_by_id[r.id], metrics_only)) for r in todo]
+    by_id = {r.id: r for r in todo}
+    ex = executor(workers, scheduler, payload)
+    echo(f"  on {ex.description}")
+    tally = Tally(len(todo), echo, already=skipped)
+    last = time.perf_counter()
+    try:
+        for rid, res, err in ex.imap(fn, items):
+            err = _store(runs_dir, sweep, by_id[rid], res, err, specs_by_id)
+            tally.finished(rid, run_line(res) if err is None else "", err)
+            if on_progress is not None and time.perf_counter() - last > 2.0:
+                on_progress()
+                last = time.perf_counter()
+    finally:
+        ex.close()
+    return skipped, len(todo)

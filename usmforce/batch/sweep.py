@@ -9,7 +9,7 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from usmforce.errors import shown
+from usmforce.errors import shown, unknown_keys
 from usmforce.experiments.scenario import (base_path, with_flavour, COMPONENT_TABLES, KEYS, ScenarioError, absolutize, from_dict, load_raw,
                                            load_with_base, merge)
 
@@ -49,6 +49,11 @@ class Sweep:
     axes: list
     runs: list = field(default_factory=list)
     inputs: dict | None = None   # run id -> {file: sha256}: usmforce.batch.results.input_files
+    runs_folder: str = "runs"    # each run's folder in the results folder: <out>/<runs_folder>/<id> ("": <out>/<id>)
+
+    def runs_dir(self, out) -> Path:
+        """The folder that holds the runs' folders in the results folder `out`."""
+        return Path(out) / self.runs_folder if self.runs_folder else Path(out)
 
 
 def _where(path, key=None) -> str:
@@ -76,7 +81,7 @@ def _count(path, key, name, value) -> int:
 def _check_table(path, key, table, allowed, required):
     unknown = sorted(set(table) - set(allowed))
     if unknown:
-        raise ScenarioError(f"{_where(path, key)}: unknown key {shown(unknown[0])}; allowed: {', '.join(sorted(allowed))}")
+        raise ScenarioError(f"{_where(path, key)}: {unknown_keys(unknown, allowed)}")
     missing = [k for k in required if k not in table]
     if missing:
         raise ScenarioError(f"{_where(path, key)}: missing {shown(missing[0])} (need {', '.join(required)})")

@@ -24,7 +24,7 @@ else:  # pragma: no cover
 
 from usmforce.ssp import DEFAULT_VARIANT
 from usmforce import paths
-from usmforce.errors import ScenarioError, shown, unknown_names
+from usmforce.errors import ScenarioError, shown, unknown_keys, unknown_names
 from usmforce.files import not_regular
 
 COMPONENT_TABLES = ("reference", "plant", "controller")
@@ -260,8 +260,7 @@ def load_with_base(path, allowed: set, folder: str = "") -> tuple:
     raw = load_toml(path)
     unknown = sorted(set(raw) - set(allowed))
     if unknown:
-        raise ScenarioError(f"{path}: unknown key{'s' * (len(unknown) > 1)} {unknown_names(unknown, allowed)}; "
-                            f"allowed keys: {', '.join(sorted(allowed))}")
+        raise ScenarioError(f"{path}: {unknown_keys(unknown, allowed)}")
     if not isinstance(raw.get("base"), str):
         raise ScenarioError(f"{path}: key 'base': needs the path of a base scenario (a string)")
     return path, raw
@@ -288,8 +287,7 @@ def load_raw(path: Path, _seen=()) -> dict:
     raw = load_toml(path)
     unknown = sorted(k for k in raw if k not in KEYS)
     if unknown:  # checked per file, so that the message names the file of a `base` chain that has it
-        raise ScenarioError(f"{path}: unknown key{'s' * (len(unknown) > 1)} {unknown_names(unknown, KEYS)}; "
-                            f"allowed keys: {', '.join(sorted(KEYS))}")
+        raise ScenarioError(f"{path}: {unknown_keys(unknown, KEYS)}")
     absolutize(raw, path)
     if "base" in raw:
         if not isinstance(raw["base"], str):
@@ -374,8 +372,7 @@ def from_dict(raw: dict, where: str, name: str | None = None) -> Scenario:
     """Check a scenario table (already merged with its base) and build the Scenario."""
     unknown = sorted(k for k in raw if k not in KEYS and not k.startswith("_"))
     if unknown:
-        raise ScenarioError(f"{where}: unknown key{'s' * (len(unknown) > 1)} {unknown_names(unknown, KEYS)}; "
-                            f"allowed keys: {', '.join(sorted(KEYS))}")
+        raise ScenarioError(f"{where}: {unknown_keys(unknown, KEYS)}")
     path = Path(raw["_file"]) if "_file" in raw else None
     sc = Scenario(name=paths.check_name(raw.get("name", name or (path.stem if path else "scenario")),
                                         f"{where}: key 'name'"), path=path)

@@ -38,6 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from usmforce import paths
+from usmforce.errors import unknown_keys
 from usmforce.batch.runner import run_sweep
 from usmforce.batch.sweep import Axis, Sweep
 from usmforce.experiments.scenario import (ScenarioError, base_path, from_dict, load_raw, load_with_base, merge,
@@ -125,7 +126,7 @@ def load_study(path=None) -> Study:
         raise ScenarioError(f"{path}: key 'ideal': expected a table")
     bad = sorted(set(ideal) - _IDEAL_KEYS)
     if bad:
-        raise ScenarioError(f"{path}: ideal: unknown key {bad[0]!r}; allowed: {', '.join(sorted(_IDEAL_KEYS))}")
+        raise ScenarioError(f"{path}: ideal: {unknown_keys(bad, _IDEAL_KEYS)}")
     overrides = {}
     for comp in _COMPONENTS:
         table = ideal.get(comp, {})
@@ -148,7 +149,7 @@ def load_study(path=None) -> Study:
         seen.add(f["id"])
         bad = sorted(set(f) - _FEATURE_KEYS)
         if bad:
-            raise ScenarioError(f"{where}: unknown key {bad[0]!r}; allowed: {', '.join(sorted(_FEATURE_KEYS))}")
+            raise ScenarioError(f"{where}: {unknown_keys(bad, _FEATURE_KEYS)}")
         params = f.get("parameters")
         if not isinstance(params, list) or not params:
             raise ScenarioError(f"{where}: key 'parameters': a non-empty list of 'plant.<name>'/'controller.<name>'")

@@ -17,14 +17,13 @@ import re
 from pathlib import Path
 
 from usmforce import paths
+from usmforce.errors import unknown_keys
 from usmforce.experiments import paper
 from usmforce.studies import observations
-from usmforce.experiments.run import RunError, read_run, run_scenario
-from usmforce.experiments.verdicts import note
+from usmforce.experiments.run import RunError, read_run
 from usmforce.experiments.scenario import ScenarioError, absolutize, base_path, from_dict, load_raw, load_toml, merge, resolve, to_table, with_flavour
-from usmforce.files import atomic_write_text, check_replaceable, remove_folder, remove_stale_partials, \
-    results_lock, write_folder
-from usmforce.progress import Tally
+from usmforce.batch.sweep import Run, Sweep
+from usmforce.files import atomic_write_text, results_lock
 from usmforce.reports.tables import MODE_LABEL, MODE_SUFFIX, markdown_table, mn
 
 _SUITE_KEYS = {"title", "base", "paper_table", "runs", "includes", "description", "modes", "seeds"}
@@ -58,7 +57,7 @@ def load_suite(name_or_path: str, flavour: str | None = None) -> list:
     raw = load_toml(path)
     unknown = sorted(set(raw) - _SUITE_KEYS)
     if unknown:
-        raise ScenarioError(f"{path}: unknown key {unknown[0]!r}; allowed: {', '.join(sorted(_SUITE_KEYS))}")
+        raise ScenarioError(f"{path}: {unknown_keys(unknown, _SUITE_KEYS)}")
     out = []
     for inc in raw.get("includes", []):
         out += load_suite(str(path.parent / f"{inc}.toml"), flavour)
@@ -99,104 +98,110 @@ def load_suite(name_or_path: str, flavour: str | None = None) -> list:
     return out
 
 
+def suite_sweep(parts: list, path, name: str) -> Sweep:
+    """A suite's runs as the batch runner runs them (usmforce.batch.runner.execute): each run's folder directly
+    in the suite's folder (<suite>/<run id>/), its inputs recorded in run.json, so that a suite resumes as a batch
+    does. Raises ScenarioError for two runs of one id."""
+    runs, seen = [], {}
+    for title, _, part in parts:
+        for run_id, _, sc in part:
+            if run_id in seen:
+                raise ScenarioError(f"{path}: run id {run_id!r} appears twice (in {seen[run_id]!r} and {title!r}); "
+                                    f"the ids of a suite and its includes must differ")
+            seen[run_id] = title
+            table = to_table(sc)
+            if from_dict(json.loads(json.dumps(table)), f"run {run_id}", name=run_id) != sc:  # pragma: no cover
+                raise RuntimeError(f"run {run_id}: its scenario does not survive the trip to a worker")
+            runs.append(Run(run_id, {}, table, sc))
+    return Sweep(Path(path), name, "", "fmu", [], runs, runs_folder="")
+
+
 def run_suite(name_or_path: str, out_dir: Path | None = None, echo=print, workers: int | None = None,
               show=None, flavour: str | None = None) -> Path:
-    """Run a suite into out_dir/<suite name>/: every run, then table.md, summary.json and its figures.
+    """Run a suite into out_dir/<suite name>/: every run not already done there, then table.md, summary.json
+    and its figures.
 
-    echo gets one line per finished run (a usmforce.progress.Reporter also draws the progress of the
-    run in hand on a terminal); show gets the tables (default: echo). workers: run the runs in that
-    many local worker processes (usmforce.batch's executor), with the same results as one at a time.
-    flavour: the FMUs ("python", "native", "auto"; None: as the suite says). Raises RunError after all
-    runs if any failed (the table and summary are written first)."""
+    The runs go through the batch runner (usmforce.batch.runner.execute; local worker processes, `workers` of
+    them, default one per core), each finished run written at once with the record of its inputs (run.json):
+    the same command after Ctrl-C, a crash or an edited input runs only the runs not done from the inputs of
+    now. echo gets one line per finished run; show gets the tables (default: echo). flavour: the FMUs
+    ("python", "native", "auto"; None: as the suite says). Raises RunError after all runs if any failed (the
+    table and summary are written first); an interrupted suite writes its table marked incomplete."""
     parts = load_suite(name_or_path, flavour)
     name = paths.check_name(Path(name_or_path).stem, f"suite {name_or_path}")
     out = paths.results_dir() if out_dir is None else Path(out_dir)
+    sweep = suite_sweep(parts, resolve(name_or_path, "suites"), name)
     with results_lock(out, name, f"usmforce suite {name}"), results_lock(out / name, None, f"usmforce suite {name}"):
-        return _run_locked(parts, out / name, echo, workers, show or echo)
+        return _run_locked(parts, sweep, out / name, echo, workers, show or echo)
 
 
-def _run_locked(parts, suite_dir: Path, echo, workers, show) -> Path:
-    flat = [(title, table, run_id, row, sc) for title, table, runs in parts for run_id, row, sc in runs]
-    remove_stale_partials(suite_dir)
-    for *_, run_id, _, _ in flat:   # a folder of the user's with a run's name: refused before anything runs
-        check_replaceable(suite_dir / run_id)
-        check_replaceable(suite_dir / f"{run_id}.failed")
-    total = len(flat)
-    results = {}                       # index -> (metrics, error)
-    tally = Tally(total, echo, width=28)
+SUMMARIES = ("table.md", "summary.json", "observations.md")   # what a suite writes beside its runs' folders
+FIGURE_SUFFIXES = (".png", ".svg", ".pdf")                     # its figures (`usmforce plot` draws them again)
 
-    def report(i, metrics, wall, err):
-        text = "" if err is not None else \
-            f"e_rms {mn(metrics['measured']['e_rms'])} mN  e_max {mn(metrics['measured']['e_max'])} mN  ({wall:.1f} s)" \
-            + note(metrics)
-        tally.finished(flat[i][2], text, err)
 
-    if workers:
-        _suite_parallel(flat, suite_dir, workers, results, report, echo)
-    else:
-        draw = getattr(echo, "callback", None)
-        for i, (_, _, run_id, _, sc) in enumerate(flat):
-            try:
-                o = run_scenario(sc, suite_dir, progress=draw(f"[{i + 1}/{total}] {run_id}") if draw else None,
-                                 figure=False)   # the suite's figures are drawn once, for all runs
-                results[i] = (o.metrics, None)
-                report(i, o.metrics, o.wall, None)
-            except RunError as exc:
-                results[i] = (None, str(exc))
-                report(i, None, 0.0, str(exc))
-    rows = [(title, table, run_id, row, sc, *results[i]) for i, (title, table, run_id, row, sc) in enumerate(flat)]
-    failed = sum(1 for r in rows if r[5] is None)
-    md = suite_table(rows)
-    cells = observations.Cells(suite_dir, rows)
-    observed = observations.observe(cells)
-    if observed:  # the paper's observations the suite's runs allow (Tables I-III)
-        obs_md = observations.render(observed, observations.composition(cells))
-        atomic_write_text(suite_dir / "observations.md", obs_md)
-        md += "\n" + obs_md
-    atomic_write_text(suite_dir / "table.md", md)
-    summary = [{"suite": t, "paper_table": tb, "id": i, "row": r, "metrics": m, "error": e}
-               for t, tb, i, r, _, m, e in rows]
-    atomic_write_text(suite_dir / "summary.json", json.dumps(summary, indent=2) + "\n")
+def _run_locked(parts, sweep: Sweep, suite_dir: Path, echo, workers, show) -> Path:
+    from usmforce.batch.runner import execute
+    for path in suite_dir.glob("*"):   # summaries and figures of an earlier run: written again from the runs
+        if (path.name in SUMMARIES or path.suffix in FIGURE_SUFFIXES) and path.is_file() and not path.is_symlink():
+            path.unlink()
+    complete = False
+    try:
+        execute(sweep, suite_dir, workers, None, echo, what="suite")
+        complete = True
+    finally:
+        rows = collect(parts, sweep, suite_dir)
+        _write_summary(rows, suite_dir, complete)
     for path in write_figures(suite_dir, rows):
         echo(f"  figure {path}")
+    md = (suite_dir / "table.md").read_text()
     show(md)
+    failed = sum(1 for r in rows if r[5] is None)
+    total = len(rows)
     echo(f"{total - failed} of {total} runs done, {failed} failed; results in {suite_dir}")
     if failed:
         raise RunError(f"{failed} of {total} runs failed (see the table and each run's error.json)")
     return suite_dir
 
 
-def _suite_parallel(flat, suite_dir: Path, workers: int, results: dict, report, echo) -> None:
-    """The suite's runs through usmforce.batch's local executor; each finished run is written at once,
-    as run_scenario writes it (folder renamed into place; a failed run into <id>.failed/)."""
-    from usmforce.batch.executors import LocalExecutor
-    from usmforce.batch.tasks import task_fmu
-    items = []
-    for i, (_, _, run_id, _, sc) in enumerate(flat):
-        table = to_table(sc)
-        if from_dict(json.loads(json.dumps(table)), f"run {run_id}", name=run_id) != sc:  # pragma: no cover
-            raise RuntimeError(f"run {run_id}: its scenario does not survive the trip to a worker")
-        items.append((i, (run_id, table)))
-    ex = LocalExecutor(workers, None)
-    echo(f"  on {ex.description}")
-    try:
-        for i, res, err in ex.imap(task_fmu, items):
-            run_id = flat[i][2]
-            if err is None and not res["ok"]:
-                err = res["error"]
-            files = dict(res["files"]) if res is not None else {}
-            if err is None:
-                write_folder(suite_dir, run_id, files)
-                remove_folder(suite_dir / f"{run_id}.failed")
-                results[i] = (res["metrics"], None)
-                report(i, res["metrics"], res["wall_s"], None)
-            else:
-                files["error.json"] = (json.dumps({"scenario": run_id, "error": err}, indent=2) + "\n").encode()
-                write_folder(suite_dir, f"{run_id}.failed", files)
-                results[i] = (None, err)
-                report(i, None, 0.0, err)
-    finally:
-        ex.close()
+def collect(parts, sweep: Sweep, suite_dir: Path) -> list:
+    """The suite's rows (title, paper table, id, row, Scenario, metrics|None, error|None) as its folder holds
+    them now: a done run's metrics.json, a failed run's error, NOT_RUN for a run not (yet) run."""
+    from usmforce.batch.results import run_state
+    by_id = {r.id: r for r in sweep.runs}
+    rows = []
+    for title, table, runs in parts:
+        for run_id, row, sc in runs:
+            state = run_state(by_id[run_id], sweep, suite_dir)[0]
+            m, err = None, NOT_RUN
+            if state == "done":
+                m, err = json.loads((suite_dir / run_id / "metrics.json").read_text()), None
+            elif state == "failed":
+                err = json.loads((suite_dir / f"{run_id}.failed" / "error.json").read_text()).get("error") or "failed"
+            rows.append((title, table, run_id, row, sc, m, err))
+    return rows
+
+
+NOT_RUN = "not run"
+
+
+def _write_summary(rows, suite_dir: Path, complete: bool) -> None:
+    """table.md (with observations.md's text), observations.md and summary.json of the rows; a suite stopped before
+    its end says so at the top of table.md, its runs not run left out of the tables."""
+    ran = [r for r in rows if r[6] != NOT_RUN]
+    md = suite_table(ran) if ran else ""
+    cells = observations.Cells(suite_dir, ran)
+    observed = observations.observe(cells) if ran else []
+    if observed:  # the paper's observations the suite's runs allow (Tables I-III)
+        obs_md = observations.render(observed, observations.composition(cells))
+        atomic_write_text(suite_dir / "observations.md", obs_md)
+        md += "\n" + obs_md
+    if not complete:
+        md = (f"**Incomplete:** the suite stopped after {len(ran)} of {len(rows)} runs; the runs not run are left out "
+              f"below. The same command runs the rest.\n\n" + md)
+    atomic_write_text(suite_dir / "table.md", md)
+    summary = [{"suite": t, "paper_table": tb, "id": i, "row": r, "metrics": m, "error": e}
+               for t, tb, i, r, _, m, e in rows]
+    atomic_write_text(suite_dir / "summary.json", json.dumps(summary, indent=2) + "\n")
 
 
 # -- suite figures: one per part, laid out as its table ------------------------------------------------
