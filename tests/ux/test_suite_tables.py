@@ -1,5 +1,5 @@
 """Suite tables (mN, 3 significant figures, controllers x frequencies, GS and Jacobi side by side,
-the paper beside, contact in its own table) and `suite --workers` equal to a sequential suite."""
+the paper beside, contact in its own table) and `suite --workers 2` equal to a suite on one worker."""
 from __future__ import annotations
 
 import json
@@ -48,7 +48,7 @@ def sequential(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("suite")
     suite = _suite(tmp)
     lines = []
-    run_suite(str(suite), tmp / "seq", echo=lines.append)
+    run_suite(str(suite), tmp / "seq", echo=lines.append, workers=1)
     return tmp, suite, tmp / "seq" / "mini", lines
 
 
