@@ -202,7 +202,7 @@ def _cmd_compare(args) -> int:
     from usmforce.tools.system_cache import use_cached_system
     use_cached_system(REPORTER)   # outside a build: the user's cached one
     d = run_compare(args.controllers, Path(args.out) if args.out else None, gains=args.gains, workers=args.workers,
-                    flavour=args.flavour, echo=REPORTER, show=print)
+                    flavour=args.flavour, echo=REPORTER, show=print, ports=_ports(args.ports))
     print(f"results in {d} (table.md, compare.png, compare.toml: the suite it ran)")
     return 0
 
@@ -394,7 +394,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--parameter-set", help="an .ssv applied to the controller FMU (e.g. a gain set to check)")
     p.add_argument("--ports", nargs="+", metavar="ROLE=NAME",
                    help="the FMU's own names of the interface variables, e.g. x=In1 f=In2 f_ref=In3 u=Out1 "
-                        "(the others keep their names; SI units or none)")
+                        "(the others keep their names); values in the FMU's declared units are converted, for an "
+                        "FMU that declares none name them: f='In2 [mN]'"),
     p.add_argument("--full", action="store_true", help="every case of the robustness suite, not the short screen")
     p.add_argument("--json", help="also write the report as JSON to this file")
     p.add_argument("--workers", type=_positive_int, help="local worker processes (default: one per core)")
@@ -443,7 +444,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the registered laws' gains: the paper set (scenarios/tuned/paper/, as make run; default) or "
                         "the FMUs' defaults; an FMU from elsewhere runs with its own")
     p.add_argument("--out", help="results folder (default: results/; the comparison goes to OUT/compare/)")
-    p.add_argument("--workers", type=_positive_int, help="local worker processes (default: one at a time)")
+    p.add_argument("--ports", nargs="+", metavar="ROLE=NAME",
+                   help="the controller FMUs' own names (and units) of x, f, f_ref, u, as check-controller --ports; "
+                        "applied to every FMU named")
+    p.add_argument("--workers", type=_positive_int, help="local worker processes (default: one per core)")
     _flavour_option(p)
     _wait_option(p)
     p.set_defaults(func=_cmd_compare)

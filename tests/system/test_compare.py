@@ -57,3 +57,25 @@ def test_the_controllers_of_a_comparison_are_checked_before_anything_runs(tmp_pa
         controllers_of([])
     label, overlay = controllers_of(["BCITSMC"])[0]
     assert label == "BCITSMC" and overlay["parameter_sets"]["controller"][0].endswith("tuned/paper/BCITSMC.ssv")
+
+
+def test_a_controller_under_a_tools_port_names_joins_a_comparison_with_ports(tmp_path, monkeypatch, capsys):
+    """--ports maps an FMU's own names (In1, In2, In3 -> Out1): the renamed PIDC binary compares equal to PIDC.
+    (Units are converted as in a run: tests/system/test_ports.py; one seed here.)"""
+    import usmforce.studies.compare as compare
+    from test_ports import RENAMED, renamed_fmu
+    monkeypatch.chdir(ROOT)
+    monkeypatch.setattr(compare, "SEEDS", (0,))
+    foreign = renamed_fmu(tmp_path)
+    out = tmp_path / "res"
+    args = ["compare", "PIDC", str(foreign), "--gains", "defaults", "--out", str(out), "--workers", "2", "--ports"]
+    assert main(args + [f"{k}={v}" for k, v in RENAMED.items()]) == 0
+    summary = json.loads((out / "compare" / "summary.json").read_text())
+    found = cells(summary, controllers_of(["PIDC", str(foreign)], "defaults"))
+    assert all(found[("Foreign", m, f)] == found[("PIDC", m, f)] and len(found[("PIDC", m, f)]) == 1
+               for m in MODES for f in paper.FREQUENCIES)
+    capsys.readouterr()
+    assert main(args[:-1]) == 2          # without the mapping: refused before anything runs, naming the way out
+    assert "check-controller --ports" in capsys.readouterr().err
+    with pytest.raises(ScenarioError, match="--ports maps a controller FMU's own names: name a controller FMU too"):
+        controllers_of(["PIDC"], "defaults", RENAMED)

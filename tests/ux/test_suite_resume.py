@@ -93,3 +93,15 @@ def test_two_runs_of_one_id_in_a_suite_and_its_includes_are_refused(tmp_path):
     with pytest.raises(ScenarioError, match="run id 'a_BCITSMC' appears twice"):
         run_suite(str(tmp_path / "outer.toml"), tmp_path / "out", echo=lambda *a: None)
     assert suite.is_file() and not (tmp_path / "out" / "outer").exists()
+
+
+def test_a_suite_refused_before_its_first_run_leaves_the_earlier_summaries_as_they_were(tmp_path):
+    suite = _suite(tmp_path)
+    run_suite(str(suite), tmp_path / "out", echo=lambda *a: None, show=lambda *a: None, workers=1)
+    d = tmp_path / "out" / "mini"
+    before = {n: (d / n).read_bytes() for n in ("table.md", "summary.json")}
+    suite.write_text(suite.read_text().replace('variant = "PIDC"\n', 'variant = "PIDC"\ncontroller = { K_Q = 1.0 }\n'))
+    from usmforce.experiments.scenario import ScenarioError
+    with pytest.raises(ScenarioError, match="K_Q"):
+        run_suite(str(suite), tmp_path / "out", echo=lambda *a: None, workers=1)
+    assert {n: (d / n).read_bytes() for n in before} == before

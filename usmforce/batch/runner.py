@@ -148,11 +148,12 @@ def _run_unlocked(sweep: Sweep, out: Path, workers, scheduler, echo, plots, metr
 
 
 def execute(sweep: Sweep, out: Path, workers=None, scheduler=None, echo=print, metrics_only: bool = False,
-            on_progress=None, what: str = "batch") -> tuple:
+            on_progress=None, what: str = "batch", on_start=None) -> tuple:
     """Run the sweep's runs that are not done into sweep.runs_dir(out) on an executor, writing each finished
     run at once (runs/<id>/ or runs/<id>.failed/ with error.json and run.json): the one way every collection of
     runs is run (batch, robust, sensitivity, check-controller, suite). The caller holds the folder's lock.
-    on_progress() is called at most every 2 s while runs finish. Returns (runs already done, runs run now);
+    on_start() is called once the inputs passed their checks, before the first run (also when none is left to
+    run); on_progress() at most every 2 s while runs finish. Returns (runs already done, runs run now);
     raises ClusterLost (the finished runs kept) when a dask cluster goes away."""
     runs_dir = sweep.runs_dir(out)
     runs_dir.mkdir(parents=True, exist_ok=True)
@@ -166,6 +167,8 @@ def execute(sweep: Sweep, out: Path, workers=None, scheduler=None, echo=print, m
     echo(f"{what} {sweep.name}: {len(sweep.runs)} runs, {skipped} already done, {len(todo)} to run "
          f"(engine {sweep.engine}{systems_note(sweep)}); results in {out}")
     if not todo:
+        if on_start is not None:
+            on_start()
         return skipped, 0
     if sweep.engine == "fmu":
         precheck(sweep)
@@ -178,6 +181,8 @@ def execute(sweep: Sweep, out: Path, workers=None, scheduler=None, echo=print, m
         specs_by_id = {r.id: core_spec(r.scenario) for r in todo}
         items = [(r.id, (r.id, specs_by_id[r.id], metrics_only)) for r in todo]
     by_id = {r.id: r for r in todo}
+    if on_start is not None:
+        on_start()
     ex = executor(workers, scheduler, payload)
     echo(f"  on {ex.description}")
     tally = Tally(len(todo), echo, already=skipped)

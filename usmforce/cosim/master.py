@@ -105,6 +105,7 @@ class ComponentSpec:
     outputs: list                 # output variable names to read every step
     inputs: list                  # (input name, source component, source output)
     ports: dict = field(default_factory=dict)   # interface name -> the FMU's own (a controller from elsewhere)
+    scales: dict = field(default_factory=dict)  # interface name -> SI value of the FMU's unit of it (mm: 0.001)
 
 
 def step_count(start: float, stop: float, step: float, minimum: int = 0) -> int:
@@ -127,7 +128,7 @@ def _check_options(n_steps, delays, zero_inputs) -> None:
 
 
 def _instantiate(spec: ComponentSpec, clock, step: float) -> Unit:
-    inst = FmuInstance(spec.fmu, spec.name, ports=spec.ports)
+    inst = FmuInstance(spec.fmu, spec.name, ports=spec.ports, scales=spec.scales)
     try:
         inst.set(spec.parameters)
         calls = inst.lean_calls([i[0] for i in spec.inputs], spec.outputs, clock, step)

@@ -72,7 +72,9 @@ KEY_DOCS = {
     "controller_fmu": ("string: path of a controller FMU that replaces the variant's controller", "none"),
     "ports": ("table: the controller FMU's own names of the controller interface, e.g. { x = \"In1\", f = \"In2\", "
               "f_ref = \"In3\", u = \"Out1\" } (keys x, f, f_ref, u; the others keep their names); needs "
-              "controller_fmu; the FMU's variables must be in SI units (m, N, V) or declare none", "{}"),
+              "controller_fmu. Values in other units than m, N, V are converted: the units the FMU declares (mm, "
+              "mN, mV, ...), or for an FMU that declares none the unit the mapping names, \"In2 [mN]\"; a mapped "
+              "variable with no unit either way is refused", "{}"),
     "parameter_sets": ("table: component -> list of .ssv names (in the system's resources/) or paths, applied "
                        "after the SSD's own", "none"),
     "reference": ("table: ForceReference parameters (docs/parameters.md); shape also by name: \"scurve\", "
@@ -340,8 +342,9 @@ def _number(where, key, value, positive=False, lo=None):
 
 
 def check_ports(raw: dict, where: str, controller_fmu) -> dict:
-    """The scenario's `ports`: role variable (x, f, f_ref, u) -> the controller FMU's own name."""
-    from usmforce.cosim.system import CONTROLLER_INTERFACE
+    """The scenario's `ports`: role variable (x, f, f_ref, u) -> the controller FMU's own name, optionally with
+    its unit ("In2 [mN]", usmforce.cosim.system.parse_port)."""
+    from usmforce.cosim.system import CONTROLLER_INTERFACE, parse_port
     ports = raw.get("ports", {})
     if not isinstance(ports, dict):
         raise ScenarioError(f"{where}: key 'ports': expected a table such as {{ x = \"In1\", u = \"Out1\" }}, "
@@ -352,10 +355,12 @@ def check_ports(raw: dict, where: str, controller_fmu) -> dict:
     if bad:
         raise ScenarioError(f"{where}: key 'ports': {unknown_names(bad, CONTROLLER_INTERFACE)} is not a variable of "
                             f"the controller interface ({', '.join(CONTROLLER_INTERFACE)})")
+    names = []
     for k, v in ports.items():
-        if not isinstance(v, str) or not v:
-            raise ScenarioError(f"{where}: key 'ports.{k}': expected the FMU's variable name, got {shown(v)}")
-    names = list(ports.values())
+        try:
+            names.append(parse_port(v)[0])
+        except ValueError as exc:
+            raise ScenarioError(f"{where}: key 'ports.{k}': {exc}") from None
     twice = sorted({n for n in names if names.count(n) > 1})
     if twice:
         raise ScenarioError(f"{where}: key 'ports': {twice[0]!r} stands for two interface variables")

@@ -193,7 +193,7 @@ class StepCalls:
     set_inputs / get_outputs: None when there are no inputs / outputs.
     """
     __slots__ = ("inputs", "outputs", "inp", "out", "inp_view", "out_view", "set_inputs", "do_step",
-                 "get_outputs", "_flags")
+                 "get_outputs", "_flags", "_raw")
 
     def __init__(self, inst: "FmuInstance", inputs: list, outputs: list, clock, step: float):
         names = _CALLS[inst.fmi]
@@ -210,6 +210,9 @@ class StepCalls:
                                   self.inp, *tail(len(inputs))) if inputs else None
         self.get_outputs = partial(get_real, component, inst.real_refs(outputs), ctypes.c_size_t(len(outputs)),
                                    self.out, *tail(len(outputs))) if outputs else None
+        self._raw = ()
+        if any(n in inst.scales for n in inputs + outputs):
+            self._convert(inst.scales)
         if inst.fmi == 3:
             # eventHandlingNeeded, terminateSimulation, earlyReturn, lastSuccessfulTime: written by the FMU
             self._flags = (fmi3Boolean(), fmi3Boolean(), fmi3Boolean(), fmi3Float64())
@@ -218,6 +221,38 @@ class StepCalls:
         else:
             self._flags = ()
             self.do_step = partial(do_step, component, clock, fmi2Real(step), _TRUE)
+
+
+    def _convert(self, scales: dict) -> None:
+        """An FMU in other units than the interface's SI ones (FmuInstance `scales`: name -> SI value of one
+        of the FMU's units, e.g. 0.001 for mm): the calls then read and write `inp`/`out` in SI, the FMU
+        gets and gives its own units through arrays of its own (value / factor in, value * factor out).
+        Python functions, not bound C calls: such a unit runs on the master's Python loop."""
+        n_in, n_out = len(self.inputs), len(self.outputs)
+        raw_in, raw_out = (fmi2Real * max(1, n_in))(), (fmi2Real * max(1, n_out))()
+        self._raw = (raw_in, raw_out)
+        inp, out = self.inp_view, self.out_view
+        to_fmu = tuple((i, scales.get(n, 1.0)) for i, n in enumerate(self.inputs))
+        to_si = tuple((j, scales.get(n, 1.0)) for j, n in enumerate(self.outputs))
+        if self.set_inputs is not None:
+            bound = self.set_inputs
+            raw_set = partial(bound.func, *bound.args[:3], raw_in, *bound.args[4:])
+
+            def set_inputs():
+                for i, factor in to_fmu:
+                    raw_in[i] = inp[i] / factor
+                return raw_set()
+            self.set_inputs = set_inputs
+        if self.get_outputs is not None:
+            bound = self.get_outputs
+            raw_get = partial(bound.func, *bound.args[:3], raw_out, *bound.args[4:])
+
+            def get_outputs():
+                status = raw_get()
+                for j, factor in to_si:
+                    out[j] = raw_out[j] * factor
+                return status
+            self.get_outputs = get_outputs
 
 
 def binary_path(md) -> str:
@@ -229,9 +264,14 @@ def binary_path(md) -> str:
 
 
 class FmuInstance:
-    def __init__(self, path: Path, name: str, logging_on: bool = True, ports: dict | None = None):
+    def __init__(self, path: Path, name: str, logging_on: bool = True, ports: dict | None = None,
+                 scales: dict | None = None):
+        """ports: interface name -> the FMU's own (its variables are then also found under the interface's
+        names); scales: interface name -> the SI value of one of the FMU's units of it (0.001: the FMU
+        takes or gives mm where the interface has m; the lean calls convert, see StepCalls)."""
         self.path = Path(path)
         self.name = name
+        self.scales = {n: float(f) for n, f in (scales or {}).items() if f != 1.0}
         self.messages: list[tuple[str, str]] = []
         self.fatal = False  # a call returned fmi2Fatal: no further FMI call is allowed
         self.error = False  # a call returned fmi2Error: only fmi2FreeInstance (or fmi2Reset) is allowed

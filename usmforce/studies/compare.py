@@ -24,15 +24,21 @@ MODES = ("gauss-seidel", "jacobi")
 SEEDS = (0, 1, 2, 3, 4)
 
 
-def controllers_of(specs: list, gains: str = "paper") -> list:
+def controllers_of(specs: list, gains: str = "paper", ports: dict | None = None) -> list:
     """[(label, run overlay)] of the command line's controllers: a registered law's name, or a controller FMU's path
-    (label: its file name without .fmu). ScenarioError for anything else, an unknown gain set or two of one label."""
+    (label: its file name without .fmu; `ports`, the scenario key, applied to each FMU). ScenarioError for anything
+    else, an unknown gain set or two of one label."""
     from usmforce.studies.robust import controller_overlay
     if gains not in GAIN_SETS:
         raise ScenarioError(f"--gains {gains!r}: use one of {', '.join(GAIN_SETS)}")
     if not specs:
         raise ScenarioError("name the controllers to compare: registered laws (e.g. BCITSMC) and/or controller FMUs")
     out = [controller_overlay(s, None if gains == "defaults" else gains) for s in specs]
+    if ports:
+        if not any("controller_fmu" in overlay for _, overlay in out):
+            raise ScenarioError("--ports maps a controller FMU's own names: name a controller FMU too")
+        out = [(label, dict(overlay, ports=dict(ports)) if "controller_fmu" in overlay else overlay)
+               for label, overlay in out]
     labels = [label for label, _ in out]
     twice = sorted({lab for lab in labels if labels.count(lab) > 1})
     if twice:
@@ -120,12 +126,12 @@ def figure(found: dict, controllers: list, title: str):
 
 
 def run_compare(specs: list, out_dir: Path | None = None, gains: str = "paper", workers: int | None = None,
-                flavour: str | None = "auto", echo=print, show=None) -> Path:
+                flavour: str | None = "auto", echo=print, show=None, ports: dict | None = None) -> Path:
     """Compare the controllers `specs` (law names and/or FMU paths) into out_dir/compare/ (default results/compare/):
     its suite file compare.toml, the suite's results (run_suite) and compare.png. Returns the folder."""
     from usmforce.files import atomic_write_text
     from usmforce.studies.suite import run_suite
-    controllers = controllers_of(specs, gains)
+    controllers = controllers_of(specs, gains, ports)
     folder = (paths.results_dir() if out_dir is None else Path(out_dir)) / "compare"
     folder.mkdir(parents=True, exist_ok=True)
     suite_file = folder / "compare.toml"   # the suite, kept with its results (`usmforce plot --suite` reads it)

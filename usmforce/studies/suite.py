@@ -141,16 +141,20 @@ FIGURE_SUFFIXES = (".png", ".svg", ".pdf")                     # its figures (`u
 
 def _run_locked(parts, sweep: Sweep, suite_dir: Path, echo, workers, show) -> Path:
     from usmforce.batch.runner import execute
-    for path in suite_dir.glob("*"):   # summaries and figures of an earlier run: written again from the runs
-        if (path.name in SUMMARIES or path.suffix in FIGURE_SUFFIXES) and path.is_file() and not path.is_symlink():
-            path.unlink()
-    complete = False
+    started, complete = [], False
+
+    def start():   # the inputs passed their checks: the summaries and figures of an earlier run go
+        for path in suite_dir.glob("*"):
+            if (path.name in SUMMARIES or path.suffix in FIGURE_SUFFIXES) and path.is_file() and not path.is_symlink():
+                path.unlink()
+        started.append(True)
     try:
-        execute(sweep, suite_dir, workers, None, echo, what="suite")
+        execute(sweep, suite_dir, workers, None, echo, what="suite", on_start=start)
         complete = True
     finally:
-        rows = collect(parts, sweep, suite_dir)
-        _write_summary(rows, suite_dir, complete)
+        if started:   # (a refused input leaves an earlier run's summaries as they were)
+            rows = collect(parts, sweep, suite_dir)
+            _write_summary(rows, suite_dir, complete)
     for path in write_figures(suite_dir, rows):
         echo(f"  figure {path}")
     md = (suite_dir / "table.md").read_text()

@@ -139,20 +139,23 @@ def static_checks(fmu: Path, rep: Report, ports: dict | None = None) -> bool:
             fix=INITIAL_UNKNOWNS_FIX if any("InitialUnknowns" in p for p in found) else None)
     ports = ports or {}
     try:
-        check_controller_interface(fmu, ports)
+        interface = check_controller_interface(fmu, ports)
     except FmuError as exc:
         rep.add("interface", False, str(exc).split(": ", 1)[-1])
         return False
-    if ports:
-        rep.add("ports", True, ", ".join(f"{role} = {own}" for role, own in ports.items())
-                + " (the FMU's own names; the scenario key `ports`)", passed="info")
+    if ports or any(f != 1.0 for _, _, f in interface.values()):
+        rep.add("ports", True, ", ".join(
+            f"{role} = {name} [{unit}]" + ("" if f == 1.0 else f" (x {f:g} -> {CONTROLLER_INTERFACE[role][1]})")
+            for role, (name, unit, f) in interface.items()) + " (the FMU's own names and units; the scenario key "
+            "`ports`)", passed="info")
     variables = model_variables(fmu)
-    declared = {role: variables[ports.get(role, role)].unit for role in CONTROLLER_INTERFACE}
+    declared = {role: variables[name].unit or (unit if role in ports else None)
+                for role, (name, unit, _) in interface.items()}
     names = "inputs x, f, f_ref; output u"
     missing = [n for n in CONTROLLER_INTERFACE if declared[n] is None]
     if not missing:
-        rep.add("interface", True, "inputs x [m], f [N], f_ref [N]; output u [V]: names, causality, type and units "
-                                   "checked")
+        rep.add("interface", True, "inputs x, f, f_ref; output u: names, causality, type and units checked"
+                + ("" if all(f == 1.0 for _, _, f in interface.values()) else " (converted to m, N, V)"))
     else:
         rep.add("interface", True, f"{names}: names, causality and type checked; no unit declared for "
                                    f"{', '.join(missing)} (assumed {', '.join(CONTROLLER_INTERFACE[n][1] for n in missing)})",
