@@ -52,6 +52,10 @@ def configure(verbosity: int = 0) -> None:
     LOG.propagate = False
 
 
+LONG_RUN_S = 3.0      # a run that has taken this long shows its ETA [s]
+LINE_EVERY_S = 10.0   # off a terminal, a progress line this often past LONG_RUN_S [s]
+
+
 class Reporter:
     """The one progress mechanism. `line(text)`: a finished item, one plain line (INFO);
     `fraction(k, n)`: progress within the current item, drawn only on a terminal."""
@@ -66,10 +70,11 @@ class Reporter:
         except (AttributeError, ValueError):  # a closed or replaced stream
             return False
 
-    def fraction(self, k: int, n: int, label: str = "") -> None:
+    def fraction(self, k: int, n: int, label: str = "", eta: float | None = None) -> None:
         if not self.drawing():
             return
-        text = f"\r  {label + ' ' if label else ''}{100 * k // max(n, 1):3d} %"
+        text = f"\r  {label + ' ' if label else ''}{100 * k // max(n, 1):3d} %" + \
+            (f", ETA {eta:.0f} s  " if eta is not None else "")
         sys.stderr.write(text)
         sys.stderr.flush()
         self._drawn = max(self._drawn, len(text))
@@ -90,8 +95,21 @@ class Reporter:
     __call__ = line   # a Reporter is an `echo` for run_suite, run_batch and tune
 
     def callback(self, label: str = ""):
-        """A master progress callback (k, n) drawing `label NN %`."""
-        return lambda k, n: self.fraction(k, n, label)
+        """A master progress callback (k, n): on a terminal `label NN %` drawn in place, with the ETA once the run
+        has taken LONG_RUN_S; elsewhere (a log, a pipe) past LONG_RUN_S a whole line every LINE_EVERY_S,
+        `label: NN % after T s, ETA E s`, so that a long run is never silent."""
+        t0, due = time.perf_counter(), [LONG_RUN_S]
+
+        def progress(k, n):
+            elapsed = time.perf_counter() - t0
+            eta = elapsed * (n - k) / k if k > 0 else None
+            if self.drawing():
+                self.fraction(k, n, label, eta if elapsed >= LONG_RUN_S else None)
+            elif elapsed >= due[0] and eta is not None and k < n and LOG.isEnabledFor(logging.INFO):
+                due[0] = elapsed + LINE_EVERY_S
+                LOG.info(f"  {label + ': ' if label else ''}{100 * k // max(n, 1)} % after {elapsed:.0f} s, "
+                         f"ETA {eta:.0f} s")
+        return progress
 
 
 REPORTER = Reporter()

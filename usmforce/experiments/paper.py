@@ -6,6 +6,7 @@ with the number of layers, by a very small amount).
 """
 
 FREQUENCIES = (0.25, 0.5, 1.0)
+STEP = 1e-3   # the communication (sampling) step of the experiments [s], 1 kHz (Section IV)
 
 # Table I: BCITSMC e_rms with k_i = 3947.61 and with k_i = 0 (the row labels of the suites' Table I runs)
 WITH_KI, KI_0 = "k_i = 3947.61", "k_i = 0"

@@ -10,6 +10,7 @@ renamed when complete, so a folder that exists is whole. A run that fails writes
 from __future__ import annotations
 
 import json
+import math
 import shutil
 import time
 from dataclasses import dataclass
@@ -20,6 +21,7 @@ from usmforce.runtime.interface import ParameterError
 from usmforce.files import check_replaceable, named, not_regular, partial_folder, remove_folder, remove_stale_partials, replace_folder, \
     results_lock, write_csv
 from usmforce.paths import check_name
+from usmforce.progress import LOG
 from usmforce.experiments import metrics as metrics_mod, provenance, verdicts
 from usmforce.fmi.fmu import FmuError
 from usmforce.cosim.master import SimulationError, simulate
@@ -110,6 +112,51 @@ def scenario_specs(sc: Scenario, folder: SspFolder, roles: dict | None = None) -
                            origins={roles[r]: v for r, v in origins.items()}, roles=roles, ports=sc.ports)
 
 
+#: how far (a factor either way) an override may be from the value it replaces before unit_slips names it
+FAR = 100.0
+
+
+def unit_slips(sc: Scenario, folder: SspFolder, roles: dict) -> list:
+    """Lines naming the scenario's values that look like a unit slip: its step_size FAR times the paper's 1 ms or
+    more, and each [plant]/[controller]/[reference] override FAR times (or 1/FAR of) the value it replaces (the
+    system's binding, else the FMU's start value), a factor near 1000 named as a likely ms/mm/mN slip. The run
+    goes on: a value far from the default may be meant."""
+    from usmforce.cosim.system import model_variables
+    from usmforce.experiments.paper import STEP
+    notes = []
+
+    def far(what, value, base, unit):
+        r = abs(value / base)
+        if FAR > r > 1.0 / FAR:
+            return
+        slip = " a factor near 1000: a unit slip (ms, mm, mN given in s, m, N, or the reverse)?" \
+            if 500.0 <= r <= 2000.0 or 1 / 2000.0 <= r <= 1 / 500.0 else " check the value and its unit."
+        times = f"{r:,.0f} times" if r > 1 else f"1/{1 / r:,.0f} of"
+        notes.append(f"warning: {what} = {value:g}{unit} is {times} the value it replaces ({base:g}{unit}):{slip}")
+
+    if sc.step_size >= FAR * STEP:
+        far("step_size", sc.step_size, STEP, " s")
+    desc = folder.ssd(None if sc.controller_fmu is not None else sc.variant)
+    for role, values in sc.overrides.items():
+        comp = desc.components.get(roles.get(role, role))
+        if comp is None:
+            continue
+        fmu = sc.controller_fmu if role == "controller" and sc.controller_fmu is not None else comp.source
+        variables = model_variables(fmu)
+        for name, value in values.items():
+            v = variables.get(name)
+            base = comp.parameters.get(name) if fmu == comp.source else None
+            if base is None and v is not None and v.start is not None:
+                base = v.start
+            try:
+                value, base = float(value), float(base)
+            except (TypeError, ValueError):
+                continue
+            if value != 0.0 and base != 0.0 and all(map(math.isfinite, (value, base))):
+                far(f"{role}.{name}", value, base, f" {v.unit}" if v is not None and v.unit else "")
+    return notes
+
+
 def simulate_scenario(sc: Scenario, progress=None):
     """Run a scenario; returns the master's Result (raises SimulationError with partial rows). Its
     columns are named by component; `meta["roles"]` maps the roles to them, so that
@@ -117,6 +164,8 @@ def simulate_scenario(sc: Scenario, progress=None):
     with SspFolder(sc.system) as folder:
         roles = system_roles(sc, folder)[1]
         specs = scenario_specs(sc, folder, roles)
+        for line in unit_slips(sc, folder, roles):
+            LOG.warning("%s: %s", sc.name, line)
         record = None if sc.record is None else \
             [role_column(roles, c) for c in dict.fromkeys([*metrics_mod.METRIC_COLUMNS, *sc.record])]
         result = simulate(specs, sc.stop_time, sc.step_size, mode=sc.mode, record=record, progress=progress,
