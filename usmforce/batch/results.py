@@ -10,7 +10,7 @@ from pathlib import Path
 
 from usmforce.batch.sweep import Run, Sweep
 from usmforce.files import atomic_write_text
-from usmforce.reports.tables import markdown_table
+from usmforce.reports.tables import markdown_table, mn
 
 _LOG = logging.getLogger("usmforce.batch")
 
@@ -166,14 +166,17 @@ def write_tables(sweep: Sweep, out: Path) -> list:
     for r in rows:
         w.writerow([cell(r.get(c)) if not isinstance(r.get(c), float) else repr(r[c]) for c in cols])
     atomic_write_text(Path(out) / "batch.csv", buf.getvalue())
-    units = {"e_rms": " [N]", "e_max": " [N]", "e_rms_true": " [N]", "e_max_true": " [N]", "u_rms": " [V]",
-             "wall_s": " [s]"}
+    # batch.csv keeps SI (N, for programs); batch.md, for people, the forces in mN as every table of the project
+    forces = {"e_rms", "e_max", "e_rms_true", "e_max_true"}
+    units = {**{c: " [mN]" for c in forces}, "u_rms": " [V]", "wall_s": " [s]"}
     n_done = sum(r["status"] == "done" for r in rows)
     n_failed = sum(r["status"] == "failed" for r in rows)
     md = [f"# Batch {sweep.name}", "", sweep.description, "",
           f"Sweep file: `{sweep.path}`; engine: {sweep.engine}; {len(rows)} runs: {n_done} done, {n_failed} failed, "
           f"{len(rows) - n_done - n_failed} missing.", ""]
-    md += markdown_table([c + units.get(c, "") for c in cols], [[cell(r.get(c)) for c in cols] for r in rows])
+    md += markdown_table([c + units.get(c, "") for c in cols],
+                         [[mn(r[c]) if c in forces and isinstance(r.get(c), float) else cell(r.get(c)) for c in cols]
+                          for r in rows])
     atomic_write_text(Path(out) / "batch.md", "\n".join(md) + "\n")
     return rows
 
