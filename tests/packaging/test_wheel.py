@@ -146,8 +146,14 @@ def test_wheel_alone_runs_everything_from_an_empty_folder(installed, tmp_path):
     out = cli("check-controller", "fmus/PIDC.fmu", "--workers", "2")
     assert "PASS" in out
     # outside a checkout new-controller writes a standalone pythonfmu project into the current folder
-    out = cli("new-controller", "MYPI")
-    assert "class MYPI(Fmi2Slave)" in (work / "mypi.py").read_text() and (work / "test_mypi.py").is_file()
+    fresh = tmp_path / "fresh"    # ... and from an empty folder its test passes with what the wheel installs
+    fresh.mkdir()                 # (no pytest: `python test_mypi.py`; check-controller builds its system once
+    p = subprocess.run([exe, "new-controller", "MYPI"], capture_output=True, text=True, cwd=fresh, env=env)
+    assert p.returncode == 0 and "class MYPI(Fmi2Slave)" in (fresh / "mypi.py").read_text(), p.stderr
+    p = subprocess.run([str(installed / "bin" / "python"), "test_mypi.py"], capture_output=True, text=True,
+                       cwd=fresh, env=env, timeout=600)   # into the user's cache, ~/.cache/usmforce)
+    assert p.returncode == 0 and "test_mypi: check-controller PASS" in p.stdout, p.stdout[-1500:] + p.stderr[-1500:]
+    assert sorted(x.name for x in fresh.iterdir()) == ["mypi.py", "test_mypi.py"]   # the folder untouched
     # the shipped scenario files are found from here, and `init` copies them for editing
     cli("init")
     assert (work / "scenarios" / "paper" / "base.toml").is_file()
