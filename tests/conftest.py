@@ -377,3 +377,22 @@ def first_difference(what: str, expected: str, got: str, skip_header: bool = Fal
     cols = [j for j, (x, y) in enumerate(zip(a[row].split(","), b[row].split(","))) if x != y]
     header = expected.splitlines()[0].split(",")
     return f"{what}: differs from row {row + (0 if skip_header else -1)} in {[header[j] for j in cols if j < len(header)]}"
+
+
+def cores_spec_run(spec: dict, law_overrides: dict | None = None):
+    """The tests' oracle: (Result, metrics) of a loop spec (usmforce.batch.tasks.loop_spec) on the pure Python cores
+    in one process (usmforce.cosim.cores, no FMU), as the production path (simulate_spec_fmus, the native FMUs in
+    the master) must give them bit for bit. A registered law only; raises on failure."""
+    import importlib
+    from usmforce.controllers import LAWS
+    from usmforce.cosim.cores import simulate_cores
+    from usmforce.cosim.master import Result
+    from usmforce.experiments import metrics as metrics_mod
+    assert spec["variant"] is not None, "the cores' loop runs the registered laws, not a controller FMU"
+    law = dict(spec["law"], **(law_overrides or {}))
+    names, data = simulate_cores(spec["variant"], spec["plant"], law, spec["reference"], spec["stop"], spec["step"],
+                                 mode=spec["mode"], command_delay=spec.get("command_delay", 0),
+                                 zero_start=spec.get("zero_start", False), dropout_steps=spec.get("dropout_steps", ()))
+    resolved = importlib.import_module(LAWS[spec["variant"]].__module__).validate(law)
+    result = Result(list(names), data, {"u_limit": resolved.get("u_max", metrics_mod.U_LIMIT)})
+    return result, metrics_mod.compute(result, spec["window"], spec["settle_band"])

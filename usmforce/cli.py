@@ -229,9 +229,9 @@ def _cmd_batch(args) -> int:
     from usmforce.progress import REPORTER
     from usmforce.experiments.run import RunError
     if args.dry_run:
-        print(dry_run(args.sweep, args.out, engine=args.engine, flavour=args.flavour))
+        print(dry_run(args.sweep, args.out, flavour=args.flavour))
         return 0
-    s = run_batch(args.sweep, args.out, workers=args.workers, scheduler=args.scheduler, engine=args.engine,
+    s = run_batch(args.sweep, args.out, workers=args.workers, scheduler=args.scheduler,
                   echo=REPORTER, flavour=args.flavour, metrics_only=args.metrics_only)
     print(f"{s.done} of {s.total} runs done ({s.ran} now, {s.skipped} before), {s.failed} failed; "
           f"table {s.out / 'batch.md'}")
@@ -247,14 +247,14 @@ def _cmd_tune(args) -> int:
     from usmforce.progress import REPORTER
     from usmforce.tuning.tune import tune
     tune(args.controller, args.scenario, args.budget, args.out, workers=args.workers, scheduler=args.scheduler,
-         seed=args.seed, start_set=args.start, cases=args.cases, echo=REPORTER, engine=args.engine,
+         seed=args.seed, start_set=args.start, cases=args.cases, echo=REPORTER,
          objective=args.objective, base=args.base, tune_params=args.tune, ports=_ports(args.ports))
     return 0
 
 
 def _cmd_robust(args) -> int:
     from usmforce.studies.robust import run_robust
-    r = run_robust(args.controllers or None, args.cases, args.only, args.engine, args.workers, args.scheduler,
+    r = run_robust(args.controllers or None, args.cases, args.only, args.workers, args.scheduler,
                    args.out, flavour=args.flavour, gains=args.gains)
     print((r.out / "robust.md").read_text())
     print(f"results in {r.out} (robust.md, robust.json, robust.png)")
@@ -264,7 +264,7 @@ def _cmd_robust(args) -> int:
 def _cmd_sensitivity(args) -> int:
     from usmforce.progress import REPORTER
     from usmforce.studies.sensitivity import run_sensitivity
-    r = run_sensitivity(args.controllers or None, args.study, args.engine, args.workers, args.scheduler, args.out,
+    r = run_sensitivity(args.controllers or None, args.study, args.workers, args.scheduler, args.out,
                         echo=REPORTER, stop_time=args.stop_time, flavour=args.flavour)
     print((r.out / "table.md").read_text())
     print(f"results in {r.out} (table.md, sensitivity.json, sensitivity.png, runs/)")
@@ -314,7 +314,7 @@ _EXAMPLES = {
                 "the suite it ran (registered laws with the paper gain set unless --gains defaults).",
                 "usmforce compare BCITSMC ITSMC ../ForcePI.fmu --workers 2"),
     "robust": ("Every controller over the perturbation set in both master orders: verdicts, heat-map, JSON.",
-               "usmforce robust BCITSMC ITSMC --engine cores"),
+               "usmforce robust BCITSMC ITSMC --workers 2"),
     "sensitivity": ("Each plant feature switched on alone on the ideal plant and scaled (scenarios/sensitivity/\n"
                     "features.toml), every law with its default gains, both master orders: table, figure, JSON.",
                     "usmforce sensitivity\n  usmforce sensitivity BCITSMC PIDC --study my_features.toml"),
@@ -460,7 +460,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("sweep", help="sweep file (scenarios/sweeps/*.toml)")
     p.add_argument("--out", help="results folder (default: results/batch/<sweep name>/)")
     _cluster_options(p)
-    p.add_argument("--engine", choices=["fmu", "cores"], help="override the sweep's engine (default fmu)")
     p.add_argument("--dry-run", action="store_true", help="list the runs, their ids and status; run nothing")
     _flavour_option(p)
     p.add_argument("--metrics-only", action="store_true",
@@ -491,9 +490,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--start", nargs="+", help="controller parameter set(s) with the starting gains (e.g. "
                                                "BCITSMC_design; default: the law's table); more than one: the "
                                                "others seed further members of the initial population")
-    p.add_argument("--engine", choices=["auto", "cores", "native"], default="auto",
-                   help="where the training runs run: cores (the Python cores in-process), native (the native FMUs "
-                        "in the master, several times faster), auto (native when built; the same objective)")
     _wait_option(p)
     p.set_defaults(func=_cmd_tune)
     p = _sub(sub, "robust", "every controller over the perturbation set, both master orders: verdict table, "
@@ -501,12 +497,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("controllers", nargs="*", help="registered laws or controller FMU files (default: every law)")
     p.add_argument("--cases", help="perturbation set (default: scenarios/robust/cases.toml)")
     p.add_argument("--only", nargs="+", metavar="CASE", help="run only these case ids")
-    p.add_argument("--engine", choices=["fmu", "cores"], default="fmu",
-                   help="fmu: the FMUs in the project's master (default); cores: the bit-identical in-process loop")
     _cluster_options(p)
     p.add_argument("--gains", help="a named gain set for the registered laws: scenarios/tuned/GAINS/<LAW>.ssv (e.g. "
                                     "paper; default: the FMUs' own gains)")
-    p.add_argument("--out", help="results folder (default: results/robust/<engine>/, <engine>_GAINS/ with --gains)")
+    p.add_argument("--out", help="results folder (default: results/robust/native/ (fmu/ for the pythonfmu FMUs), native_GAINS/ with --gains)")
     _flavour_option(p)
     _wait_option(p)
     p.set_defaults(func=_cmd_robust)
@@ -514,8 +508,6 @@ def build_parser() -> argparse.ArgumentParser:
                                  "orders: table, figure, JSON", common)
     p.add_argument("controllers", nargs="*", help="registered laws or controller FMU files (default: every law)")
     p.add_argument("--study", help="study definition (default: scenarios/sensitivity/features.toml)")
-    p.add_argument("--engine", choices=["fmu", "cores"], default="fmu",
-                   help="fmu: the FMUs in the project's master (default); cores: the bit-identical in-process loop")
     _cluster_options(p)
     p.add_argument("--stop-time", type=float, help="shorten every run [s] (the metrics window follows)")
     p.add_argument("--out", help="results folder (default: results/sensitivity/)")

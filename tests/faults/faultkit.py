@@ -113,10 +113,12 @@ def scenario(folder: Path, name: str, body: str, stop: float = 1.0) -> Path:
 
 
 def one_clear_line(stderr: str) -> str:
-    """The CLI's error: exactly one line, no traceback."""
+    """The CLI's error: exactly one line, no traceback (warning lines before it, such as a likely unit slip, are
+    not errors: left out)."""
     assert "Traceback" not in stderr, stderr
-    assert stderr.count("\n") == 1, stderr
-    return stderr
+    lines = [line for line in stderr.splitlines(keepends=True) if ": warning: " not in line.split(" = ")[0]]
+    assert len(lines) == 1 and lines[0].endswith("\n"), stderr
+    return lines[0]
 
 
 def with_entry(src: Path, dest: Path, name: str, data: bytes = b"written outside\n") -> Path:

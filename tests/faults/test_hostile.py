@@ -297,12 +297,12 @@ def test_every_writer_is_refused_while_another_process_writes_its_results(tmp_pa
     elif writer == "robust":
         cases = tmp_path / "cases.toml"
         cases.write_text(f'base = "{BASE}"\n[[case]]\nid = "nominal"\nstop_time = 0.2\nmetrics_window = [0.0, 0.2]\n')
-        args, held = ["robust", "PIDC", "--cases", str(cases), "--engine", "cores"], (out, None)
+        args, held = ["robust", "PIDC", "--cases", str(cases)], (out, None)
     elif writer == "sensitivity":
-        args, held = ["sensitivity", "PIDC", "--engine", "cores", "--stop-time", "0.2"], (out, None)
+        args, held = ["sensitivity", "PIDC", "--stop-time", "0.2"], (out, None)
     else:
-        args, held = ["tune", "PIDC", "--scenario", str(_short(tmp_path, "base")), "--budget", "10", "--workers", "1",
-                      "--engine", "cores"], (out, "PIDC")
+        args = ["tune", "PIDC", "--scenario", str(_short(tmp_path, "base")), "--budget", "10", "--workers", "1"]
+        held = (out, "PIDC")
     args += ["--out", str(out / "PIDC.ssv" if writer == "tune" else out)]
     holder = _Holder(*held)
     try:

@@ -37,13 +37,14 @@ def lab(tmp_path_factory):
     good.write_text(f'base = "{BASE}"\nname = "kept"\nstop_time = 0.2\nmetrics_window = [0.0, 0.2]\n')
     p = cli("run", good, "--out", d / "res", tmpdir=d / "tmp")
     assert p.returncode == 0, p.stderr
-    # FMUs: not a zip; no binaries; only a Windows binary; x in mm instead of m
+    # FMUs: not a zip; no binaries; only a Windows binary; x in a force unit (mm would be converted)
     (d / "notzip.fmu").write_text("this is not an FMU\n")
     _copy_zip(FMUS / "ITSMC.fmu", d / "nobin.fmu", drop=lambda n: n.startswith("binaries/"))
     _copy_zip(FMUS / "ITSMC.fmu", d / "winonly.fmu", drop=lambda n: n.startswith("binaries/linux64/"))
-    _copy_zip(FMUS / "ITSMC.fmu", d / "x_in_mm.fmu", edit=lambda n, b: re.sub(
-        rb'(<ScalarVariable name="x" [^>]*causality="input"[^>]*>\s*<Real start="0") unit="m"', rb'\1 unit="mm"',
-        b.replace(b"<UnitDefinitions>", b'<UnitDefinitions><Unit name="mm"><BaseUnit m="1" factor="0.001"/></Unit>'))
+    _copy_zip(FMUS / "ITSMC.fmu", d / "x_in_mN.fmu", edit=lambda n, b: re.sub(
+        rb'(<ScalarVariable name="x" [^>]*causality="input"[^>]*>\s*<Real start="0") unit="m"', rb'\1 unit="mN"',
+        b.replace(b"<UnitDefinitions>", b'<UnitDefinitions><Unit name="mN"><BaseUnit kg="1" m="1" s="-2" '
+                                        b'factor="0.001"/></Unit>'))
         if n == "modelDescription.xml" else b)
     # SSD folders, each with one defect (FMUs linked, not copied)
     edits = {
@@ -125,7 +126,7 @@ CASES = [
     ("plant_as_controller", f'controller_fmu = "{FMUS}/USMPlant.fmu"',
      "USMPlant.fmu: not a controller FMU with the usmforce interface: 'x' is output, must be input; "
      "'f' is output, must be input; missing input 'f_ref' [N]; 'u' is input, must be output"),
-    ("wrong_unit", 'controller_fmu = "{d}/x_in_mm.fmu"', "x_in_mm.fmu: not a controller FMU with the usmforce interface: 'x' has unit 'mm', must be 'm'"),
+    ("wrong_unit", 'controller_fmu = "{d}/x_in_mN.fmu"', "x_in_mN.fmu: not a controller FMU with the usmforce interface: 'x': unit 'mN' is defined in the FMU as {{'kg': 1, 'm': 1, 's': -2}} in SI base units, not as m"),
     # SSDs and .ssv files
     ("ssd_schema", 'system = "{d}/ssp_schema"', "{d}/ssp_schema/SystemStructure.ssd: fails the SSP 1.0 schema: ERROR (line "),
     ("ssd_xml", 'system = "{d}/ssp_xml"', "{d}/ssp_xml/SystemStructure.ssd: not well-formed XML"),

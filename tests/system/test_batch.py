@@ -199,27 +199,35 @@ def test_bad_sweep_files_name_the_file_and_the_key(tmp_path, axes, needle):
     assert str(sweep) in str(exc.value) and needle in str(exc.value), str(exc.value)
 
 
-def test_a_cores_engine_run_records_its_provenance(tmp_path):
-    """Every result folder says what made it, also on the cores engine: the resolved parameters
-    the run used, the sha256 of the model sources, the master options and units of each column."""
+def test_a_batch_run_records_its_provenance(tmp_path):
+    """Every result folder says what made it: the resolved parameters the run used, the sha256 of its FMUs, the
+    master options and the units of each column."""
     import hashlib
     from usmforce.batch.runner import run_batch
     sweep = tmp_path / "s.toml"
     (tmp_path / "short.toml").write_text(f'base = "{ROOT}/scenarios/paper/base.toml"\nstop_time = 0.5\n'
                                          'metrics_window = [0.1, 0.5]\ncommand_delay = 2\n')
-    sweep.write_text('base = "short.toml"\nengine = "cores"\n[axes]\n"plant.seed" = [3]\n')
-    s = run_batch(sweep, tmp_path / "out", workers=1, echo=lambda *a: None, plots=False)
+    sweep.write_text('base = "short.toml"\n[axes]\n"plant.seed" = [3]\n')
+    s = run_batch(sweep, tmp_path / "out", workers=1, echo=lambda *a: None, plots=False, flavour="native")
     run = next((tmp_path / "out" / "runs").iterdir())
     doc = json.loads((run / "provenance.json").read_text())
-    assert doc["engine"] == "cores" and s.done == 1
+    assert s.done == 1
     assert doc["components"]["plant"]["parameters"]["seed"] == 3 and doc["seeds"]["plant.seed"] == 3
     assert doc["master"]["command_delay"] == 2 and doc["master"]["delays"] == {"plant.u": 2}
-    src = ROOT / "controller_fmu" / "bcitsmc.py"
-    assert doc["components"]["controller"]["sha256"] == hashlib.sha256(src.read_bytes()).hexdigest()
-    from usmforce.controllers.bcitsmc import PARAMETERS
-    assert doc["components"]["controller"]["parameters"]["k_1"] == next(v.start for v in PARAMETERS if v.name == "k_1")
-    units = json.loads((run / "columns.json").read_text())
+    fmu = ROOT / "ssp" / "native" / "resources" / "BCITSMC.fmu"
+    assert doc["components"]["controller"]["sha256"] == hashlib.sha256(fmu.read_bytes()).hexdigest()
+    assert doc["components"]["controller"]["parameters"]["k_1"] == \
+        json.loads((ROOT / "controller_fmu" / "tuned.json").read_text())["BCITSMC"]["gains"]["k_1"]
+    units = {c["name"]: c["unit"] for c in json.loads((run / "columns.json").read_text())["columns"]}
     assert units["plant.f"] == "N" and units["controller.u"] == "V" and units["time"] == "s"
+
+
+def test_a_sweep_with_the_engine_key_of_earlier_versions_is_refused_with_the_way_out(tmp_path):
+    (tmp_path / "short.toml").write_text(f'base = "{ROOT}/scenarios/paper/base.toml"\n')
+    sweep = tmp_path / "s.toml"
+    sweep.write_text('base = "short.toml"\nengine = "cores"\n[axes]\n"plant.seed" = [3]\n')
+    with pytest.raises(ScenarioError, match="key 'engine': there is one engine now, the FMUs .*: remove the key"):
+        load_sweep(sweep)
 
 
 def test_metrics_only_batch_keeps_the_metrics_and_drops_series_and_plots(tmp_path):
@@ -349,3 +357,21 @@ def test_run_ids_keep_each_name_apart_from_its_value():
     from usmforce.batch.sweep import run_id
     rid = run_id({"controller.k_1": 0.03, "reference.frequency": 0.25, "variant": "PIDC", "plant.seed": 2})
     assert rid.startswith("PIDC_k_1=0.03_seed=2_frequency=0.25-")   # controller., plant., reference. and len(rid.rsplit("-", 1)[1]) == 10
+
+
+def test_tuning_on_a_dask_cluster_ships_the_native_fmus_and_scores_as_locally(tmp_path, monkeypatch):
+    """The tuner's evaluations on dask workers run the native FMUs the bundle brought them (not ./ssp/native): the
+    same objective for every candidate as on local workers."""
+    distributed = pytest.importorskip("distributed")
+    from usmforce.tuning.tune import tune
+    monkeypatch.chdir(ROOT)
+    scenario = _short_base(tmp_path)
+    kw = dict(workers=1, echo=lambda *a: None, check_fmu=False)
+    local = tune("PIDC", str(scenario), 10, out=tmp_path / "local" / "PIDC.ssv", **kw)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, dashboard_address=None, processes=True) as c:
+        dask = tune("PIDC", str(scenario), 10, out=tmp_path / "dask" / "PIDC.ssv", scheduler=c.scheduler_address,
+                    **kw)
+    assert (dask.best_gains, dask.best_objective, dask.start_objective) == \
+        (local.best_gains, local.best_objective, local.start_objective)
+    evals = [json.loads(line) for line in (tmp_path / "dask" / "PIDC.evals.jsonl").read_text().splitlines()]
+    assert len(evals) == 10 and all(e["error"] is None for e in evals)

@@ -14,10 +14,10 @@ import pytest
 
 from usmforce.controllers import LAWS
 from usmforce.plant.stage import static_position
-from conftest import ROOT, SSP_DIR
+from conftest import ROOT, SSP_DIR, cores_spec_run
 from usmforce.studies import robust
 from usmforce.experiments import verdicts
-from usmforce.batch.tasks import core_spec, simulate_spec, simulate_spec_fmus
+from usmforce.batch.tasks import loop_spec, simulate_spec_fmus
 from usmforce.experiments.scenario import ScenarioError, load, resolve
 from usmforce.tuning.objective import FAIL_STEP, OVERSHOOT_CAP, case_failure, task_objective
 
@@ -60,16 +60,15 @@ def test_the_shipped_case_set_covers_what_it_documents():
 
 def test_a_stiffness_case_starts_at_rest_at_the_preload_and_scales_damping_with_stiffness():
     cases = robust.load_cases()
-    sweep = robust.build_sweep(cases, [("BCITSMC", {"variant": "BCITSMC"})], cases.pick(["k_e_x4", "b_x0.5"]),
-                               engine="cores")
+    sweep = robust.build_sweep(cases, [("BCITSMC", {"variant": "BCITSMC"})], cases.pick(["k_e_x4", "b_x0.5"]))
     by = {r.params["case"]: r for r in sweep.runs if r.params["mode"] == "jacobi"}
-    plant = core_spec(by["k_e_x4"].scenario)["plant"]
-    nominal = core_spec(load(resolve("paper/base")))["plant"]
+    plant = loop_spec(by["k_e_x4"].scenario)["plant"]
+    nominal = loop_spec(load(resolve("paper/base")))["plant"]
     assert plant["k_e"] == 4 * nominal["k_e"] and plant["c_e"] == 4 * nominal["c_e"]
     assert plant["x0"] == static_position(0.05, plant["k_e"], plant["n"], plant["x_e"])  # (7)
     from usmforce.plant.stage import USMStage
     assert USMStage(plant).f_true == pytest.approx(0.05, rel=1e-12)  # at rest in contact at the preload
-    b = core_spec(by["b_x0.5"].scenario)["plant"]
+    b = loop_spec(by["b_x0.5"].scenario)["plant"]
     assert b["b"] == 0.5 * nominal["b"] and b["x0"] == nominal["x0"]
     assert by["k_e_x4"].scenario.mode == "jacobi"
 
@@ -96,7 +95,7 @@ def test_the_suite_runs_resumes_and_recomputes_stale_runs(tmp_path):
     cases.write_text(f'base = "{resolve("paper/base")}"\n[[case]]\nid = "nominal"\nstop_time = 3.0\n'
                      f'metrics_window = [1.0, 3.0]\n[[case]]\nid = "dropout"\nstop_time = 3.0\n'
                      f'metrics_window = [1.0, 3.0]\ndropout = [1.5]\n')
-    r = robust.run_robust(["BCITSMC"], cases, engine="cores", workers=1, out=tmp_path / "out", echo=lambda *a: None)
+    r = robust.run_robust(["BCITSMC"], cases, workers=1, out=tmp_path / "out", echo=lambda *a: None)
     assert {(c["case"], c["mode"]) for c in r.cells} == {(c, o) for c in ("nominal", "dropout")
                                                          for o in ("gauss-seidel", "jacobi")}
     for c in r.cells:   # each verdict from the run's own metrics, as defined
@@ -108,15 +107,15 @@ def test_the_suite_runs_resumes_and_recomputes_stale_runs(tmp_path):
     md = (r.out / "robust.md").read_text()
     assert "| BCITSMC | jacobi |" in md and "| dropout |" in md
     stamp = {c["id"]: json.loads((r.out / "runs" / c["id"] / "run.json").read_text())["computed"] for c in r.cells}
-    again = robust.run_robust(["BCITSMC"], cases, engine="cores", workers=1, out=tmp_path / "out", echo=lambda *a: None)
+    again = robust.run_robust(["BCITSMC"], cases, workers=1, out=tmp_path / "out", echo=lambda *a: None)
     assert again.summary.ran == 0 and again.cells == r.cells
-    # a finished run computed from other model code is recomputed, not reused
+    # a finished run computed from another build of an FMU is recomputed, not reused
     info = r.out / "runs" / r.cells[0]["id"] / "run.json"
     doc = json.loads(info.read_text())
-    source = next(k for k in doc["files"] if k.endswith("stage.py"))   # the cores engine reads the model sources
-    doc["files"][source] = "0" * 64
+    fmu = next(k for k in doc["files"] if k.endswith("USMPlant.fmu"))   # the FMUs a run reads are recorded
+    doc["files"][fmu] = "0" * 64
     info.write_text(json.dumps(doc))
-    third = robust.run_robust(["BCITSMC"], cases, engine="cores", workers=1, out=tmp_path / "out", echo=lambda *a: None)
+    third = robust.run_robust(["BCITSMC"], cases, workers=1, out=tmp_path / "out", echo=lambda *a: None)
     assert third.summary.ran == 1
     assert json.loads(info.read_text())["computed"] != stamp[r.cells[0]["id"]]
 
@@ -129,7 +128,7 @@ def _run(law, mode, **kick):
     sc.variant, sc.mode = law, mode
     for k, v in kick.items():
         setattr(sc, k, v)
-    spec = core_spec(sc)
+    spec = loop_spec(sc)
     result, m = simulate_spec_fmus(spec, system=SSP_DIR / "native")
     t = result.time
     e = result.column("plant.f_true") - result.column("reference.f_ref")
@@ -161,7 +160,7 @@ def test_the_robust_objective_counts_failures_and_takes_the_worst_case_of_the_re
     # recompute from the runs themselves: Gauss-Seidel tracks, Jacobi limit-cycles, the approach overshoots
     seen = {}
     for cid, spec in picked:
-        _, m = simulate_spec(spec, nominal_fpi)
+        _, m = cores_spec_run(spec, nominal_fpi)
         seen[cid] = (m["measured"]["e_rms"], case_failure(m))
     assert seen["gs/gauss-seidel"][1] is None
     assert seen["jacobi/jacobi"][1].startswith("limit cycle")
@@ -195,13 +194,21 @@ def test_robust_tuning_on_a_tiny_budget_never_ends_worse_than_its_start(tmp_path
     _, specs, _, _ = training_runs("FPI", None, cases, None)
     scores = []
     for _, spec in specs:
-        _, m = simulate_spec(spec, r.best_gains)
+        _, m = cores_spec_run(spec, r.best_gains)
         scores.append((m["measured"]["e_rms"], case_failure(m)))
     failed = [e for e, why in scores if why is not None]
     assert r.best_objective == FAIL_STEP * len(failed) + max([e for e, why in scores if why is None], default=0.0)
     summary = json.loads((tmp_path / "FPI.tune.json").read_text())
     assert summary["training_runs"] == ["gs/gauss-seidel", "jacobi/jacobi"]
     assert summary["start_sets"] == ["FPI_design"]
+
+
+def _cores_objective(specs, gains):
+    """The tuner's robust objective with every training run on the cores' oracle instead of the native FMUs."""
+    import usmforce.tuning.objective as objective
+    with pytest.MonkeyPatch().context() as m:
+        m.setattr(objective, "simulate_spec_fmus", lambda spec, gains, system=None: cores_spec_run(spec, gains))
+        return task_objective(None, "k", specs, gains, objective="robust")
 
 
 def test_the_tuners_objective_is_the_same_on_the_cores_and_on_the_native_fmus(monkeypatch):
@@ -219,8 +226,8 @@ def test_the_tuners_objective_is_the_same_on_the_cores_and_on_the_native_fmus(mo
     sets = [{}, {n: v.start for v in law.DESIGN_PARAMETERS for n in names if v.name == n},
             {"K_P": 2e5, "K_I": 2e6, "K_D": 5.0}]
     for gains in sets:
-        a = task_objective(None, "k", specs, gains, objective="robust", engine="cores")
-        b = task_objective(None, "k", specs, gains, objective="robust", engine="native")
+        a = _cores_objective(specs, gains)
+        b = task_objective(None, "k", specs, gains, objective="robust")
         a.pop("wall_s"), b.pop("wall_s")
         assert a["cases"] == b["cases"] and a["objective"] == b["objective"], gains
         assert (a["error"] is None) == (b["error"] is None) and a["failed"] == b["failed"], (gains, a["error"], b["error"])

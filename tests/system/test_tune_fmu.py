@@ -28,8 +28,8 @@ def test_a_laws_fmu_under_other_names_has_the_laws_objective(tmp_path, monkeypat
     assert [c for c, _ in law_specs] == [c for c, _ in fmu_specs]
     n = 4 if objective == "robust" else len(law_specs)      # (the robust set's 14 runs: its first four)
     for gains in ({}, {"K_P": 3.0e4, "K_I": 2.0e5, "K_D": 120.0}):
-        a = task_objective(None, "k", law_specs[:n], gains, objective, "native")
-        b = task_objective(None, "k", fmu_specs[:n], gains, objective, "native")
+        a = task_objective(None, "k", law_specs[:n], gains, objective)
+        b = task_objective(None, "k", fmu_specs[:n], gains, objective)
         assert (a["objective"], a["cases"], a["failed"]) == (b["objective"], b["cases"], b["failed"]), gains
 
 

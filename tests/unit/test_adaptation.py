@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from conftest import SCENARIO_DIR
-from usmforce.batch.tasks import core_spec
+from usmforce.batch.tasks import loop_spec
 from usmforce.controllers import LAWS
 from usmforce.cosim import cores
 from usmforce.experiments.scenario import load
@@ -21,7 +21,7 @@ def k_s_trace(law: str, gains: dict):
     """(parameters, K_s^ after each step, the adapted signal at each step) of a 10 s Table II run."""
     sc = load(SCENARIO_DIR / "paper" / "base.toml")
     sc.variant = law
-    spec = core_spec(sc)
+    spec = loop_spec(sc)
     cls = LAWS[law]
     K, s, made = [], [], []
     orig_init = cls.__init__

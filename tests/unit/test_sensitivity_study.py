@@ -25,7 +25,7 @@ OFF = ("F_c", "F_s", "f_h_max", "f_d_max", "tau_u", "u_db", "f_filter", "f_noise
 @pytest.fixture(scope="module")
 def expanded(ssp_folder):
     study = sensitivity.load_study()
-    sweep, rows = sensitivity.build(study, [("PIDC", {"variant": "PIDC"})], engine="cores")
+    sweep, rows = sensitivity.build(study, [("PIDC", {"variant": "PIDC"})])
     specs = {}
     for run in sweep.runs:
         if run.params["mode"] == "gauss-seidel":
@@ -104,7 +104,7 @@ def test_a_bad_study_file_names_the_field(tmp_path, ssp_folder, body, words):
     path = tmp_path / "study.toml"
     path.write_text(STUDY.format(base=SCENARIO_DIR / "paper" / "base.toml", body=body))
     with pytest.raises(ScenarioError, match=re.escape(words)) as err:
-        sensitivity.build(sensitivity.load_study(path), [("PIDC", {"variant": "PIDC"})], engine="cores")
+        sensitivity.build(sensitivity.load_study(path), [("PIDC", {"variant": "PIDC"})])
     assert str(path) in str(err.value)
 
 
@@ -114,4 +114,4 @@ def test_an_unknown_ideal_parameter_is_named(tmp_path, ssp_folder):
     path.write_text(STUDY.format(base=SCENARIO_DIR / "paper" / "base.toml", body='parameters = ["plant.F_c"]')
                     .replace("f_noise = 0.0", "f_nois = 0.0"))
     with pytest.raises(ScenarioError, match=r"ideal\.plant: 'plant\.f_nois': the system has no such"):
-        sensitivity.build(sensitivity.load_study(path), [("PIDC", {"variant": "PIDC"})], engine="cores")
+        sensitivity.build(sensitivity.load_study(path), [("PIDC", {"variant": "PIDC"})])

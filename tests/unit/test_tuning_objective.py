@@ -30,26 +30,26 @@ RUNS = {
 
 @pytest.fixture
 def fake_runs(monkeypatch):
-    def run(spec, gains):
+    def run(spec, gains, system=None):
         if spec == "broken":
             raise ValueError("rejected")
         return None, RUNS[spec]
-    monkeypatch.setattr(obj, "simulate_spec", run)
+    monkeypatch.setattr(obj, "simulate_spec_fmus", run)
 
 
 def test_the_constrained_objective_scores_the_gauss_seidel_nominal_run_and_counts_every_failure(fake_runs):
     specs = [(cid, cid) for cid in RUNS]
-    r = obj.task_objective(None, "k", specs, {}, "constrained", "cores")
+    r = obj.task_objective(None, "k", specs, {}, "constrained")
     assert r["failed"] == 2 and set(r["error"].split("; ")) == {
         f"jacobi/jacobi: degraded: true-force e_rms {DEGRADED * 0.001 * 1.01:.3g} N above {DEGRADED:g}x the nominal's",
         "b/gauss-seidel: limit cycle: 50% of the last 2 s at the limit"}
     assert r["objective"] == 2 * obj.FAIL_STEP + 0.002          # the Gauss-Seidel nominal run, not the Jacobi one
     # the same set scored by the robust objective: the worst passing e_rms (slow/jacobi's), the degraded run passes
-    rob = obj.task_objective(None, "k", specs, {}, "robust", "cores")
+    rob = obj.task_objective(None, "k", specs, {}, "robust")
     assert rob["failed"] == 1 and rob["objective"] == obj.FAIL_STEP + 0.003
 
 
 def test_a_scored_run_that_does_not_complete_costs_the_penalty(fake_runs):
     specs = [("nominal/gauss-seidel", "broken"), ("slow/jacobi", "slow/jacobi")]
-    r = obj.task_objective(None, "k", specs, {}, "constrained", "cores")
+    r = obj.task_objective(None, "k", specs, {}, "constrained")
     assert r["failed"] == 1 and r["objective"] == obj.FAIL_STEP + obj.PENALTY and r["e_rms"] is None

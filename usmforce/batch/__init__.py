@@ -1,7 +1,7 @@
 """Scripted batches: sweeps over scenario keys, run in parallel, resumable.
 
 Modules: `sweep` (sweep files -> runs), `bundle` (the files shipped to the workers), `tasks` (one run in
-a worker: FMU or cores engine), `executors` (local processes, dask), `results` (the results folder and
+a worker through the FMUs), `executors` (local processes, dask), `results` (the results folder and
 its tables), `runner` (the batch: what to run, writing each result as it arrives).
 
 A sweep file (TOML) names a base scenario and the axes to vary; the runs are the product of the
@@ -11,8 +11,6 @@ axes. Keys of a sweep file:
 |-------------|-----------------------------------------------------------------------------------|
 | base        | path of the base scenario (relative to the sweep file, like a scenario's `base`)  |
 | description | free text                                                                         |
-| engine      | "fmu" (default: the co-simulation of the FMUs) or "cores" (the in-process loop of |
-|             | the pure cores, usmforce.cosim.cores: bit-identical, no FMUs, no plots)            |
 | [axes]      | dotted scenario key -> values (see below); at least one axis                      |
 
 An axis key is a scenario key in dotted form: "variant", "stop_time", "reference.frequency",

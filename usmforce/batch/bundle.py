@@ -17,55 +17,67 @@ from pathlib import Path
 
 BUNDLE = "@bundle/"
 
+class Bundle:
+    """A zip being filled with the files runs need: `system(path)` adds an SSD folder (its SSDs, FMUs and .ssv sets)
+    or an .ssp archive, `single(path)` one file; each returns the path inside the bundle (BUNDLE + its name there;
+    localize turns it into the worker's path). A missing file stays missing: the run fails with its reader's
+    message. `payload()`: (sha256, zip bytes), what the executors ship."""
+
+    def __init__(self):
+        self._buf = io.BytesIO()
+        self._zf = zipfile.ZipFile(self._buf, "w", zipfile.ZIP_STORED)
+        self._names = {}   # absolute path -> bundle path
+
+    def _add(self, data: bytes, arc: str) -> None:
+        self._zf.writestr(zipfile.ZipInfo(arc, date_time=(1980, 1, 1, 0, 0, 0)), data)
+
+    def system(self, p: str) -> str:
+        p = str(p)
+        if p not in self._names:
+            arc = f"sys{len(self._names)}"
+            src = Path(p)
+            if src.is_dir():
+                for f in sorted(src.glob("*.ssd")):
+                    self._add(f.read_bytes(), f"{arc}/{f.name}")
+                for f in sorted((src / "resources").glob("*")):
+                    if f.suffix in (".fmu", ".ssv"):
+                        self._add(f.read_bytes(), f"{arc}/resources/{f.name}")
+            elif src.is_file():
+                with zipfile.ZipFile(src) as ssp:
+                    for info in ssp.infolist():
+                        if not info.is_dir():
+                            self._add(ssp.read(info), f"{arc}/{info.filename}")
+            self._names[p] = arc
+        return BUNDLE + self._names[p]
+
+    def single(self, p: str) -> str:
+        p = str(p)
+        if p not in self._names:
+            arc = f"files/{len(self._names)}_{Path(p).name}"
+            if Path(p).is_file():
+                self._add(Path(p).read_bytes(), arc)
+            self._names[p] = arc
+        return BUNDLE + self._names[p]
+
+    def payload(self) -> tuple:
+        self._zf.close()
+        data = self._buf.getvalue()
+        return hashlib.sha256(data).hexdigest(), data
+
+
 def make_bundle(runs: list) -> tuple:
     """(digest, zip bytes, {run id: scenario table with paths inside the bundle})."""
-    buf = io.BytesIO()
-    names = {}   # absolute path -> bundle path
-    tables = {}
-    with zipfile.ZipFile(buf, "w", zipfile.ZIP_STORED) as zf:
-        def add_file(p: Path, arc: str) -> None:
-            info = zipfile.ZipInfo(arc, date_time=(1980, 1, 1, 0, 0, 0))
-            zf.writestr(info, p.read_bytes())
-
-        def system(p: str) -> str:
-            if p not in names:
-                arc = f"sys{len(names)}"
-                src = Path(p)
-                if src.is_dir():
-                    for f in sorted(src.glob("*.ssd")):
-                        add_file(f, f"{arc}/{f.name}")
-                    for f in sorted((src / "resources").glob("*")):
-                        if f.suffix in (".fmu", ".ssv"):
-                            add_file(f, f"{arc}/resources/{f.name}")
-                elif src.is_file():
-                    with zipfile.ZipFile(src) as ssp:
-                        for info in ssp.infolist():
-                            if not info.is_dir():
-                                zf.writestr(zipfile.ZipInfo(f"{arc}/{info.filename}", date_time=(1980, 1, 1, 0, 0, 0)),
-                                            ssp.read(info))
-                # a missing system stays missing: the run fails with the SSP reader's message
-                names[p] = arc
-            return BUNDLE + names[p]
-
-        def single(p: str) -> str:
-            if p not in names:
-                arc = f"files/{len(names)}_{Path(p).name}"
-                if Path(p).is_file():
-                    add_file(Path(p), arc)
-                names[p] = arc
-            return BUNDLE + names[p]
-
-        for run in runs:
-            t = json.loads(json.dumps(run.raw))
-            t.pop("flavour", None)   # the flavour picked the system: the bundle ships that one
-            t["system"] = system(str(run.scenario.system))
-            if isinstance(t.get("controller_fmu"), str):
-                t["controller_fmu"] = single(t["controller_fmu"])
-            for comp, sets in (t.get("parameter_sets") or {}).items():
-                t["parameter_sets"][comp] = [single(s) if s.endswith(".ssv") else s for s in sets]
-            tables[run.id] = t
-    data = buf.getvalue()
-    return hashlib.sha256(data).hexdigest(), data, tables
+    bundle, tables = Bundle(), {}
+    for run in runs:
+        t = json.loads(json.dumps(run.raw))
+        t.pop("flavour", None)   # the flavour picked the system: the bundle ships that one
+        t["system"] = bundle.system(str(run.scenario.system))
+        if isinstance(t.get("controller_fmu"), str):
+            t["controller_fmu"] = bundle.single(t["controller_fmu"])
+        for comp, sets in (t.get("parameter_sets") or {}).items():
+            t["parameter_sets"][comp] = [bundle.single(s) if s.endswith(".ssv") else s for s in sets]
+        tables[run.id] = t
+    return (*bundle.payload(), tables)
 
 
 WORKER = {"bundles": {}, "lock": threading.Lock()}

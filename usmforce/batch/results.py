@@ -38,14 +38,14 @@ def input_files(sweep: Sweep) -> dict:
             sc = run.scenario
             key = (str(sc.system), sc.variant, str(sc.controller_fmu), json.dumps(sc.parameter_sets, sort_keys=True))
             if key not in by_key:
-                by_key[key] = input_hashes(sc, sweep.engine)
+                by_key[key] = input_hashes(sc)
             sweep.inputs[run.id] = by_key[key]
     return sweep.inputs
 
 
 def run_inputs(run: Run, sweep: Sweep) -> dict:
-    """What run.json records of a run's inputs: its axis values, engine, scenario table and the files it reads."""
-    return {"id": run.id, "axes": run.params, "engine": sweep.engine, "scenario": json.loads(json.dumps(run.raw)),
+    """What run.json records of a run's inputs: its axis values, scenario table and the files it reads."""
+    return {"id": run.id, "axes": run.params, "scenario": json.loads(json.dumps(run.raw)),
             "files": input_files(sweep)[run.id]}
 
 
@@ -172,7 +172,7 @@ def write_tables(sweep: Sweep, out: Path) -> list:
     n_done = sum(r["status"] == "done" for r in rows)
     n_failed = sum(r["status"] == "failed" for r in rows)
     md = [f"# Batch {sweep.name}", "", sweep.description, "",
-          f"Sweep file: `{sweep.path}`; engine: {sweep.engine}; {len(rows)} runs: {n_done} done, {n_failed} failed, "
+          f"Sweep file: `{sweep.path}`; {len(rows)} runs: {n_done} done, {n_failed} failed, "
           f"{len(rows) - n_done - n_failed} missing.", ""]
     md += markdown_table([c + units.get(c, "") for c in cols],
                          [[mn(r[c]) if c in forces and isinstance(r.get(c), float) else cell(r.get(c)) for c in cols]

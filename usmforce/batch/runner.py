@@ -11,9 +11,8 @@ from usmforce.batch import BatchError
 from usmforce.batch.bundle import make_bundle
 from usmforce.batch.executors import ClusterLost, executor
 from usmforce.batch.results import cell, run_inputs, status, write_tables
-from usmforce.batch.sweep import ENGINES, Sweep, load_sweep, precheck
-from usmforce.batch.tasks import core_spec, cores_provenance, task_cores, task_fmu
-from usmforce.experiments.scenario import ScenarioError
+from usmforce.batch.sweep import Sweep, load_sweep, precheck
+from usmforce.batch.tasks import task_fmu
 from usmforce.files import check_replaceable, remove_folder, remove_stale_partials, results_lock, write_folder
 from usmforce.progress import Tally
 from usmforce.reports.tables import mn
@@ -33,9 +32,7 @@ class BatchSummary:
 
 
 def systems_note(sweep: Sweep) -> str:
-    """", FMUs of <system>" for the progress header (the fmu engine), e.g. ./ssp/native for native FMUs."""
-    if sweep.engine != "fmu":
-        return ""
+    """", FMUs of <system>" for the progress header, e.g. ./ssp/native for native FMUs."""
     systems = sorted({str(r.scenario.system) for r in sweep.runs})
     return f", FMUs of {', '.join(systems[:3])}" + (f" and {len(systems) - 3} more" if len(systems) > 3 else "")
 
@@ -46,21 +43,16 @@ def run_line(res: dict) -> str:
     return f"e_rms {mn(m['e_rms'])} mN  e_max {mn(m['e_max'])} mN  ({res['wall_s']:.1f} s){note(res['metrics'])}"
 
 
-def dry_run(sweep_path, out=None, engine=None, flavour="auto") -> str:
+def dry_run(sweep_path, out=None, flavour="auto") -> str:
     """What `usmforce batch --dry-run` prints: every run's id, status in `out` and axis values; runs nothing.
     It checks first what a run checks first (the FMUs are there, every parameter name exists: precheck)."""
     sweep = load_sweep(sweep_path, flavour)
-    if engine:
-        if engine not in ENGINES:
-            raise ScenarioError(f"engine {engine!r}: use {' or '.join(ENGINES)}")
-        sweep.engine = engine
-    if sweep.engine == "fmu":
-        precheck(sweep)
+    precheck(sweep)
     out = Path(out) if out else paths.results_dir("batch", sweep.name)
     st = status(sweep, out) if (out / "runs").is_dir() else {r.id: "missing" for r in sweep.runs}
     keys = [a.key for a in sweep.axes]
     lines = [f"batch {sweep.name} (dry run, nothing is run): {len(sweep.runs)} runs "
-             f"({' x '.join(f'{len(a.labels)} {a.key}' for a in sweep.axes)}), engine {sweep.engine}, "
+             f"({' x '.join(f'{len(a.labels)} {a.key}' for a in sweep.axes)}){systems_note(sweep)}, "
              f"results in {out}",
              f"  {sum(v == 'done' for v in st.values())} done, {sum(v == 'failed' for v in st.values())} failed, "
              f"{sum(v == 'missing' for v in st.values())} missing: a run would compute the failed and missing ones",
@@ -71,20 +63,16 @@ def dry_run(sweep_path, out=None, engine=None, flavour="auto") -> str:
     return "\n".join(lines)
 
 
-def run_batch(sweep_path, out=None, workers=None, scheduler=None, engine=None, echo=print, plots=True,
+def run_batch(sweep_path, out=None, workers=None, scheduler=None, echo=print, plots=True,
               flavour="auto", metrics_only: bool = False) -> BatchSummary:
     """Run a sweep file's runs that are not done (see usmforce.batch). flavour: as load_sweep (default
     "auto": the native FMUs when they are built and the sweep names no system of its own)."""
     sweep = load_sweep(sweep_path, flavour)
-    if engine:
-        if engine not in ENGINES:
-            raise ScenarioError(f"engine {engine!r}: use {' or '.join(ENGINES)}")
-        sweep.engine = engine
     return run_sweep(sweep, Path(out) if out else paths.results_dir("batch", sweep.name), workers, scheduler, echo, plots,
                      metrics_only)
 
 
-def _store(runs_dir: Path, sweep: Sweep, run, res: dict | None, err: str | None, specs_by_id: dict) -> str | None:
+def _store(runs_dir: Path, sweep: Sweep, run, res: dict | None, err: str | None) -> str | None:
     """Write a finished task's files into runs/<id>/ (or runs/<id>.failed/ with error.json); returns its error
     (None: done)."""
     info = run_inputs(run, sweep)
@@ -95,8 +83,6 @@ def _store(runs_dir: Path, sweep: Sweep, run, res: dict | None, err: str | None,
     files = dict(res["files"]) if res is not None else {}
     if err is None:
         files["run.json"] = (json.dumps(info, indent=2) + "\n").encode()
-        if sweep.engine == "cores":
-            files.update(cores_provenance(run.scenario, specs_by_id[run.id]))
         write_folder(runs_dir, run.id, files)
         remove_folder(runs_dir / f"{run.id}.failed")
         return None
@@ -165,31 +151,24 @@ def execute(sweep: Sweep, out: Path, workers=None, scheduler=None, echo=print, m
         check_replaceable(runs_dir / f"{r.id}.failed")
     skipped = len(sweep.runs) - len(todo)
     echo(f"{what} {sweep.name}: {len(sweep.runs)} runs, {skipped} already done, {len(todo)} to run "
-         f"(engine {sweep.engine}{systems_note(sweep)}); results in {out}")
+         f"({systems_note(sweep)[2:]}); results in {out}")
     if not todo:
         if on_start is not None:
             on_start()
         return skipped, 0
-    if sweep.engine == "fmu":
-        precheck(sweep)
-        digest, data, tables = make_bundle(todo)
-        payload, fn = (digest, data), task_fmu
-        specs_by_id = {}
-        items = [(r.id, (r.id, tables[r.id], metrics_only)) for r in todo]
-    else:
-        payload, fn = None, task_cores
-        specs_by_id = {r.id: core_spec(r.scenario) for r in todo}
-        items = [(r.id, (r.id, specs_by_id[r.id], metrics_only)) for r in todo]
+    precheck(sweep)
+    digest, data, tables = make_bundle(todo)
+    items = [(r.id, (r.id, tables[r.id], metrics_only)) for r in todo]
     by_id = {r.id: r for r in todo}
     if on_start is not None:
         on_start()
-    ex = executor(workers, scheduler, payload)
+    ex = executor(workers, scheduler, (digest, data))
     echo(f"  on {ex.description}")
     tally = Tally(len(todo), echo, already=skipped)
     last = time.perf_counter()
     try:
-        for rid, res, err in ex.imap(fn, items):
-            err = _store(runs_dir, sweep, by_id[rid], res, err, specs_by_id)
+        for rid, res, err in ex.imap(task_fmu, items):
+            err = _store(runs_dir, sweep, by_id[rid], res, err)
             tally.finished(rid, run_line(res) if err is None else "", err)
             if on_progress is not None and time.perf_counter() - last > 2.0:
                 on_progress()

@@ -13,8 +13,7 @@ from usmforce.errors import shown, unknown_keys
 from usmforce.experiments.scenario import (base_path, with_flavour, COMPONENT_TABLES, KEYS, ScenarioError, absolutize, from_dict, load_raw,
                                            load_with_base, merge)
 
-SWEEP_KEYS = {"base", "description", "engine", "axes"}
-ENGINES = ("fmu", "cores")
+SWEEP_KEYS = {"base", "description", "axes"}
 #: the most runs one sweep may have (the product of its axes, counted before any run is made: about 12 s and
 #: 250 MB to check them all on the client); also the most values of one range or random axis
 MAX_RUNS = 100_000
@@ -45,7 +44,6 @@ class Sweep:
     path: Path
     name: str
     description: str
-    engine: str
     axes: list
     runs: list = field(default_factory=list)
     inputs: dict | None = None   # run id -> {file: sha256}: usmforce.batch.results.input_files
@@ -224,10 +222,10 @@ def run_id(params: dict) -> str:
 def load_sweep(path, flavour: str | None = None) -> Sweep:
     """The runs of a sweep file. flavour: "python" or "native" for every run, "auto" (native when built,
     unless the sweep sets its own system or flavour), None: as the files say."""
-    path, raw = load_with_base(path, SWEEP_KEYS, "sweeps")
-    engine = raw.get("engine", "fmu")
-    if engine not in ENGINES:
-        raise ScenarioError(f"{path}: key 'engine': {shown(engine)}; use {' or '.join(map(repr, ENGINES))}")
+    path, raw = load_with_base(path, SWEEP_KEYS | {"engine"}, "sweeps")
+    if "engine" in raw:   # (a key of earlier versions)
+        raise ScenarioError(f"{path}: key 'engine': there is one engine now, the FMUs (the native ones when built, "
+                            f"which run the pure cores' numbers bit for bit and faster): remove the key")
     axes_raw = raw.get("axes")
     if not isinstance(axes_raw, dict) or not axes_raw:
         raise ScenarioError(f"{path}: key 'axes': needs a table with at least one axis (scenario key -> values)")
@@ -236,7 +234,7 @@ def load_sweep(path, flavour: str | None = None) -> Sweep:
         raise ScenarioError(f"{path}: key 'description': expected a string")
     base = load_raw(base_path(path, raw["base"]))
     base.pop("name", None)
-    sweep = Sweep(path, path.stem, description, engine, [_make_axis(path, k, v) for k, v in axes_raw.items()])
+    sweep = Sweep(path, path.stem, description, [_make_axis(path, k, v) for k, v in axes_raw.items()])
     count = math.prod(len(a.values) for a in sweep.axes)
     if count > MAX_RUNS:    # counted, not enumerated: refused at once, however many
         raise ScenarioError(f"{path}: {count} runs ({' x '.join(f'{len(a.values)} {shown(a.key)}' for a in sweep.axes)}), "

@@ -1,10 +1,8 @@
-"""One run in a worker: through the FMU co-simulation (`task_fmu`) or the in-process loop of the
-cores (`task_cores`); each returns its result (metrics, files as bytes, where and when it ran) to
-the client, which writes it."""
+"""One run in a worker through the FMU co-simulation (`task_fmu`): its result (metrics, files as bytes, where and
+when it ran) goes back to the client, which writes it; and a scenario's closed loop as a spec (`loop_spec`) that
+the tuner's evaluations run through the native FMUs (`simulate_spec_fmus`)."""
 from __future__ import annotations
 
-import io
-import json
 import os
 import shutil
 import socket
@@ -14,8 +12,8 @@ import traceback
 from pathlib import Path
 
 from usmforce.batch.bundle import bundle_root, localize
-from usmforce.experiments.scenario import ScenarioError, dropout_steps, from_dict
-from usmforce.files import write_csv
+from usmforce.experiments.scenario import dropout_steps, from_dict
+
 
 def stamp() -> dict:
     """Where and when a result was computed."""
@@ -52,16 +50,8 @@ def task_fmu(payload, rid: str, table: dict, metrics_only: bool = False) -> dict
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-def core_spec(sc) -> dict:
-    """The in-process loop's inputs for a scenario: parameter values as the FMU path would set them (loop_spec);
-    ScenarioError for a controller_fmu, which the cores engine cannot run."""
-    if sc.controller_fmu is not None:
-        raise ScenarioError(f"{sc.path}: the 'cores' engine runs the registered laws only, not controller_fmu")
-    return loop_spec(sc)
-
-
 def loop_spec(sc) -> dict:
-    """A scenario's closed loop as simulate_spec (the cores) and simulate_spec_fmus (the native FMUs) take it:
+    """A scenario's closed loop as simulate_spec_fmus (the native FMUs) and the tests' oracle on the cores take it:
     parameter values as the FMU path would set them, the timing and the interventions. For a controller FMU from
     elsewhere (`controller_fmu`, `ports`; the native FMUs' loop only) "law" holds the controller's values from the
     scenario's parameter sets and overrides (the FMU's own defaults otherwise), "variant" is None."""
@@ -84,27 +74,10 @@ def loop_spec(sc) -> dict:
     return spec
 
 
-def simulate_spec(spec: dict, law_overrides: dict | None = None):
-    """(Result, metrics) of a core spec on the in-process loop; raises on failure."""
-    from usmforce.experiments import metrics as metrics_mod
-    from usmforce.cosim.cores import simulate_cores
-    from usmforce.cosim.master import Result
-    law = dict(spec["law"], **(law_overrides or {}))
-    names, data = simulate_cores(spec["variant"], spec["plant"], law, spec["reference"], spec["stop"], spec["step"],
-                                 mode=spec["mode"], command_delay=spec.get("command_delay", 0),
-                                 zero_start=spec.get("zero_start", False), dropout_steps=spec.get("dropout_steps", ()))
-    import importlib
-    from usmforce.controllers import LAWS
-    from usmforce.experiments.metrics import U_LIMIT
-    resolved = importlib.import_module(LAWS[spec["variant"]].__module__).validate(law)
-    result = Result(list(names), data, {"u_limit": resolved.get("u_max", U_LIMIT)})
-    return result, metrics_mod.compute(result, spec["window"], spec["settle_band"])
-
-
 def simulate_spec_fmus(spec: dict, law_overrides: dict | None = None, system=None):
     """(Result, metrics) of a core spec through the FMUs of `system` (default ./ssp/native) in the
-    project's master: the same parameter values, timing options and rows as `simulate_spec` (the
-    FMUs equal the cores bit for bit: tests/system/test_master.py, tests/native); raises on failure."""
+    project's master: the same parameter values, timing options and rows as the pure cores' loop
+    (usmforce.cosim.cores; bit for bit: tests/system/test_master.py, tests/native); raises on failure."""
     from usmforce.cosim.master import simulate
     from usmforce.cosim.system import component_specs
     from usmforce.experiments import metrics as metrics_mod
@@ -124,51 +97,3 @@ def simulate_spec_fmus(spec: dict, law_overrides: dict | None = None, system=Non
                           zero_inputs={k: ["controller.x", "controller.f"] for k in spec.get("dropout_steps", ())})
         result.meta["u_limit"] = u_limit(specs)
     return result, metrics_mod.compute(result, spec["window"], spec["settle_band"])
-
-
-def cores_provenance(sc, spec: dict) -> dict:
-    """provenance.json and columns.json of a cores-engine run (as usmforce.experiments.provenance writes for an
-    FMU run): the resolved parameters of each core and the sha256 of the model sources instead of
-    FMU hashes."""
-    import importlib
-    from usmforce.controllers import LAWS
-    from usmforce.plant import reference, stage
-    from usmforce.experiments import provenance
-    from usmforce.runtime.interface import check_values
-    law = importlib.import_module(LAWS[spec["variant"]].__module__)
-    tables = {"plant": (stage, stage.validate(spec["plant"])), "controller": (law, law.validate(spec["law"])),
-              "reference": (reference, check_values(reference.PARAMETERS, spec["reference"]))}
-    comps = {}
-    for name, (module, params) in tables.items():
-        src = Path(module.__file__)
-        comps[name] = {"core": f"{module.__name__} ({src.name})", "sha256": provenance.sha256(src),
-                       "parameters": params, "units": {v.name: v.unit for v in module.VARIABLES if v.unit}}
-    meta = {"components": comps, "delays": {"plant.u": spec.get("command_delay", 0)} if spec.get("command_delay")
-            else {}}
-    from usmforce.cosim.cores import COLUMNS
-    doc = provenance.record(sc, meta, engine="cores")
-    return {"provenance.json": (json.dumps(doc, indent=2, default=str) + "\n").encode(),
-            "columns.json": (json.dumps(provenance.column_units(COLUMNS, meta), indent=2) + "\n").encode()}
-
-
-def task_cores(payload, rid: str, spec: dict, metrics_only: bool = False) -> dict:
-    t0 = time.perf_counter()
-    try:
-        result, m = simulate_spec(spec)
-    except Exception as exc:
-        return {"ok": False, "metrics": None, "error": f"{type(exc).__name__}: {exc}", "files": {},
-                "wall_s": time.perf_counter() - t0, "computed": stamp()}
-    wall = time.perf_counter() - t0
-    from usmforce.experiments.verdicts import judge
-    judge(m)
-    m.update({"scenario": rid, "variant": spec["variant"], "stop_time": spec["stop"], "step_size": spec["step"],
-              "mode": spec["mode"], "engine": "cores", "wall_time_s": wall,
-              "real_time_factor": spec["stop"] / wall if wall > 0 else None})
-    files = {"metrics.json": (json.dumps(m, indent=2) + "\n").encode()}
-    if not metrics_only:
-        buf = io.StringIO()
-        write_csv(buf, result.names, result.data)
-        files["timeseries.csv"] = buf.getvalue().encode()
-    return {"ok": True, "metrics": m, "error": None, "wall_s": wall, "computed": stamp(), "files": files}
-
-

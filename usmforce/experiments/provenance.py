@@ -152,12 +152,12 @@ def scenario_settings(sc) -> dict:
             "settle_band": sc.settle_band, "record": sc.record, "roles": sc.roles}
 
 
-def record(sc, meta: dict, engine: str = "fmu") -> dict:
+def record(sc, meta: dict) -> dict:
     """The provenance.json document of a run (meta: the master Result's meta)."""
     comps = meta.get("components", {})
     seeds = {f"{c}.{n}": v for c, info in comps.items() for n, v in info["parameters"].items()
              if n.lower().endswith("seed")}
-    return {"usmforce": versions(), "git": git_state(), "engine": engine, "scenario": scenario_settings(sc),
+    return {"usmforce": versions(), "git": git_state(), "scenario": scenario_settings(sc),
             "master": {"mode": sc.mode, "step_size": sc.step_size, "start": meta.get("start", 0.0),
                        "stop_time": sc.stop_time, "command_delay": sc.command_delay, "zero_start": sc.zero_start,
                        "dropout": list(sc.dropout), "delays": meta.get("delays", {}),
@@ -178,10 +178,10 @@ def column_units(names, meta: dict) -> dict:
     return out
 
 
-def input_hashes(sc, engine: str = "fmu") -> dict:
+def input_hashes(sc) -> dict:
     """file -> sha256 of every file a run of the scenario reads besides its table: the SSD of its variant, the
     FMUs and .ssv sets it names (the SSD's bindings, the parameter sets, a controller_fmu), an .ssp archive as a
-    whole, and for the cores engine the model sources. Files inside the system are named relative to it. A
+    whole. Files inside the system are named relative to it. A
     resumed batch reuses a finished run only if these equal the ones recorded with it (usmforce.batch.results)."""
     from usmforce.ssp.read import SspFolder
     system = Path(sc.system)
@@ -201,8 +201,6 @@ def input_hashes(sc, engine: str = "fmu") -> dict:
                     files[str(p)] = p
     if sc.controller_fmu is not None:
         files[str(sc.controller_fmu)] = Path(sc.controller_fmu)
-    if engine == "cores":
-        files.update({str(p): p for pkg in paths.FMU_PACKAGES for p in paths.fmu_sources(pkg)})
     out = {}
     for key, p in sorted(files.items()):
         label = os.path.relpath(key, system) if not system.is_file() and Path(key).resolve().is_relative_to(

@@ -98,12 +98,13 @@ def system_roles(sc: Scenario, folder: SspFolder) -> tuple:
         raise
 
 
-def scenario_specs(sc: Scenario, folder: SspFolder, roles: dict | None = None) -> list:
+def scenario_specs(sc: Scenario, folder: SspFolder, roles: dict | None = None, desc=None) -> list:
     """The master's ComponentSpecs of a scenario in an open SSP folder (their paths live as long as it).
     The scenario's [plant], [controller], [reference] tables and parameter sets go to the components
-    with those roles."""
-    desc, found = system_roles(sc, folder)
-    roles = roles or found
+    with those roles. desc, roles: the scenario's system and roles when the caller has them (system_roles)."""
+    if desc is None or roles is None:
+        desc, found = system_roles(sc, folder)
+        roles = roles or found
     # a controller_fmu from elsewhere gets its own defaults, not the SSD variant's gain set
     origins = {}
     by_role = parameter_overrides(sc, folder, origins)
@@ -116,18 +117,18 @@ def scenario_specs(sc: Scenario, folder: SspFolder, roles: dict | None = None) -
 FAR = 100.0
 
 
-def unit_slips(sc: Scenario, folder: SspFolder, roles: dict) -> list:
+def unit_slips(sc: Scenario, desc, roles: dict) -> list:
     """Lines naming the scenario's values that look like a unit slip: its step_size FAR times the paper's 1 ms or
     more, and each [plant]/[controller]/[reference] override FAR times (or 1/FAR of) the value it replaces (the
     system's binding, else the FMU's start value), a factor near 1000 named as a likely ms/mm/mN slip. The run
-    goes on: a value far from the default may be meant."""
+    goes on: a value far from the default may be meant. A value of the other sign is left to the FMU's checks."""
     from usmforce.cosim.system import model_variables
     from usmforce.experiments.paper import STEP
     notes = []
 
     def far(what, value, base, unit):
-        r = abs(value / base)
-        if FAR > r > 1.0 / FAR:
+        r = value / base
+        if FAR > r > 1.0 / FAR or r < 0.0:   # (a sign flip is no unit slip: the FMU's range check has it)
             return
         slip = " a factor near 1000: a unit slip (ms, mm, mN given in s, m, N, or the reverse)?" \
             if 500.0 <= r <= 2000.0 or 1 / 2000.0 <= r <= 1 / 500.0 else " check the value and its unit."
@@ -136,7 +137,6 @@ def unit_slips(sc: Scenario, folder: SspFolder, roles: dict) -> list:
 
     if sc.step_size >= FAR * STEP:
         far("step_size", sc.step_size, STEP, " s")
-    desc = folder.ssd(None if sc.controller_fmu is not None else sc.variant)
     for role, values in sc.overrides.items():
         comp = desc.components.get(roles.get(role, role))
         if comp is None:
@@ -162,9 +162,9 @@ def simulate_scenario(sc: Scenario, progress=None):
     columns are named by component; `meta["roles"]` maps the roles to them, so that
     `column("plant.f")` finds the plant's f whatever the plant is called."""
     with SspFolder(sc.system) as folder:
-        roles = system_roles(sc, folder)[1]
-        specs = scenario_specs(sc, folder, roles)
-        for line in unit_slips(sc, folder, roles):
+        desc, roles = system_roles(sc, folder)
+        specs = scenario_specs(sc, folder, roles, desc)
+        for line in unit_slips(sc, desc, roles):
             LOG.warning("%s: %s", sc.name, line)
         record = None if sc.record is None else \
             [role_column(roles, c) for c in dict.fromkeys([*metrics_mod.METRIC_COLUMNS, *sc.record])]
@@ -333,10 +333,10 @@ def run_metrics(sc: Scenario, result, wall: float) -> dict:
     return m
 
 
-def write_provenance(folder: Path, sc: Scenario, result, engine: str = "fmu") -> None:
+def write_provenance(folder: Path, sc: Scenario, result) -> None:
     """provenance.json (versions, commit, FMU sha256s, resolved parameters, seeds, master options)
     and columns.json (unit of every CSV column) into a run's folder (usmforce.experiments.provenance)."""
-    doc = provenance.record(sc, result.meta, engine)
+    doc = provenance.record(sc, result.meta)
     (Path(folder) / "provenance.json").write_text(json.dumps(doc, indent=2, default=str) + "\n")
     units = provenance.column_units(result.names, result.meta)
     (Path(folder) / "columns.json").write_text(json.dumps(

@@ -36,6 +36,33 @@ class SystemDescription:
                            for n, comp in self.components.items()}, self.path, explicit)
 
 
+_READ: dict = {}   # (what, path, size, mtime) -> parsed root or values: a file version is read and checked once
+
+
+def _version(path: Path):
+    """(resolved path, size, mtime) of a regular file, the key of what was read from it; None if it cannot be
+    stat'ed (then it is read each time, and the reader says what is wrong)."""
+    try:
+        st = Path(path).stat()
+        return str(Path(path).resolve()), st.st_size, st.st_mtime_ns
+    except OSError:
+        return None
+
+
+def _once(what: str, path: Path, read):
+    """read() of `path`, kept per file version (a worker, a sweep and its check read the same SSDs and .ssv
+    sets again and again); the caller treats the result as read-only."""
+    version = _version(path)
+    if version is None:
+        return read()
+    key = (what, *version)
+    if key not in _READ:
+        if len(_READ) > 256:
+            _READ.clear()
+        _READ[key] = read()
+    return _READ[key]
+
+
 def _validate(root, path: Path, schema: str) -> None:
     from fmpy.ssp.ssd import validate_tree
     try:
@@ -48,18 +75,28 @@ def _parse(path: Path):
     why = not_regular(path)
     if why is not None:
         raise SspError(f"{path}: {why}")
-    try:
-        return etree.parse(str(path)).getroot()
-    except OSError as exc:
-        raise SspError(f"{path}: cannot be read ({exc})") from None
-    except etree.XMLSyntaxError as exc:
-        raise SspError(f"{path}: not well-formed XML: {exc}") from None
+
+    def parse():
+        try:
+            return etree.parse(str(path)).getroot()
+        except OSError as exc:
+            raise SspError(f"{path}: cannot be read ({exc})") from None
+        except etree.XMLSyntaxError as exc:
+            raise SspError(f"{path}: not well-formed XML: {exc}") from None
+    return _once("xml", path, parse)
+
+
+def _checked(path: Path, schema: str):
+    """The parsed root of `path`, checked against the SSP 1.0 `schema` (once per file version)."""
+    def check():
+        root = _parse(path)
+        _validate(root, path, schema)
+        return root
+    return _once(schema, path, check)
 
 
 def read_ssv(path: Path) -> dict:
-    root = _parse(path)
-    _validate(root, path, "SystemStructureParameterValues.xsd")
-    return _parameters(root, path)
+    return dict(_once("ssv", path, lambda: _parameters(_checked(path, "SystemStructureParameterValues.xsd"), path)))
 
 
 def _parameters(set_element, path) -> dict:
@@ -78,8 +115,7 @@ def _parameters(set_element, path) -> dict:
 def read_ssd(path: Path) -> SystemDescription:
     """Read and check one SSD (schema, components' sources, connections, bindings)."""
     path = Path(path)
-    root = _parse(path)
-    _validate(root, path, "SystemStructureDescription.xsd")
+    root = _checked(path, "SystemStructureDescription.xsd")
     base = path.parent
     system = root.find("ssd:System", NS)
     comps = {}

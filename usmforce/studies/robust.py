@@ -193,7 +193,7 @@ def _rid(*parts) -> str:
     return re.sub(r"[^A-Za-z0-9._+=-]+", "-", "-".join(parts))
 
 
-def build_sweep(cases: CaseSet, controllers: list, picked=None, base: Path | None = None, engine: str = "fmu",
+def build_sweep(cases: CaseSet, controllers: list, picked=None, base: Path | None = None,
                 stop_time: float | None = None, flavour: str | None = None) -> Sweep:
     """The runs controller x case x order as a batch Sweep (axes controller, case, mode).
 
@@ -225,7 +225,7 @@ def build_sweep(cases: CaseSet, controllers: list, picked=None, base: Path | Non
     axes = [Axis("controller", [], [c[0] for c in controllers]), Axis("case", [], [c.id for c in picked]),
             Axis("mode", [], list(cases.orders))]
     return Sweep(cases.path, "robust", f"robustness suite ({len(picked)} cases x {len(cases.orders)} orders)",
-                 engine, axes, runs)
+                 axes, runs)
 
 
 def cells(sweep: Sweep, out: Path) -> list:
@@ -265,10 +265,10 @@ class RobustResult:
     summary: object
 
 
-def run_robust(controllers=None, cases_file=None, only=None, engine: str = "fmu", workers=None, scheduler=None,
+def run_robust(controllers=None, cases_file=None, only=None, workers=None, scheduler=None,
                out=None, echo=print, base=None, stop_time=None, plots=True, title=None,
                flavour: str | None = "auto", gains: str | None = None) -> RobustResult:
-    """Every controller over the cases in both orders into out (default results/robust/<fmu|native|cores>/,
+    """Every controller over the cases in both orders into out (default results/robust/<native|fmu>/,
     results/robust/<...>_<gains>/ with a gain set). flavour: the FMUs ("python", "native", "auto" = native when
     built; None: as the scenarios say); gains: a named gain set for the registered laws (controller_overlay)."""
     from usmforce.controllers import LAWS
@@ -278,22 +278,22 @@ def run_robust(controllers=None, cases_file=None, only=None, engine: str = "fmu"
     labels = [c[0] for c in ctrl]
     if len(set(labels)) != len(labels):
         raise ScenarioError(f"controllers with the same name: {labels}")
-    sweep = build_sweep(cases, ctrl, picked, base, engine, stop_time, flavour)
-    native = engine == "fmu" and all(Path(r.scenario.system) == system_of("native") for r in sweep.runs)
-    folder = ("native" if native else engine) + (f"_{gains}" if gains else "")
+    sweep = build_sweep(cases, ctrl, picked, base, stop_time, flavour)
+    native = all(Path(r.scenario.system) == system_of("native") for r in sweep.runs)
+    folder = ("native" if native else "fmu") + (f"_{gains}" if gains else "")
     out = Path(out) if out else paths.results_dir("robust", folder)
     with results_lock(out, None, "usmforce robust"):
-        return _robust_locked(sweep, out, workers, scheduler, echo, labels, picked, cases, engine, title, plots)
+        return _robust_locked(sweep, out, workers, scheduler, echo, labels, picked, cases, native, title, plots)
 
 
-def _robust_locked(sweep, out, workers, scheduler, echo, labels, picked, cases, engine, title, plots) -> RobustResult:
+def _robust_locked(sweep, out, workers, scheduler, echo, labels, picked, cases, native, title, plots) -> RobustResult:
     summary = run_sweep(sweep, out, workers, scheduler, echo, plots=False)
     found = cells(sweep, out)
     case_ids = [c.id for c in picked]
     title = title or f"Robustness: {len(labels)} controllers x {len(case_ids)} cases x {len(cases.orders)} orders"
     md = markdown(found, labels, case_ids, cases.orders, title)
     atomic_write_text(out / "robust.md", md)
-    atomic_write_text(out / "robust.json", json.dumps({"cases_file": str(cases.path), "engine": engine,
+    atomic_write_text(out / "robust.json", json.dumps({"cases_file": str(cases.path), "native": native,
                                                  "thresholds": {"degraded_x_nominal": DEGRADED,
                                                                 "sat_tail_fraction": SAT_TAIL,
                                                                 "f_runaway_N": F_RUNAWAY},

@@ -248,7 +248,7 @@ def expand(study: Study, overlay: dict, label: str) -> list:
     return rows
 
 
-def build(study: Study, controllers: list, engine: str = "fmu", stop_time: float | None = None,
+def build(study: Study, controllers: list, stop_time: float | None = None,
           flavour: str | None = None) -> tuple:
     """(Sweep of every run, {controller label: rows}): controller x row [x seed] x order, through
     the robustness suite's sweep builder."""
@@ -256,12 +256,12 @@ def build(study: Study, controllers: list, engine: str = "fmu", stop_time: float
     for label, over in controllers:
         rows[label] = expand(study, over, label)
         caseset = CaseSet(study.path, study.base, study.orders, (), [c for r in rows[label] for c in r.cases])
-        runs += build_sweep(caseset, [(label, over)], engine=engine, stop_time=stop_time, flavour=flavour).runs
+        runs += build_sweep(caseset, [(label, over)], stop_time=stop_time, flavour=flavour).runs
     case_ids = list(dict.fromkeys(r.params["case"] for r in runs))
     axes = [Axis("controller", [], [c[0] for c in controllers]), Axis("case", [], case_ids),
             Axis("mode", [], list(study.orders))]
     return Sweep(study.path, "sensitivity", f"sensitivity study ({len(rows[controllers[0][0]])} rows x "
-                 f"{len(study.orders)} orders)", engine, axes, runs), rows
+                 f"{len(study.orders)} orders)", axes, runs), rows
 
 
 def aggregate(rows: dict, found: list, orders) -> list:
@@ -303,7 +303,7 @@ class SensitivityResult:
     summary: object
 
 
-def run_sensitivity(controllers=None, study_file=None, engine: str = "fmu", workers=None, scheduler=None, out=None,
+def run_sensitivity(controllers=None, study_file=None, workers=None, scheduler=None, out=None,
                     echo=print, stop_time=None, plots=True, flavour: str | None = "auto") -> SensitivityResult:
     """The study's runs for every controller into out (default results/sensitivity/): table.md,
     sensitivity.json, sensitivity.png, and the batch's runs/ (metrics only), batch.csv, batch.md."""
@@ -313,23 +313,23 @@ def run_sensitivity(controllers=None, study_file=None, engine: str = "fmu", work
     labels = [c[0] for c in ctrl]
     if len(set(labels)) != len(labels):
         raise ScenarioError(f"controllers with the same name: {labels}")
-    sweep, rows = build(study, ctrl, engine, stop_time, flavour)
-    native = engine == "fmu" and all(Path(r.scenario.system) == system_of("native") for r in sweep.runs)
+    sweep, rows = build(study, ctrl, stop_time, flavour)
+    native = all(Path(r.scenario.system) == system_of("native") for r in sweep.runs)
     out = Path(out) if out else paths.results_dir("sensitivity")
     with results_lock(out, None, "usmforce sensitivity"):
-        return _sensitivity_locked(sweep, rows, study, labels, engine, native, out, workers, scheduler, echo, plots)
+        return _sensitivity_locked(sweep, rows, study, labels, native, out, workers, scheduler, echo, plots)
 
 
-def _sensitivity_locked(sweep, rows, study, labels, engine, native, out, workers, scheduler, echo,
+def _sensitivity_locked(sweep, rows, study, labels, native, out, workers, scheduler, echo,
                         plots) -> SensitivityResult:
     summary = run_sweep(sweep, out, workers, scheduler, echo, plots=False, metrics_only=True)
     found = cells(sweep, out)
     agg = aggregate(rows, found, study.orders)
     head = title(study, sweep)
-    engine_note = "native FMUs" if native else ("FMUs" if engine == "fmu" else "in-process cores")
+    engine_note = "native FMUs" if native else "FMUs"
     atomic_write_text(out / "table.md", markdown(agg, labels, study.orders, head, engine_note))
     atomic_write_text(out / "sensitivity.json", json.dumps(
-        {"study": str(study.path), "engine": engine, "native": native, "seeds": list(study.seeds),
+        {"study": str(study.path), "native": native, "seeds": list(study.seeds),
          "features": [{"id": f.id, "description": f.description, "parameters": list(f.parameters),
                        "scales": list(f.scales)} for f in study.features],
          "runs": found, "cells": agg}, indent=2) + "\n")

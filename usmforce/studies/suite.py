@@ -113,7 +113,7 @@ def suite_sweep(parts: list, path, name: str) -> Sweep:
             if from_dict(json.loads(json.dumps(table)), f"run {run_id}", name=run_id) != sc:  # pragma: no cover
                 raise RuntimeError(f"run {run_id}: its scenario does not survive the trip to a worker")
             runs.append(Run(run_id, {}, table, sc))
-    return Sweep(Path(path), name, "", "fmu", [], runs, runs_folder="")
+    return Sweep(Path(path), name, "", [], runs, runs_folder="")
 
 
 def run_suite(name_or_path: str, out_dir: Path | None = None, echo=print, workers: int | None = None,

@@ -19,7 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from usmforce.batch.sweep import canonical
-from usmforce.batch.tasks import simulate_spec, simulate_spec_fmus
+from usmforce.batch.bundle import bundle_root, localize
+from usmforce.batch.tasks import simulate_spec_fmus
 from usmforce.tuning.space import bounds_for
 
 PENALTY = 1.0  # N, objective of a failed or diverged run (10x the S-curve amplitude)
@@ -46,23 +47,31 @@ def case_failure(m: dict) -> str | None:
     return None
 
 
-ENGINES = ("cores", "native")   # the in-process loop of the Python cores, or the native FMUs in the master
 OBJECTIVES = ("nominal", "robust", "constrained")
 NOMINAL_CASE = "nominal"         # the constrained objective's scored run: the case of this id (Gauss-Seidel)
 SCORED_RUN = f"{NOMINAL_CASE}/gauss-seidel"
 
 
 def task_objective(payload, key: str, specs: list, gains: dict, objective: str = "nominal",
-                   engine: str = "cores") -> dict:
+                   shipped: dict | None = None) -> dict:
     """Objective of one gain set over [(case id, core spec)] (OBJECTIVES): nominal, the single run's e_rms
     (PENALTY if it fails); robust, FAIL_STEP per failing run plus the worst e_rms of the others; constrained,
     the e_rms of the run SCORED_RUN (PENALTY if it fails to complete) plus FAIL_STEP per failing run of all of
-    them: case_failure, or degraded (true-force e_rms above verdicts.DEGRADED x the scored run's). engine: "cores"
-    (the Python cores in-process) or "native" (the native FMUs through the master's compiled loop, several times
-    faster): the same rows, so the same objective."""
+    them: case_failure, or degraded (true-force e_rms above verdicts.DEGRADED x the scored run's). The runs go
+    through the native FMUs in the master (simulate_spec_fmus: the pure cores' rows bit for bit): those of
+    ./ssp/native, or with `payload` (a bundle, usmforce.batch.bundle) and `shipped` ({"system": its bundle path,
+    a spec's controller_fmu: its bundle path}) those the bundle brought to this worker (a dask cluster)."""
     if objective not in OBJECTIVES:
         raise ValueError(f"objective {objective!r}: one of {OBJECTIVES}")
-    run = simulate_spec_fmus if engine == "native" else simulate_spec
+    system = None
+    if payload is not None and shipped:
+        root = bundle_root(payload)
+        system = localize(shipped["system"], root)
+        specs = [(cid, dict(spec, controller_fmu=localize(shipped[spec["controller_fmu"]], root))
+                  if spec.get("controller_fmu") else spec) for cid, spec in specs]
+
+    def run(spec, gains):
+        return simulate_spec_fmus(spec, gains, system=system)
     t0 = time.perf_counter()
     cases, failures, worst, e_max, scored, true = {}, {}, 0.0, None, None, {}
     for cid, spec in specs:
@@ -105,9 +114,10 @@ def task_objective(payload, key: str, specs: list, gains: dict, objective: str =
 class Evaluator:
     """Maps search vectors to gains, evaluates populations in parallel, caches every result."""
 
-    def __init__(self, law, spec, ex, cache: Path, echo=print, objective: str = "nominal", engine: str = "cores"):
+    def __init__(self, law, spec, ex, cache: Path, echo=print, objective: str = "nominal", shipped: dict | None = None):
+        """shipped: the bundle paths of the system and controller FMUs when `ex` ships a bundle (task_objective)."""
         self.law, self.spec, self.ex, self.cache, self.echo, self.objective = law, spec, ex, cache, echo, objective
-        self.engine = engine
+        self.shipped = shipped
         self.bounds = bounds_for(law)
         self.names = [b[0] for b in self.bounds]
         # (the robust and nominal digests as before the constrained objective: their caches stay valid)
@@ -155,7 +165,7 @@ class Evaluator:
         self.reused += sum(1 for k in keys if k in self.known)
         if todo:
             with open(self.cache, "a") as fh:
-                for k, res, err in self.ex.imap(task_objective, [(k, (k, self.spec, g, self.objective, self.engine))
+                for k, res, err in self.ex.imap(task_objective, [(k, (k, self.spec, g, self.objective, self.shipped))
                                                                  for k, g in todo.items()]):
                     if err is not None:
                         res = {"objective": PENALTY, "e_rms": None, "e_max": None, "error": err}
@@ -172,7 +182,7 @@ class Evaluator:
 
     def map(self, func, xs):
         """The map-like scipy's differential_evolution calls for a population (func unused:
-        the population is evaluated by the batch engine, with the same objective)."""
+        the population is evaluated by the executors, with the same objective)."""
         values = self.evaluate([self.to_gains(x) for x in xs])
         best = min(r["objective"] for r in self.log)
         el = time.perf_counter() - self.t0

@@ -40,15 +40,14 @@ Fairness: the same optimiser, settings and number of closed-loop simulations for
   impedance m_i, c_i, k_i, k_f, u_max, differentiator omega_d) stay as the scenario sets them,
   the same for all laws, so that the comparison is of the laws, not of the impedance targets.
 
-Evaluation: on the in-process cores (usmforce.inprocess.simulate_cores), not the FMUs. The
-master is tested bit for bit against that loop (tests/system/test_master.py), so the objective
-is the same number, 2.5-4.5x faster (6 s training run on this 2-core machine under load:
-BCITSMC 1.61 s co-simulated vs 0.63 s in process, PIDC 0.98 s vs 0.22 s, metrics equal; see
-docs/tuning.md), and no CSV or plot is written per candidate. The candidates of each generation run in
-parallel through the batch engine (usmforce.batch.sweep: local worker processes, or `--scheduler`
-for a dask cluster). The best gains are then re-run once as a co-simulation of the FMUs from
-the written .ssv (`<F stem>.check/` beside it): its e_rms must equal the in-process objective; a difference
-means the built FMUs are older than the controller sources (rebuild), and is reported.
+Evaluation: every candidate's training runs go through the native FMUs in the project's master
+(usmforce.batch.tasks.simulate_spec_fmus, the compiled loop), the one production engine; they give the pure
+cores' rows bit for bit (tests/system/test_master.py, tests/native), and no CSV or plot is written per candidate.
+The candidates of each generation run in parallel through the batch executors (local worker processes, or
+`--scheduler` for a dask cluster, whose workers get the native system and the controller FMUs in a bundle).
+The best gains are then re-run once as a co-simulation of the FMUs from the written .ssv (`<F stem>.check/`
+beside it): its e_rms must equal the objective's; a difference means the built FMUs are older than the
+controller sources (rebuild), and is reported.
 
 Every evaluation is appended to `<F stem>.evals.jsonl` beside the .ssv as it finishes (keyed by the scenario's
 parameters and the gains): an interrupted tuning run, restarted with the same command, replays
@@ -101,7 +100,7 @@ from usmforce.batch.executors import executor
 from usmforce.batch.tasks import loop_spec
 from usmforce.experiments.scenario import ScenarioError
 from usmforce.experiments.verdicts import DEGRADED
-from usmforce.tuning.objective import (ENGINES, FAIL_STEP, NOMINAL_CASE, OBJECTIVES, OVERSHOOT_CAP, PENALTY,
+from usmforce.tuning.objective import (FAIL_STEP, NOMINAL_CASE, OBJECTIVES, OVERSHOOT_CAP, PENALTY,
                                       SCORED_RUN, Evaluator)
 from usmforce.tuning.space import bounds_for, check_bounds, fmu_space, is_fmu, label, law_table, population
 
@@ -164,7 +163,7 @@ def training_runs(law: str, scenario, cases, start_set, objective: str | None = 
             base = resolve(base)
         fmu = is_fmu(law)
         over = {"controller_fmu": law, **({"ports": dict(ports)} if ports else {})} if fmu else {"variant": law}
-        sweep = build_sweep(case_set, [(label(law), {**over, **start})], base=base, engine="cores")
+        sweep = build_sweep(case_set, [(label(law), {**over, **start})], base=base)
         for run in sweep.runs:
             if not fmu and run.scenario.controller_fmu is not None:
                 raise ScenarioError(f"{case_set.path}: tuning runs the registered laws; drop 'controller_fmu'")
@@ -210,7 +209,7 @@ def start_gains(law: str, name: str, fallback: dict) -> dict:
 
 def tune(law: str, scenario: str | None = None, budget: int = 300, out=None, workers=None, scheduler=None,
          seed: int = 1, check_fmu: bool = True, echo=print, work_dir=None, start_set=None,
-         cases=None, engine: str = "auto", objective: str | None = None, base=None, tune_params=None,
+         cases=None, objective: str | None = None, base=None, tune_params=None,
          ports=None) -> TuneResult:
     """Tune `law` on the objective `objective` (OBJECTIVES; None: nominal with a `scenario`, else robust): robust
     and constrained over the training case set `cases` (default scenarios/training/<objective>.toml; its cases on
@@ -221,13 +220,6 @@ def tune(law: str, scenario: str | None = None, budget: int = 300, out=None, wor
     them: the first is the start, the others' gains are further members of the initial population."""
     if is_fmu(law):   # a controller FMU from elsewhere: the parameters `tune_params` names, on its native loop
         law = fmu_space(law, tune_params)
-        if engine == "cores":
-            raise ScenarioError("--engine cores runs the registered laws only: a controller FMU is tuned on the "
-                                "native FMUs' loop (engine native)")
-        if not paths.native_built():
-            raise ScenarioError("a controller FMU is tuned in the native FMUs' loop: run `usmforce build` first "
-                                "(./ssp/native)")
-        engine = "native"
     elif tune_params:
         raise ScenarioError(f"--tune: {law}'s search space is fixed (usmforce.tuning.space.BOUNDS); --tune is for a "
                             f"controller FMU")
@@ -249,13 +241,14 @@ def tune(law: str, scenario: str | None = None, budget: int = 300, out=None, wor
              f"{g + 1} generations ({p * (g + 1)} evaluations, {len(specs)} simulation(s) each), seed {seed}")
         if clipped:
             echo(f"  starting gains outside the search bounds, clipped: {clipped}")
-        engine = _engine(engine, scheduler)
-        ex = executor(workers, scheduler)
-        echo(f"  on {ex.description}; objective: {what} ("
-             + ("native FMUs in the master" if engine == "native" else "in-process cores") + ")")
+        if not paths.native_built():
+            raise ScenarioError("tuning runs the native FMUs in the master: run `usmforce build` first (./ssp/native)")
+        payload, shipped = _shipped(specs, scheduler)
+        ex = executor(workers, scheduler, payload)
+        echo(f"  on {ex.description}; objective: {what} (native FMUs in the master)")
         t0 = time.perf_counter()
         try:
-            ev = Evaluator(law, specs, ex, Path(f"{work_stem}.evals.jsonl"), echo, objective, engine)
+            ev = Evaluator(law, specs, ex, Path(f"{work_stem}.evals.jsonl"), echo, objective, shipped)
             res = _optimise(ev, law, p, g, seed, start_in, starts[1:])
         finally:
             ex.close()
@@ -273,7 +266,8 @@ def tune(law: str, scenario: str | None = None, budget: int = 300, out=None, wor
             **({"base": str(base)} if base is not None else {}),
             "objective": OBJECTIVE_TEXT[objective],
             "training_runs": [cid for cid, _ in specs],
-            "window": spec["window"], "engine": ("native FMUs in the master (usmforce.batch.tasks.simulate_spec_fmus)" if engine == "native" else "in-process cores (usmforce.cosim.cores)"), "optimiser":
+            "window": spec["window"], "engine": "native FMUs in the master (usmforce.batch.tasks.simulate_spec_fmus)",
+            "optimiser":
                 "scipy.optimize.differential_evolution best1bin, mutation (0.5, 1), recombination 0.7, tol 0, no polish",
             "budget": budget, "population": p, "generations": g + 1, "simulations": len(ev.log),
             "reused_from_cache": ev.reused, "seed": seed, "penalty": PENALTY,
@@ -321,13 +315,20 @@ def _starting_gains(law: str, spec: dict) -> tuple:
     return start, clipped, start_in
 
 
-def _engine(engine: str, scheduler) -> str:
-    """auto: the native FMUs when built (a dask cluster gets the cores: its workers may lack them)."""
-    if engine == "auto":
-        engine = "native" if paths.native_built() and not scheduler else "cores"
-    if engine not in ENGINES:
-        raise ScenarioError(f"engine {engine!r}: use {', '.join(map(repr, ENGINES))} or 'auto'")
-    return engine
+def _shipped(specs: list, scheduler) -> tuple:
+    """(payload, shipped) for the executor and the evaluations: on a dask cluster (`scheduler`) a bundle of the
+    native system and the controller FMUs the specs name, and their paths in it (task_objective); locally
+    nothing (the workers read ./ssp/native)."""
+    if not scheduler:
+        return None, None
+    from usmforce.batch.bundle import Bundle
+    from usmforce.experiments.scenario import system_of
+    bundle = Bundle()
+    shipped = {"system": bundle.system(str(system_of("native")))}
+    for _, spec in specs:
+        if spec.get("controller_fmu"):
+            shipped[spec["controller_fmu"]] = bundle.single(spec["controller_fmu"])
+    return bundle.payload(), shipped
 
 
 def _optimise(ev, law: str, p: int, g: int, seed: int, start_in: dict, extra_starts: list):
