@@ -6,6 +6,7 @@ import math
 import os
 import shutil
 import subprocess
+import sys
 import tempfile
 import zipfile
 from pathlib import Path
@@ -17,6 +18,8 @@ from usmforce.fmi.fmu import FmuInstance
 
 # The tests run in the checkout (make test): its built FMUs, SSP folder and .ssp archive.
 ROOT = Path(__file__).resolve().parent.parent
+if str(ROOT) not in sys.path:   # the checkout's benchmarks/ (the libcosim route): not a package of the wheel
+    sys.path.append(str(ROOT))
 FMU_DIR = ROOT / "fmus"
 SSP_DIR = ROOT / "ssp"
 SSP_ARCHIVE = SSP_DIR / "usmforce.ssp"

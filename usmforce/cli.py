@@ -105,10 +105,15 @@ def _cmd_new_controller(args) -> int:
 
 def _cmd_bench(args) -> int:
     from usmforce import paths
-    from usmforce.tools.bench import run
     if args.repeat < 1:
         print(f"usmforce bench: error: --repeat {args.repeat}: need at least 1 run per timing", file=sys.stderr)
         return 2
+    if paths.CHECKOUT is None or not (paths.CHECKOUT / "benchmarks" / "__init__.py").is_file():
+        raise UsageError("usmforce bench runs from a source checkout: the benchmarks (benchmarks/ beside usmforce/) "
+                         "are not installed with the package; clone the repository and run it there")
+    if str(paths.CHECKOUT) not in sys.path:
+        sys.path.insert(0, str(paths.CHECKOUT))
+    from benchmarks import run
     run(repeat=args.repeat, out=Path(args.out) if args.out else paths.results_dir("bench.json"))
     return 0
 

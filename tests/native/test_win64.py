@@ -31,8 +31,8 @@ SYSTEM_DLLS = {"KERNEL32.dll", "msvcrt.dll"}   # on every Windows since XP; no l
 
 
 def need_win64():
-    from usmforce.tools.native_build import win64_compiler
-    if win64_compiler() is None:
+    from usmforce.build.versions import WIN64
+    if WIN64.compiler() is None:
         if os.environ.get("USMF_REQUIRE_WIN64") == "1":
             pytest.fail("USMF_REQUIRE_WIN64=1 but x86_64-w64-mingw32-gcc is not installed")
         pytest.skip("x86_64-w64-mingw32-gcc not found: no win64 binaries are built")
@@ -127,11 +127,12 @@ def test_every_native_fmu_has_a_win64_dll_that_needs_only_system_dlls_and_export
 
 
 def test_without_the_cross_compiler_the_fmus_have_linux64_only_and_the_build_says_so(tmp_path, monkeypatch, capsys):
-    from usmforce.tools import native_build
-    monkeypatch.setattr(native_build, "win64_compiler", lambda: None)
-    assert native_build.main(["--dest", str(tmp_path), "--only", "ForceReference"]) == 0
+    from usmforce.build import native, versions
+    host = versions.find_compiler
+    monkeypatch.setattr(versions, "find_compiler", lambda t: host(t) if t is versions.HOST else None)
+    assert native.main(["--dest", str(tmp_path), "--only", "ForceReference"]) == 0
     out = capsys.readouterr().out
-    assert "win64 binaries not built: x86_64-w64-mingw32-gcc not found" in out and "linux64 only" in out
+    assert "win64 binaries not built: x86_64-w64-mingw32-gcc not found" in out
     with zipfile.ZipFile(tmp_path / "ForceReference.fmu") as zf:
         assert [n for n in zf.namelist() if n.startswith("binaries/")] == ["binaries/linux64/ForceReference.so"]
 
@@ -207,8 +208,8 @@ HOST_LIBS = {"fmi_host": ([], []), "fmi3_host": ([], []), "ssp_host": (["-lz"], 
 
 
 def need_mingw_zlib():
-    from usmforce.tools.native_build import win64_compiler
-    found = subprocess.run([win64_compiler(), "-print-file-name=libz.a"], capture_output=True, text=True).stdout.strip()
+    from usmforce.build.versions import WIN64
+    found = subprocess.run([WIN64.compiler(), "-print-file-name=libz.a"], capture_output=True, text=True).stdout.strip()
     if not os.path.isabs(found):
         if os.environ.get("USMF_REQUIRE_WIN64") == "1":
             pytest.fail("USMF_REQUIRE_WIN64=1 but mingw-w64's zlib is not installed (libz-mingw-w64-dev)")
@@ -220,12 +221,13 @@ def hosts(tmp_path_factory):
     """hosts(name, platform): tests/native/<name>.c built from the same source by gcc (linux64) or
     x86_64-w64-mingw32-gcc (win64), once per session (conftest.made_once)."""
     need_win64()
-    from usmforce.tools.native_build import compiler, win64_compiler
+    from usmforce.build.native import compiler
+    from usmforce.build.versions import WIN64
 
     def build(name: str, platform: str) -> Path:
         linux_libs, win_libs = HOST_LIBS[name]
         cc, exe, libs = ((compiler(), f"{name}-linux64", [*linux_libs, "-ldl", "-lm"]) if platform == "linux64"
-                         else (win64_compiler(), f"{name}.exe", win_libs))
+                         else (WIN64.compiler(), f"{name}.exe", win_libs))
         return made_once(tmp_path_factory, exe, lambda path: compile_host(cc, name, path, libs))
     return build
 

@@ -107,12 +107,25 @@ def installed(tmp_path_factory):
         if found:
             (tools / tool).symlink_to(Path(found).resolve())
     assert (tools / "gcc").exists() or (tools / "cc").exists(), "no C compiler: the wheel's native build needs one"
-    return env_dir, tools
+    return env_dir, tools, wheel
+
+
+def test_the_wheel_ships_the_build_layer_with_its_templates_and_not_the_benchmarks(installed):
+    """The native build's C templates (usmforce/build/templates/) and new-controller's (usmforce/tools/templates/)
+    are package data; the benchmarks and the libcosim route (benchmarks/, run from a checkout) are not shipped."""
+    *_, wheel = installed
+    with zipfile.ZipFile(wheel) as zf:
+        names = set(zf.namelist())
+    for name in ("model.c.tmpl", "binding_controller.c", "binding_plant.c", "binding_reference.c"):
+        assert f"usmforce/build/templates/{name}" in names, name
+    for name in ("law.py.tmpl", "standalone.py.tmpl", "standalone_test.py.tmpl", "test_law.py.tmpl"):
+        assert f"usmforce/tools/templates/{name}" in names, name
+    assert not [n for n in names if n.startswith("benchmarks/") or "libcosim" in n or "/bench/" in n]
 
 
 @pytest.mark.long
 def test_wheel_alone_runs_everything_from_an_empty_folder(installed, tmp_path):
-    installed, tools = installed
+    installed, tools, _ = installed
     work = tmp_path / "work"
     work.mkdir()
     env = {"PATH": f"{installed / 'bin'}:{tools}", "HOME": str(tmp_path / "home"),
@@ -151,6 +164,9 @@ def test_wheel_alone_runs_everything_from_an_empty_folder(installed, tmp_path):
     # the shipped scenario files are found from here, and `init` copies them for editing
     cli("init")
     assert (work / "scenarios" / "paper" / "base.toml").is_file()
+    # the benchmarks run from a checkout only: the installed package says so
+    p = subprocess.run([exe, "bench"], capture_output=True, text=True, cwd=work, env=env, timeout=120)
+    assert p.returncode == 2 and "source checkout" in p.stderr and "Traceback" not in p.stderr, p.stdout + p.stderr
 
     assert _tree(installed) == venv_before, "something was written into the installed venv"
     for d, before in checkout_outputs.items():

@@ -31,7 +31,7 @@ import pytest
 from usmforce.controllers import LAWS
 from usmforce.plant.reference import ForceReference
 from usmforce.plant.stage import USMStage
-from usmforce.cosim.libcosim import annotated_algorithm, simulate_libcosim
+from benchmarks.libcosim import annotated_algorithm, simulate_libcosim
 from usmforce.cosim.master import SimulationError, simulate
 from usmforce.experiments.run import parameter_overrides
 from usmforce.studies.suite import load_suite

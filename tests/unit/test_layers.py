@@ -24,6 +24,7 @@ LAYERS = [
     ["usmforce.runtime"],
     ["usmforce.plant", "usmforce.controllers"],
     ["usmforce.version", "usmforce.errors", "usmforce.paths", "usmforce.files", "usmforce.progress"],
+    ["usmforce.build"],
     ["usmforce.fmi"],
     ["usmforce.ssp"],
     ["usmforce.cosim"],

@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 import tomllib
 from conftest import FMU_DIR, ROOT, assert_same_build, build_stamp
-from usmforce.tools import native_build
+from usmforce.build import native, versions
 
 MODELS = ["ForceReference", "PIDC"]
 
@@ -26,7 +26,7 @@ def _build(dest: Path, stamp: str, models=MODELS) -> None:
     """The pythonfmu build of `models` with the generationDateAndTime `stamp` (as SOURCE_DATE_EPOCH), in a fresh
     interpreter: pythonfmu cannot build in a process that has run one of its FMUs."""
     epoch = int(datetime.datetime.strptime(stamp, "%Y-%m-%dT%H:%M:%SZ").replace(tzinfo=datetime.timezone.utc).timestamp())
-    code = f"from pathlib import Path; from usmforce.tools.build import build; build(Path({str(dest)!r}), {models!r})"
+    code = f"from pathlib import Path; from usmforce.build.pythonfmu_flavour import build; build(Path({str(dest)!r}), {models!r})"
     env = dict(os.environ, SOURCE_DATE_EPOCH=str(epoch))
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
     assert p.returncode == 0, p.stderr
@@ -67,7 +67,7 @@ def test_fmi2_builds_of_both_flavours_are_byte_identical_and_the_guid_is_the_con
                        capture_output=True, text=True, timeout=120)
     assert v.returncode == 0, v.stdout + v.stderr
     shipped = FMU_DIR / "native" / "ForceReference.fmu"      # the native flavour
-    assert_same_build(native_build.build_native(tmp_path / "n", only=["ForceReference"], stamp=build_stamp(shipped))[0],
+    assert_same_build(native.build(versions.FMI2, tmp_path / "n", only=["ForceReference"], stamp=build_stamp(shipped))[0],
                       shipped)
 
 
@@ -75,18 +75,19 @@ def test_fmi2_builds_of_both_flavours_are_byte_identical_and_the_guid_is_the_con
 def test_fmi3_builds_are_byte_identical_and_a_missing_cross_compiler_is_skipped(tmp_path, monkeypatch):
     shipped = FMU_DIR / "fmi3" / "PIDC.fmu"
     stamp = build_stamp(shipped)
-    one = native_build.build_fmi3(tmp_path / "a", ["PIDC"], stamp=stamp)[0]
+    one = native.build(versions.FMI3, tmp_path / "a", ["PIDC"], stamp=stamp)[0]
     assert_same_build(one, shipped)
     with zipfile.ZipFile(one) as zf:
         names = zf.namelist()
     assert names[0] == "modelDescription.xml" and "sources/buildDescription.xml" in names
     assert "binaries/x86_64-linux/PIDC.so" in names
-    monkeypatch.setattr(native_build, "aarch64_compiler", lambda: None)
-    monkeypatch.setattr(native_build, "win64_compiler", lambda: None)
-    assert [p.name for p in native_build.platforms_fmi3()] == ["x86_64-linux"]
-    assert native_build.fmi3_missing() == [native_build.AARCH64_MISSING, native_build.WIN64_MISSING_FMI3]
-    assert "aarch64-linux-gnu-gcc not found" in native_build.AARCH64_MISSING
-    with zipfile.ZipFile(native_build.build_fmi3(tmp_path / "c", ["PIDC"], stamp=stamp)[0]) as zf:
+    host = versions.find_compiler
+    monkeypatch.setattr(versions, "find_compiler", lambda t: host(t) if t is versions.HOST else None)
+    assert [p.name for p in versions.FMI3.platforms()] == ["x86_64-linux"]
+    missing = versions.FMI3.missing()
+    assert [line.split()[0] for line in missing] == ["aarch64-linux", "x86_64-windows"]
+    assert "aarch64-linux-gnu-gcc not found" in missing[0] and "x86_64-w64-mingw32-gcc not found" in missing[1]
+    with zipfile.ZipFile(native.build(versions.FMI3, tmp_path / "c", ["PIDC"], stamp=stamp)[0]) as zf:
         assert sorted({n.split("/")[1] for n in zf.namelist() if n.startswith("binaries/")}) == ["x86_64-linux"]
 
 
@@ -108,7 +109,7 @@ def test_without_git_the_generation_date_is_that_of_the_shipped_sources(monkeypa
     the FMU-side sources (before: the zip epoch 1980-01-01, which `fmpy info` shows as the FMU's date)."""
     import datetime
     from usmforce import paths
-    from usmforce.tools.reproducible import build_time
+    from usmforce.build.reproducible import build_time
     monkeypatch.delenv("SOURCE_DATE_EPOCH", raising=False)
     monkeypatch.setattr(paths, "CHECKOUT", None)
     newest = max(f.stat().st_mtime for folder in ("fmu_runtime", "plant_fmu", "controller_fmu")

@@ -20,10 +20,13 @@ DONE = ".built"    # written into the cached folder when its build ended well
 
 
 def digest() -> str:
-    """sha256 over what the build makes the system from: the FMU-side sources and the builder's own modules."""
+    """sha256 over what the build makes the system from: the FMU-side sources, the build layer's modules and
+    C templates (usmforce.build) and `usmforce build`'s own (usmforce.tools)."""
     h = hashlib.sha256()
     tools = Path(__file__).resolve().parent
+    build = paths.PACKAGE / "build"
     files = [f for pkg in paths.FMU_PACKAGES for f in paths.fmu_sources(pkg)]
+    files += sorted(build.glob("*.py")) + sorted((build / "templates").glob("*"))
     files += sorted(tools.glob("*.py")) + sorted((tools / "templates").glob("*"))
     files += sorted((paths.PACKAGE / "ssp").glob("*.py"))
     for f in files:

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Side by side: the same usmforce command in two checkouts (each built, with its .venv), alternating, N rounds;
 # prints the whole command's wall time per round. Example (docs/performance.md, "A suite with every file"):
-#   usmforce/tools/bench/checkouts.sh /tmp/before . 2 suite paper --flavour native --workers 2
+#   benchmarks/checkouts.sh /tmp/before . 2 suite paper --flavour native --workers 2
 set -euo pipefail
 before=$1 after=$2 rounds=$3
 shift 3

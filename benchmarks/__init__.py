@@ -20,7 +20,7 @@ best of `repeat` runs. Measured:
 
 - routes (issue 15): the 10 s Table II loop side by side in alternating rounds: pythonfmu and
   native FMUs in the master with the compiled loop and with the Python loop, the native FMUs in
-  libcosim, and the plain C loop in one process (the floor: usmforce/tools/bench/floor.c linked with
+  libcosim, and the plain C loop in one process (the floor: benchmarks/floor.c linked with
   the three cores, no FMI); every master route's rows are first checked against the floor's, bit
   for bit; FMI calls per step and us per call of each flavour;
 - big_batch: `usmforce batch` of 1000 10 s runs (a sweep over plant.seed) with the native FMUs on
@@ -44,7 +44,7 @@ from pathlib import Path
 
 from usmforce import paths
 from usmforce.experiments.scenario import load
-from usmforce.tools.bench.compare import STOP, big_batch, master_pool, routes, scenario_path
+from benchmarks.compare import STOP, big_batch, master_pool, routes, scenario_path
 
 
 
@@ -80,7 +80,7 @@ def loop_timings(repeat: int) -> dict:
     out["real_time_factor"] = STOP / out["fmu_gauss_seidel_s"]
     out["fmi_overhead_ratio"] = out["fmu_gauss_seidel_s"] / out["cores_s"]
     try:
-        from usmforce.cosim.libcosim import simulate_libcosim
+        from benchmarks.libcosim import simulate_libcosim
         out["libcosim_s"] = _best(lambda: simulate_libcosim(paths.ssp_dir(), stop=STOP), repeat)
         out["libcosim_over_master_jacobi"] = out["libcosim_s"] / out["fmu_jacobi_s"]
     except ImportError as exc:  # libcosimpy is a test extra
@@ -229,7 +229,7 @@ def machine() -> dict:
 
 def run(repeat: int = 3, out: Path | None = None, echo=print, batch_runs: int | None = None) -> dict:
     """batch_runs: runs of the big native batch (default $USMFORCE_BENCH_BATCH_RUNS, else 1000; 0 skips it)."""
-    from usmforce.tools.bench.calls import render_routes
+    from benchmarks.calls import render_routes
     if batch_runs is None:
         batch_runs = int(os.environ.get("USMFORCE_BENCH_BATCH_RUNS", "1000"))
     data = {"scenario": "Table II, BCITSMC, 0.5 Hz, 10 s simulated", "machine": machine()}

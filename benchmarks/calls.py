@@ -1,8 +1,8 @@
-"""The master's call path measured side by side: `python -m usmforce.tools.bench.calls [--rounds N]
+"""The master's call path measured side by side: `python -m benchmarks.calls [--rounds N]
 [--before COMMIT]` (docs/performance.md, "The lean call path").
 
 Scenario: the 10 s Table II loop (scenarios/paper/base.toml: BCITSMC, 0.5 Hz S-curve, Gauss-Seidel;
-the same components as usmforce.tools.bench), the built pythonfmu FMUs and SSP. Each round runs, in turn:
+the same components as benchmarks), the built pythonfmu FMUs and SSP. Each round runs, in turn:
 - before: usmforce/cosim/master.py as of COMMIT (read with `git show`, so only in a checkout;
   skipped without git), the master before the lean call path;
 - master: usmforce.cosim.master.simulate as it is now, its Python loop (loop="python");
@@ -17,7 +17,7 @@ best and median wall time, the real-time factor of the best, and the ratios befo
 master / floor per round (min, median, max over the rounds).
 
 The helpers `flavour_specs`, `alternate`, `spread`, `calls_per_step` and `bare_call_costs` also
-serve `usmforce bench`'s side-by-side routes of both flavours (usmforce.tools.bench, `routes`).
+serve `usmforce bench`'s side-by-side routes of both flavours (benchmarks, `routes`).
 """
 from __future__ import annotations
 
@@ -208,7 +208,7 @@ def render(d: dict) -> str:
 
 
 def render_routes(d: dict) -> str:
-    """The side-by-side table of usmforce.tools.bench.compare (markdown)."""
+    """The side-by-side table of benchmarks.compare (markdown)."""
     setup = min(d["times"]["native, master, compiled loop, set-up + 1 step"])
     lines = ["| route (10 s Table II loop, BCITSMC, Gauss-Seidel unless noted) | best | median | spread (max/min) "
              "| real-time factor (best) |", "|---|---|---|---|---|"]
@@ -232,7 +232,7 @@ def render_routes(d: dict) -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m usmforce.tools.bench.calls", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.calls", description=__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=7)
     ap.add_argument("--before", default=BEFORE, help="commit of the master to compare with (default %(default)s)")
     args = ap.parse_args(argv)

@@ -24,13 +24,14 @@ FLOOR_MODELS = {"ForceReference": "FLOOR_REFERENCE", "BCITSMC": "FLOOR_CONTROLLE
 
 
 def build_floor(where: Path):
-    """The plain C loop (usmforce/tools/bench/floor.c) linked with the three model cores and their
-    generated bindings (the native FMUs' sources, usmforce.tools.native_build), loaded. Each model's
+    """The plain C loop (benchmarks/floor.c) linked with the three model cores and their
+    generated bindings (the native FMUs' sources, usmforce.build.native), loaded. Each model's
     sources are compiled in a folder of their own, their fmi2 functions with FMI2_FUNCTION_PREFIX
     <MODEL>_ (every other external name carries the model's prefix already: usmf_ns.h); floor.c
     reads the bindings <MODEL>_usmf_model under its FLOOR_* names."""
     import ctypes
-    from usmforce.tools import native_build
+    from usmforce.build import native as native_build
+    from usmforce.build.versions import FMI2
     by_model = {s.model: s for s in native_build.specs()}
     cc = native_build.compiler()
     if not cc:
@@ -48,7 +49,7 @@ def build_floor(where: Path):
         src = Path(where) / model / "sources"
         native_build.stage_sources(by_model[model], src, "{floor}")
         objs += [compile_c(c, src.parent / (c.stem + ".o"),
-                           [*native_build.CFLAGS, f"-DFMI2_FUNCTION_PREFIX={model}_", "-I", str(src)])
+                           [*native_build.CFLAGS, f"-D{FMI2.prefix.upper()}_FUNCTION_PREFIX={model}_", "-I", str(src)])
                  for c in sorted(src.glob("*.c"))]
     flags = [f for f in native_build.CFLAGS if f != "-fvisibility=hidden"]
     defs = [f"-D{name}={model}_usmf_model" for model, name in FLOOR_MODELS.items()]
@@ -93,7 +94,7 @@ def routes(rounds: int = 7, echo=print) -> dict:
     "Native FMUs and the compiled loop"); rows of every master route checked against the floor's."""
     import statistics
     import numpy as np
-    from usmforce.tools.bench import calls as bm
+    from benchmarks import calls as bm
     from usmforce.cosim.master import simulate
     py, nat = bm.flavour_specs("python"), bm.flavour_specs("native")
     with tempfile.TemporaryDirectory(prefix="usmforce_floor_") as tmp:
@@ -112,7 +113,7 @@ def routes(rounds: int = 7, echo=print) -> dict:
              "native, master, compiled loop, set-up + 1 step": lambda: simulate(nat, 1e-3, loop="compiled"),
              "plain C loop in one process (floor)": lambda: floor_run(lib, nat, STOP)}
         try:
-            from usmforce.cosim.libcosim import simulate_libcosim
+            from benchmarks.libcosim import simulate_libcosim
             lc = bm.table_ii_system("native")
             over = {"reference": bm.PAPER_REFERENCE}
             r["native, libcosim (Jacobi)"] = lambda: simulate_libcosim(lc, stop=STOP, overrides=over)
@@ -166,7 +167,7 @@ def big_batch(runs: int = 1000, workers: int = 2, metrics_only: bool = True) -> 
 
 def _seed_run(seed: int) -> float:
     """One 10 s Table II run of the native FMUs with plant.seed = seed; its last force sample."""
-    from usmforce.tools.bench import calls as bm
+    from benchmarks import calls as bm
     from usmforce.cosim.master import simulate
     from usmforce.cosim.system import component_specs
     from usmforce.ssp.read import SspFolder
