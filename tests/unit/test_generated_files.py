@@ -78,3 +78,17 @@ def test_build_refuses_an_unknown_model_and_names_the_known_ones(tmp_path, capsy
     err = capsys.readouterr().err
     assert "--only: no model 'BCITSMc'; did you mean 'BCITSMC'" in err and "USMPlant" in err
     assert not any(tmp_path.iterdir())
+
+
+def test_the_slaves_declarations_read_from_source_are_the_slave_classes():
+    """The native build reads what a slave declares (description, author, licence, FEEDTHROUGH,
+    INITIAL_FROM_PARAMETERS) from the FMU side's source, without importing pythonfmu
+    (usmforce.build.description.slave_declarations): the same values as the classes themselves."""
+    import importlib
+    from usmforce.build.native_sources import specs
+    for spec in specs(include_missing=True):
+        package = "plant" if spec.model in ("USMPlant", "ForceReference") else "controllers"
+        cls = getattr(importlib.import_module(f"usmforce.{package}.slaves"), spec.model)
+        d = spec.declaration
+        assert (d.description, d.author, d.license, d.feedthrough, d.initial_from_parameters) == \
+            (cls.DESCRIPTION, cls.author, cls.license, cls.FEEDTHROUGH, cls.INITIAL_FROM_PARAMETERS), spec.model

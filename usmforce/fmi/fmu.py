@@ -287,11 +287,13 @@ class FmuInstance:
             raise
 
     def _function(self, name: str):
-        """The FMU's ctypes function `name` (FMPy resolves FMI 3.0's on first use)."""
-        f = self._fmu._functions
-        if name not in f:
-            getattr(self._fmu, name)   # FMPy binds it with its argtypes
-        return f[name]
+        """The FMU's ctypes function `name` as FMPy set it up (its argtypes and restype): the attribute of
+        FMPy's public library handle `dll` (a ctypes CDLL keeps the function object it first returned, the
+        one FMPy configured when it loaded the library)."""
+        f = getattr(self._fmu.dll, name)
+        if f.argtypes is None:   # not one FMPy set up: ctypes would pass doubles as ints
+            raise FmuError(f"{self.path}: FMPy has not set up {name} (no argument types)")
+        return f
 
     def _values(self, name: str, vr, n: int, buf):
         """fmi2Get/Set<type>(c, vr, n, buf) or FMI 3.0's (c, vr, n, buf, n): the status."""
