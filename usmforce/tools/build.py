@@ -7,7 +7,7 @@ from pathlib import Path
 from usmforce import paths
 from usmforce.build import native, pythonfmu_flavour
 from usmforce.build.pythonfmu_flavour import remove_stale
-from usmforce.build.versions import FMI2, FMI3
+from usmforce.build.versions import VERSIONS
 from usmforce.errors import UsageError, UsmforceError, close_matches
 
 
@@ -35,7 +35,7 @@ def build_flavours(dest: Path, only: list[str] | None = None, flavour: str = "bo
         picked = None if not only else [m for m in only if m in have]
         if picked == []:
             return lines
-        for version in (FMI2, FMI3):
+        for version in VERSIONS.values():   # FMI 2.0, then FMI 3.0
             folder = dest / version.folder
             built = native.build(version, folder, picked)
             lines += [f"built {p}" for p in built] + version.missing()
