@@ -110,22 +110,17 @@ def installed(tmp_path_factory):
     return env_dir, tools, wheel
 
 
-def test_the_wheel_ships_the_build_layer_with_its_templates_and_not_the_benchmarks(installed):
-    """The native build's C templates (usmforce/build/templates/) and new-controller's (usmforce/tools/templates/)
-    are package data; the benchmarks and the libcosim route (benchmarks/, run from a checkout) are not shipped."""
-    *_, wheel = installed
-    with zipfile.ZipFile(wheel) as zf:
-        names = set(zf.namelist())
+@pytest.mark.long
+def test_wheel_alone_runs_everything_from_an_empty_folder(installed, tmp_path):
+    installed, tools, wheel = installed
+    # one test per wheel: two xdist workers would each build one in the checkout's build/ at once
+    with zipfile.ZipFile(wheel) as zf:   # the C templates of the native build and new-controller's are shipped,
+        names = set(zf.namelist())       # the benchmarks and the libcosim route (benchmarks/, a checkout's) not
     for name in ("model.c.tmpl", "binding_controller.c", "binding_plant.c", "binding_reference.c"):
         assert f"usmforce/build/templates/{name}" in names, name
     for name in ("law.py.tmpl", "standalone.py.tmpl", "standalone_test.py.tmpl", "test_law.py.tmpl"):
         assert f"usmforce/tools/templates/{name}" in names, name
     assert not [n for n in names if n.startswith("benchmarks/") or "libcosim" in n or "/bench/" in n]
-
-
-@pytest.mark.long
-def test_wheel_alone_runs_everything_from_an_empty_folder(installed, tmp_path):
-    installed, tools, _ = installed
     work = tmp_path / "work"
     work.mkdir()
     env = {"PATH": f"{installed / 'bin'}:{tools}", "HOME": str(tmp_path / "home"),

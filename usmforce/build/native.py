@@ -44,17 +44,17 @@ from usmforce.build.description import GUID_PLACEHOLDER
 from usmforce.build.native_sources import RUNTIME_FILES, NativeSpec, id_header, model_source, params_header, \
     runtime_dir, specs
 from usmforce.build.reproducible import ZIP_DATE, build_time, content_guid
-from usmforce.build.versions import CFLAGS, FMI2, FMI3, LDFLAGS, VERSIONS, FmiVersion, Platform
+from usmforce.build.versions import CFLAGS, FMI2, FMI3, HOST, LDFLAGS, VERSIONS, FmiVersion, Platform
 from usmforce.files import atomic_write_bytes
 
 __all__ = ["CFLAGS", "LDFLAGS", "FMI2", "FMI3", "VERSIONS", "FmiVersion", "Platform", "build", "compile_model",
-           "compiler", "default_dest", "missing_cores", "native_models", "stage_sources", "write_headers"]
+           "build_one", "compiler", "default_dest", "missing_cores", "native_models", "specs", "stage_sources",
+           "write_headers"]
 
 
 # ---- staging, compiling, zipping ----------------------------------------------------------------
 def compiler() -> str | None:
     """The C compiler the build uses: $CC, else gcc, else cc; None if there is none."""
-    from usmforce.build.versions import HOST
     return HOST.compiler()
 
 

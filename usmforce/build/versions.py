@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from typing import Callable, Optional
 
 from usmforce.build import description
+from usmforce.errors import UsmforceError
 
 CFLAGS = ("-std=c99", "-O2", "-fPIC", "-ffp-contract=off", "-fvisibility=hidden", "-Wall", "-Wextra")
 LDFLAGS = ("-shared", "-s", "-Wl,-z,defs", "-lm")
@@ -93,7 +94,6 @@ class FmiVersion:
                 continue
             cc = target.compiler()
             if cc is None and target is HOST:
-                from usmforce.errors import UsmforceError
                 raise UsmforceError("no C compiler: set CC or install gcc")
             if cc:
                 out.append(Platform(self.binaries[target.key], cc, target.cflags, target.ldflags, target.suffix))
