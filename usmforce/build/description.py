@@ -158,6 +158,17 @@ def _unit_definitions(parent: Element, units) -> None:
                 SubElement(ue, "BaseUnit", {k: str(e) for k, e in BASE_UNITS[u].items()})
 
 
+def _attributes(v: Variable) -> dict:
+    """A variable's attributes that both versions write, in their order (none where it has no value)."""
+    out = {"name": v.name, "valueReference": str(v.vr)}
+    if v.description is not None:
+        out["description"] = v.description
+    out.update({"causality": v.causality, "variability": v.variability})
+    if v.initial:
+        out["initial"] = v.initial
+    return out
+
+
 def _text(root: Element) -> bytes:
     return parseString(tostring(root, "UTF-8")).toprettyxml(encoding="UTF-8")
 
@@ -202,17 +213,9 @@ def fmi2(it: Interface, sources: list[str], stamp: str, guid: str = GUID_PLACEHO
     for name, text in FMI2_LOG_CATEGORIES:
         SubElement(cats, "Category", {"name": name, "description": text})
     variables = SubElement(root, "ModelVariables")
-    for v in it.variables:
-        sv = {"name": v.name, "valueReference": str(v.vr)}
-        if v.description is not None:
-            sv["description"] = v.description
-        sv.update({"causality": v.causality, "variability": v.variability})
-        if v.initial:
-            sv["initial"] = v.initial
-        typed = {} if v.start is None else {"start": v.start}
-        if v.unit:
-            typed["unit"] = v.unit
-        SubElement(SubElement(variables, "ScalarVariable", sv), "Integer" if v.integer else "Real", typed)
+    for v in it.variables:   # the typed element: start, then unit
+        typed = {key: value for key, value in (("start", v.start), ("unit", v.unit)) if value}
+        SubElement(SubElement(variables, "ScalarVariable", _attributes(v)), "Integer" if v.integer else "Real", typed)
     structure = SubElement(root, "ModelStructure")
     if it.outputs:
         deps = _output_dependencies(it)
@@ -259,17 +262,9 @@ def fmi3(it: Interface, sources: list[str], stamp: str, guid: str = GUID_PLACEHO
     SubElement(variables, "Float64", {"name": FMI3_TIME, "valueReference": str(len(it.variables)),
                                       "causality": "independent", "variability": "continuous",
                                       "description": "simulation time"})
-    for v in it.variables:
-        out = {"name": v.name, "valueReference": str(v.vr)}
-        if v.description is not None:
-            out["description"] = v.description
-        out.update({"causality": v.causality, "variability": v.variability})
-        if v.initial:
-            out["initial"] = v.initial
-        if v.unit:
-            out["unit"] = v.unit
-        if v.start is not None:
-            out["start"] = v.start
+    for v in it.variables:   # one element: unit, then start
+        out = _attributes(v)
+        out.update({key: value for key, value in (("unit", v.unit), ("start", v.start)) if value})
         SubElement(variables, "Int32" if v.integer else "Float64", out)
     structure = SubElement(root, "ModelStructure")
     for vr in it.outputs:
