@@ -20,7 +20,7 @@ build: $(STAMP)
 # what the FMUs and the compiled loop are built from: every target but `make build` builds again only when one
 # of these is newer than the last build (`make build` always builds)
 BUILT      := fmus/.built
-FMU_INPUTS := pyproject.toml $(shell find fmu_runtime plant_fmu controller_fmu usmforce/build usmforce/tools usmforce/ssp \
+FMU_INPUTS := pyproject.toml $(shell find fmu_runtime plant_fmu controller_fmu usmforce/builder usmforce/tools usmforce/ssp \
                 usmforce/cosim/c usmforce/version.py -type f -not -path '*/__pycache__/*' 2>/dev/null)
 $(BUILT): $(STAMP) $(FMU_INPUTS)
 	$(VENV)/bin/usmforce build

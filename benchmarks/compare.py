@@ -25,13 +25,13 @@ FLOOR_MODELS = {"ForceReference": "FLOOR_REFERENCE", "BCITSMC": "FLOOR_CONTROLLE
 
 def build_floor(where: Path):
     """The plain C loop (benchmarks/floor.c) linked with the three model cores and their
-    generated bindings (the native FMUs' sources, usmforce.build.native), loaded. Each model's
+    generated bindings (the native FMUs' sources, usmforce.builder.native), loaded. Each model's
     sources are compiled in a folder of their own, their fmi2 functions with FMI2_FUNCTION_PREFIX
     <MODEL>_ (every other external name carries the model's prefix already: usmf_ns.h); floor.c
     reads the bindings <MODEL>_usmf_model under its FLOOR_* names."""
     import ctypes
-    from usmforce.build import native as native_build
-    from usmforce.build.versions import FMI2
+    from usmforce.builder import native as native_build
+    from usmforce.builder.versions import FMI2
     by_model = {s.model: s for s in native_build.specs()}
     cc = native_build.compiler()
     if not cc:

@@ -214,7 +214,7 @@ def test_shipped_code_imports_only_stdlib_and_its_own_modules(fmu):
 # pythonfmu 0.7.0's Linux binary used freed memory at process exit (finalizePythonInterpreter, run
 # by the library's ELF destructor after the C++ static destructor had freed its PyState); each
 # loaded pythonfmu library did it once, and two different FMUs could end the host in glibc's
-# "free(): corrupted unsorted chunks". The build reduces that function to a return (usmforce.build.pythonfmu_flavour).
+# "free(): corrupted unsorted chunks". The build reduces that function to a return (usmforce.builder.pythonfmu_flavour).
 ORIGINAL_BINARY = Path(__import__("pythonfmu").__file__).parent / "resources" / "binaries" / "linux64" / "libpythonfmu-export.so"
 SYSTEM_STEPS = 300
 TABLE2 = {"reference": {"frequency": 1.0}, "controller": {"k_i": 0.0}}

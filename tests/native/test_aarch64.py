@@ -4,7 +4,7 @@ reference rows of the shipped FMI 2.0 binaries on this machine (conftest.linux64
 row:
 - FMI 2.0: an FMI 2.0 FMU has no aarch64 platform folder (the standard names win32/64, linux32/64, darwin32/64
   only), so every model's shipped `sources/` is compiled here by Debian's cross compiler with the build's own
-  flags and link line (usmforce.build.native.compile_model), as a tool on such a machine builds it, and run in
+  flags and link line (usmforce.builder.native.compile_model), as a tool on such a machine builds it, and run in
   tests/native/fmi_host.c built likewise;
 - FMI 3.0: the FMUs ship binaries/aarch64-linux (fmus/fmi3), run in tests/native/fmi3_host.c built likewise.
 
@@ -44,7 +44,7 @@ def aarch64(tmp_path_factory, linux64_paper_loop):
         if os.environ.get("USMF_REQUIRE_AARCH64") == "1":
             pytest.fail(reason + "; USMF_REQUIRE_AARCH64=1")
         pytest.skip(reason)
-    from usmforce.build.native import CFLAGS, LDFLAGS, Platform, compile_model
+    from usmforce.builder.native import CFLAGS, LDFLAGS, Platform, compile_model
     platform = Platform("aarch64", CROSS_CC, tuple(CFLAGS), tuple(LDFLAGS), ".so")
 
     def build(so: Path, model: str) -> None:

@@ -46,7 +46,7 @@ from usmforce.cosim.master import simulate
 from usmforce.cosim.system import component_specs
 from usmforce.fmi.fmu import FmuError, FmuInstance
 from usmforce.ssp.read import SspFolder
-from usmforce.build import native as native_build
+from usmforce.builder import native as native_build
 
 STEPS, H = 2000, 1e-3        # the master's loop: one 2 s period of the 0.5 Hz S-curve
 
@@ -192,7 +192,7 @@ def test_a_restored_state_continues_bit_for_bit_and_a_fmi2_state_is_refused(mode
 
 def _below_the_first_bound(model: str):
     """(name, value) of the model's first parameter with a lower bound, below it."""
-    from usmforce.build.native_sources import specs
+    from usmforce.builder.native_sources import specs
     spec = next(s for s in specs() if s.model == model)
     var = next(v for v in spec.variables if v.causality == "parameter" and v.lo is not None)
     return var.name, var.lo - 1.0 if var.type != "Integer" else int(var.lo) - 1

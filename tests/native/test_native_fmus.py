@@ -377,7 +377,7 @@ def test_controller_random_excitation_is_bit_identical(law, native, unzip_dir):
 # ---- (b) invalid values: fmi2Error and the pythonfmu FMU's message ---------------------------------
 def bad_values(model: str) -> list:
     """(parameter, value) pairs each violating the parameter's own range, one per kind."""
-    from usmforce.build.native_sources import specs
+    from usmforce.builder.native_sources import specs
     table = next(s.variables for s in specs(include_missing=True) if s.model == model)
     params = [v for v in table if v.causality == "parameter"]
     out = []
@@ -436,7 +436,7 @@ def test_every_range_message_equals_var_check(model, native, unzip_dir):
     """The native FMI layer's range check (usmf_check_var, the one range check of the C flavour) of every
     parameter around each of its bounds: refused with Var.check's message, byte for byte, or accepted when
     Var.check accepts the value (the same table, read from the Python variable table)."""
-    from usmforce.build.native_sources import specs
+    from usmforce.builder.native_sources import specs
     table = next(s.variables for s in specs(include_missing=True) if s.model == model)
     c = Fmu(native[model], unzip_dir())
     try:
@@ -460,7 +460,7 @@ def cross_checks(model: str) -> list:
     """Parameter sets each admissible value by value but refused by the model's validate()."""
     if model == "USMPlant":
         return [{"F_s": 0.01}, {"x0": 0.02}, {"x_min": 0.001, "x_max": -0.001}, {"F_c": 0.0}]
-    from usmforce.build.native_sources import specs
+    from usmforce.builder.native_sources import specs
     names = {v.name: v for v in next(s.variables for s in specs(include_missing=True) if s.model == model)}
     out = []
     if "K_s_min" in names and "K_s_max" in names:
@@ -776,7 +776,7 @@ def _py(fn, *args):
 
 @pytest.fixture(scope="module")
 def runtime_check(tmp_path_factory) -> Path:
-    from usmforce.build.native_sources import runtime_dir
+    from usmforce.builder.native_sources import runtime_dir
     exe = tmp_path_factory.mktemp("runtime_check") / "native_runtime_check"
     src = Path(__file__).resolve().parent / "native_runtime_check.c"
     rd = runtime_dir()

@@ -2,7 +2,7 @@
 
 The five laws and the shared parts are compiled into one shared library (one gcc call per file,
 -std=c99 -O2 -fPIC -ffp-contract=off -Wall -Wextra -Werror -pedantic, the <L>_params.h headers
-generated from the Python variable tables by usmforce.build.native_sources.params_header, the <L>_check
+generated from the Python variable tables by usmforce.builder.native_sources.params_header, the <L>_check
 functions from the Python validators by native_sources.law_check, as the FMUs' <L>_model.c, the probe
 tests/native/laws_probe.c for the struct sizes and the internal signals) and called through ctypes:
 (a) random excitation: every u and every internal signal (the Python law's attributes) compared
@@ -54,7 +54,7 @@ def module(name: str):
 
 
 def params_header(name: str) -> str:
-    from usmforce.build.native_sources import params_header as generate
+    from usmforce.builder.native_sources import params_header as generate
     return generate(name, module(name).VARIABLES)
 
 
@@ -86,7 +86,7 @@ def bits(u: float) -> bytes:
 
 def check_source(name: str) -> str:
     """<name>_check, generated from the law's Python validator as in the FMU's <name>_model.c."""
-    from usmforce.build.native_sources import law_check
+    from usmforce.builder.native_sources import law_check
     return f'#include "{name.lower()}.h"\n\n' + law_check(name, module(name).validate) + "\n"
 
 

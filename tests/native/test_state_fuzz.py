@@ -83,7 +83,7 @@ def _compile(cfile: Path, src: Path, objects: Path) -> Path:
 
 def _build(spec, where: Path) -> Path:
     """The driver linked with the model's sources; the files the models share are compiled once."""
-    from usmforce.build.native import stage_sources
+    from usmforce.builder.native import stage_sources
     src = where / spec.model / "sources"
     stage_sources(spec, src, fuzz_guid(spec.model))
     objs = [_compile(c, src, where / "objects") for c in [*sorted(src.glob("*.c")), DRIVER]]
@@ -98,7 +98,7 @@ def drivers(tmp_path_factory) -> dict:
     """model -> (spec, the sanitizer-built driver linked with that model's sources)."""
     if shutil.which("gcc") is None:
         pytest.skip("gcc not found: the native FMUs cannot be built")
-    from usmforce.build.native_sources import specs
+    from usmforce.builder.native_sources import specs
     where = tmp_path_factory.mktemp("state_fuzz")
     (where / "objects").mkdir()
     all_specs = specs()
@@ -179,7 +179,7 @@ def test_set_state_of_another_model_is_refused(tmp_path):
     """PIDC and SMCC instances have blocks of the same size: SMCC's state must not go into PIDC."""
     if shutil.which("gcc") is None:
         pytest.skip("gcc not found: the native FMUs cannot be built")
-    from usmforce.build.native import build
+    from usmforce.builder.native import build
     from test_native_fmus import ERROR, OK, Fmu
 
     built = {p.stem: p for p in build(dest=tmp_path / "fmus", only=["PIDC", "SMCC"])}

@@ -31,7 +31,7 @@ SYSTEM_DLLS = {"KERNEL32.dll", "msvcrt.dll"}   # on every Windows since XP; no l
 
 
 def need_win64():
-    from usmforce.build.versions import WIN64
+    from usmforce.builder.versions import WIN64
     if WIN64.compiler() is None:
         if os.environ.get("USMF_REQUIRE_WIN64") == "1":
             pytest.fail("USMF_REQUIRE_WIN64=1 but x86_64-w64-mingw32-gcc is not installed")
@@ -127,7 +127,7 @@ def test_every_native_fmu_has_a_win64_dll_that_needs_only_system_dlls_and_export
 
 
 def test_without_the_cross_compiler_the_fmus_have_linux64_only_and_the_build_says_so(tmp_path, monkeypatch, capsys):
-    from usmforce.build import native, versions
+    from usmforce.builder import native, versions
     host = versions.find_compiler
     monkeypatch.setattr(versions, "find_compiler", lambda t: host(t) if t is versions.HOST else None)
     assert native.main(["--dest", str(tmp_path), "--only", "ForceReference"]) == 0
@@ -208,7 +208,7 @@ HOST_LIBS = {"fmi_host": ([], []), "fmi3_host": ([], []), "ssp_host": (["-lz"], 
 
 
 def need_mingw_zlib():
-    from usmforce.build.versions import WIN64
+    from usmforce.builder.versions import WIN64
     found = subprocess.run([WIN64.compiler(), "-print-file-name=libz.a"], capture_output=True, text=True).stdout.strip()
     if not os.path.isabs(found):
         if os.environ.get("USMF_REQUIRE_WIN64") == "1":
@@ -221,8 +221,8 @@ def hosts(tmp_path_factory):
     """hosts(name, platform): tests/native/<name>.c built from the same source by gcc (linux64) or
     x86_64-w64-mingw32-gcc (win64), once per session (conftest.made_once)."""
     need_win64()
-    from usmforce.build.native import compiler
-    from usmforce.build.versions import WIN64
+    from usmforce.builder.native import compiler
+    from usmforce.builder.versions import WIN64
 
     def build(name: str, platform: str) -> Path:
         linux_libs, win_libs = HOST_LIBS[name]

@@ -39,10 +39,10 @@ def test_committed_ssp_sources_are_up_to_date(tmp_path):
 
 
 def test_the_c_templates_fill_every_hole_and_nothing_else():
-    """The native generator's C lives in template files (usmforce/build/templates/); `fill` refuses a hole left
+    """The native generator's C lives in template files (usmforce/builder/templates/); `fill` refuses a hole left
     empty or a value without its hole, and every generated <MODEL>_model.c has no hole left."""
     import pytest
-    from usmforce.build import native_sources as ns
+    from usmforce.builder import native_sources as ns
     assert ns.fill("a @X@ b", {"X": "1"}) == "a 1 b"
     with pytest.raises(ValueError, match="holes"):
         ns.fill("a @X@ @Y@", {"X": "1"})
@@ -59,7 +59,7 @@ def test_the_c_check_of_a_law_is_written_from_its_validator_and_refused_without_
     import pytest
     from usmforce.controllers.common import check_adaptive_bounds, check_common, validator
     from usmforce.errors import UsmforceError
-    from usmforce.build.native_sources import law_check
+    from usmforce.builder.native_sources import law_check
     c = law_check("L", validator((), check_common, check_adaptive_bounds))
     assert c.splitlines()[2:4] == ["    if (usm_check_common(p->c_i, p->m_i, msg, n)) return 1;",
                                    "    if (usm_check_adaptive_bounds(p->K_s_min, p->K_s_max, p->K_s0, msg, n)) return 1;"]
@@ -83,9 +83,9 @@ def test_build_refuses_an_unknown_model_and_names_the_known_ones(tmp_path, capsy
 def test_the_slaves_declarations_read_from_source_are_the_slave_classes():
     """The native build reads what a slave declares (description, author, licence, FEEDTHROUGH,
     INITIAL_FROM_PARAMETERS) from the FMU side's source, without importing pythonfmu
-    (usmforce.build.description.slave_declarations): the same values as the classes themselves."""
+    (usmforce.builder.description.slave_declarations): the same values as the classes themselves."""
     import importlib
-    from usmforce.build.native_sources import specs
+    from usmforce.builder.native_sources import specs
     for spec in specs(include_missing=True):
         package = "plant" if spec.model in ("USMPlant", "ForceReference") else "controllers"
         cls = getattr(importlib.import_module(f"usmforce.{package}.slaves"), spec.model)

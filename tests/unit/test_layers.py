@@ -24,7 +24,7 @@ LAYERS = [
     ["usmforce.runtime"],
     ["usmforce.plant", "usmforce.controllers"],
     ["usmforce.version", "usmforce.errors", "usmforce.paths", "usmforce.files", "usmforce.progress"],
-    ["usmforce.build"],
+    ["usmforce.builder"],
     ["usmforce.fmi"],
     ["usmforce.ssp"],
     ["usmforce.cosim"],
@@ -165,12 +165,12 @@ def test_tests_use_no_private_name_of_the_package():
 
 
 def test_the_build_layer_needs_no_pythonfmu_for_the_native_flavour():
-    """usmforce.build's native flavour (its C, its modelDescription of either FMI version) imports neither
+    """usmforce.builder's native flavour (its C, its modelDescription of either FMI version) imports neither
     pythonfmu nor the slaves that subclass it: it reads the variable tables and the slaves' declarations
     from source. Only the pythonfmu flavour (pythonfmu_flavour.build) calls pythonfmu, when it builds."""
     import subprocess
     code = ("import sys\n"
-            "from usmforce.build import native, versions\n"
+            "from usmforce.builder import native, versions\n"
             "for s in native.specs():\n"
             "    for v in versions.VERSIONS.values():\n"
             "        v.describe(s.interface(), ['x.c'], '2000-01-01T00:00:00Z')\n"
@@ -179,6 +179,6 @@ def test_the_build_layer_needs_no_pythonfmu_for_the_native_flavour():
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert p.returncode == 0, p.stderr
     bad = [f"{path.relative_to(ROOT)}:{line} imports {mod}" for path, module in _host_modules()
-           if module.startswith("usmforce.build.") and module != "usmforce.build.pythonfmu_flavour"
+           if module.startswith("usmforce.builder.") and module != "usmforce.builder.pythonfmu_flavour"
            for line, mod, _, _ in _imports(path) if mod and mod.split(".")[0] == "pythonfmu"]
     assert not bad, "\n".join(bad)

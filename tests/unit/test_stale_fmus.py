@@ -1,9 +1,9 @@
-"""A build removes the FMUs of controllers that no longer exist, and only those (usmforce.build.pythonfmu_flavour.remove_stale)."""
+"""A build removes the FMUs of controllers that no longer exist, and only those (usmforce.builder.pythonfmu_flavour.remove_stale)."""
 from __future__ import annotations
 
 import zipfile
 
-from usmforce.build.pythonfmu_flavour import remove_stale
+from usmforce.builder.pythonfmu_flavour import remove_stale
 
 
 def _fmu(path, entry):

@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 import tomllib
 from conftest import FMU_DIR, ROOT, assert_same_build, build_stamp
-from usmforce.build import native, versions
+from usmforce.builder import native, versions
 
 MODELS = ["ForceReference", "PIDC"]
 
@@ -26,7 +26,7 @@ def _build(dest: Path, stamp: str, models=MODELS) -> None:
     """The pythonfmu build of `models` with the generationDateAndTime `stamp` (as SOURCE_DATE_EPOCH), in a fresh
     interpreter: pythonfmu cannot build in a process that has run one of its FMUs."""
     epoch = int(datetime.datetime.strptime(stamp, "%Y-%m-%dT%H:%M:%SZ").replace(tzinfo=datetime.timezone.utc).timestamp())
-    code = f"from pathlib import Path; from usmforce.build.pythonfmu_flavour import build; build(Path({str(dest)!r}), {models!r})"
+    code = f"from pathlib import Path; from usmforce.builder.pythonfmu_flavour import build; build(Path({str(dest)!r}), {models!r})"
     env = dict(os.environ, SOURCE_DATE_EPOCH=str(epoch))
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
     assert p.returncode == 0, p.stderr
@@ -109,7 +109,7 @@ def test_without_git_the_generation_date_is_that_of_the_shipped_sources(monkeypa
     the FMU-side sources (before: the zip epoch 1980-01-01, which `fmpy info` shows as the FMU's date)."""
     import datetime
     from usmforce import paths
-    from usmforce.build.reproducible import build_time
+    from usmforce.builder.reproducible import build_time
     monkeypatch.delenv("SOURCE_DATE_EPOCH", raising=False)
     monkeypatch.setattr(paths, "CHECKOUT", None)
     newest = max(f.stat().st_mtime for folder in ("fmu_runtime", "plant_fmu", "controller_fmu")

@@ -1,1 +1,1 @@
-"""Tools around the models: the FMU builds, check-controller, new-controller, the docs generator, benchmarks."""
+"""Tools around the models: `usmforce build` (over usmforce.builder), check-controller, new-controller, init, the docs and README generators."""

@@ -1,13 +1,13 @@
-"""`usmforce build`: the FMUs of every flavour (usmforce.build), their SSP archives (usmforce.ssp.write)
+"""`usmforce build`: the FMUs of every flavour (usmforce.builder), their SSP archives (usmforce.ssp.write)
 and the master's compiled stepping loop (usmforce.cosim.native_loop), one line per output."""
 from __future__ import annotations
 
 from pathlib import Path
 
 from usmforce import paths
-from usmforce.build import native, pythonfmu_flavour
-from usmforce.build.pythonfmu_flavour import remove_stale
-from usmforce.build.versions import VERSIONS
+from usmforce.builder import native, pythonfmu_flavour
+from usmforce.builder.pythonfmu_flavour import remove_stale
+from usmforce.builder.versions import VERSIONS
 from usmforce.errors import UsageError, UsmforceError, close_matches
 
 

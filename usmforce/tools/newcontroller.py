@@ -25,7 +25,7 @@ class TemplateError(UsmforceError, ValueError):
     """A controller name the template cannot take, or a file it would overwrite."""
 
 
-# FMU and SSD names the build already uses (usmforce.build.pythonfmu_flavour.specs, usmforce.ssp.variant_file)
+# FMU and SSD names the build already uses (usmforce.builder.pythonfmu_flavour.specs, usmforce.ssp.variant_file)
 _RESERVED = {"usmplant", "forcereference", "systemstructure"}
 
 

@@ -21,10 +21,10 @@ DONE = ".built"    # written into the cached folder when its build ended well
 
 def digest() -> str:
     """sha256 over what the build makes the system from: the FMU-side sources, the build layer's modules and
-    C templates (usmforce.build) and `usmforce build`'s own (usmforce.tools)."""
+    C templates (usmforce.builder) and `usmforce build`'s own (usmforce.tools)."""
     h = hashlib.sha256()
     tools = Path(__file__).resolve().parent
-    build = paths.PACKAGE / "build"
+    build = paths.PACKAGE / "builder"
     files = [f for pkg in paths.FMU_PACKAGES for f in paths.fmu_sources(pkg)]
     files += sorted(build.glob("*.py")) + sorted((build / "templates").glob("*"))
     files += sorted(tools.glob("*.py")) + sorted((tools / "templates").glob("*"))

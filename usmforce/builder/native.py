@@ -1,6 +1,6 @@
 """The native (C99) flavour of the FMUs, FMI 2.0 or FMI 3.0: the build (the generated C is
-usmforce.build.native_sources, the modelDescription usmforce.build.description, what differs between
-the FMI versions usmforce.build.versions).
+usmforce.builder.native_sources, the modelDescription usmforce.builder.description, what differs between
+the FMI versions usmforce.builder.versions).
 
 Every native FMU is generated from the SAME variable tables as its pythonfmu twin
 (`usmforce.plant.stage.VARIABLES`, `usmforce.plant.reference.VARIABLES`, each law module's
@@ -24,7 +24,7 @@ binaries/x86_64-linux, aarch64-linux (aarch64-linux-gnu-gcc) and x86_64-windows;
 `<dest>/<MODEL>.fmu` (default ./fmus/native, ./fmus/fmi3), reproducibly (entries sorted,
 modelDescription.xml first, dates 1980-01-01, GUID from the content). See docs/native.md.
 
-    python -m usmforce.build.native [--fmi 2|3] [--dest DIR] [--only MODEL ...] [--headers DIR]
+    python -m usmforce.builder.native [--fmi 2|3] [--dest DIR] [--only MODEL ...] [--headers DIR]
 """
 from __future__ import annotations
 
@@ -40,11 +40,11 @@ from pathlib import Path
 from typing import Optional
 
 from usmforce import paths
-from usmforce.build.description import GUID_PLACEHOLDER
-from usmforce.build.native_sources import RUNTIME_FILES, NativeSpec, id_header, model_source, params_header, \
+from usmforce.builder.description import GUID_PLACEHOLDER
+from usmforce.builder.native_sources import RUNTIME_FILES, NativeSpec, id_header, model_source, params_header, \
     runtime_dir, specs
-from usmforce.build.reproducible import ZIP_DATE, build_time, content_guid
-from usmforce.build.versions import CFLAGS, FMI2, FMI3, HOST, LDFLAGS, VERSIONS, FmiVersion, Platform
+from usmforce.builder.reproducible import ZIP_DATE, build_time, content_guid
+from usmforce.builder.versions import CFLAGS, FMI2, FMI3, HOST, LDFLAGS, VERSIONS, FmiVersion, Platform
 from usmforce.files import atomic_write_bytes
 
 __all__ = ["CFLAGS", "LDFLAGS", "FMI2", "FMI3", "VERSIONS", "FmiVersion", "Platform", "build", "compile_model",
@@ -214,7 +214,7 @@ def write_headers(where: Path, only: Optional[list[str]] = None) -> list[Path]:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m usmforce.build.native", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m usmforce.builder.native", description=__doc__.splitlines()[0])
     ap.add_argument("--fmi", choices=sorted(VERSIONS), default="2", help="the FMI version (default 2)")
     ap.add_argument("--dest", type=Path, default=None, help="output folder (default ./fmus/native, ./fmus/fmi3)")
     ap.add_argument("--only", nargs="+", metavar="MODEL", help="build only these models")

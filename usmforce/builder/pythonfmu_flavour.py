@@ -20,7 +20,7 @@ from pathlib import Path
 
 from usmforce import paths
 from usmforce.files import atomic_write_bytes
-from usmforce.build.reproducible import ZIP_DATE, build_time, content_guid
+from usmforce.builder.reproducible import ZIP_DATE, build_time, content_guid
 
 
 # The FMU's entry module (its text is in every pythonfmu FMU: "see usmforce.tools.build" names this
@@ -86,7 +86,7 @@ def fix_teardown(elf: bytes, label: str) -> bytes:
         return elf  # already fixed
     if head != _ENDBR64 + bytes([_PUSH_RBP]):
         raise RuntimeError(f"{label}: {TEARDOWN_SYMBOL.decode()} starts with {head.hex()}, not the pythonfmu 0.7.0 "
-                           "code the build knows how to fix (see usmforce/build/pythonfmu_flavour.py)")
+                           "code the build knows how to fix (see usmforce/builder/pythonfmu_flavour.py)")
     return elf[:off + 4] + bytes([_RET]) + elf[off + 5:]
 
 

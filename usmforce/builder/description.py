@@ -5,7 +5,7 @@ structure) from its variable table (`usmforce.plant.stage.VARIABLES`, each law m
 and its slave's declarations (description, author, licence, FEEDTHROUGH, INITIAL_FROM_PARAMETERS of
 fmu_runtime/slave.py's TableSlave and its subclasses, read from their source, `slave_declarations`: the
 build imports neither the slaves nor pythonfmu), then one writer per FMI version (`fmi2`, `fmi3`), each
-named by its usmforce.build.versions record. The FMI 2.0 text is the one the pythonfmu slave class writes
+named by its usmforce.builder.versions record. The FMI 2.0 text is the one the pythonfmu slave class writes
 (`TableSlave.to_xml` over pythonfmu's writer: the same attributes in the same order, start values as
 `%.16g` unless that does not round-trip, then `repr`), with the native capabilities and <SourceFiles>;
 the FMI 3.0 text is the same interface in FMI 3.0's form. tests/native/test_fmi3.py compares the two
@@ -25,7 +25,7 @@ from usmforce.runtime.interface import BASE_UNITS, INPUT, INTEGER, OUTPUT, PARAM
 
 GUID_PLACEHOLDER = "{00000000-0000-0000-0000-000000000000}"
 #: the generationTool of every native FMU. It names the builder's module as it was called when the
-#: FMUs were first released (now usmforce.build.native): kept so that the FMUs stay byte for byte the same.
+#: FMUs were first released (now usmforce.builder.native): kept so that the FMUs stay byte for byte the same.
 GENERATION_TOOL = "usmforce {version} (usmforce.tools.native_build, C99)"
 #: the independent variable of the FMI 3.0 FMUs; its value reference is the first after the table's
 FMI3_TIME = "time"

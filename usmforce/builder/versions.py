@@ -1,6 +1,6 @@
 """What differs between the FMI versions the native build makes, one record per version.
 
-The build (usmforce.build.native) takes an `FmiVersion` as its one parameter: the C layer and the
+The build (usmforce.builder.native) takes an `FmiVersion` as its one parameter: the C layer and the
 standard's headers it ships, the function prefix, the workspace folder the FMUs go to, the name of each
 platform's binaries folder, the modelDescription writer and the extra files of sources/. Everything else
 (the model's C, the compiler flags, the zip) is the same for every version. Adding a version is adding a
@@ -16,7 +16,7 @@ import shutil
 from dataclasses import dataclass
 from typing import Callable, Optional
 
-from usmforce.build import description
+from usmforce.builder import description
 from usmforce.errors import UsmforceError
 
 CFLAGS = ("-std=c99", "-O2", "-fPIC", "-ffp-contract=off", "-fvisibility=hidden", "-Wall", "-Wextra")
