@@ -56,6 +56,19 @@ class ScenarioError(UsmforceError, ValueError):
     against an FMU (usmforce.cosim.system) raises it too; re-exported by usmforce.experiments.scenario."""
 
 
+def error_record(exc: BaseException, traceback_text: str | None = None) -> dict:
+    """An error as it crosses a process (a worker's run to the client): its message, its kind (the class a user
+    meets: a failed run's own kind, docs/errors.md), the exit code the command line gives it, and the traceback
+    of anything that is not a UsmforceError (a bug, exit EXIT_INTERNAL)."""
+    kind = getattr(exc, "kind", None) or type(exc)
+    known = isinstance(exc, UsmforceError)
+    out = {"error": str(exc) if known else f"{type(exc).__name__}: {exc}", "kind": kind.__name__,
+           "exit_code": exc.exit_code if known else EXIT_INTERNAL}
+    if not known and traceback_text:
+        out["traceback"] = traceback_text
+    return out
+
+
 def _folded(name: str) -> str:
     """A name with the slips a keyboard or a font makes alike: case, l for 1, o for 0, - for _."""
     return name.lower().replace("l", "1").replace("o", "0").replace("-", "_")

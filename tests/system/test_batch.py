@@ -375,3 +375,36 @@ def test_tuning_on_a_dask_cluster_ships_the_native_fmus_and_scores_as_locally(tm
         (local.best_gains, local.best_objective, local.start_objective)
     evals = [json.loads(line) for line in (tmp_path / "dask" / "PIDC.evals.jsonl").read_text().splitlines()]
     assert len(evals) == 10 and all(e["error"] is None for e in evals)
+
+
+def test_a_failed_runs_error_json_keeps_its_kind_exit_code_and_a_bugs_traceback(tmp_path, monkeypatch):
+    """Errors cross the process boundary as records, not strings: a run refused at set-up is the kind the API raises
+    for it (exit 2), a run that fails while simulating a RunError (exit 3), and an unexpected exception in a worker
+    a bug (exit 4) with its traceback."""
+    from usmforce.batch import tasks
+    from usmforce.batch.bundle import make_bundle
+    from usmforce.batch.runner import run_batch
+    (tmp_path / "short.toml").write_text(f'base = "{PAPER_BASE}"\nstop_time = 0.5\nmetrics_window = [0.1, 0.5]\n')
+    sweep = tmp_path / "s.toml"
+    sweep.write_text('base = "short.toml"\n[axes]\nsetup = [{ id = "good" }, { id = "refused", controller = { rho = 1.5 } },'
+                     ' { id = "diverged", plant = { f_range = 0.08 } }]\n')
+    s = run_batch(sweep, tmp_path / "out", workers=1, echo=lambda *a: None, plots=False, flavour="native")
+    assert (s.done, s.failed) == (1, 2)
+    docs = {p.name.split("-")[0]: json.loads((p / "error.json").read_text())
+            for p in (tmp_path / "out" / "runs").glob("*.failed")}
+    assert (docs["refused"]["kind"], docs["refused"]["exit_code"]) == ("FmuError", 2)
+    assert "rho = 1.5 is outside its admissible range" in docs["refused"]["error"]
+    assert (docs["diverged"]["kind"], docs["diverged"]["exit_code"]) == ("RunError", 3)
+    assert "beyond the sensor range" in docs["diverged"]["error"]
+    assert not any("traceback" in d for d in docs.values())
+    # a bug in a worker: its traceback travels with it
+    sw = load_sweep(sweep, "native")
+    digest, data, tables = make_bundle(sw.runs[:1])
+
+    def broken(*a, **k):
+        raise KeyError("a bug")
+    monkeypatch.setattr("usmforce.experiments.run.run_scenario", broken)
+    res = tasks.task_fmu((digest, data), sw.runs[0].id, tables[sw.runs[0].id])
+    rec = res["error_record"]
+    assert not res["ok"] and (rec["kind"], rec["exit_code"]) == ("KeyError", 4) and rec["error"] == "KeyError: 'a bug'"
+    assert "Traceback (most recent call last)" in rec["traceback"] and "broken" in rec["traceback"]

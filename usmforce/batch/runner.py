@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from usmforce import paths
+from usmforce.errors import EXIT_FAILED
 from usmforce.batch import BatchError
 from usmforce.batch.bundle import make_bundle
 from usmforce.batch.executors import ClusterLost, executor
@@ -88,9 +89,9 @@ def _store(runs_dir: Path, sweep: Sweep, run, res: dict | None, err: str | None)
         return None
     info["error"] = err
     files["run.json"] = (json.dumps(info, indent=2) + "\n").encode()
-    err_doc = {"id": run.id, "axes": run.params, "error": err}
-    if res is not None and res.get("traceback"):
-        err_doc["traceback"] = res["traceback"]
+    # the run's own error (its kind, exit code, a bug's traceback), or the executor's (the worker died, ...)
+    record = (res or {}).get("error_record") or {"error": err, "kind": "WorkerError", "exit_code": EXIT_FAILED}
+    err_doc = {"id": run.id, "axes": run.params, **record}
     files["error.json"] = (json.dumps(err_doc, indent=2) + "\n").encode()
     write_folder(runs_dir, f"{run.id}.failed", files)
     return err

@@ -12,6 +12,7 @@ import traceback
 from pathlib import Path
 
 from usmforce.batch.bundle import bundle_root, localize
+from usmforce.errors import error_record
 from usmforce.experiments.scenario import dropout_steps, from_dict
 
 
@@ -28,24 +29,21 @@ def task_fmu(payload, rid: str, table: dict, metrics_only: bool = False) -> dict
     tmp = Path(tempfile.mkdtemp(prefix="usmforce_run_"))
     try:
         t0 = time.perf_counter()
+        record = None
         try:
             sc = from_dict(localize(table, root), f"run {rid}", name=rid)
             sc.name = rid
             o = run_scenario(sc, tmp, metrics_only=metrics_only, figure=False)   # the batch's figures: once
-            ok, error, folder, metrics = True, None, o.folder, o.metrics
+            folder, metrics = o.folder, o.metrics
         except RunError as exc:
-            ok, error, folder, metrics = False, str(exc), tmp / f"{rid}.failed", None
-        except Exception as exc:  # anything else is recorded as this run's failure, not the batch's
-            ok, error, folder, metrics = False, f"{type(exc).__name__}: {exc}", None, None
-            tb = traceback.format_exc()
+            folder, metrics, record = tmp / f"{rid}.failed", None, error_record(exc)
+        except Exception as exc:  # anything else is recorded as this run's failure (a bug), not the batch's
+            folder, metrics, record = None, None, error_record(exc, traceback.format_exc())
         files = {}
         if folder is not None and folder.is_dir():
             files = {p.name: p.read_bytes() for p in folder.iterdir() if p.is_file() and p.name != "error.json"}
-        out = {"ok": ok, "metrics": metrics, "error": error, "files": files, "wall_s": time.perf_counter() - t0,
-               "computed": stamp()}
-        if not ok and folder is None:
-            out["traceback"] = tb
-        return out
+        return {"ok": record is None, "metrics": metrics, "error": None if record is None else record["error"],
+                "error_record": record, "files": files, "wall_s": time.perf_counter() - t0, "computed": stamp()}
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 

@@ -16,7 +16,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from usmforce.errors import EXIT_FAILED, EXIT_USAGE, MissingDataError, UsmforceError
+from usmforce.errors import EXIT_FAILED, EXIT_USAGE, MissingDataError, UsmforceError, error_record
 from usmforce.runtime.interface import ParameterError
 from usmforce.files import check_replaceable, named, not_regular, partial_folder, remove_folder, remove_stale_partials, replace_folder, \
     results_lock, write_csv
@@ -251,7 +251,8 @@ def _run_into(sc: Scenario, out_dir: Path, progress, metrics_only: bool, figure:
         if figure:
             draw_force(result, m, tmp / "force.png")
     except RunError as exc:
-        (tmp / "error.json").write_text(json.dumps({"scenario": sc.name, "error": str(exc)}, indent=2) + "\n")
+        doc = {"scenario": sc.name, **error_record(exc), "refused": exc.refused}
+        (tmp / "error.json").write_text(json.dumps(doc, indent=2) + "\n")
         try:
             replace_folder(tmp, failed)
         except BaseException:
