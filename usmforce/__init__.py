@@ -14,16 +14,31 @@ Everything else is in the subpackages, one per concern (docs/architecture.md): `
 `controllers` (what ships inside the FMUs), `fmi`, `ssp`, `cosim`, `reports`, `experiments`,
 `batch`, `studies`, `tuning`, `tools`; the command line is `usmforce --help`.
 """
-from usmforce.version import __version__  # noqa: E402
+from usmforce.version import __version__
 
 __all__ = ["simulate", "prepare", "load_scenario", "run_suite", "SimulationResult", "Scenario", "ScenarioError",
            "RunError", "UsmforceError", "__version__"]
 
-from usmforce.api import SimulationResult, prepare, simulate  # noqa: E402
-from usmforce.errors import UsmforceError  # noqa: E402
-from usmforce.experiments.run import RunError  # noqa: E402
-from usmforce.experiments.scenario import Scenario, ScenarioError  # noqa: E402
-from usmforce.studies.suite import run_suite  # noqa: E402
+#: The API's names and the module each comes from: imported when first used (PEP 562), so that the command line
+#: and a batch's worker processes import only what they run (`import usmforce.batch` no longer imports the API,
+#: the suites and matplotlib's dependents).
+_LAZY = {"simulate": "usmforce.api", "prepare": "usmforce.api", "SimulationResult": "usmforce.api",
+         "UsmforceError": "usmforce.errors", "RunError": "usmforce.experiments.run",
+         "Scenario": "usmforce.experiments.scenario", "ScenarioError": "usmforce.experiments.scenario",
+         "run_suite": "usmforce.studies.suite"}
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        import importlib
+        value = getattr(importlib.import_module(_LAZY[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'usmforce' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))
 
 
 def load_scenario(path):

@@ -216,7 +216,7 @@ def prepare(scenario_or_path, set: dict | None = None, stop_time: float | None =
 
 def simulate(scenario_or_path, set: dict | None = None, stop_time: float | None = None, mode: str | None = None,
              outputs=None, step_size: float | None = None, metrics_window=None, out=None, name: str | None = None,
-             progress=None, flavour: str | None = "auto") -> SimulationResult:
+             progress=None, flavour: str | None = "auto", figure: bool = False) -> SimulationResult:
     """Run a scenario with changes; return a `SimulationResult`.
 
     Args:
@@ -231,7 +231,8 @@ def simulate(scenario_or_path, set: dict | None = None, stop_time: float | None 
         step_size: communication step [s] (must divide the stop time).
         metrics_window: (t0, t1) [s] of the error statistics.
         out: a results folder: also write what `usmforce run --out` writes there (timeseries.csv,
-            metrics.json, provenance.json, columns.json, force.png) under the scenario's name.
+            metrics.json, provenance.json, columns.json; force.png with `figure`) under the scenario's name.
+        figure: with `out`, also draw the run's force.png there (or later: `result.plot(path)`).
         name: the run's name (its folder under `out`).
         progress: a callback (k, n) called during the run (e.g. usmforce.progress.REPORTER.callback()).
         flavour: the FMUs, "python", "native" or "auto" (the default: native when built; see `prepare`); None:
@@ -252,7 +253,7 @@ def simulate(scenario_or_path, set: dict | None = None, stop_time: float | None 
     sc = prepare(scenario_or_path, set, stop_time, mode, step_size, metrics_window, outputs, name, flavour)
     if out is not None:
         try:
-            o = run_scenario(sc, Path(out), progress=progress)
+            o = run_scenario(sc, Path(out), progress=progress, figure=figure)
         except RunError as exc:
             raise exc.documented() from None
         res = o.result

@@ -165,7 +165,8 @@ def _cmd_run(args) -> int:
         raise UsageError(f"--output-file {args.output_file}: no folder {Path(args.output_file).absolute().parent}")
     sc = prepare(args.scenario, _changes(args.set), stop_time=args.stop_time, mode=args.mode,
                  step_size=args.step_size, outputs=args.output_variables, name=args.name, flavour=args.flavour)
-    o = run_scenario(sc, Path(args.out) if args.out else paths.results_dir(), progress=REPORTER.callback(sc.name))
+    o = run_scenario(sc, Path(args.out) if args.out else paths.results_dir(), progress=REPORTER.callback(sc.name),
+                     figure=args.figure)
     REPORTER.clear()
     if args.output_file:
         from usmforce.files import named
@@ -297,7 +298,8 @@ _EXAMPLES = {
     "bench": ("Measure the real-time factor, the FMI overhead, libcosim vs the master, batch scaling, memory.",
               "usmforce bench --repeat 5"),
     "run": ("Run one scenario (TOML) with optional changes; writes timeseries.csv, columns.json (units),\n"
-            "metrics.json, provenance.json and force.png into OUT/NAME/ and prints the errors.\n"
+            "metrics.json and provenance.json into OUT/NAME/ (force.png with --figure, or later with\n"
+            "`usmforce plot OUT/NAME`) and prints the errors.\n"
             "Progress goes to stderr (drawn only on a terminal); the result line to stdout.",
             "usmforce run scenarios/paper/base.toml --set controller.k_1=0.2 --stop-time 4\n"
             "  usmforce run paper/base --set reference.shape=step --mode jacobi --output-file step.csv"),
@@ -429,6 +431,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--output-file", help="also write the time series to this file: FMPy-style CSV, or a "
                                           "MATLAB .mat (one vector per column, '.' written '_')")
     p.add_argument("--name", help="the run's name, i.e. its folder under --out (default: the scenario's)")
+    p.add_argument("--figure", action="store_true",
+                   help="also draw force.png (force, error, command; matplotlib costs several times the run itself)")
     p.add_argument("--out", help="results folder (default: results/)")
     _flavour_option(p, "the FMUs: python (pythonfmu, ./ssp), native (C, ./ssp/native), auto (native when built, "
                        "unless the scenario names its system or flavour); the same numbers either way (default: auto)")

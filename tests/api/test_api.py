@@ -65,7 +65,7 @@ def test_bad_changes_name_the_key(changes, needle):
 
 
 def test_outputs_and_out_folder(tmp_path):
-    r = usmforce.simulate("paper/base", stop_time=0.5, outputs=["plant.x"], out=tmp_path, name="short")
+    r = usmforce.simulate("paper/base", stop_time=0.5, outputs=["plant.x"], out=tmp_path, name="short", figure=True)
     assert r.names == ["time", "reference.f_ref", "controller.u", "plant.f", "plant.f_true", "plant.x"]
     assert r.folder == tmp_path / "short"
     for f in ("timeseries.csv", "metrics.json", "provenance.json", "columns.json", "force.png"):

@@ -29,7 +29,7 @@ def test_table2_scenario_end_to_end_metrics_match_the_csv(tmp_path):
     sc = scenario(tmp_path, "t2_itsmc", f'base = "{BASE}"\nvariant = "ITSMC"\nstop_time = 3.0\n'
                   'metrics_window = [1.0, 3.0]\n[reference]\nfrequency = 1.0\n')
     out = tmp_path / "res"
-    p = cli("run", sc, "--out", out)
+    p = cli("run", sc, "--out", out, "--figure")
     assert p.returncode == 0, p.stderr
     names, data = read_csv(out / "t2_itsmc" / "timeseries.csv")
     m = json.loads((out / "t2_itsmc" / "metrics.json").read_text())

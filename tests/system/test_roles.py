@@ -36,7 +36,8 @@ CHANGES = {"controller.k_1": 0.2, "command_delay": 1, "dropout": [1.0], "plant.s
 
 def test_a_renamed_system_gives_the_shipped_system_s_numbers_under_its_own_column_names(renamed, tmp_path):
     ref = usmforce.simulate("paper/base", set=CHANGES, stop_time=2)
-    r = usmforce.simulate("paper/base", set={**CHANGES, "system": str(renamed)}, stop_time=2, out=tmp_path)
+    r = usmforce.simulate("paper/base", set={**CHANGES, "system": str(renamed)}, stop_time=2, out=tmp_path,
+                          figure=True)
     assert r.names == ["time"] + [n.replace("plant.", "plant+1.").replace("controller.", "MyLaw.")
                                   .replace("reference.", "Ref.") for n in ref.names[1:]]
     assert np.array_equal(r.data, ref.data)            # overrides, delay and dropout reached the right components

@@ -33,7 +33,7 @@ def task_fmu(payload, rid: str, table: dict, metrics_only: bool = False) -> dict
         try:
             sc = from_dict(localize(table, root), f"run {rid}", name=rid)
             sc.name = rid
-            o = run_scenario(sc, tmp, metrics_only=metrics_only, figure=False)   # the batch's figures: once
+            o = run_scenario(sc, tmp, metrics_only=metrics_only)   # (the batch's figures: once, for all runs)
             folder, metrics = o.folder, o.metrics
         except RunError as exc:
             folder, metrics, record = tmp / f"{rid}.failed", None, error_record(exc)

@@ -210,10 +210,11 @@ def timing_options(sc: Scenario, specs, roles: dict) -> dict:
 
 
 def run_scenario(sc: Scenario, out_dir: Path, progress=None, metrics_only: bool = False,
-                 figure: bool = True) -> Outcome:
-    """Run a scenario into out_dir/<name>/ (timeseries.csv, metrics.json, provenance, columns.json, force.png;
-    metrics_only: no time series and no figure, for large batches; figure=False: no force.png, which costs
-    more than a native run's simulation: suites and batches draw their figures once for all runs). A failure raises RunError after writing
+                 figure: bool = False) -> Outcome:
+    """Run a scenario into out_dir/<name>/ (timeseries.csv, metrics.json, provenance, columns.json; with figure,
+    force.png, which costs several times a native run's whole simulation (matplotlib: its import and the drawing),
+    so it is drawn where asked: `usmforce run --figure`, `usmforce plot FOLDER` later; metrics_only: no time
+    series and no figure, for large batches). A failure raises RunError after writing
     <name>.failed/ (the rows computed so far, error.json); a write the machine refuses (disk full), an OSError
     naming out_dir/<name>. The name must be a name (usmforce.paths.check_name: the folder stays in out_dir), the
     results folder is locked while the run writes it (usmforce.files.results_lock: a second run of that name is
