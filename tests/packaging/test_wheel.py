@@ -84,6 +84,9 @@ def _link_dependencies(wheel: Path, folder: Path) -> None:
 def installed(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("wheel")
     dist = tmp / "dist"
+    # setuptools builds in the checkout's build/ and keeps what an earlier build copied there: a module moved or
+    # deleted since would still ship in the wheel (build/ is setuptools' scratch folder, ignored by git)
+    shutil.rmtree(ROOT / "build", ignore_errors=True)
     p = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(dist), str(ROOT)],
                        capture_output=True, text=True, timeout=300, cwd=tmp)
     assert p.returncode == 0, p.stderr

@@ -130,12 +130,28 @@ def watch_parent(parent: int) -> None:
             os._exit(1)
 
 
+def keep_extracted(root: Path | None) -> None:
+    """In a worker process: its FMUs are extracted once for all its runs (usmforce.fmi.fmu.KEEP_EXTRACTED), into
+    the bundle's folder `root`, or without a bundle (the tuner's local workers) into a folder of the worker's own;
+    either is removed when the worker ends, as the bundle is."""
+    from usmforce.fmi import fmu
+    if fmu.KEEP_EXTRACTED is not None and fmu.KEEP_EXTRACTED.is_dir():
+        return
+    if root is None:
+        from multiprocessing import util
+        root = Path(tempfile.mkdtemp(prefix="usmforce_worker_"))
+        util.Finalize(None, shutil.rmtree, args=(root, True), exitpriority=10)
+        WORKER["bundles"]["(the worker's own)"] = root     # removed by watch_parent too
+    (root / "extracted_fmus").mkdir(exist_ok=True)
+    fmu.KEEP_EXTRACTED = root / "extracted_fmus"
+
+
 def worker_init(payload) -> None:
     import signal
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the client's: it stops the workers
     threading.Thread(target=watch_parent, args=(os.getppid(),), name="usmforce-parent-watch", daemon=True).start()
     WORKER["payload"] = payload
-    bundle_root(payload)
+    keep_extracted(bundle_root(payload))
 
 
 def local_call(fn, *args):
@@ -145,4 +161,5 @@ def local_call(fn, *args):
 
 def dask_call(fn, payload, *args):
     with WORKER["lock"]:
+        keep_extracted(bundle_root(payload))
         return fn(payload, *args)

@@ -134,6 +134,12 @@ def extract_zip(zf: zipfile.ZipFile, dest: Path, label: str, skip: tuple = ()) -
 
 _DESCRIPTIONS: dict = {}   # (path, size, mtime) -> ModelDescription: a worker runs the same FMUs many times
 
+#: Where a batch's worker keeps its FMUs extracted across its runs (None, the default: every instance extracts
+#: into a folder of its own and removes it when freed). usmforce.batch.bundle sets it to a folder inside the
+#: worker's bundle folder, which is removed with it when the worker ends.
+KEEP_EXTRACTED: Path | None = None
+_EXTRACTED: dict = {}      # (path, size, mtime) -> the folder it is extracted into (KEEP_EXTRACTED)
+
 
 def read_description(path):
     """fmpy's ModelDescription of the FMU file `path` (read once per file version; treat it as
@@ -276,13 +282,11 @@ class FmuInstance:
         self.fatal = False  # a call returned fmi2Fatal: no further FMI call is allowed
         self.error = False  # a call returned fmi2Error: only fmi2FreeInstance (or fmi2Reset) is allowed
         # the instance name is only a label here: '+', '%', spaces ... must not reach the folder name
-        self._tmp = Path(tempfile.mkdtemp(prefix=f"usmforce_{folder_label(name)}_"))
+        self._tmp = None   # the extraction folder this instance owns (removed when it is freed)
         self._fmu = None
         try:
             self.md = read_description(self.path)
-            safe_extract(self.path, self._tmp, skip=("sources/",))  # a native FMU's C sources: not run
-            if (self.md.generationTool or "").startswith("PythonFMU"):
-                check_unzip_folder(self._tmp, f"FMU {name!r} ({self.path.name})")
+            unzipped = self._unzip(name)
             if self.md.coSimulation is None:
                 raise FmuError(f"{self.path}: not a co-simulation FMU")
             self.variables = {v.name: v for v in self.md.modelVariables}
@@ -291,13 +295,13 @@ class FmuInstance:
             self.fmi = 3 if self.md.fmiVersion.startswith("3.") else 2
             self.calls = _CALLS[self.fmi]
             binary = Path(binary_path(self.md))
-            if not (self._tmp / binary).is_file():
-                have = sorted(p.name for p in (self._tmp / "binaries").iterdir()) if (self._tmp / "binaries").is_dir() else []
+            if not (unzipped / binary).is_file():
+                have = sorted(p.name for p in (unzipped / "binaries").iterdir()) if (unzipped / "binaries").is_dir() else []
                 raise FmuError(f"{self.path}: has no binary for this platform ({binary.as_posix()} missing; "
                                f"binaries for: {', '.join(have) or 'none'})")
             slave = FMU3Slave if self.fmi == 3 else FMU2Slave
             try:
-                self._fmu = slave(guid=self.md.guid, unzipDirectory=str(self._tmp),
+                self._fmu = slave(guid=self.md.guid, unzipDirectory=str(unzipped),
                                   modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
             except Exception as exc:
                 raise FmuError(f"{self.path}: cannot load its binary for this platform: {exc}") from None
@@ -325,6 +329,26 @@ class FmuInstance:
         except BaseException:
             self.free()
             raise
+
+    def _unzip(self, name: str) -> Path:
+        """The FMU extracted (its C sources left out): into a folder of this instance's own, or, in a batch's worker
+        (KEEP_EXTRACTED set), once per FMU file version into that folder, shared by the worker's later runs."""
+        version = None
+        if KEEP_EXTRACTED is not None and KEEP_EXTRACTED.is_dir():
+            st = self.path.stat()
+            version = (str(self.path.resolve()), st.st_size, st.st_mtime_ns)
+            if version in _EXTRACTED and _EXTRACTED[version].is_dir():
+                return _EXTRACTED[version]
+        folder = Path(tempfile.mkdtemp(prefix=f"usmforce_{folder_label(name)}_",
+                                       dir=KEEP_EXTRACTED if version is not None else None))
+        if version is None:
+            self._tmp = folder
+        safe_extract(self.path, folder, skip=("sources/",))  # a native FMU's C sources: not run
+        if (self.md.generationTool or "").startswith("PythonFMU"):
+            check_unzip_folder(folder, f"FMU {name!r} ({self.path.name})")
+        if version is not None:
+            _EXTRACTED[version] = folder
+        return folder
 
     def _function(self, name: str):
         """The FMU's ctypes function `name` as FMPy set it up (its argtypes and restype): the attribute of
