@@ -120,20 +120,36 @@ static int outputs_finite(const double *v, const char *when, char *msg, size_t n
     return 1;
 }
 
-/* publish (or step, h > 0) into a copy of the values; they are kept only if every output is finite */
-static int publish_checked(usmf_Instance *c, void *core_, double t, double h, char *msg, size_t n) {
+/* publish into a copy of the values; they are kept only if every output is finite (initialisation and the
+   preview: once per run; a step checks the outputs it writes itself, usmf_put_outputs) */
+static int publish_checked(usmf_Instance *c, void *core_, char *msg, size_t n) {
     size_t bytes = usmf_model.n_vars * sizeof(double);
     double *scratch = malloc(bytes ? bytes : 1);
-    char g[USMF_NUM_LEN], when[64];
     if (!scratch) { snprintf(msg, n, "out of memory"); return 1; }
     memcpy(scratch, values_of(c), bytes);
-    int rc = h > 0.0 ? usmf_model.step(core_, scratch, t, h, msg, n) : usmf_model.publish(core_, scratch, msg, n);
-    if (h > 0.0) snprintf(when, sizeof when, "step at t = %s s", usmf_fmt_g(t, 6, g, sizeof g));
-    else snprintf(when, sizeof when, "initialisation");
-    if (!rc && !outputs_finite(scratch, when, msg, n)) rc = 1;
+    int rc = usmf_model.publish(core_, scratch, msg, n);
+    if (!rc && !outputs_finite(scratch, "initialisation", msg, n)) rc = 1;
     if (!rc) memcpy(values_of(c), scratch, bytes);
     free(scratch);
     return rc;
+}
+
+/* the outputs a step produced, written only if every one is finite: where they are produced, not a scan of the
+   table after each step. The message names the first non-finite one in value-reference order, as
+   TableSlave._publish_checked does. */
+int usmf_put_outputs(double *v, const unsigned int vr[], const double out[], size_t k, double t, char *msg,
+                     size_t n) {
+    size_t bad = k;
+    for (size_t i = 0; i < k; i++)
+        if (!isfinite(out[i]) && (bad == k || vr[i] < vr[bad])) bad = i;
+    if (bad < k) {
+        char b[USMF_NUM_LEN], g[USMF_NUM_LEN];
+        snprintf(msg, n, "step at t = %s s: output %s = %s is not finite", usmf_fmt_g(t, 6, g, sizeof g),
+                 usmf_model.vars[vr[bad]].name, usmf_repr(out[bad], b, sizeof b));
+        return 1;
+    }
+    for (size_t i = 0; i < k; i++) v[vr[i]] = out[i];
+    return 0;
 }
 
 static int preview(usmf_Instance *c) {
@@ -141,7 +157,7 @@ static int preview(usmf_Instance *c) {
     void *tmp = calloc(1, usmf_model.core_size ? usmf_model.core_size : 1);
     if (!tmp) return usmf_fail(c, "out of memory");
     int rc = usmf_model.init(tmp, values_of(c), usmf_head(c)->start_time, msg, sizeof msg);
-    if (!rc) rc = publish_checked(c, tmp, usmf_head(c)->start_time, 0.0, msg, sizeof msg);
+    if (!rc) rc = publish_checked(c, tmp, msg, sizeof msg);
     free(tmp);
     if (rc) return usmf_fail(c, "%s", msg);
     usmf_head(c)->previewed = 1;
@@ -152,18 +168,26 @@ static int is_time(const usmf_Instance *c, unsigned int vr) {
     return c->api->time_vr && vr == usmf_model.n_vars;
 }
 
+/* the message of a value reference check_vrs refuses */
+static int bad_vr(usmf_Instance *c, unsigned int vr, int type, const char *fn) {
+    if (!is_time(c, vr)) {
+        usmf_fail(c, "%s: no variable has value reference %u", fn, vr);
+        return 0;
+    }
+    usmf_fail(c, "%s: variable time (value reference %u) is not %s", fn, vr, c->api->type_name[type]);
+    return 0;
+}
+
+/* every vr names a variable of `type` (or the time, a Real, if the api has it) */
 static int check_vrs(usmf_Instance *c, const unsigned int vr[], size_t nvr, int type, const char *fn) {
     for (size_t i = 0; i < nvr; i++) {
-        if (is_time(c, vr[i]) && type == USMF_REAL) continue;
-        if (vr[i] >= usmf_model.n_vars && !is_time(c, vr[i])) {
-            usmf_fail(c, "%s: no variable has value reference %u", fn, vr[i]);
+        if (vr[i] < usmf_model.n_vars) {
+            if (usmf_model.vars[vr[i]].type == type) continue;
+            usmf_fail(c, "%s: variable %s (value reference %u) is not %s", fn, usmf_model.vars[vr[i]].name, vr[i],
+                      c->api->type_name[type]);
             return 0;
         }
-        const char *name = is_time(c, vr[i]) ? "time" : usmf_model.vars[vr[i]].name;
-        if (is_time(c, vr[i]) || usmf_model.vars[vr[i]].type != type) {
-            usmf_fail(c, "%s: variable %s (value reference %u) is not %s", fn, name, vr[i], c->api->type_name[type]);
-            return 0;
-        }
+        if (!(is_time(c, vr[i]) && type == USMF_REAL)) return bad_vr(c, vr[i], type, fn);
     }
     return 1;
 }
@@ -200,8 +224,24 @@ double usmf_value_of(const usmf_Instance *c, const double *v, unsigned int vr) {
     return is_time(c, vr) ? usmf_head(c)->time : v[vr];
 }
 
+/* every vr an input of `type` and every value finite: what check_vrs and check_value accept of a set of inputs,
+   tested in one pass (anything else goes through them, for their messages) */
+static int plain_inputs(const unsigned int vr[], size_t nvr, int type, const double *value) {
+    for (size_t i = 0; i < nvr; i++) {
+        if (vr[i] >= usmf_model.n_vars) return 0;
+        const usmf_Var *var = &usmf_model.vars[vr[i]];
+        if (var->type != type || var->causality != USMF_INPUT || (value && !isfinite(value[i]))) return 0;
+    }
+    return 1;
+}
+
 int usmf_set(usmf_Instance *c, const char *fn, const unsigned int vr[], size_t nvr, int type, const double *value,
              const int *ivalue) {
+    if (plain_inputs(vr, nvr, type, value)) {   /* what a step sets: one pass, nothing else to decide */
+        double *v = values_of(c);
+        for (size_t i = 0; i < nvr; i++) v[vr[i]] = value ? value[i] : (double)ivalue[i];
+        return 0;
+    }
     if (!check_vrs(c, vr, nvr, type, fn)) return 1;
     for (size_t i = 0; i < nvr; i++)
         if (check_value(c, vr[i], value ? value[i] : (double)ivalue[i], fn)) return 1;
@@ -245,7 +285,7 @@ int usmf_exit_init(usmf_Instance *c) {
     usmf_Head *h = usmf_head(c);
     memset(core(c), 0, usmf_model.core_size);
     if (usmf_model.init(core(c), values_of(c), h->start_time, msg, sizeof msg)) return usmf_fail(c, "%s", msg);
-    if (publish_checked(c, core(c), h->start_time, 0.0, msg, sizeof msg)) return usmf_fail(c, "%s", msg);
+    if (publish_checked(c, core(c), msg, sizeof msg)) return usmf_fail(c, "%s", msg);
     h->mode = USMF_STEP;
     h->built = 1;
     h->failed = 0;
@@ -270,20 +310,34 @@ void usmf_reset(usmf_Instance *c) {
    half an ulp of t, e.g. at a start time of 1e308) is refused: the FMU's time would never move. */
 #define STEP_TOLERANCE 1e-9
 
-int usmf_do_step(usmf_Instance *c, double t, double h) {
-    char msg[USMF_MSG_LEN], b[USMF_NUM_LEN], g[USMF_NUM_LEN];
+static int at_last_point(const usmf_Head *hd, double t) {
+    return fabs(t - hd->time) <= STEP_TOLERANCE * fmax(fabs(hd->time), fabs(hd->start_time));
+}
+
+/* the message of a step refused by what the call brings in (usmf_do_step's first test), formatted only then */
+static int refuse_step(usmf_Instance *c, double t, double h) {
+    char b[USMF_NUM_LEN], g[USMF_NUM_LEN];
     usmf_Head *hd = usmf_head(c);
     if (!(h > 0.0)) return usmf_fail(c, "communication step size %s s must be > 0", usmf_repr(h, b, sizeof b));
     if (hd->failed)
         return usmf_fail(c, "doStep after a failed step: restore an FMU state (%s) or reset the instance",
                          c->api->set_state);
-    if (!(fabs(t - hd->time) <= STEP_TOLERANCE * fmax(fabs(hd->time), fabs(hd->start_time))))
+    if (!at_last_point(hd, t))
         return usmf_fail(c, "doStep at t = %s s: the last communication point is %s s (a step starts where the last "
                          "one ended)", usmf_repr(t, b, sizeof b), usmf_repr(hd->time, g, sizeof g));
-    if (t + h == t)
-        return usmf_fail(c, "doStep at t = %s s: communication step size %s s does not advance the time (t + h == t)",
-                         usmf_repr(t, b, sizeof b), usmf_repr(h, g, sizeof g));
-    if (publish_checked(c, core(c), t, h, msg, sizeof msg)) {
+    return usmf_fail(c, "doStep at t = %s s: communication step size %s s does not advance the time (t + h == t)",
+                     usmf_repr(t, b, sizeof b), usmf_repr(h, g, sizeof g));
+}
+
+/* The step size, the instance's state and the communication point are checked here, once, in one test; the
+   model's step then reads its inputs (checked as they were set) and writes its outputs only if they are finite
+   (usmf_put_outputs): nothing is copied or scanned per step. A failed step leaves the values as they were. */
+int usmf_do_step(usmf_Instance *c, double t, double h) {
+    usmf_Head *hd = usmf_head(c);
+    if (!(h > 0.0) || hd->failed || !at_last_point(hd, t) || t + h == t)
+        return refuse_step(c, t, h);
+    char msg[USMF_MSG_LEN];
+    if (usmf_model.step(core(c), values_of(c), t, h, msg, sizeof msg)) {
         hd->failed = 1;
         return usmf_fail(c, "%s", msg);
     }

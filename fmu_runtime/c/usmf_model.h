@@ -17,6 +17,7 @@
 #include "usmf_ns.h"   /* the external names are the model's: <MODEL>_usmf_model */
 #define usmf_model USMF_NS(usmf_model)
 #define usmf_check_var USMF_NS(usmf_check_var)
+#define usmf_put_outputs USMF_NS(usmf_put_outputs)
 
 enum { USMF_REAL = 0, USMF_INTEGER = 1 };
 enum { USMF_PARAMETER = 0, USMF_INPUT = 1, USMF_OUTPUT = 2 };
@@ -45,7 +46,9 @@ typedef struct {
     int (*init)(void *core, const double *values, double t0, char *msg, size_t n);
     /* Write the outputs after initialisation (pythonfmu's publish); may fail like the Python one. */
     int (*publish)(void *core, double *values, char *msg, size_t n);
-    /* One communication step [t, t + h): read the inputs, advance, write the outputs. */
+    /* One communication step [t, t + h): read the inputs (finite: checked as they were set), advance, write the
+       outputs through usmf_put_outputs, which writes them only if every one is finite (the FMI layer neither
+       copies nor scans the values per step); a failed step writes no value. */
     int (*step)(void *core, double *values, double t, double h, char *msg, size_t n);
     /* A core from an FMU state (fmi2SetFMUstate, fmi2DeSerializeFMUstate), before it is used; the
        value array has passed the table checks. The core's parameters must be those of `values`
@@ -63,5 +66,10 @@ extern const usmf_Model usmf_model;
 
 /* Var.check(value) of usmforce.runtime.interface: 0 if admissible, else 1 and the message. */
 int usmf_check_var(const usmf_Var *var, double value, char *msg, size_t n);
+
+/* A step's outputs out[0..k) into v[vr[i]], only if every one is finite: 0; else nothing is written and
+   1 with "step at t = <t, .6g> s: output <name> = <repr> is not finite" for the first non-finite one in
+   value-reference order (TableSlave's check after a step, where the value is produced). */
+int usmf_put_outputs(double *v, const unsigned int vr[], const double out[], size_t k, double t, char *msg, size_t n);
 
 #endif

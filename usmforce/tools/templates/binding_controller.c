@@ -33,8 +33,8 @@ static int step(void *core, double *v, double t, double h, char *msg, size_t n) 
         snprintf(msg, n, "step at t = %s s: ZeroDivisionError: float division by zero", usmf_fmt_g(t, 6, g, sizeof g));
         return 1;
     }
-    v[VR_u] = u;   /* a u that is not finite (extreme admissible values) is refused by the FMI layer */
-    return 0;
+    static const unsigned int vr[] = {VR_u};
+    return usmf_put_outputs(v, vr, &u, 1, t, msg, n);   /* a u that is not finite (extreme admissible values) fails */
 }
 
 /* u is not published but written by each step: while the last step did not fail it is the law's last

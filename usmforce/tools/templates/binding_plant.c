@@ -11,25 +11,34 @@ static int init(void *core, const double *v, double t0, char *msg, size_t n) {
     return 0;
 }
 
+/* the outputs at the last communication point, in the order of OUTPUT_VRS */
+static const unsigned int OUTPUT_VRS[] = {VR_x, VR_f, VR_x_true, VR_v_true, VR_f_true};
+static void outputs(const Core *c, double out[5]) {
+    out[0] = c->s.x_meas;
+    out[1] = c->s.f_meas;
+    out[2] = c->s.x_true;
+    out[3] = c->s.v_true;
+    out[4] = c->s.f_true;
+}
+
 static int publish(void *core, double *v, char *msg, size_t n) {
-    const Core *c = core;
+    double out[5];
     (void)msg; (void)n;
-    v[VR_x] = c->s.x_meas;
-    v[VR_f] = c->s.f_meas;
-    v[VR_x_true] = c->s.x_true;
-    v[VR_v_true] = c->s.v_true;
-    v[VR_f_true] = c->s.f_true;
+    outputs(core, out);
+    for (size_t i = 0; i < 5; i++) v[OUTPUT_VRS[i]] = out[i];
     return 0;
 }
 
 static int step(void *core, double *v, double t, double h, char *msg, size_t n) {
     Core *c = core;
     char m[USMF_MSG_LEN], g[USMF_NUM_LEN];
+    double out[5];
     if (USMPlant_step(&c->s, &c->p, t, h, v[VR_u], m, sizeof m)) {
         snprintf(msg, n, "step at t = %s s: %s", usmf_fmt_g(t, 6, g, sizeof g), m);
         return 1;
     }
-    return publish(core, v, msg, n);
+    outputs(c, out);
+    return usmf_put_outputs(v, OUTPUT_VRS, out, 5, t, msg, n);
 }
 
 /* the outputs themselves are publish's copies of the core's (compared by the FMI layer); the core's

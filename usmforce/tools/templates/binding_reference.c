@@ -29,8 +29,8 @@ static int step(void *core, double *v, double t, double h, char *msg, size_t n) 
         snprintf(msg, n, "step at t = %s s: %s: %s", usmf_fmt_g(t, 6, g, sizeof g), e.type, e.text);
         return 1;
     }
-    v[VR_f_ref] = f_ref;
-    return 0;
+    static const unsigned int vr[] = {VR_f_ref};
+    return usmf_put_outputs(v, vr, &f_ref, 1, t, msg, n);
 }
 
 /* f_ref is publish's value at the core's time (compared by the FMI layer), which must be the state's
