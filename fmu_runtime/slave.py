@@ -35,6 +35,7 @@ ALLOWED = {
     "fmi2SetInteger": {INSTANTIATED, INIT, STEP},
     "fmi2DoStep": {STEP},
 }
+SET_REAL_ALLOWED = ALLOWED["fmi2SetReal"]
 #: a step must start where the last one ended, within this relative tolerance of the scale of the
 #: run's times, the larger of |that time| and |the start time| (the rounding of a master computing
 #: t_k = t0 + k h); not of the new step size, which would let a huge h stretch it (usmf_core.c)
@@ -93,6 +94,10 @@ class TableSlave(Fmi2Slave):
             real = var.type != INTEGER
             self._real_names.append(var.name if real else None)
             self._real_setters.append(sv.setter if real else None)
+        # value reference -> name: every Real variable, and the Real inputs (what a step sets and gets)
+        self._real_by_vr = {vr: v.name for vr, v in enumerate(self.VARIABLES) if v.type != INTEGER}
+        self._real_inputs = {vr: v.name for vr, v in enumerate(self.VARIABLES)
+                             if v.type != INTEGER and v.causality == INPUT}
 
     # -- registration ---------------------------------------------------------------------------
     def _make_variable(self, var: Var):
@@ -158,13 +163,22 @@ class TableSlave(Fmi2Slave):
 
     def _publish_checked(self, when: str) -> None:
         """publish(); the outputs are kept only if all are finite (no NaN is given with OK)."""
-        before = {n: self._value[n] for n in self._outputs}
+        before = [self._value[n] for n in self._outputs]
         self._guarded(when, self.publish)
+        bad = self._nonfinite_output(before)
+        if bad:
+            self.fail(f"{when}: output {bad[0]} = {bad[1]!r} is not finite")
+
+    def _nonfinite_output(self, before: list):
+        """None if every output is finite; else (name, value) of the first that is not, and the outputs are put
+        back to `before` (their values in the order of _outputs)."""
+        value, isfinite = self._value, math.isfinite
         for n in self._outputs:
-            v = self._value[n]
-            if not math.isfinite(v):
-                self._value.update(before)
-                self.fail(f"{when}: output {n} = {v!r} is not finite")
+            if not isfinite(value[n]):
+                bad = n, value[n]
+                value.update(zip(self._outputs, before))
+                return bad
+        return None
 
     def fail(self, msg: str):
         """Log `msg` through the FMI logger with status error and abort the current FMI call."""
@@ -251,6 +265,28 @@ class TableSlave(Fmi2Slave):
         self._mode = STEP
 
     def do_step(self, current_time: float, step_size: float) -> bool:
+        # what the call brings in, in one test; _refuse_step gives the reason (no text is formatted per step)
+        if (self._mode != STEP or not step_size > 0.0
+                or not abs(current_time - self._time) <= STEP_TOLERANCE * max(abs(self._time), abs(self._start_time))
+                or current_time + step_size == current_time):
+            self._refuse_step(current_time, step_size)
+        value, outputs, isfinite = self._value, self._outputs, math.isfinite
+        before = [value[n] for n in outputs]
+        try:
+            self.step(current_time, step_size)
+        except SlaveFault:
+            raise
+        except Exception as exc:  # a bug or a divergence in a core: report it through the FMI logger
+            self.fail(f"step at t = {current_time:.6g} s: {type(exc).__name__}: {exc}")
+        for n in outputs:   # kept only if all are finite (no NaN is given with OK)
+            if not isfinite(value[n]):
+                bad = self._nonfinite_output(before)
+                self.fail(f"step at t = {current_time:.6g} s: output {bad[0]} = {bad[1]!r} is not finite")
+        self._time = current_time + step_size
+        return True
+
+    def _refuse_step(self, current_time: float, step_size: float) -> None:
+        """The reason do_step refuses a call, in the order of the checks."""
         if self._mode in (INSTANTIATED, INIT):
             self.fail("doStep called before initialisation")
         self._allow("fmi2DoStep")
@@ -259,19 +295,8 @@ class TableSlave(Fmi2Slave):
         if not abs(current_time - self._time) <= STEP_TOLERANCE * max(abs(self._time), abs(self._start_time)):
             self.fail(f"doStep at t = {current_time!r} s: the last communication point is {self._time!r} s "
                       f"(a step starts where the last one ended)")
-        if current_time + step_size == current_time:
-            self.fail(f"doStep at t = {current_time!r} s: communication step size {step_size!r} s does not advance "
-                      f"the time (t + h == t)")
-        when = f"step at t = {current_time:.6g} s"
-        try:
-            self.step(current_time, step_size)
-        except SlaveFault:
-            raise
-        except Exception as exc:  # a bug or a divergence in a core: report it through the FMI logger
-            self.fail(f"{when}: {type(exc).__name__}: {exc}")
-        self._publish_checked(when)
-        self._time = current_time + step_size
-        return True
+        self.fail(f"doStep at t = {current_time!r} s: communication step size {step_size!r} s does not advance "
+                  f"the time (t + h == t)")
 
     def terminate(self):
         self._allow("fmi2Terminate")
@@ -309,11 +334,15 @@ class TableSlave(Fmi2Slave):
     # -- value access: every call checked here (pythonfmu's generic versions raise their own TypeError,
     # which crashes the host within a few calls, and check every variable's type per call) ------------------
     def get_real(self, vrs):
-        self._check_vrs(vrs, "fmi2GetReal", integer=False)
         if self._mode == INIT and not self._previewed:
+            self._check_vrs(vrs, "fmi2GetReal", integer=False)
             self._preview()
-        value, names = self._value, self._real_names
-        return [value[names[vr]] for vr in vrs]
+        value, real = self._value, self._real_by_vr
+        try:
+            return [value[real[vr]] for vr in vrs]
+        except KeyError:   # not a Real variable's value reference
+            self._check_vrs(vrs, "fmi2GetReal", integer=False)   # fails with the reason
+            raise
 
     def get_integer(self, vrs):
         self._check_vrs(vrs, "fmi2GetInteger", integer=True)
@@ -323,7 +352,18 @@ class TableSlave(Fmi2Slave):
         return [int(value[variables[vr].name]) for vr in vrs]
 
     def set_real(self, vrs, values):
-        """All or nothing: every value is checked before any is stored."""
+        """All or nothing: every value is checked before any is stored. What a step sets, Real inputs with finite
+        values, is checked in one pass; anything else goes through the full checks, for their messages."""
+        inputs, isfinite = self._real_inputs, math.isfinite
+        if self._mode in SET_REAL_ALLOWED:
+            for vr, val in zip(vrs, values):
+                if vr not in inputs or not isfinite(val):
+                    break
+            else:
+                value = self._value
+                for vr, val in zip(vrs, values):
+                    value[inputs[vr]] = float(val)
+                return
         self._allow("fmi2SetReal")
         self._check_values(vrs, values, "fmi2SetReal", integer=False)
         setters = self._real_setters

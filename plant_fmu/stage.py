@@ -276,6 +276,7 @@ class USMStage:
         self._dist = self._disturbance_terms(p)
         bits = p["adc_bits"]
         self._lsb = 2.0 * p["f_range"] / 2 ** bits if bits > 0 else 0.0
+        self._stage, self._half_flow = self._stage_function(), self._half_flow_function()
         self.sample(0.0)
 
     @staticmethod
@@ -299,41 +300,57 @@ class USMStage:
         f = self.k_e * dn + self.c_e * dn * v  # (4)
         return f if f > 0.0 else 0.0
 
-    def _stage(self, bu: float, xs: float, vs: float, z: float, f_dist: float, fhw: float, sz: float):
-        """One RK4 stage: the acceleration (1) and the contact force (4) at the stage's (xs, vs), with the
-        LuGre force at (xs, vs) and the bristle and hysteresis states z, w held."""
-        d = xs - self.x_e
-        fe = 0.0
-        if d > 0.0:
-            dn = d ** self.n
-            fe = self.k_e * dn + self.c_e * dn * vs  # (4)
-            if fe < 0.0:
-                fe = 0.0
-        f = bu - self.c * vs - self.k * xs - fe - f_dist - fhw
-        if self.friction:
-            p = self.p
-            q = (vs / p["v_s"]) ** 2
-            F_c = p["F_c"]
-            g = F_c + (p["F_s"] - F_c) * math.exp(-q) if q < 40.0 else F_c
-            f -= sz + p["sigma_1"] * (vs - p["sigma_0"] * (vs if vs >= 0.0 else -vs) * z / g)
-        return f / self.m, fe  # (1)
-
-    def _half_flow(self, v: float, z: float, w: float, half: float):
-        """Half a step of the exact flow of the bristles z and the hysteresis w with v frozen."""
+    def _stage_function(self):
+        """One RK4 stage, stage(bu, xs, vs, z, f_dist, fhw, sz) -> (acceleration (1), contact force (4)) at the
+        stage's (xs, vs), with the LuGre force at (xs, vs) and the bristle and hysteresis states z, w held
+        (fhw = f_h_max w, sz = sigma_0 z). The parameters are bound here, once per core: a stage looks
+        nothing up."""
+        m, c, k = self.m, self.c, self.k
+        k_e, c_e, n, x_e = self.k_e, self.c_e, self.n, self.x_e
         p = self.p
-        if self.friction:
-            q = (v / p["v_s"]) ** 2
-            F_c = p["F_c"]
-            a = p["sigma_0"] * (v if v >= 0.0 else -v) / (F_c + (p["F_s"] - F_c) * math.exp(-q) if q < 40.0 else F_c)
-            if a * half > 1e-12:
-                zss = v / a
-                z = zss + (z - zss) * math.exp(-a * half)
-            else:
-                z = z + v * half
-        if self.hysteresis and v != 0.0:
-            sv = 1.0 if v > 0.0 else -1.0
-            w = sv + (w - sv) * math.exp(-(v if v >= 0.0 else -v) * half / p["x_h"])
-        return z, w
+        friction, sigma_0, sigma_1, v_s = self.friction, p["sigma_0"], p["sigma_1"], p["v_s"]
+        F_c, dF = p["F_c"], p["F_s"] - p["F_c"]
+        exp = math.exp
+
+        def stage(bu, xs, vs, z, f_dist, fhw, sz):
+            d = xs - x_e
+            fe = 0.0
+            if d > 0.0:
+                dn = d ** n
+                fe = k_e * dn + c_e * dn * vs  # (4)
+                if fe < 0.0:
+                    fe = 0.0
+            f = bu - c * vs - k * xs - fe - f_dist - fhw
+            if friction:
+                q = (vs / v_s) ** 2
+                g = F_c + dF * exp(-q) if q < 40.0 else F_c
+                f -= sz + sigma_1 * (vs - sigma_0 * (vs if vs >= 0.0 else -vs) * z / g)
+            return f / m, fe  # (1)
+        return stage
+
+    def _half_flow_function(self):
+        """Half a step of the exact flow of the bristles z and the hysteresis w with v frozen,
+        half_flow(v, z, w, half) -> (z, w); the parameters bound here, once per core."""
+        p = self.p
+        friction, hysteresis = self.friction, self.hysteresis
+        sigma_0, v_s, x_h = p["sigma_0"], p["v_s"], p["x_h"]
+        F_c, dF = p["F_c"], p["F_s"] - p["F_c"]
+        exp = math.exp
+
+        def half_flow(v, z, w, half):
+            if friction:
+                q = (v / v_s) ** 2
+                a = sigma_0 * (v if v >= 0.0 else -v) / (F_c + dF * exp(-q) if q < 40.0 else F_c)
+                if a * half > 1e-12:
+                    zss = v / a
+                    z = zss + (z - zss) * exp(-a * half)
+                else:
+                    z = z + v * half
+            if hysteresis and v != 0.0:
+                sv = 1.0 if v > 0.0 else -1.0
+                w = sv + (w - sv) * exp(-(v if v >= 0.0 else -v) * half / x_h)
+            return z, w
+        return half_flow
 
     def step(self, t: float, H: float, u: float) -> None:
         """Advance [t, t+H) with u held: n equal inner steps, each a Strang splitting of the first-order
@@ -351,28 +368,29 @@ class USMStage:
         if not lag:
             ua = u
         filt, w2, bw = self.filter, self.w2_f, self.bw_f
+        stage, half_flow, b, sin = self._stage, self._half_flow, self.b, math.sin
         f_dist = 0.0
         for i in range(n_sub):
-            z, w = self._half_flow(v, z, w, half)
+            z, w = half_flow(v, z, w, half)
             if lag:
                 ua = u + (ua - u) * e_u                                       # (d1)
             if dist:
                 f_dist = 0.0
                 tm = t + (i + 0.5) * h
                 for a_i, om, phi in dist:
-                    f_dist += a_i * math.sin(om * tm + phi)
+                    f_dist += a_i * sin(om * tm + phi)
             # drive force b u_d, u_d = the lagged command through the dead band (d2)
             ud = ua - u_db if ua > u_db else (ua + u_db if ua < -u_db else 0.0)
-            bu = self.b * ud
+            bu = b * ud
             fhw = f_h_max * w
             sz = sigma_0 * z
-            a1, fe1 = self._stage(bu, x, v, z, f_dist, fhw, sz)
+            a1, fe1 = stage(bu, x, v, z, f_dist, fhw, sz)
             v2 = v + half * a1
-            a2, fe2 = self._stage(bu, x + half * v, v2, z, f_dist, fhw, sz)
+            a2, fe2 = stage(bu, x + half * v, v2, z, f_dist, fhw, sz)
             v3 = v + half * a2
-            a3, fe3 = self._stage(bu, x + half * v2, v3, z, f_dist, fhw, sz)
+            a3, fe3 = stage(bu, x + half * v2, v3, z, f_dist, fhw, sz)
             v4 = v + h * a3
-            a4, fe4 = self._stage(bu, x + h * v3, v4, z, f_dist, fhw, sz)
+            a4, fe4 = stage(bu, x + h * v3, v4, z, f_dist, fhw, sz)
             x += h * (v + 2.0 * v2 + 2.0 * v3 + v4) / 6.0
             v += h * (a1 + 2.0 * a2 + 2.0 * a3 + a4) / 6.0
             if filt:
@@ -386,7 +404,7 @@ class USMStage:
                 g4 = w2 * (fe4 - ye) - bw * yde                               # (s1)
                 y += h * (yd + 2.0 * ydb + 2.0 * ydc + yde) / 6.0
                 yd += h * (g1 + 2.0 * g2 + 2.0 * g3 + g4) / 6.0
-            z, w = self._half_flow(v, z, w, half)
+            z, w = half_flow(v, z, w, half)
             if lag:
                 ua = u + (ua - u) * e_u                                       # (d1)
         self.x, self.v, self.z, self.w, self.u_a, self.y, self.yd = x, v, z, w, ua, y, yd
