@@ -14,6 +14,7 @@ import ctypes
 import datetime
 import json
 import math
+import operator
 import weakref
 from xml.etree.ElementTree import Element, SubElement
 
@@ -98,6 +99,9 @@ class TableSlave(Fmi2Slave):
         self._real_by_vr = {vr: v.name for vr, v in enumerate(self.VARIABLES) if v.type != INTEGER}
         self._real_inputs = {vr: v.name for vr, v in enumerate(self.VARIABLES)
                              if v.type != INTEGER and v.causality == INPUT}
+        # the outputs' values as a tuple, in the order of _outputs (one C call: a step's snapshot)
+        get = operator.itemgetter(*self._outputs) if self._outputs else (lambda value: ())
+        self._output_values = (lambda value, get=get: (get(value),)) if len(self._outputs) == 1 else get
 
     # -- registration ---------------------------------------------------------------------------
     def _make_variable(self, var: Var):
@@ -163,13 +167,13 @@ class TableSlave(Fmi2Slave):
 
     def _publish_checked(self, when: str) -> None:
         """publish(); the outputs are kept only if all are finite (no NaN is given with OK)."""
-        before = [self._value[n] for n in self._outputs]
+        before = self._output_values(self._value)
         self._guarded(when, self.publish)
         bad = self._nonfinite_output(before)
         if bad:
             self.fail(f"{when}: output {bad[0]} = {bad[1]!r} is not finite")
 
-    def _nonfinite_output(self, before: list):
+    def _nonfinite_output(self, before: tuple):
         """None if every output is finite; else (name, value) of the first that is not, and the outputs are put
         back to `before` (their values in the order of _outputs)."""
         value, isfinite = self._value, math.isfinite
@@ -266,12 +270,14 @@ class TableSlave(Fmi2Slave):
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         # what the call brings in, in one test; _refuse_step gives the reason (no text is formatted per step)
+        last = self._time   # a step starts where the last one ended (exactly, or within the tolerance)
         if (self._mode != STEP or not step_size > 0.0
-                or not abs(current_time - self._time) <= STEP_TOLERANCE * max(abs(self._time), abs(self._start_time))
+                or (current_time != last
+                    and not abs(current_time - last) <= STEP_TOLERANCE * max(abs(last), abs(self._start_time)))
                 or current_time + step_size == current_time):
             self._refuse_step(current_time, step_size)
         value, outputs, isfinite = self._value, self._outputs, math.isfinite
-        before = [value[n] for n in outputs]
+        before = self._output_values(value)
         try:
             self.step(current_time, step_size)
         except SlaveFault:
