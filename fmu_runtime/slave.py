@@ -280,6 +280,7 @@ class TableSlave(Fmi2Slave):
         before = self._output_values(value)
         try:
             self.step(current_time, step_size)
+            self.publish()
         except SlaveFault:
             raise
         except Exception as exc:  # a bug or a divergence in a core: report it through the FMI logger
@@ -418,10 +419,11 @@ class TableSlave(Fmi2Slave):
         raise NotImplementedError
 
     def step(self, t: float, h: float):  # pragma: no cover - abstract
+        """Advance the core over [t, t + h) with the inputs held (do_step then calls publish, once)."""
         raise NotImplementedError
 
     def publish(self):
-        """Copy the core's outputs into the output variables (called after init and each step)."""
+        """Copy the core's outputs into the output variables (called after init and after each step)."""
         raise NotImplementedError
 
     # -- model description ----------------------------------------------------------------------

@@ -18,7 +18,6 @@ class USMPlant(TableSlave):
 
     def step(self, t, h):
         self.core.step(t, h, self._value["u"])
-        self.publish()
 
     def publish(self):
         c, v = self.core, self._value
@@ -45,7 +44,6 @@ class ForceReference(TableSlave):
 
     def step(self, t, h):
         self._t = t + h
-        self.publish()
 
     def publish(self):
         self._value["f_ref"] = self.core.value(self._t)
