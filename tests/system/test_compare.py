@@ -59,14 +59,16 @@ def test_the_controllers_of_a_comparison_are_checked_before_anything_runs(tmp_pa
     assert label == "BCITSMC" and overlay["parameter_sets"]["controller"][0].endswith("tuned/paper/BCITSMC.ssv")
 
 
-def test_a_controller_under_a_tools_port_names_joins_a_comparison_with_ports(tmp_path, monkeypatch, capsys):
-    """--ports maps an FMU's own names (In1, In2, In3 -> Out1): the renamed PIDC binary compares equal to PIDC.
-    (Units are converted as in a run: tests/system/test_ports.py; one seed here.)"""
+@pytest.mark.parametrize("fmi", ["native", "fmi3"])
+def test_a_controller_under_a_tools_port_names_joins_a_comparison_with_ports(tmp_path, monkeypatch, capsys, fmi):
+    """--ports maps an FMU's own names (In1, In2, In3 -> Out1): the renamed PIDC binary, FMI 2.0 or FMI 3.0,
+    compares equal to PIDC. (Units are converted as in a run: tests/system/test_ports.py; one seed here.)"""
     import usmforce.studies.compare as compare
+    from conftest import FMU_DIR
     from test_ports import RENAMED, renamed_fmu
     monkeypatch.chdir(ROOT)
     monkeypatch.setattr(compare, "SEEDS", (0,))
-    foreign = renamed_fmu(tmp_path)
+    foreign = renamed_fmu(tmp_path, source=FMU_DIR / fmi / "PIDC.fmu")
     out = tmp_path / "res"
     args = ["compare", "PIDC", str(foreign), "--gains", "defaults", "--out", str(out), "--workers", "2", "--ports"]
     assert main(args + [f"{k}={v}" for k, v in RENAMED.items()]) == 0

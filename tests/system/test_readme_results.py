@@ -43,3 +43,22 @@ def test_the_pages_results_are_the_paper_suites(tmp_path, monkeypatch):
         assert quoted.splitlines() == generated.splitlines(), \
             f"{page.name}'s results block is not what `usmforce suite paper` computes: make run, then " \
             "python -m usmforce.tools.readme_results"
+
+
+def test_the_readme_verdicts_numbers_are_its_tables_and_the_papers():
+    """The three-line verdict under the block quotes the baselines' magnitudes: the paper's PIDC and SMCC errors
+    (usmforce.experiments.paper) and the measured ones of the block's Gauss-Seidel columns, rounded as written."""
+    import re
+    from usmforce.experiments import paper
+    text = (ROOT / "README.md").read_text()
+    block = rr.block(text)
+    paper_mn = [v * 1e3 for law in ("PIDC", "SMCC") for v in paper.TABLE2[law]["e_rms"]]
+    measured = []
+    for law in ("PIDC", "SMCC"):
+        row = next(line for line in block.splitlines() if line.startswith(f"| {law} |"))
+        gs = row.split(" | ")[1]                                   # e_rms GS 0.25 / 0.5 / 1 Hz, mean±sd
+        measured += [float(m) for m in re.findall(r"([\d.]+)±", gs)]
+    assert len(measured) == 6
+    quote = f"the paper's PIDC and SMCC err by {min(paper_mn):.0f}-{max(paper_mn):.0f} mN, here " \
+            f"{min(measured):.1f}-{max(measured):.1f} mN"
+    assert quote in " ".join(text.split()), quote
