@@ -50,7 +50,7 @@ import numpy as np
 from fmpy.fmi2 import fmi2Real
 
 from usmforce.errors import EXIT_FAILED, SettingError, UsmforceError
-from usmforce.fmi.fmu import FmuError, FmuInstance
+from usmforce.fmi.fmu import FmuError, instance, release
 from usmforce.cosim.observers import Progress, Recorder
 from usmforce.cosim.schedule import GAUSS_SEIDEL, JACOBI, Unit, add_delays, build_schedule, fill_fifos, \
     has_feedthrough, read_outputs, wire
@@ -128,7 +128,7 @@ def _check_options(n_steps, delays, zero_inputs) -> None:
 
 
 def _instantiate(spec: ComponentSpec, clock, step: float) -> Unit:
-    inst = FmuInstance(spec.fmu, spec.name, ports=spec.ports, scales=spec.scales)
+    inst = instance(spec.fmu, spec.name, ports=spec.ports, scales=spec.scales)
     try:
         inst.set(spec.parameters)
         calls = inst.lean_calls([i[0] for i in spec.inputs], spec.outputs, clock, step)
@@ -175,7 +175,7 @@ def simulate(components: list, stop: float, step: float = 1e-3, start: float = 0
     lib = native_loop.library(build=loop == "compiled") if loop != "python" else None
     clock = fmi2Real(start)      # the communication point every bound fmi2DoStep starts from
     units: list[Unit] = []
-    recorder = None
+    recorder, completed = None, False
     try:
         for spec in components:
             units.append(_instantiate(spec, clock, step))
@@ -194,6 +194,7 @@ def simulate(components: list, stop: float, step: float = 1e-3, start: float = 0
             run(schedule, clock, start, step, n_steps, recorder, observer)
         else:
             compiled.run(n_steps, observer)
+        completed = True
         meta = {"mode": mode, "step": step, "start": start, "stop": stop}
         if delays or zero_start or zero_inputs:
             meta.update(delays=delays, zero_start=zero_start, zero_inputs={k: list(v) for k, v in zero_inputs.items()})
@@ -203,5 +204,5 @@ def simulate(components: list, stop: float, step: float = 1e-3, start: float = 0
         names, rows = (recorder.names, recorder.rows(failed_at)) if recorder else (["time"], np.empty((0, 1)))
         raise SimulationError(str(exc), Result(names, rows, {"mode": mode, "step": step, "failed_at_row": failed_at})) from None
     finally:
-        for u in units:
-            u.inst.free()
+        for u in units:   # (in a batch's worker a completed run's instances are kept for its next run: release)
+            release(u.inst, completed)

@@ -139,6 +139,47 @@ _DESCRIPTIONS: dict = {}   # (path, size, mtime) -> ModelDescription: a worker r
 #: worker's bundle folder, which is removed with it when the worker ends.
 KEEP_EXTRACTED: Path | None = None
 _EXTRACTED: dict = {}      # (path, size, mtime) -> the folder it is extracted into (KEEP_EXTRACTED)
+_POOL: dict = {}           # KEEP_EXTRACTED's instances between runs: (FMU version, name, ports, units) -> FmuInstance
+
+
+def _pool_key(path: Path, name: str, ports: dict | None, scales: dict | None):
+    st = Path(path).stat()
+    return (str(Path(path).resolve()), st.st_size, st.st_mtime_ns, name, tuple(sorted((ports or {}).items())),
+            tuple(sorted((scales or {}).items())))
+
+
+def instance(path: Path, name: str, ports: dict | None = None, scales: dict | None = None) -> "FmuInstance":
+    """An instance of the FMU for a run: in a batch's worker (KEEP_EXTRACTED set) the one an earlier run of the same
+    FMU file version, name, ports and units left (release), reset to its state after instantiation; else a new
+    one (FmuInstance)."""
+    if KEEP_EXTRACTED is not None:
+        try:
+            kept = _POOL.pop(_pool_key(path, name, ports, scales), None)
+        except OSError:
+            kept = None
+        if kept is not None:
+            return kept
+    return FmuInstance(path, name, ports=ports, scales=scales)
+
+
+def release(inst: "FmuInstance", healthy: bool) -> None:
+    """The end of an instance's run: in a batch's worker, a healthy instance (its run completed, no call failed) of
+    one of the project's native FMUs is reset (fmi2Reset / fmi3Reset: every value back to its start value, the
+    state as instantiated) and kept for the worker's next run of that FMU; every other instance is freed. (The
+    project's native reset is tested to give the next run a fresh instance's rows; a foreign FMU's is not
+    trusted, and a pythonfmu FMU's keeps the Python slave's state.)"""
+    if (KEEP_EXTRACTED is not None and healthy and inst._fmu is not None and not (inst.fatal or inst.error)
+            and (inst.md.generationTool or "").startswith("usmforce")):
+        try:
+            key = _pool_key(inst.path, inst.name, inst.ports, inst.scales)
+            status = getattr(inst._fmu, f"fmi{inst.fmi}Reset")(inst._fmu.component)
+        except Exception:
+            status = None
+        if status == 0 and key not in _POOL:
+            inst.messages.clear()
+            _POOL[key] = inst
+            return
+    inst.free()
 
 
 def read_description(path):
@@ -278,6 +319,7 @@ class FmuInstance:
         self.path = Path(path)
         self.name = name
         self.scales = {n: float(f) for n, f in (scales or {}).items() if f != 1.0}
+        self.ports = dict(ports or {})
         self.messages: list[tuple[str, str]] = []
         self.fatal = False  # a call returned fmi2Fatal: no further FMI call is allowed
         self.error = False  # a call returned fmi2Error: only fmi2FreeInstance (or fmi2Reset) is allowed
