@@ -129,10 +129,16 @@ def plant_timings(repeat: int) -> dict:
         fmu.initialize(0.0)
         fmu.set_inputs(["u"], [0.8])
         c, do_step, _, _ = fmu.step_functions()
+        clock = [0.0]
 
-        def run_fmu():
-            for k in range(n):
-                do_step(c, k * 1e-3, 1e-3, 1)
+        def run_fmu():   # every repeat continues from the last communication point (a step back is refused)
+            t, bad = clock[0], 0
+            for _ in range(n):
+                bad |= do_step(c, t, 1e-3, 1)
+                t += 1e-3
+            clock[0] = t
+            if bad:
+                raise RuntimeError(f"plant FMU: a timed fmi2DoStep returned status {bad} (not fmi2OK)")
         t_fmu = _best(run_fmu, repeat) / n
     return {"core_step_us": t_core * 1e6, "inner_steps_per_ms": substeps, "inner_step_us": t_core * 1e6 / substeps,
             "fmu_step_us": t_fmu * 1e6, "fmu_over_core": t_fmu / t_core,

@@ -10,7 +10,8 @@ the same components as benchmarks), the built pythonfmu FMUs and SSP. Each round
   (usmforce.fmi.fmu.StepCalls), no recording, no finiteness checks, no schedule: what the FMU
   calls themselves cost from Python.
 Then one FMI call alone (`calls`): fmi2GetReal of one value and fmi2DoStep of the reference
-FMU, through FMPy's function with argtypes as the master before called it (component as int,
+FMU (each step from the communication point the last one reached, every status checked: the FMUs
+refuse a step that does not continue the last one, so repeating t = 0 would time the refusal), through FMPy's function with argtypes as the master before called it (component as int,
 step and time as Python floats) and through the bare bound call of StepCalls, alternating.
 On a shared machine only ratios inside a round are worth much; the table gives each route's
 best and median wall time, the real-time factor of the best, and the ratios before / master and
@@ -137,43 +138,82 @@ def calls_per_step(specs) -> int:
     return sum(bool(s.inputs) + 1 + bool(s.outputs) for s in specs)
 
 
+H = 1e-3   # s, the communication step of the single-call timings
+
+
+class StepRefused(RuntimeError):
+    """A timed call returned a status other than fmi2OK: the figure would time the refusal path."""
+
+
+def _bare_steps(do_step, clock, n: int, h: float = H) -> int:
+    """n fmi2DoStep calls through a bare bound call (StepCalls.do_step), each from the communication point the
+    previous one reached (clock.value + h: the FMUs refuse a step that does not continue the last one); the
+    statuses OR-ed (0: every step done). The clock is set before each call, as the master's Python loop does."""
+    t, bad = clock.value, 0
+    for _ in range(n):
+        clock.value = t
+        bad |= do_step()
+        t += h
+    clock.value = t
+    return bad
+
+
+def _argtypes_steps(do_step, c, clock, n: int, h: float = H) -> int:
+    """The same through FMPy's function with argtypes (time and step as Python floats)."""
+    t, bad = clock.value, 0
+    for _ in range(n):
+        bad |= do_step(c, t, h, 1)
+        t += h
+    clock.value = t
+    return bad
+
+
+def _repeated(call, n: int) -> int:
+    bad = 0
+    for _ in range(n):
+        bad |= call()
+    return bad
+
+
+def _best_us(routes: dict, rounds: int, n: int) -> dict:
+    """Microseconds per call, best of `rounds`; routes: name -> a function making n calls and returning their
+    statuses OR-ed, which must be 0 (a refused call is not the figure's call)."""
+    best = {name: float("inf") for name in routes}
+    for _ in range(rounds):
+        for name, run in routes.items():
+            t0 = time.perf_counter()
+            bad = run()
+            best[name] = min(best[name], (time.perf_counter() - t0) / n * 1e6)
+            if bad:
+                raise StepRefused(f"{name}: a timed call returned status {bad} (not fmi2OK)")
+    return best
+
+
 def bare_call_costs(fmu: Path, rounds: int = 5, n: int = 20000) -> dict:
     """Microseconds per call from Python through the bare bound calls (StepCalls) of one FMU
-    (the reference: fmi2GetReal of one value, fmi2DoStep), best of `rounds`."""
+    (the reference: fmi2GetReal of one value, fmi2DoStep stepping forward by 1 ms from the last
+    communication point, the clock set before each call), best of `rounds`; every call checked fmi2OK."""
     clock = fmi2Real(0.0)
     with FmuInstance(fmu, "reference") as inst:
         inst.initialize(0.0)
-        lean = inst.lean_calls([], ["f_ref"], clock, 1e-3)
-        best = {"fmi2GetReal": float("inf"), "fmi2DoStep": float("inf")}
-        for _ in range(rounds):
-            for name, call in (("fmi2GetReal", lean.get_outputs), ("fmi2DoStep", lean.do_step)):
-                t0 = time.perf_counter()
-                for _ in range(n):
-                    call()
-                best[name] = min(best[name], (time.perf_counter() - t0) / n * 1e6)
-    return best
+        lean = inst.lean_calls([], ["f_ref"], clock, H)
+        return _best_us({"fmi2GetReal": lambda: _repeated(lean.get_outputs, n),
+                         "fmi2DoStep": lambda: _bare_steps(lean.do_step, clock, n)}, rounds, n)
 
 
 def call_costs(rounds: int = 7, n: int = 20000) -> dict:
-    """Microseconds per call, best of `rounds`: the argtypes route and the bare bound route."""
+    """Microseconds per call, best of `rounds`: the argtypes route and the bare bound route (fmi2DoStep
+    stepping forward, as in bare_call_costs; both fmi2DoStep routes continue the same instance's time)."""
     clock = fmi2Real(0.0)
     with FmuInstance(paths.fmu_dir() / "ForceReference.fmu", "reference") as inst:
         inst.initialize(0.0)
-        lean = inst.lean_calls([], ["f_ref"], clock, 1e-3)
+        lean = inst.lean_calls([], ["f_ref"], clock, H)
         c, do_step, _, get_real = inst.step_functions()
         vr, out = inst.real_refs(["f_ref"]), lean.out
-        routes = {"fmi2GetReal, argtypes": lambda: get_real(c, vr, 1, out),
-                  "fmi2GetReal, bare bound": lean.get_outputs,
-                  "fmi2DoStep, argtypes": lambda: do_step(c, 0.0, 1e-3, 1),
-                  "fmi2DoStep, bare bound": lean.do_step}
-        best = {name: float("inf") for name in routes}
-        for _ in range(rounds):
-            for name, call in routes.items():
-                t0 = time.perf_counter()
-                for _ in range(n):
-                    call()
-                best[name] = min(best[name], (time.perf_counter() - t0) / n * 1e6)
-    return best
+        return _best_us({"fmi2GetReal, argtypes": lambda: _repeated(lambda: get_real(c, vr, 1, out), n),
+                         "fmi2GetReal, bare bound": lambda: _repeated(lean.get_outputs, n),
+                         "fmi2DoStep, argtypes": lambda: _argtypes_steps(do_step, c, clock, n),
+                         "fmi2DoStep, bare bound": lambda: _bare_steps(lean.do_step, clock, n)}, rounds, n)
 
 
 def measure(rounds: int = 7, before: str = BEFORE, echo=print) -> dict:
