@@ -24,7 +24,8 @@ best of `repeat` runs. Measured:
   the three cores, no FMI); every master route's rows are first checked against the floor's, bit
   for bit; FMI calls per step and us per call of each flavour;
 - big_batch: `usmforce batch` of 1000 10 s runs (a sweep over plant.seed) with the native FMUs on
-  2 workers (USMFORCE_BENCH_BATCH_RUNS=N changes the count, 0 skips it), and master_pool: the
+  2 workers (USMFORCE_BENCH_BATCH_RUNS=N changes the count, 0 skips it), its whole-command time
+  beside the sum of its runs' simulate() time (metrics.json) over the workers, and master_pool: the
   same runs through the master alone in 2 processes (what the per-run files cost).
 
 Goals (not asserted anywhere): loop at least 50x real time, FMI overhead at most 25 %, the
@@ -261,8 +262,7 @@ def run(repeat: int = 3, out: Path | None = None, echo=print, batch_runs: int | 
     table = render(data) + "\n" + render_routes(data["routes"])
     if "big_batch" in data:
         bb = data["big_batch"]
-        table += (f"\n`{bb['command']}`: {bb['wall_s']:.1f} s wall for {bb['runs']} runs "
-                  f"({bb['runs_per_s']:.1f} runs/s; goal < 30 s)\n")
+        table += batch_line(bb)
         mp = data["master_pool"]
         table += (f"\nThe same {mp['runs']} runs through the master alone (simulate() in {mp['workers']} processes, "
                   f"no per-run files): {mp['wall_s']:.1f} s ({mp['runs_per_s']:.1f} runs/s)\n")
@@ -272,6 +272,13 @@ def run(repeat: int = 3, out: Path | None = None, echo=print, batch_runs: int | 
         out.write_text(json.dumps(data, indent=2) + "\n")
         out.with_suffix(".md").write_text(table)
     return data
+
+
+def batch_line(bb: dict) -> str:
+    """The big batch's whole-command time beside its runs' simulate() time over the workers (issue 37, item 4)."""
+    return (f"\n`{bb['command']}`: {bb['wall_s']:.1f} s wall for {bb['runs']} runs ({bb['runs_per_s']:.1f} runs/s); "
+            f"the runs' simulate() time {bb['simulate_sum_s']:.1f} s, over {bb['workers']} workers "
+            f"{bb['simulation_s']:.1f} s: batch / simulation = {bb['batch_over_simulation']:.2f} (goal <= 1.2)\n")
 
 
 def render(d: dict) -> str:

@@ -160,9 +160,21 @@ def big_batch(runs: int = 1000, workers: int = 2, metrics_only: bool = True) -> 
         wall = time.perf_counter() - t0
         if p.returncode:
             raise RuntimeError(f"benchmark batch failed: {' '.join(cmd)}\n{p.stderr[-2000:]}")
+        sim = simulation_time(Path(tmp) / "out" / "runs", runs)
     return {"runs": runs, "workers": workers, "wall_s": wall, "runs_per_s": runs / wall,
+            "simulate_sum_s": sim, "simulation_s": sim / workers, "batch_over_simulation": wall / (sim / workers),
             "command": f"usmforce batch <sweep of {runs} plant.seed values> --workers {workers} --flavour native"
                        + (" --metrics-only" if metrics_only else "")}
+
+
+def simulation_time(runs_dir: Path, runs: int) -> float:
+    """The sum of the runs' simulate() wall times (each run's metrics.json, wall_time_s: set-up and simulation,
+    no files) of a batch's runs folder; all `runs` of them must be there."""
+    import json
+    walls = [json.loads(m.read_text())["wall_time_s"] for m in Path(runs_dir).glob("*/metrics.json")]
+    if len(walls) != runs:
+        raise RuntimeError(f"benchmark batch: {len(walls)} runs' metrics.json in {runs_dir}, expected {runs}")
+    return sum(walls)
 
 
 def _seed_run(seed: int) -> float:
