@@ -90,51 +90,21 @@ def floor_run(lib, specs, stop: float, step: float = 1e-3):
 
 
 def routes(rounds: int = 7, echo=print) -> dict:
-    """The 10 s Table II loop on every route, alternating in each round (docs/performance.md,
-    "Native FMUs and the compiled loop"); rows of every master route checked against the floor's."""
+    """The 10 s Table II loop on every route (benchmarks.side.route_table), alternating in each round
+    (docs/performance.md, "Native FMUs and the compiled loop"); rows of every master route checked against
+    the floor's first."""
     import statistics
-    import numpy as np
     from benchmarks import calls as bm
-    from usmforce.cosim.master import simulate
-    py, nat = bm.flavour_specs("python"), bm.flavour_specs("native")
+    from benchmarks import side
+    nat = bm.flavour_specs("native")
     with tempfile.TemporaryDirectory(prefix="usmforce_floor_") as tmp:
         lib = build_floor(Path(tmp))
-        floor_rows = floor_run(lib, nat, STOP)
-        for name, specs in (("pythonfmu", py), ("native", nat)):
-            for loop in ("compiled", "python"):
-                rows = simulate(specs, STOP, loop=loop).data
-                if not np.array_equal(rows.view(np.uint64), floor_rows.view(np.uint64)):
-                    raise RuntimeError(f"{name} FMUs, {loop} loop: rows differ from the plain C loop's")
-        r = {"pythonfmu, master, compiled loop": lambda: simulate(py, STOP, loop="compiled"),
-             "pythonfmu, master, Python loop": lambda: simulate(py, STOP, loop="python"),
-             "native, master, compiled loop": lambda: simulate(nat, STOP, loop="compiled"),
-             "native, master, Python loop": lambda: simulate(nat, STOP, loop="python"),
-             "native, master, compiled loop, Jacobi": lambda: simulate(nat, STOP, mode="jacobi", loop="compiled"),
-             "native, master, compiled loop, set-up + 1 step": lambda: simulate(nat, 1e-3, loop="compiled"),
-             "plain C loop in one process (floor)": lambda: floor_run(lib, nat, STOP)}
-        try:
-            from benchmarks.libcosim import simulate_libcosim
-            lc = bm.table_ii_system("native")
-            over = {"reference": bm.PAPER_REFERENCE}
-            r["native, libcosim (Jacobi)"] = lambda: simulate_libcosim(lc, stop=STOP, overrides=over)
-            r["native, libcosim, set-up + 1 step"] = lambda: simulate_libcosim(lc, stop=1e-3, overrides=over)
-        except ImportError as exc:   # libcosimpy is a test extra
-            echo(f"(no libcosim route: {exc})")
-        times = bm.alternate(r, rounds, echo)
+        differ = side.checked_rows(bm, lib, floor_run)["differ"]
+        if differ:
+            raise RuntimeError(f"{', '.join(differ)}: rows differ from the plain C loop's")
+        times = bm.alternate(side.route_table(bm, lib, floor_run, echo), rounds, echo)
     t = times
-    per_round = {
-        "native compiled / floor": [a / b for a, b in zip(t["native, master, compiled loop"], t["plain C loop in one process (floor)"])],
-        "native Python loop / compiled loop": [a / b for a, b in zip(t["native, master, Python loop"], t["native, master, compiled loop"])],
-        "pythonfmu Python loop / compiled loop": [a / b for a, b in zip(t["pythonfmu, master, Python loop"],
-                                                                        t["pythonfmu, master, compiled loop"])],
-        "pythonfmu / native (compiled loops)": [a / b for a, b in zip(t["pythonfmu, master, compiled loop"],
-                                                                      t["native, master, compiled loop"])],
-        "native stepping only (run - set-up) / floor": [
-            (a - s) / b for a, s, b in zip(t["native, master, compiled loop"], t["native, master, compiled loop, set-up + 1 step"],
-                                           t["plain C loop in one process (floor)"])]}
-    if "native, libcosim (Jacobi)" in t:
-        per_round["libcosim / native master (Jacobi, compiled)"] = [
-            a / b for a, b in zip(t["native, libcosim (Jacobi)"], t["native, master, compiled loop, Jacobi"])]
+    per_round = side.derived_ratios(t)
     steps = round(STOP / 1e-3)
     calls = bm.calls_per_step(nat)
     fmi_c = [(a - s - f) / (steps * calls) * 1e6 for a, s, f in zip(t["native, master, compiled loop"],

@@ -113,6 +113,14 @@ def _cmd_bench(args) -> int:
                          "are not installed with the package; clone the repository and run it there")
     if str(paths.CHECKOUT) not in sys.path:
         sys.path.insert(0, str(paths.CHECKOUT))
+    if args.against:
+        from benchmarks.against import AgainstError, against
+        try:
+            against(args.against, rounds=max(3, 2 * args.repeat + 1),
+                    out=Path(args.out) if args.out else paths.results_dir("bench_against.json"))
+        except AgainstError as exc:
+            raise UsageError(str(exc)) from None
+        return 0
     from benchmarks import run
     run(repeat=args.repeat, out=Path(args.out) if args.out else paths.results_dir("bench.json"))
     return 0
@@ -416,7 +424,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_new_controller)
     p = _sub(sub, "bench", "measure real-time factor, FMI overhead, libcosim ratio, batch scaling, memory", common)
     p.add_argument("--repeat", type=int, default=3, help="timings are the best of this many runs")
-    p.add_argument("--out", help="JSON report (default: ./results/bench.json)")
+    p.add_argument("--out", help="JSON report (default: ./results/bench.json; with --against ./results/bench_against.json)")
+    p.add_argument("--against", metavar="REF",
+                   help="instead: every route side by side with REF (a commit, tag or branch of this checkout's git, "
+                        "built in a temporary worktree), 2 x --repeat + 1 alternating rounds, the ratios now / REF")
     p.set_defaults(func=_cmd_bench)
     p = _sub(sub, "run", "run one scenario (TOML); writes CSV, metrics.json, provenance and plots", common)
     p.add_argument("scenario", help="scenario file, or a name under scenarios/")
