@@ -98,3 +98,10 @@ def test_bench_refuses_a_repeat_below_one_before_measuring(tmp_path, repeat):
     p = cli("bench", "--repeat", repeat, "--out", out)
     assert p.returncode == 2 and f"--repeat {repeat}" in p.stderr
     assert "Traceback" not in p.stderr and p.stderr.count("\n") == 1 and not out.exists()
+
+
+def test_bench_against_refuses_a_ref_that_does_not_exist_before_building(tmp_path):
+    out = tmp_path / "bench_against.json"
+    p = cli("bench", "--against", "no-such-branch-or-tag", "--out", out)
+    assert p.returncode == 2 and "'no-such-branch-or-tag': no such commit, tag or branch" in p.stderr
+    assert "Traceback" not in p.stderr and not out.exists() and "worktree" not in p.stdout
