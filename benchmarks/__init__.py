@@ -45,7 +45,7 @@ from pathlib import Path
 
 from usmforce import paths
 from usmforce.experiments.scenario import load
-from benchmarks.compare import STOP, big_batch, master_pool, routes, scenario_path
+from benchmarks.compare import STOP, big_batch, master_pool, report, routes, scenario_path
 
 
 
@@ -266,12 +266,7 @@ def run(repeat: int = 3, out: Path | None = None, echo=print, batch_runs: int | 
         mp = data["master_pool"]
         table += (f"\nThe same {mp['runs']} runs through the master alone (simulate() in {mp['workers']} processes, "
                   f"no per-run files): {mp['wall_s']:.1f} s ({mp['runs_per_s']:.1f} runs/s)\n")
-    echo(table)
-    if out is not None:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(data, indent=2) + "\n")
-        out.with_suffix(".md").write_text(table)
-    return data
+    return report(data, table, out, echo)
 
 
 def batch_line(bb: dict) -> str:

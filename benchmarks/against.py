@@ -214,10 +214,5 @@ def against(ref: str, rounds: int = 7, out: Path | None = None, echo=print, chec
             "derived": {k: derived_ratios(v) for k, v in times.items()},
             "rows": {s.name: s.ready["rows"] for s in sides}, "notes": {s.name: s.ready["notes"] for s in sides}}
     data["ratios_now_over_ref"] = {name: list(spread) for name, spread in ratio_rows(times["now"], times["ref"])}
-    table = render(data)
-    echo(table)
-    if out is not None:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(data, indent=2) + "\n")
-        out.with_suffix(".md").write_text(table)
-    return data
+    from benchmarks.compare import report
+    return report(data, render(data), out, echo)

@@ -166,3 +166,15 @@ def master_pool(runs: int = 1000, workers: int = 2) -> dict:
         list(pool.map(_seed_run, range(runs), chunksize=25))
     wall = time.perf_counter() - t0
     return {"runs": runs, "workers": workers, "wall_s": wall, "runs_per_s": runs / wall}
+
+
+def report(data: dict, table: str, out: Path | None, echo=print) -> dict:
+    """Print a benchmark's table and, with `out`, write its data as JSON there and the table beside it (.md)."""
+    import json
+    echo(table)
+    if out is not None:
+        out = Path(out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(data, indent=2) + "\n")
+        out.with_suffix(".md").write_text(table)
+    return data

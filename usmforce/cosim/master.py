@@ -50,7 +50,7 @@ import numpy as np
 from fmpy.fmi2 import fmi2Real
 
 from usmforce.errors import EXIT_FAILED, SettingError, UsmforceError
-from usmforce.fmi.fmu import FmuError, instance, release
+from usmforce.fmi.fmu import FmuError, FmuInstance, kept, release
 from usmforce.cosim.observers import Progress, Recorder
 from usmforce.cosim.schedule import GAUSS_SEIDEL, JACOBI, Unit, add_delays, build_schedule, fill_fifos, \
     has_feedthrough, read_outputs, wire
@@ -128,7 +128,8 @@ def _check_options(n_steps, delays, zero_inputs) -> None:
 
 
 def _instantiate(spec: ComponentSpec, clock, step: float) -> Unit:
-    inst = instance(spec.fmu, spec.name, ports=spec.ports, scales=spec.scales)
+    inst = kept(spec.fmu, spec.name, spec.ports, spec.scales) or \
+        FmuInstance(spec.fmu, spec.name, ports=spec.ports, scales=spec.scales)
     try:
         inst.set(spec.parameters)
         calls = inst.lean_calls([i[0] for i in spec.inputs], spec.outputs, clock, step)

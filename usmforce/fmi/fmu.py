@@ -148,18 +148,15 @@ def _pool_key(path: Path, name: str, ports: dict | None, scales: dict | None):
             tuple(sorted((scales or {}).items())))
 
 
-def instance(path: Path, name: str, ports: dict | None = None, scales: dict | None = None) -> "FmuInstance":
-    """An instance of the FMU for a run: in a batch's worker (KEEP_EXTRACTED set) the one an earlier run of the same
-    FMU file version, name, ports and units left (release), reset to its state after instantiation; else a new
-    one (FmuInstance)."""
-    if KEEP_EXTRACTED is not None:
-        try:
-            kept = _POOL.pop(_pool_key(path, name, ports, scales), None)
-        except OSError:
-            kept = None
-        if kept is not None:
-            return kept
-    return FmuInstance(path, name, ports=ports, scales=scales)
+def kept(path: Path, name: str, ports: dict | None = None, scales: dict | None = None) -> "FmuInstance | None":
+    """In a batch's worker (KEEP_EXTRACTED set), the instance an earlier run of the same FMU file version, name,
+    ports and units left (release), reset to its state after instantiation; else None (make an FmuInstance)."""
+    if KEEP_EXTRACTED is None:
+        return None
+    try:
+        return _POOL.pop(_pool_key(path, name, ports, scales), None)
+    except OSError:
+        return None
 
 
 def release(inst: "FmuInstance", healthy: bool) -> None:
