@@ -1,11 +1,21 @@
-"""The C99 cores of the five controller laws (controller_fmu/c/) against the Python cores, bit for bit.
+"""The C99 cores of the controller laws (controller_fmu/c/) against the Python cores, bit for bit.
 
-The five laws and the shared parts are compiled into one shared library (one gcc call per file,
+The laws are the registry's: every law of usmforce.controllers.LAWS whose C core is in controller_fmu/c/
+(usmforce.builder.native_sources.specs, the laws the native build makes FMUs of); a registered law without
+a C core is skipped with a reason naming it (the build makes only its pythonfmu FMU: a Python-only law is
+allowed, native.missing_cores reports it, so it is reported here too rather than failed). A new law, e.g.
+from `usmforce new-controller`, is compared without editing this file (tests/native/test_new_law.py
+checks that for the template's law).
+
+The laws and the shared parts are compiled into one shared library (one gcc call per file,
 -std=c99 -O2 -fPIC -ffp-contract=off -Wall -Wextra -Werror -pedantic, the <L>_params.h headers
 generated from the Python variable tables by usmforce.builder.native_sources.params_header, the <L>_check
-functions from the Python validators by native_sources.law_check, as the FMUs' <L>_model.c, the probe
-tests/native/laws_probe.c for the struct sizes and the internal signals) and called through ctypes:
-(a) random excitation: every u and every internal signal (the Python law's attributes) compared
+functions from the Python validators by native_sources.law_check, as the FMUs' <L>_model.c, and a probe
+laws_probe.c generated here from the registry with the macros of tests/native/laws_probe.h, for the struct
+sizes and the internal signals) and called through ctypes. The internal signals of a law are the fields of
+its <L>_State (state_signals: its usm_Base's and usm_Sliding's pieces, each double or int field by name),
+each compared with the Python law's attribute of the same name (a field without one fails, naming it):
+(a) random excitation: every u and every internal signal compared
     bit for bit at every step, for the defaults, the design values, a changed set, all zero-able
     gains at 0 and 25 random parameter sets per law, with constant and varying h;
 (b) the closed loop with the Python plant core (default parameters) and the paper's 0.5 Hz S-curve,
@@ -25,14 +35,18 @@ from __future__ import annotations
 import ctypes
 import importlib
 import math
+import re
 import shutil
 import struct
 import subprocess
+import zlib
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from usmforce.builder.native_sources import specs
 from usmforce.controllers import LAWS
 from usmforce.plant.reference import ForceReference
 from usmforce.plant.stage import USMStage
@@ -40,17 +54,56 @@ from usmforce.runtime.interface import INTEGER, PARAMETER, ParameterError, check
 
 from conftest import ROOT
 
-C_DIR = ROOT / "controller_fmu" / "c"
 RUNTIME_DIR = ROOT / "fmu_runtime" / "c"   # usmf_ns.h, and usmf_id.h: the prefix "usmforce_" of common.c's names
 HERE = Path(__file__).resolve().parent
-NAMES = ("BCITSMC", "ITSMC", "SMCC", "PIDC", "FPI")
 CFLAGS = ["-std=c99", "-O2", "-fPIC", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror", "-pedantic"]
 MSG_LEN = 512
 USM_OK, USM_BAD_STEP, USM_ZERO_DIVISION = 0, 1, 2   # how a C law's step ends (common.h)
 
 
+@dataclass(frozen=True)
+class Core:
+    """A law with a C core: its Python module and the folder of its <name>.[ch] (and of common.[ch])."""
+    name: str
+    module: object
+    c_dir: Path
+
+    @property
+    def law(self):
+        return getattr(self.module, self.name)
+
+
+def registered_cores() -> dict:
+    """name -> Core of every law of LAWS with a C core, as the native build takes them (specs())."""
+    return {s.model: Core(s.model, importlib.import_module(LAWS[s.model].__module__), s.core_dir)
+            for s in specs() if s.model in LAWS}
+
+
+#: the laws compared here (tests/native/test_new_law.py adds the template's law for its own library)
+CORES = registered_cores()
+#: the registered laws without a C core: reported as skipped
+NO_CORE = tuple(name for name in LAWS if name not in CORES)
+
+
+def law_params():
+    """pytest parameters: every registered law, skipped (with the reason) if it has no C core."""
+    return [pytest.param(name, marks=pytest.mark.skip(
+        reason=f"{name}: registered in usmforce.controllers.LAWS but it has no C core (controller_fmu/c/"
+               f"{name.lower()}.c and .h; `python -m usmforce.builder.native --list`): its native FMU is not built, "
+               "so there is no C law to compare")) if name in NO_CORE else name for name in LAWS]
+
+
+def seed(name: str) -> int:
+    """A law's own offset of the random seeds (the same in every run, whichever laws are registered)."""
+    return zlib.crc32(name.encode()) % 1000
+
+
 def module(name: str):
-    return importlib.import_module(LAWS[name].__module__)
+    return CORES[name].module
+
+
+def law_class(name: str):
+    return CORES[name].law
 
 
 def params_header(name: str) -> str:
@@ -58,21 +111,84 @@ def params_header(name: str) -> str:
     return generate(name, module(name).VARIABLES)
 
 
-_BASE = ("u", "u_unsat", "saturated", "diff.x_hat", "diff.v_hat", "diff.a_hat", "imp.e_l")
-# the Python attributes behind laws_signals_<L> (tests/native/laws_probe.c), in its order
-SIGNALS = {
-    "BCITSMC": _BASE + ("z0", "I_s", "chi_1", "J", "X_2", "I_K", "K_s_hat", "z", "sigma_1", "sigma_2", "phi",
-                        "eps", "chi_2", "eps_bar", "e_l", "e_f"),
-    "ITSMC": _BASE + ("z0", "I_s", "K_s_hat", "z", "sigma", "eps_bar", "e_l", "e_f"),
-    "SMCC": _BASE + ("k_p", "k_v", "xi", "sigma", "e_f"),
-    "PIDC": _BASE + ("x_r", "v_r", "I_e", "e", "e_f"),
-    "FPI": ("I", "u"),
-}
+# ---- the internal signals: the fields of the C state, by the Python attributes' names -------------
+# the usm_Base pieces compared (the Python LawBase's attributes: common.py), and usm_Sliding's (SlidingLaw)
+_BASE = (("u", "s->{m}.u"), ("u_unsat", "s->{m}.u_unsat"), ("saturated", "(double)s->{m}.saturated"),
+         ("diff.x_hat", "s->{m}.diff.x_hat"), ("diff.v_hat", "s->{m}.diff.v_hat"), ("diff.a_hat", "s->{m}.diff.a_hat"),
+         ("imp.e_l", "s->{m}.imp.e_l"))
+_SLIDING = (("z0", "s->{m}.z0"), ("I_s", "s->{m}.I_s"))
+_MEMBERS = {"usm_Base": _BASE, "usm_Sliding": _SLIDING}
+
+
+def state_fields(header: Path, name: str) -> list:
+    """(type, field) of every member of `typedef struct { ... } <name>_State;` in the law's header, in order."""
+    text = re.sub(r"/\*.*?\*/", " ", header.read_text(), flags=re.S)
+    mo = re.search(r"typedef\s+struct\s*\{(.*?)\}\s*" + re.escape(name) + r"_State\s*;", text, flags=re.S)
+    if mo is None:
+        pytest.fail(f"{header}: no `typedef struct {{ ... }} {name}_State;`")
+    out = []
+    for decl in (d.strip() for d in mo.group(1).split(";")):
+        if not decl:
+            continue
+        mt = re.fullmatch(r"(\w+)\s+(.*)", decl, flags=re.S)
+        if mt is None:
+            pytest.fail(f"{header}: {name}_State member {decl!r} not understood")
+        out += [(mt.group(1), f.strip()) for f in mt.group(2).split(",")]
+    return out
+
+
+def state_signals(name: str) -> list:
+    """(Python attribute, C expression) of the law's internal signals: every member of its C state, by name.
+    A usm_Base or usm_Sliding member gives its pieces; a double or int the field of the same name; any other
+    member (an array, another struct) fails, naming it, as does a field the Python law has no attribute of
+    (after a step)."""
+    core = CORES[name]
+    out = []
+    py_law = core.law({})
+    py_law.step(1e-3, 1e-6, 0.05, 0.1)   # the signals of a step are attributes once it is taken
+    for typ, field in state_fields(core.c_dir / f"{name.lower()}.h", name):
+        if typ in _MEMBERS:
+            out += [(attr, expr.format(m=field)) for attr, expr in _MEMBERS[typ]]
+        elif typ in ("double", "int") and re.fullmatch(r"\w+", field):
+            out.append((field, f"s->{field}" if typ == "double" else f"(double)s->{field}"))
+        else:
+            pytest.fail(f"{name}: the state member {typ} {field} is not compared (a double, an int, usm_Base or "
+                        f"usm_Sliding is): extend state_signals in {Path(__file__).name}")
+    for attr, _ in out:
+        obj = py_law
+        for part in attr.split("."):
+            if not hasattr(obj, part):
+                pytest.fail(f"{name}: the C state field {attr} has no Python attribute of that name in "
+                            f"{core.module.__name__}.{name}: name the C state's fields as the Python law's attributes")
+            obj = getattr(obj, part)
+    if not out:
+        pytest.fail(f"{name}: its C state has no field to compare")
+    return out
+
+
+_SIGNALS: dict = {}
+
+
+def signal_names(name: str) -> tuple:
+    if name not in _SIGNALS:
+        _SIGNALS[name] = state_signals(name)
+    return tuple(attr for attr, _ in _SIGNALS[name])
+
+
+def probe_source(names) -> str:
+    """laws_probe.c: SIZES and SIGNALS (tests/native/laws_probe.h) of every law of `names`."""
+    lines = ["/* generated by tests/native/test_native_laws.py from the registry: do not edit */",
+             '#include "laws_probe.h"', ""]
+    lines += [f'#include "{name.lower()}.h"' for name in names] + [""]
+    for name in names:
+        signal_names(name)
+        lines += [f"SIZES({name})", f"SIGNALS({name}, {', '.join(expr for _, expr in _SIGNALS[name])})", ""]
+    return "\n".join(lines)
 
 
 def py_signals(law, name: str) -> list:
     out = []
-    for attr in SIGNALS[name]:
+    for attr in signal_names(name):
         obj = law
         for part in attr.split("."):
             obj = getattr(obj, part)
@@ -90,30 +206,32 @@ def check_source(name: str) -> str:
     return f'#include "{name.lower()}.h"\n\n' + law_check(name, module(name).validate) + "\n"
 
 
-@pytest.fixture(scope="module")
-def lib(tmp_path_factory):
+def build_lib(d: Path, names) -> ctypes.CDLL:
+    """The shared library of the laws `names` (CORES), with their generated headers, checks and probe, in `d`."""
     gcc = shutil.which("gcc")
     if gcc is None:
         pytest.skip("gcc not found on PATH: the C laws (controller_fmu/c/) cannot be compiled")
-    d = tmp_path_factory.mktemp("native_laws")
-    for name in NAMES:
+    names = list(names)
+    c_dirs = list(dict.fromkeys(CORES[name].c_dir for name in names))
+    for name in names:
         (d / f"{name}_params.h").write_text(params_header(name))
         (d / f"{name}_check.c").write_text(check_source(name))
-    sources = [C_DIR / f for f in ("common.c", "bcitsmc.c", "itsmc.c", "smcc.c", "pidc.c", "fpi.c")]
-    sources += [d / f"{name}_check.c" for name in NAMES]
-    sources += [RUNTIME_DIR / "usmf_pyfmt.c", HERE / "laws_probe.c"]
+    (d / "laws_probe.c").write_text(probe_source(names))
+    sources = [c_dirs[0] / "common.c"] + [CORES[name].c_dir / f"{name.lower()}.c" for name in names]
+    sources += [d / f"{name}_check.c" for name in names]
+    sources += [RUNTIME_DIR / "usmf_pyfmt.c", d / "laws_probe.c"]
+    includes = [arg for where in [d, *c_dirs, RUNTIME_DIR, HERE] for arg in ("-I", str(where))]
     objects = []
     for src in sources:  # one compile job at a time
         obj = d / (src.stem + ".o")
-        proc = subprocess.run([gcc, *CFLAGS, "-I", str(d), "-I", str(C_DIR), "-I", str(RUNTIME_DIR), "-c", str(src), "-o", str(obj)],
-                              capture_output=True, text=True)
+        proc = subprocess.run([gcc, *CFLAGS, *includes, "-c", str(src), "-o", str(obj)], capture_output=True, text=True)
         assert proc.returncode == 0, f"gcc {src.name}:\n{proc.stderr}"
         objects.append(str(obj))
     so = d / "liblaws.so"
     proc = subprocess.run([gcc, "-shared", "-o", str(so), *objects, "-lm"], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     lib = ctypes.CDLL(str(so))
-    for name in NAMES:
+    for name in names:
         for fn in ("state_size", "params_size"):
             getattr(lib, f"laws_{fn}_{name}").restype = ctypes.c_size_t
         getattr(lib, f"{name}_check").argtypes = [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_size_t]
@@ -126,6 +244,11 @@ def lib(tmp_path_factory):
         getattr(lib, f"laws_signals_{name}").argtypes = [ctypes.c_void_p, ctypes.c_void_p]
         getattr(lib, f"laws_signals_{name}").restype = ctypes.c_size_t
     return lib
+
+
+@pytest.fixture(scope="module")
+def lib(tmp_path_factory):
+    return build_lib(tmp_path_factory.mktemp("native_laws"), CORES)
 
 
 def params_struct(name: str):
@@ -171,10 +294,10 @@ class CLaw:
         return rc, u.value
 
     def signals(self) -> list:
-        """The internal signals of the state (the Python attributes SIGNALS[name])."""
+        """The internal signals of the state (the Python attributes signal_names(name))."""
         out = (ctypes.c_double * 64)()
         n = getattr(self.lib, f"laws_signals_{self.name}")(self.state, out)
-        assert n == len(SIGNALS[self.name])
+        assert n == len(signal_names(self.name))
         return list(out[:n])
 
     def copy(self) -> "CLaw":
@@ -189,7 +312,7 @@ def py_message(name: str, changes: dict):
     values = defaults(module(name).VARIABLES)
     values.update(changes)
     try:
-        LAWS[name](values)
+        law_class(name)(values)
     except ParameterError as exc:
         return str(exc)
     return None
@@ -222,17 +345,24 @@ def excitation(seed: int, n: int, vary_h: bool):
 
 
 def variants(name: str):
-    """Parameter sets: the defaults, the design values, a law-specific changed set, and every
-    gain with the admissible range [0, ...) at 0."""
+    """Parameter sets: the defaults, the design values (DESIGN_PARAMETERS, if the law keeps them beside
+    tuned ones), a changed set (law-specific for the five of the paper suite; for any other law every
+    non-zero start value times 1.5 and u_max a tenth, so that the excitation saturates it, if its
+    validator admits that), and every gain with the admissible range [0, ...) at 0."""
     mod = module(name)
-    design = {v.name: v.start for v in mod.DESIGN_PARAMETERS}
+    design = {v.name: v.start for v in getattr(mod, "DESIGN_PARAMETERS", mod.PARAMETERS)}
     changed = {
         "BCITSMC": {"k_i": 3947.61, "x_d": 1e-4, "rho": 0.3, "K_s_min": 0.2, "K_s0": 1.0, "omega_d": 1000.0},
         "ITSMC": {"k_i": 3947.61, "x_d": -2e-5, "Lambda": 0.0, "gamma": 0.0, "u_max": 2.0},
         "SMCC": {"k_i": 0.0, "alpha": 30.0, "d": 0.05, "c_i": 300.0, "m_i": 2.0},
         "PIDC": {"K_I": 0.0, "k_i": 0.0, "u_max": 3.0, "K_D": 50.0},
         "FPI": {"K_P": 300.0, "u_max": 1.0},
-    }[name]
+    }.get(name)
+    if changed is None:
+        changed = {v.name: v.start * (0.1 if v.name == "u_max" else 1.5) for v in mod.PARAMETERS
+                   if v.type != INTEGER and v.start != 0.0}
+        if py_cross_check_message(name, changed) is not None:
+            changed = {}
     keep = {"PIDC": ("K_P", "K_D"), "FPI": ("K_P",)}.get(name, ())
     zeros = {v.name: 0.0 for v in mod.PARAMETERS  # the gains that may be 0 switched off
              if v.lo == 0.0 and not v.lo_open and v.name not in keep}
@@ -243,7 +373,7 @@ def assert_same(name: str, label: str, k: int, u_c: float, u_py: float, c_law, p
     """u and every internal signal bit for bit; a mismatch names the law, the step and both values."""
     if bits(u_c) != bits(u_py):
         pytest.fail(f"{name} ({label}): step {k}: C u = {u_c!r}, Python u = {u_py!r}")
-    for sig, a, b in zip(SIGNALS[name], c_law.signals(), py_signals(py_law, name)):
+    for sig, a, b in zip(signal_names(name), c_law.signals(), py_signals(py_law, name)):
         if bits(a) != bits(b):
             pytest.fail(f"{name} ({label}): step {k}: internal {sig}: C {a!r}, Python {b!r}")
 
@@ -252,7 +382,7 @@ def compare_run(lib, name: str, changes: dict, seq, label: str):
     c_law = CLaw(lib, name, changes)
     values = defaults(module(name).VARIABLES)
     values.update(changes)
-    py_law = LAWS[name](values)
+    py_law = law_class(name)(values)
     saturated = 0
     for k, (h, x, f, r) in enumerate(zip(*seq)):
         u_py = py_law.step(h, x, f, r)
@@ -262,13 +392,13 @@ def compare_run(lib, name: str, changes: dict, seq, label: str):
     return saturated
 
 
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", law_params())
 def test_random_excitation(lib, name):
     """(a) thousands of random steps per parameter set, every u bit for bit (h varies in one run)."""
     n = 3000
     total_sat = total = 0
     for i, (label, changes) in enumerate(variants(name).items()):
-        seq = excitation(1000 + 17 * i + NAMES.index(name), n, vary_h=(label == "changed"))
+        seq = excitation(1000 + 17 * i + seed(name), n, vary_h=(label == "changed"))
         total_sat += compare_run(lib, name, changes, seq, label)
         total += n
     # the excitation reaches both regimes (the anti-windup branches are exercised)
@@ -295,11 +425,11 @@ def random_params(name: str, rng) -> dict:
     return out
 
 
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", law_params())
 def test_random_parameters(lib, name):
     """(a) 25 random parameter sets of 240 steps each (varying h): every u and internal signal
     bit for bit; expressions of the parameters alone are computed once per set, so many sets."""
-    rng = np.random.default_rng(20261215 + NAMES.index(name))
+    rng = np.random.default_rng(20261215 + seed(name))
     for i in range(25):
         changes = random_params(name, rng)
         msg = py_message(name, changes)
@@ -309,13 +439,13 @@ def test_random_parameters(lib, name):
         compare_run(lib, name, changes, excitation(int(rng.integers(1 << 30)), 240, vary_h=True), f"set {i} {changes}")
 
 
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", law_params())
 def test_closed_loop_scurve(lib, name):
     """(b) the Python plant core with the 0.5 Hz S-curve, one plant per law flavour, 2 s in lockstep."""
     h = 1e-3
     ref = ForceReference({})
     plant_c, plant_py = USMStage({}), USMStage({})
-    c_law, py_law = CLaw(lib, name), LAWS[name]({})
+    c_law, py_law = CLaw(lib, name), law_class(name)({})
     for k in range(2000):
         t = k * h
         r = ref.value(t)
@@ -362,7 +492,7 @@ def py_cross_check_message(name: str, changes: dict):
     return py_message(name, changes)
 
 
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", law_params())
 def test_parameter_messages(lib, name):
     """(c) every ParameterError of validate()'s cross checks: the C message equals the Python message,
     byte for byte; parameters the table admits and the cross checks too are accepted by both."""
@@ -395,13 +525,13 @@ def test_refused_step_leaves_the_state_unchanged(lib):
     """A step size that is not positive and finite: Python's check_step raises ValueError, the C step
     returns USM_BAD_STEP (its message is the FMI glue's, tests/native/test_native_fmus.py) without
     touching the state."""
-    for name in NAMES:
+    for name in CORES:
         law = CLaw(lib, name)
         law.step(1e-3, 1e-6, 0.05, 0.1)
         before = law.state.raw
         for h in (0.0, -0.0, -1e-3, math.inf, -math.inf, math.nan):
             with pytest.raises(ValueError):
-                LAWS[name]({}).step(h, 1e-6, 0.05, 0.1)
+                law_class(name)({}).step(h, 1e-6, 0.05, 0.1)
             rc, u = law.step_rc(h, 1e-6, 0.05, 0.1)
             assert rc == USM_BAD_STEP and math.isnan(u), (name, h, rc, u)
             assert law.state.raw == before, f"{name}: state changed by a refused step h = {h!r}"
@@ -415,7 +545,7 @@ def test_zero_division(lib, name, changes):
     returns USM_ZERO_DIVISION."""
     assert py_message(name, changes) is None
     with pytest.raises(ZeroDivisionError):
-        LAWS[name]({**defaults(module(name).VARIABLES), **changes}).step(1e-3, 1e-6, 0.05, 0.1)
+        law_class(name)({**defaults(module(name).VARIABLES), **changes}).step(1e-3, 1e-6, 0.05, 0.1)
     rc, u = CLaw(lib, name, changes).step_rc(1e-3, 1e-6, 0.05, 0.1)
     assert rc == USM_ZERO_DIVISION and math.isnan(u), (rc, u)
 
@@ -424,17 +554,17 @@ def test_zero_division(lib, name, changes):
 def test_nan_u_of_extreme_values_is_not_a_zero_division(lib, name, inputs):
     """Inputs near the double range drive u to NaN in both flavours: Python returns it (the slave then
     refuses the output), the C step returns it with USM_OK, not as the ZeroDivisionError of a step."""
-    u_py = LAWS[name]({}).step(1e-3, *inputs)
+    u_py = law_class(name)({}).step(1e-3, *inputs)
     rc, u = CLaw(lib, name).step_rc(1e-3, *inputs)
     assert math.isnan(u_py) and rc == USM_OK and math.isnan(u), (u_py, rc, u)
 
 
 # ---- the state is plain old data ----------------------------------------------------------------
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", law_params())
 def test_state_copy(lib, name):
     """(d) a state copied by memcpy mid-run continues bit for bit; the Python law agrees throughout."""
-    seq = list(zip(*excitation(55 + NAMES.index(name), 1200, vary_h=True)))
-    law, py_law = CLaw(lib, name), LAWS[name]({})
+    seq = list(zip(*excitation(55 + seed(name), 1200, vary_h=True)))
+    law, py_law = CLaw(lib, name), law_class(name)({})
     fresh = CLaw(lib, name)
     assert fresh.state.raw == law.state.raw  # init is deterministic to the byte (padding included)
     for h, x, f, r in seq[:600]:
@@ -447,3 +577,19 @@ def test_state_copy(lib, name):
     for k, (a, b, c) in enumerate(zip(out, out_copy, out_py)):
         assert bits(a) == bits(b) == bits(c), f"{name}: step {600 + k}: run {a!r}, copy {b!r}, Python {c!r}"
     assert saved.state.raw == law.state.raw
+
+
+# ---- the laws compared are the registry's ----------------------------------------------------------
+def test_every_registered_law_is_compared_and_every_c_law_is_registered():
+    """The laws compared here are the registered laws with a C core, as the native build takes them
+    (native_models); the others are skipped above with their name. A C core in controller_fmu/c/ that no
+    registered law owns (a renamed or removed Python law) would be built by nobody and compared by nobody:
+    it fails here, naming its file."""
+    from usmforce.builder.native import missing_cores, native_models
+    assert set(CORES) == set(native_models()) & set(LAWS)
+    assert set(NO_CORE) == set(missing_cores())
+    assert [p if isinstance(p, str) else p.values[0] for p in law_params()] == list(LAWS)
+    c_dir = registered_cores()[next(iter(CORES))].c_dir if CORES else ROOT / "controller_fmu" / "c"
+    owners = {name.lower() for name in LAWS} | {"common"}
+    orphans = sorted(p.name for p in c_dir.glob("*.[ch]") if p.stem not in owners)
+    assert not orphans, f"C files in {c_dir} of no registered law (usmforce.controllers.LAWS): {orphans}"

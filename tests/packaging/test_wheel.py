@@ -121,7 +121,8 @@ def test_wheel_alone_runs_everything_from_an_empty_folder(installed, tmp_path):
         names = set(zf.namelist())       # the benchmarks and the libcosim route (benchmarks/, a checkout's) not
     for name in ("model.c.tmpl", "binding_controller.c", "binding_plant.c", "binding_reference.c"):
         assert f"usmforce/builder/templates/{name}" in names, name
-    for name in ("law.py.tmpl", "standalone.py.tmpl", "standalone_test.py.tmpl", "test_law.py.tmpl"):
+    for name in ("law.py.tmpl", "law.c.tmpl", "law.h.tmpl", "standalone.py.tmpl", "standalone_test.py.tmpl",
+                 "test_law.py.tmpl"):
         assert f"usmforce/tools/templates/{name}" in names, name
     assert not [n for n in names if n.startswith("benchmarks/") or "libcosim" in n or "/bench/" in n]
     work = tmp_path / "work"

@@ -70,8 +70,8 @@ def test_robustness_screen_is_the_same_in_both_flavours(tmp_path):
 
 
 def test_auto_keeps_a_law_without_a_native_fmu_on_the_pythonfmu_flavour(tmp_path, monkeypatch):
-    """A controller with no C core (e.g. one made by new-controller) has no FMU in ./ssp/native:
-    auto gives its runs the pythonfmu system, the others the native one."""
+    """A controller with no C core (a Python-only law: no controller_fmu/c/<law>.[ch]) has no FMU in
+    ./ssp/native: auto gives its runs the pythonfmu system, the others the native one."""
     monkeypatch.chdir(tmp_path)
     (tmp_path / "ssp" / "native" / "resources").mkdir(parents=True)
     for name in ("USMPlant", "ForceReference", "PIDC"):

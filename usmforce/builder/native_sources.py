@@ -204,13 +204,29 @@ def specs(include_missing: bool = False) -> list[NativeSpec]:
     ]
     cdir = controller_dir()
     for name, law in LAWS.items():
-        low = name.lower()
-        files = ("common.c", "common.h", f"{low}.c", f"{low}.h")
-        if not include_missing and not all((cdir / f).is_file() for f in files):
+        if not include_missing and not has_core(name, cdir):
             continue
-        module = importlib.import_module(law.__module__)
-        declaration = slave_declarations("controllers", "ControllerSlave", law_description(name, law.__module__))
-        out.append(NativeSpec(name, module.VARIABLES, declaration, cdir, files,
-                              fill(template("binding_controller.c"), {"L": name, "CHECK": law_check(name, module.validate)}),
-                              (f"{low}.h",)))
+        out.append(law_spec(name, importlib.import_module(law.__module__), cdir))
     return out
+
+
+def core_files(name: str) -> tuple:
+    """The C files of the law `name`'s native core: the shared common.[ch] and its own <name>.[ch]."""
+    low = name.lower()
+    return ("common.c", "common.h", f"{low}.c", f"{low}.h")
+
+
+def has_core(name: str, cdir: Path | None = None) -> bool:
+    """Whether the law `name` has its C core in `cdir` (default controller_fmu/c/): the native build's
+    registration, by the same naming convention as the Python law's (usmforce.controllers)."""
+    cdir = controller_dir() if cdir is None else cdir
+    return all((cdir / f).is_file() for f in core_files(name))
+
+
+def law_spec(name: str, module, cdir: Path) -> NativeSpec:
+    """The native model of the law `name` (its Python law module `module`: VARIABLES, validate, docstring),
+    its C core in `cdir`."""
+    declaration = slave_declarations("controllers", "ControllerSlave", law_description(name, module.__name__))
+    return NativeSpec(name, module.VARIABLES, declaration, cdir, core_files(name),
+                      fill(template("binding_controller.c"), {"L": name, "CHECK": law_check(name, module.validate)}),
+                      (f"{name.lower()}.h",))
