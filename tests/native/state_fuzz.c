@@ -28,6 +28,8 @@
  * --dump-only: write OUT_STATE, fuzz nothing)
  * writes the base serialised state to OUT_STATE; prints one line per class of variants:
  *   "<class> variants <n> refused <r> accepted <a>"
+ * and one line per variant of the class "fields", "field <offset> <width> <refused: 1, accepted: 0>" (the
+ * test names the field at each offset and requires a refusal in every field: test_state_fuzz.py)
  */
 #include <math.h>
 #include <stdarg.h>
@@ -267,14 +269,18 @@ int main(int argc, char **argv) {
             memcpy(buf, base, base_n);
             memcpy(buf + off, &INTS[k], 4);
             if (memcmp(buf, base, base_n) == 0) continue;
+            size_t refused = fields.refused;
             try_variant(c, base_state, &probe, base, base_n, buf, base_n, &fields, "int32 at", (long)off);
+            printf("field %zu 4 %d\n", off, fields.refused != refused);
         }
         if ((off - SER_HEADER) % 8 == 0 && off + 8 <= base_n)
             for (size_t k = 0; k < sizeof DOUBLES / sizeof DOUBLES[0]; k++) {
                 memcpy(buf, base, base_n);
                 memcpy(buf + off, &DOUBLES[k], 8);
                 if (memcmp(buf, base, base_n) == 0) continue;
+                size_t refused = fields.refused;
                 try_variant(c, base_state, &probe, base, base_n, buf, base_n, &fields, "double at", (long)off);
+                printf("field %zu 8 %d\n", off, fields.refused != refused);
             }
     }
     report(&fields);

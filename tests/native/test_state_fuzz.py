@@ -10,6 +10,14 @@ overwrite unchanged, an accepted one serialises back to its bytes and can be use
 certainly not a state of this model (an out-of-range mode, a random body, a damaged header, another
 model's state) is refused.
 
+Field by field (issue 34): the layout of each model's serialised state is found by the compiler (a probe
+including the model's <MODEL>_model.c prints the offset and size of every field: the FMI layer's head, the
+values, the core's parameters and state, nested structs expanded), and each field that must be checked
+(`required`) must have at least one of its hostile values refused, the field named if not: every field of
+the plant's and the reference's state (less FREE_FIELDS, each with its reason), the head, the values and
+the parameters of every model, from a base in Step Mode (from one in Initialization Mode the head and the
+values: the core is rebuilt at its exit). A new state field that no <Model>_check_state validates fails.
+
 Every output of the base state forged in its value array (hostile doubles and the values next to the
 FMU's own) is refused (issue 33: a state with NaN outputs passed, and fmi2GetReal gave NaN with OK),
 from a base in Step Mode and one in Initialization Mode after the preview; no accepted state gives a
@@ -143,14 +151,147 @@ def base_states(drivers, tmp_path_factory) -> dict:
     return out
 
 
+# ---- the fields of a state: where each one is in the serialised state --------------------------------
+SER_HEADER = 80   # usmf_core.c: the magic, the size, the GUID; then the block: usmf_Head, the values, the core
+_TYPEDEF = re.compile(r"typedef\s+struct\s*\{([^{}]*)\}\s*(\w+)\s*;")
+
+
+def _align16(n: int) -> int:
+    return (n + 15) & ~15
+
+
+def _structs(src: Path) -> dict:
+    """name -> [(type, declarator)] of every `typedef struct { ... } name;` of the model's sources."""
+    out = {}
+    for path in sorted(src.glob("*.[ch]")):
+        text = re.sub(r"/\*.*?\*/", " ", path.read_text(), flags=re.S)
+        for body, name in _TYPEDEF.findall(re.sub(r"//[^\n]*", " ", text)):
+            members = []
+            for decl in (" ".join(d.split()) for d in body.split(";")):
+                if decl:
+                    mo = re.fullmatch(r"((?:const |unsigned |signed )*\w+) (.*)", decl)
+                    assert mo, f"{path.name}: {name}: member {decl!r} not understood"
+                    members += [(mo.group(1), d.strip()) for d in mo.group(2).split(",")]
+            out[name] = members
+    return out
+
+
+def _leaves(structs: dict, typ: str, prefix: str) -> list:
+    """The member designators of the scalars and arrays of a struct type, nested structs expanded."""
+    out = []
+    for mtype, decl in structs[typ]:
+        mo = re.fullmatch(r"(\w+)((?:\[[^\]]*\])*)", decl)
+        assert mo, f"{typ}: member {decl!r} (a pointer?) in a state"
+        name = f"{prefix}{mo.group(1)}"
+        out += _leaves(structs, mtype, name + ".") if mtype in structs and not mo.group(2) else [name]
+    return out
+
+
+def state_layout(spec, where: Path) -> list:
+    """(name, offset, size) of every field of the model's serialised state, in order: the FMI layer's head
+    (head.mode, ...), the values array (values[<variable>]) and the core (core.p.<parameter>, core.s.<field>,
+    nested structs expanded, an array one field), the offsets and sizes from the compiler (a probe that
+    includes the model's <MODEL>_model.c, linked with its other sources)."""
+    from usmforce.builder.native import stage_sources
+    src = where / "sources"
+    stage_sources(spec, src, fuzz_guid(spec.model))
+    structs = _structs(src)
+    head, core = _leaves(structs, "usmf_Head", ""), _leaves(structs, "Core", "")
+    lines = ['#include <stddef.h>', '#include <stdio.h>', f'#include "{spec.model}_model.c"', '#include "usmf_core.h"',
+             "int main(void)", "{", '    printf("%zu %zu\\n", sizeof(usmf_Head), sizeof(Core));']
+    lines += [f'    printf("%zu %zu\\n", offsetof(usmf_Head, {m}), sizeof(((usmf_Head *)0)->{m}));' for m in head]
+    lines += [f'    printf("%zu %zu\\n", offsetof(Core, {m}), sizeof(((Core *)0)->{m}));' for m in core]
+    lines += ["    return 0;", "}", ""]
+    probe = where / "layout_probe.c"
+    probe.write_text("\n".join(lines))
+    others = [str(c) for c in sorted(src.glob("*.c")) if c.name != f"{spec.model}_model.c"]
+    exe = where / "layout_probe"
+    proc = subprocess.run(["gcc", "-std=c99", "-I", str(src), str(probe), *others, "-lm", "-o", str(exe)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, f"{spec.model}: the layout probe does not compile:\n{proc.stderr}"
+    rows = [tuple(map(int, line.split())) for line in subprocess.run([str(exe)], capture_output=True, text=True,
+                                                                    check=True).stdout.splitlines()]
+    (head_size, core_size), rows = rows[0], rows[1:]
+    values_at = SER_HEADER + _align16(head_size)
+    core_at = _align16(_align16(head_size) + 8 * len(spec.variables)) + SER_HEADER
+    out = [(f"head.{m}", SER_HEADER + off, size) for m, (off, size) in zip(head, rows)]
+    out += [(f"values[{v.name}]", values_at + 8 * i, 8) for i, v in enumerate(spec.variables)]
+    out += [(f"core.{m}", core_at + off, size) for m, (off, size) in zip(core, rows[len(head):])]
+    return out, SER_HEADER + _align16(core_at - SER_HEADER + core_size)
+
+
+def _field_outcomes(stdout: str) -> list:
+    """(offset, width, refused) of every variant of the class "fields" (state_fuzz.c)."""
+    return [(int(m[1]), int(m[2]), m[3] == "1") for m in re.finditer(r"^field (\d+) (\d+) ([01])$", stdout, re.M)]
+
+
+#: the models whose core's state check validates every field of its state in Step Mode (each field of
+#: core.s must have a refused corruption), and the fields of theirs that no check can refuse, with why
+FIELD_CHECKED_CORES = ("USMPlant", "ForceReference")
+FREE_FIELDS = {
+    ("USMPlant", "core.s.noise.mt"): "every 32-bit word is a possible word of an MT19937 key (the one impossible "
+                                     "key, all zero, is refused: usmf_pyrandom_check, random_bodies)",
+}
+
+
+def required(model: str, base: str, field: str) -> bool:
+    """Whether some corruption of `field` must be refused: the FMI layer's head and values always; the core
+    (its parameters and state) from a base in Step Mode, where it is used (in Initialization Mode the core is
+    rebuilt from the parameters at fmi2ExitInitializationMode); of the core's state every field of the
+    FIELD_CHECKED_CORES, less FREE_FIELDS. A law's state check validates what <L>_init derives from its
+    parameters, its flags and bounded estimates, not its dynamic values (which need not be finite: a NaN u
+    is a failed step, binding_controller.c), so its core.s fields are not required one by one."""
+    if field.startswith(("head.", "values[")):
+        return True
+    if base != "step" or (model, field) in FREE_FIELDS:
+        return False
+    return field.startswith("core.p.") or model in FIELD_CHECKED_CORES
+
+
+def unrefused_fields(layout, outcomes, need) -> list:
+    """The fields `need(name)` of the layout without a refused variant (a variant is a field's if it lies
+    inside it), each with the number of its variants (0: the fuzz does not reach it)."""
+    out = []
+    for name, off, size in layout:
+        if need(name):
+            mine = [refused for o, w, refused in outcomes if off <= o and o + w <= off + size]
+            if not any(mine):
+                out.append(f"{name} ({len(mine)} variants, none refused)")
+    return out
+
+
+def test_a_field_nobody_validates_is_named():
+    """The per-field rule on a made-up layout: a field none of whose corruptions was refused, or that no
+    variant reached, is named; one refused corruption is enough."""
+    layout = [("head.mode", 80, 4), ("core.s.x", 96, 8), ("core.s.y", 104, 8), ("core.s.flag", 112, 4)]
+    outcomes = [(80, 4, True), (96, 4, False), (96, 8, True), (104, 4, False), (104, 8, False), (108, 4, False)]
+    assert unrefused_fields(layout, outcomes, lambda name: True) == [
+        "core.s.y (3 variants, none refused)", "core.s.flag (0 variants, none refused)"]
+    assert unrefused_fields(layout, outcomes, lambda name: name.startswith("head.")) == []
+
+
 def _tallies(stdout: str) -> dict:
     return {m[1]: (int(m[2]), int(m[3]), int(m[4]))
             for m in re.finditer(r"^(\w+) variants (\d+) refused (\d+) accepted (\d+)$", stdout, re.M)}
 
 
+@pytest.fixture(scope="module")
+def layouts(drivers, tmp_path_factory) -> dict:
+    """model -> (state_layout, the size of its serialised state)."""
+    where = tmp_path_factory.mktemp("layouts")
+    with ThreadPoolExecutor(2) as pool:
+        found = list(pool.map(lambda s: state_layout(s, where / s.model), [spec for spec, _ in drivers.values()]))
+    return dict(zip(drivers, found))
+
+
+def _models() -> list:
+    from usmforce.builder.native_sources import specs
+    return [s.model for s in specs()]
+
+
 @pytest.mark.parametrize("base", ["step", "init"])
-@pytest.mark.parametrize("model", ["USMPlant", "ForceReference", "BCITSMC", "FPI", "ITSMC", "PIDC", "SMCC"])
-def test_hostile_states_are_refused_or_harmless(model, base, drivers, base_states, tmp_path):
+@pytest.mark.parametrize("model", _models())
+def test_hostile_states_are_refused_or_harmless(model, base, drivers, base_states, layouts, tmp_path):
     spec, exe = drivers[model]
     foreign = [a for m, p in base_states.items() if m != model for a in ("--foreign", str(p))]
     proc = _run(exe, spec, tmp_path / "base.state", *foreign, *(["--init"] if base == "init" else []))
@@ -169,6 +310,14 @@ def test_hostile_states_are_refused_or_harmless(model, base, drivers, base_state
     # a run could reach) may be accepted; both happen
     n, refused, accepted = t["fields"]
     assert n > 500 and refused > 0 and accepted > 0, (model, t["fields"])
+    # and field by field: every field that must be checked (required) has a refused corruption, so that a
+    # field added to a state and validated by nobody fails here, by name
+    layout, size = layouts[model]
+    assert size == base_states[model].stat().st_size, (model, size, "the layout is not the state's")
+    missing = unrefused_fields(layout, _field_outcomes(proc.stdout), lambda name: required(model, base, name))
+    assert not missing, (f"{model} ({base} base): no hostile value refused in the state field(s) {missing}: add its "
+                         f"check to the model's <Model>_check_state (or, if no value can be refused, to FREE_FIELDS "
+                         f"in {Path(__file__).name} with the reason)")
     # a forged output: refused (the driver also reports an accepted one as a violation)
     from usmforce.runtime.interface import OUTPUT
     n, refused, _ = t["outputs"]
