@@ -9,8 +9,8 @@ then
   registered law goes through (the same test functions: random excitation and random parameters with every
   internal signal of its state, the closed loop, the parameter messages, the refused step, the state copy),
   with the signals found from its C state as for any registered law;
-- its native FMU (FMI 2.0, built by usmforce.builder.native.build_one from the same spec the build makes of
-  a registered law, native_sources.law_spec) runs the closed loop with the Python plant and reference and
+- its native FMUs (FMI 2.0 and 3.0, built by usmforce.builder.native.build_one from the same spec the build
+  makes of a registered law, native_sources.law_spec) runs the closed loop with the Python plant and reference and
   gives the Python law's u, bit for bit, at every step.
 """
 from __future__ import annotations
@@ -97,13 +97,15 @@ def test_a_refused_step_leaves_the_c_state_unchanged(lib):
         assert rc == laws_tests.USM_BAD_STEP and math.isnan(u) and law.state.raw == before
 
 
-def test_the_native_fmu_of_the_new_law_equals_the_python_law(core, tmp_path):
-    """The FMU the build makes of the new law (FMI 2.0, this machine's platform) in the closed loop with the
-    Python plant and the 0.5 Hz S-curve: u equals the Python law's bit for bit at every step, 2 s."""
-    from usmforce.builder.native import FMI2, build_one
+@pytest.mark.parametrize("version", ["2", "3"])
+def test_the_native_fmu_of_the_new_law_equals_the_python_law(core, tmp_path, version):
+    """The FMU the build makes of the new law (FMI 2.0 and 3.0, this machine's platform) in the closed loop
+    with the Python plant and the 0.5 Hz S-curve: u equals the Python law's bit for bit at every step, 2 s."""
+    from usmforce.builder.native import VERSIONS, build_one
     from usmforce.fmi.fmu import FmuInstance
     spec = native_sources.law_spec(NAME, core.module, core.c_dir)
-    fmu = build_one(spec, tmp_path / "fmus", FMI2, stamp="2026-01-01T00:00:00Z", targets=FMI2.platforms()[:1])
+    fmi = VERSIONS[version]
+    fmu = build_one(spec, tmp_path / "fmus", fmi, stamp="2026-01-01T00:00:00Z", targets=fmi.platforms()[:1])
     h, ref = 1e-3, ForceReference({})
     plant_fmu, plant_py = USMStage({}), USMStage({})
     py_law = core.law({})
