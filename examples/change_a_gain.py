@@ -16,7 +16,7 @@ out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(tempfile.mkdtemp(prefix="
 out.mkdir(parents=True, exist_ok=True)
 
 nominal = usmforce.simulate("paper/base", stop_time=4)                          # window: 2 .. 4 s
-changed = usmforce.simulate("paper/base", set={"controller.k_1": 0.2}, stop_time=4)
+changed = usmforce.simulate("paper/base", changes={"controller.k_1": 0.2}, stop_time=4)
 for label, r in (("nominal", nominal), ("k_1 = 0.2", changed)):
     m = r.metrics["measured"]
     print(f"{label:10s} e_rms {m['e_rms'] * 1e3:.3g} mN, e_max {m['e_max'] * 1e3:.3g} mN "

@@ -2,7 +2,7 @@
 
 The Python API (usmforce.api):
 
-- `simulate(scenario_or_path, set=..., stop_time=..., mode=..., outputs=...)` runs a scenario
+- `simulate(scenario_or_path, changes=..., stop_time=..., mode=..., outputs=...)` runs a scenario
   with changes and returns a `SimulationResult` (`.metrics`, `.to_pandas()`, `.plot()`,
   `.column(name)`, `.units`, `.provenance`);
 - `prepare(...)`: the checked `Scenario` the same arguments give, without running it;

@@ -3,7 +3,7 @@
 ```python
 import usmforce
 
-r = usmforce.simulate("paper/base", set={"controller.k_1": 0.2, "reference.shape": "step"}, stop_time=4)
+r = usmforce.simulate("paper/base", changes={"controller.k_1": 0.2, "reference.shape": "step"}, stop_time=4)
 print(r.metrics["measured"]["e_rms"])      # N, over the metrics window
 r.plot("force.png")                         # force vs reference, error, command
 df = r.to_pandas()                          # needs pandas (pip install pandas)
@@ -155,15 +155,29 @@ def _window_for(old: tuple, old_stop: float, new_stop: float) -> list:
     return [t0, t1]
 
 
-def prepare(scenario_or_path, set: dict | None = None, stop_time: float | None = None, mode: str | None = None,
-             step_size: float | None = None, metrics_window=None, outputs=None, name: str | None = None,
-             flavour: str | None = "auto") -> Scenario:
+def _changes(changes, kw: dict) -> dict:
+    """The changes argument, also as the earlier keyword `set=` (it shadowed Python's set; deprecated)."""
+    if "set" in kw:
+        import warnings
+        warnings.warn("usmforce: the keyword set= is now changes= (the same dotted keys)", DeprecationWarning,
+                      stacklevel=3)
+        if changes is not None:
+            raise TypeError("give changes= (or the deprecated set=), not both")
+        changes = kw.pop("set")
+    if kw:
+        raise TypeError(f"unexpected keyword argument {next(iter(kw))!r}")
+    return dict(changes or {})
+
+
+def prepare(scenario_or_path, changes: dict | None = None, stop_time: float | None = None, mode: str | None = None,
+            step_size: float | None = None, metrics_window=None, outputs=None, name: str | None = None,
+            flavour: str | None = "auto", **deprecated) -> Scenario:
     """The checked Scenario `simulate` would run (same arguments); nothing is simulated.
 
     `flavour`: the FMUs, "python" (./ssp), "native" (./ssp/native) or "auto" (the default, as `usmforce run`'s:
     native when built and the scenario names no system or flavour of its own); None: as the scenario says.
 
-    `set` maps dotted keys to values: "controller.k_1", "plant.seed", "reference.shape" (a name
+    `changes` maps dotted keys to values: "controller.k_1", "plant.seed", "reference.shape" (a name
     such as "step" or its number), "parameter_sets.plant" (a .ssv name or a list), or any
     top-level scenario key ("variant", "command_delay", ...). When the stop time changes and no
     metrics window is given, the window follows: its end moves to the new stop time, its start
@@ -182,7 +196,7 @@ def prepare(scenario_or_path, set: dict | None = None, stop_time: float | None =
     else:
         raise TypeError(f"scenario_or_path: a scenario file, a name under scenarios/ or a Scenario, "
                         f"got {type(scenario_or_path).__name__}")
-    changes = dict(set or {})
+    changes = _changes(changes, deprecated)
     if name is not None:
         check_name(name, "name")
     for key, value in (("stop_time", stop_time), ("mode", mode), ("step_size", step_size), ("name", name)):
@@ -214,15 +228,16 @@ def prepare(scenario_or_path, set: dict | None = None, stop_time: float | None =
     return from_dict(raw, f"{where} (with {', '.join(changes) or 'no changes'})" if changes else where)
 
 
-def simulate(scenario_or_path, set: dict | None = None, stop_time: float | None = None, mode: str | None = None,
+def simulate(scenario_or_path, changes: dict | None = None, stop_time: float | None = None, mode: str | None = None,
              outputs=None, step_size: float | None = None, metrics_window=None, out=None, name: str | None = None,
-             progress=None, flavour: str | None = "auto", figure: bool = False) -> SimulationResult:
+             progress=None, flavour: str | None = "auto", figure: bool = False, **deprecated) -> SimulationResult:
     """Run a scenario with changes; return a `SimulationResult`.
 
     Args:
         scenario_or_path: a scenario file, a name under scenarios/ ("paper/base"), or a
             `usmforce.scenario.Scenario` (not modified).
-        set: changes, dotted keys -> values, e.g. {"controller.k_1": 0.2, "reference.shape": "step",
+        changes: dotted keys -> values (the keyword was `set=` before; it still works, with a
+            DeprecationWarning), e.g. {"controller.k_1": 0.2, "reference.shape": "step",
             "plant.seed": 3, "variant": "ITSMC"} (see `prepare`).
         stop_time: run length [s]; the metrics window follows it unless `metrics_window` is given.
         mode: master order, "gauss-seidel" or "jacobi".
@@ -250,7 +265,8 @@ def simulate(scenario_or_path, set: dict | None = None, stop_time: float | None 
     """
     from usmforce.experiments.run import RunError, refused_error, run_metrics, run_scenario, simulate_scenario
     from usmforce.experiments.provenance import column_units
-    sc = prepare(scenario_or_path, set, stop_time, mode, step_size, metrics_window, outputs, name, flavour)
+    sc = prepare(scenario_or_path, _changes(changes, deprecated), stop_time, mode, step_size, metrics_window, outputs,
+                 name, flavour)
     if out is not None:
         try:
             o = run_scenario(sc, Path(out), progress=progress, figure=figure)

@@ -24,7 +24,7 @@ def _by_hand(stop, window, **controller):
 
 
 def test_simulate_equals_the_edited_scenario_and_the_window_follows_the_stop_time():
-    r = usmforce.simulate("paper/base", set={"controller.k_1": 0.2}, stop_time=2)
+    r = usmforce.simulate("paper/base", changes={"controller.k_1": 0.2}, stop_time=2)
     ref = _by_hand(2.0, (1.0, 2.0), k_1=0.2)            # window: default rule min(2, stop/2) .. stop
     assert r.names == ref.names
     assert np.array_equal(r.data, ref.data)
@@ -43,7 +43,7 @@ def test_shape_names_work_from_python_as_from_toml(tmp_path):
     toml.write_text(f'base = "{ROOT / "scenarios/paper/base.toml"}"\nstop_time = 1.0\nmetrics_window = [0.5, 1.0]\n'
                     '[reference]\nshape = "step"\n')
     from_toml = simulate_scenario(load(toml))
-    r = usmforce.simulate("paper/base", set={"reference.shape": "step"}, stop_time=1, metrics_window=(0.5, 1.0))
+    r = usmforce.simulate("paper/base", changes={"reference.shape": "step"}, stop_time=1, metrics_window=(0.5, 1.0))
     assert np.array_equal(r.data, from_toml.data)
     # and a Scenario edited in Python with a shape name (failed before: "setting shape = 'step' failed")
     sc = load(resolve("paper/base"))
@@ -61,7 +61,7 @@ def test_shape_names_work_from_python_as_from_toml(tmp_path):
 ])
 def test_bad_changes_name_the_key(changes, needle):
     with pytest.raises(usmforce.ScenarioError, match=re.escape(needle)):
-        usmforce.simulate("paper/base", set=changes, stop_time=1)
+        usmforce.simulate("paper/base", changes=changes, stop_time=1)
 
 
 def test_outputs_and_out_folder(tmp_path):
@@ -157,3 +157,15 @@ def test_print_of_a_result_is_one_line_naming_the_run():
     assert "\n" not in line and len(line) < 200, line
     assert line.startswith("<SimulationResult base: BCITSMC, gauss-seidel, native FMUs: 51 rows x 8 columns over 0..0.05 s")
     assert f"{r.verdict}, e_rms {r.metrics['measured']['e_rms'] * 1e3:.3g} mN>" in line
+
+
+def test_the_earlier_keyword_set_still_works_with_a_deprecation_warning():
+    """`changes=` replaced `set=` (which shadowed Python's set): the old keyword gives the same scenario, warns once,
+    and is refused beside the new one."""
+    with pytest.warns(DeprecationWarning, match="set= is now changes="):
+        old = usmforce.prepare("paper/base", set={"controller.k_1": 0.2, "variant": "ITSMC"})
+    assert old == usmforce.prepare("paper/base", changes={"controller.k_1": 0.2, "variant": "ITSMC"})
+    with pytest.raises(TypeError, match="not both"), pytest.warns(DeprecationWarning):
+        usmforce.prepare("paper/base", changes={}, set={})
+    with pytest.raises(TypeError, match="unexpected keyword argument 'stoptime'"):
+        usmforce.prepare("paper/base", stoptime=2)

@@ -52,7 +52,7 @@ def renamed_fmu(tmp_path, names=RENAMED, units=None, source=None):
 
 
 def run(fmu, **more):
-    return usmforce.simulate("paper/base", set={"controller_fmu": str(fmu), **more}, stop_time=2.0, flavour="native")
+    return usmforce.simulate("paper/base", changes={"controller_fmu": str(fmu), **more}, stop_time=2.0, flavour="native")
 
 
 def test_a_renamed_controller_runs_under_its_own_names_bit_for_bit(tmp_path):
@@ -75,7 +75,7 @@ def fpi_run(fmu, ports=None, gains=None, flavour="native"):
     `gains` (default: the FMU's own)."""
     more = {"controller_fmu": str(fmu), **({"ports": ports} if ports else {}),
             **{f"controller.{k}": v for k, v in (gains or {}).items()}}
-    return usmforce.simulate("paper/base", set=more, stop_time=2.0, flavour=flavour)
+    return usmforce.simulate("paper/base", changes=more, stop_time=2.0, flavour=flavour)
 
 
 def fpi_defaults():

@@ -35,8 +35,8 @@ CHANGES = {"controller.k_1": 0.2, "command_delay": 1, "dropout": [1.0], "plant.s
 
 
 def test_a_renamed_system_gives_the_shipped_system_s_numbers_under_its_own_column_names(renamed, tmp_path):
-    ref = usmforce.simulate("paper/base", set=CHANGES, stop_time=2)
-    r = usmforce.simulate("paper/base", set={**CHANGES, "system": str(renamed)}, stop_time=2, out=tmp_path,
+    ref = usmforce.simulate("paper/base", changes=CHANGES, stop_time=2)
+    r = usmforce.simulate("paper/base", changes={**CHANGES, "system": str(renamed)}, stop_time=2, out=tmp_path,
                           figure=True)
     assert r.names == ["time"] + [n.replace("plant.", "plant+1.").replace("controller.", "MyLaw.")
                                   .replace("reference.", "Ref.") for n in ref.names[1:]]
@@ -50,8 +50,8 @@ def test_a_renamed_system_gives_the_shipped_system_s_numbers_under_its_own_colum
 
 def test_a_controller_fmu_replaces_the_component_with_the_controller_interface(renamed):
     changes = {"controller_fmu": str(FMU_DIR / "PIDC.fmu")}
-    ref = usmforce.simulate("paper/base", set=changes, stop_time=1, metrics_window=(0.5, 1))
-    r = usmforce.simulate("paper/base", set={**changes, "system": str(renamed)}, stop_time=1, metrics_window=(0.5, 1))
+    ref = usmforce.simulate("paper/base", changes=changes, stop_time=1, metrics_window=(0.5, 1))
+    r = usmforce.simulate("paper/base", changes={**changes, "system": str(renamed)}, stop_time=1, metrics_window=(0.5, 1))
     assert np.array_equal(r.data, ref.data)
 
 
@@ -67,7 +67,7 @@ def test_the_command_line_runs_a_renamed_system_and_records_chosen_outputs_by_ro
 def test_an_explicit_role_map_is_checked_against_the_interface(renamed):
     with pytest.raises(usmforce.UsmforceError, match=r"roles.plant = 'MyLaw': the component lacks the plant "
                                                      r"interface \(inputs u; outputs x, f, x_true, v_true, f_true\)"):
-        usmforce.simulate("paper/base", set={"system": str(renamed), "roles": {"plant": "MyLaw"}}, stop_time=1)
-    r = usmforce.simulate("paper/base", set={"system": str(renamed), "roles": {"plant": "plant+1"}}, stop_time=0.5,
+        usmforce.simulate("paper/base", changes={"system": str(renamed), "roles": {"plant": "MyLaw"}}, stop_time=1)
+    r = usmforce.simulate("paper/base", changes={"system": str(renamed), "roles": {"plant": "plant+1"}}, stop_time=0.5,
                           metrics_window=(0.1, 0.5))
     assert r.meta["roles"] == NAMES

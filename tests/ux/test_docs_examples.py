@@ -31,6 +31,6 @@ def test_the_numbers_marked_in_the_docs_are_what_the_master_computes_now():
                 "jacobi_zero_start": ("jacobi", True)}
     assert set(quoted) == set(settings), quoted
     for key, (mode, zero) in settings.items():
-        r = usmforce.simulate("paper/base", set={"zero_start": zero}, mode=mode, flavour="native")
+        r = usmforce.simulate("paper/base", changes={"zero_start": zero}, mode=mode, flavour="native")
         digits = len(quoted[key].split(".")[1])
         assert f"{r.metrics['measured']['e_rms'] * 1e3:.{digits}f}" == quoted[key], (key, r.metrics["measured"])

@@ -46,11 +46,11 @@ def test_the_api_raises_the_documented_class_and_the_cli_exits_with_its_code(row
                                                                             tmp_path, capsys):
     changes = {"stop_time": 1.0, **changes}
     with pytest.raises(cls) as info:
-        usmforce.simulate("paper/base", set=changes)
+        usmforce.simulate("paper/base", changes=changes)
     assert needle in str(info.value) and info.value.exit_code == code
     assert type(info.value) is cls or cls is RunError      # not a RunError wrapping an input error
     with pytest.raises(cls):                                # the same with out= (the run's folder written)
-        usmforce.simulate("paper/base", set=changes, out=tmp_path / "api")
+        usmforce.simulate("paper/base", changes=changes, out=tmp_path / "api")
     args = ["run", "paper/base", "--out", str(tmp_path / "cli")]
     for k, v in changes.items():
         args += ["--set", f"{k}={_cli_value(v)}"]
@@ -106,4 +106,4 @@ def test_a_variant_set_on_a_scenario_with_a_controller_fmu_is_refused(tmp_path):
     sc = tmp_path / "own.toml"
     sc.write_text(f'base = "paper/base"\ncontroller_fmu = "{FMU_DIR / "PIDC.fmu"}"\n')
     with pytest.raises(ScenarioError, match="variant = 'ITSMC' conflicts with the scenario's controller_fmu"):
-        usmforce.prepare(str(sc), set={"variant": "ITSMC"})
+        usmforce.prepare(str(sc), changes={"variant": "ITSMC"})

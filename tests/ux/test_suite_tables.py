@@ -195,7 +195,7 @@ def test_a_runs_flavour_comes_from_its_fmus_and_names_it_in_titles(tmp_path):
     copy = tmp_path / "elsewhere"
     shutil.copytree(ROOT / "ssp" / "native", copy)
     for system, want in ((str(ROOT / "ssp"), "python"), (str(copy), "native")):
-        r = simulate("paper/base", set={"system": system, "variant": "PIDC", "mode": "jacobi"}, stop_time=0.02)
+        r = simulate("paper/base", changes={"system": system, "variant": "PIDC", "mode": "jacobi"}, stop_time=0.02)
         assert r.metrics["flavour"] == want
         assert run_title(r.metrics) == f"base: PIDC, jacobi, {want} FMUs"
 

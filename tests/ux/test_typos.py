@@ -21,7 +21,7 @@ def test_every_unknown_key_of_a_scenario_file_is_named_with_its_suggestion(tmp_p
 
 def test_every_unknown_override_is_named_across_the_components():
     with pytest.raises(ScenarioError) as exc:
-        usmforce.simulate("paper/base", set={"controller.k_l": 0.1, "controller.gama": 2.0, "plant.F_cc": 0.1},
+        usmforce.simulate("paper/base", changes={"controller.k_l": 0.1, "controller.gama": 2.0, "plant.F_cc": 0.1},
                           stop_time=0.01)
     text = str(exc.value)
     assert "controller (BCITSMC.fmu): 'k_l' (did you mean 'k_1'" in text

@@ -40,7 +40,7 @@ def test_a_limit_cycle_run_is_flagged_with_exit_1(tmp_path):
 
 
 def test_inputs_beyond_the_plant_s_ranges_are_warned_about():
-    r = usmforce.simulate("paper/base", set={"reference.amplitude": 100, "reference.frequency": 500}, stop_time=0.5,
+    r = usmforce.simulate("paper/base", changes={"reference.amplitude": 100, "reference.frequency": 500}, stop_time=0.5,
                           metrics_window=(0.1, 0.5))
     text = " | ".join(r.warnings)
     assert "the force reference reaches 100 N, beyond the sensor range f_range = 14.7 N" in text
