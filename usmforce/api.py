@@ -249,7 +249,10 @@ def simulate(scenario_or_path, changes: dict | None = None, stop_time: float | N
             metrics.json, provenance.json, columns.json; force.png with `figure`) under the scenario's name.
         figure: with `out`, also draw the run's force.png there (or later: `result.plot(path)`).
         name: the run's name (its folder under `out`).
-        progress: a callback (k, n) called during the run (e.g. usmforce.progress.REPORTER.callback()).
+        progress: a callback (k, n) called after every hundredth step k of n (e.g.
+            usmforce.progress.REPORTER.callback()); returning False stops the run there: the result holds the
+            rows up to t_k, `result.meta["stopped_at"]` = t_k, and the metrics cover the part of the metrics
+            window that ran (`metrics["stopped_at"]`).
         flavour: the FMUs, "python", "native" or "auto" (the default: native when built; see `prepare`); None:
             as the scenario says.
 

@@ -169,3 +169,24 @@ def test_the_earlier_keyword_set_still_works_with_a_deprecation_warning():
         usmforce.prepare("paper/base", changes={}, set={})
     with pytest.raises(TypeError, match="unexpected keyword argument 'stoptime'"):
         usmforce.prepare("paper/base", stoptime=2)
+
+
+@pytest.mark.parametrize("loop", ["compiled", "python"])
+def test_a_progress_callback_that_returns_false_stops_the_run_with_the_rows_so_far(loop, monkeypatch):
+    """An observer can end a run (as FMPy's step_finished): the rows up to the step it stopped at, bit for bit the
+    first rows of the whole run, and metrics over the part of the window that ran."""
+    monkeypatch.setenv("USMFORCE_LOOP", loop)
+    whole = usmforce.simulate("paper/base", stop_time=4, flavour="native")
+    seen = []
+
+    def halfway(k, n):
+        seen.append(k)
+        return k < n // 2
+    part = usmforce.simulate("paper/base", stop_time=4, flavour="native", progress=halfway)
+    k = seen[-1]
+    assert k >= 2000 and len(part.data) == k + 1 and np.array_equal(part.data, whole.data[:k + 1])
+    assert part.meta["stopped_at"] == pytest.approx(k * 1e-3) == part.metrics["stopped_at"]
+    t = part.time
+    w = (t >= 2.0 - 1e-12) & (t <= part.meta["stopped_at"] + 1e-12)          # the window 2..4 s, cut at t_k
+    e = part.column("plant.f")[w] - part.column("reference.f_ref")[w]
+    assert part.metrics["measured"]["e_rms"] == pytest.approx(float(np.sqrt(np.mean(e ** 2))), rel=1e-12)

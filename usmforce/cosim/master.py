@@ -54,7 +54,7 @@ from usmforce.fmi.fmu import FmuError, FmuInstance, kept, release
 from usmforce.cosim.observers import Progress, Recorder
 from usmforce.cosim.schedule import GAUSS_SEIDEL, JACOBI, Unit, add_delays, build_schedule, fill_fifos, \
     has_feedthrough, read_outputs, wire
-from usmforce.cosim.stepping import StepFailure, run
+from usmforce.cosim.stepping import StepFailure, Stopped, run
 from usmforce.cosim import native_loop
 
 __all__ = ["GAUSS_SEIDEL", "JACOBI", "ComponentSpec", "Result", "SimulationError", "column_index", "simulate",
@@ -163,7 +163,9 @@ def simulate(components: list, stop: float, step: float = 1e-3, start: float = 0
     read by the master). Returns a Result with rows at t_k = start + k step, k = 0 .. N.
     delays ("<component>.<input>" -> whole steps >= 0), zero_start and zero_inputs (step index
     k -> "<component>.<input>" names): see the module docstring. loop: "auto" (default, or
-    $USMFORCE_LOOP), "python" or "compiled" (usmforce.cosim.native_loop; the same rows).
+    $USMFORCE_LOOP), "python" or "compiled" (usmforce.cosim.native_loop; the same rows). progress: a callback
+    (k, N) after every hundredth step k; when it returns False the run stops there: the Result holds rows 0 .. k
+    and meta["stopped_at"] = t_k (the FMUs freed as after a complete run).
     """
     if mode not in (GAUSS_SEIDEL, JACOBI):
         raise SettingError(f"mode = {mode!r}: use {GAUSS_SEIDEL!r} or {JACOBI!r}")
@@ -191,15 +193,21 @@ def simulate(components: list, stop: float, step: float = 1e-3, start: float = 0
         fill_fifos(units)
         observer = Progress(progress, n_steps) if progress is not None else None
         compiled = native_loop.compiled_loop(loop, lib, units, schedule, recorder, clock, start, step)
-        if compiled is None:
-            run(schedule, clock, start, step, n_steps, recorder, observer)
-        else:
-            compiled.run(n_steps, observer)
+        rows = n_steps + 1
+        try:
+            if compiled is None:
+                run(schedule, clock, start, step, n_steps, recorder, observer)
+            else:
+                compiled.run(n_steps, observer)
+        except Stopped as stop_at:   # the progress callback returned False: the rows so far
+            rows = stop_at.step
         completed = True
         meta = {"mode": mode, "step": step, "start": start, "stop": stop}
+        if rows <= n_steps:
+            meta["stopped_at"] = start + (rows - 1) * step
         if delays or zero_start or zero_inputs:
             meta.update(delays=delays, zero_start=zero_start, zero_inputs={k: list(v) for k, v in zero_inputs.items()})
-        return Result(recorder.names, recorder.data, meta)
+        return Result(recorder.names, recorder.data if rows > n_steps else recorder.rows(rows).copy(), meta)
     except FmuError as exc:
         failed_at = exc.step if isinstance(exc, StepFailure) else 0   # rows 0 .. failed_at-1 are complete
         names, rows = (recorder.names, recorder.rows(failed_at)) if recorder else (["time"], np.empty((0, 1)))

@@ -47,7 +47,7 @@ from usmforce import paths
 from usmforce.errors import SettingError, UsmforceError
 from usmforce.fmi.fmu import FmuError
 from usmforce.cosim.schedule import SET, check_finite
-from usmforce.cosim.stepping import StepFailure, segments
+from usmforce.cosim.stepping import StepFailure, Stopped, segments
 
 LOOPS = ("auto", "python", "compiled")
 ENV = "USMFORCE_LOOP"
@@ -313,8 +313,9 @@ class CompiledLoop:
             for c0 in range(a, b, BLOCK):
                 if lib.usl_steps(ref, before, nb, after, na, _I64(c0), _I64(min(b, c0 + BLOCK))):
                     self._raise()
-            if report:
-                progress.report(b - 1)
+            if report and not progress.report(b - 1):
+                self.clock.value = self.start + b * self.step   # where the Python loop leaves it
+                raise Stopped(b)
         (before, nb), _ = special[n_steps] if n_steps in special else self.normal
         if lib.usl_point(ref, before, nb, _I64(n_steps)):
             self._raise()

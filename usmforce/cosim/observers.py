@@ -58,7 +58,8 @@ class Recorder:
 
 
 class Progress:
-    """Calls `callback(k, n_steps)` after step k for k = 0, every, 2 every, ... < n_steps."""
+    """Calls `callback(k, n_steps)` after step k for k = 0, every, 2 every, ... < n_steps; a callback that returns
+    False stops the run there (report says so: the loop raises usmforce.cosim.stepping.Stopped)."""
 
     def __init__(self, callback, n_steps: int, every: int | None = None):
         self.callback, self.n_steps = callback, n_steps
@@ -67,5 +68,6 @@ class Progress:
     def points(self) -> range:
         return range(0, self.n_steps, self.every)
 
-    def report(self, k: int) -> None:
-        self.callback(k, self.n_steps)
+    def report(self, k: int) -> bool:
+        """False: the callback asked to stop after step k."""
+        return self.callback(k, self.n_steps) is not False

@@ -13,6 +13,14 @@ from __future__ import annotations
 from usmforce.fmi.fmu import FmuError
 
 
+class Stopped(Exception):
+    """The progress callback asked to stop after step `step - 1`: rows 0 .. step-1 are complete."""
+
+    def __init__(self, step: int):
+        super().__init__(f"stopped after step {step - 1}")
+        self.step = step
+
+
 class StepFailure(FmuError):
     """An FMI call or a finiteness check failed during step `step` (rows 0 .. step-1 are complete)."""
 
@@ -48,8 +56,8 @@ def run(schedule, clock, start: float, step: float, n_steps: int, recorder, prog
                 t_next = start + (k + 1) * step
                 for act in after:
                     act(t, t_next)
-            if report:
-                progress.report(b - 1)
+            if report and not progress.report(b - 1):
+                raise Stopped(b)
         k = n_steps
         t = start + k * step
         clock.value = t

@@ -320,7 +320,12 @@ def run_metrics(sc: Scenario, result, wall: float) -> dict:
     """metrics.json of a run: usmforce.experiments.metrics over the scenario's window, the run's
     verdict (usmforce.experiments.verdicts; `verdict_reason` when it is not stable), warnings about
     its inputs, and the run's settings."""
-    m = metrics_mod.compute(result, sc.metrics_window, sc.settle_band)
+    window, stopped = sc.metrics_window, result.meta.get("stopped_at")
+    if stopped is not None:   # a run its progress callback stopped: the part of the window that ran
+        window = (min(window[0], stopped), min(window[1], stopped))
+    m = metrics_mod.compute(result, window, sc.settle_band)
+    if stopped is not None:
+        m["stopped_at"] = stopped
     verdicts.judge(m)
     comps, roles = result.meta.get("components", {}), result.meta.get("roles", {})
     params = {r: comps.get(roles.get(r, r), {}).get("parameters", {}) for r in ("plant", "reference")}
