@@ -84,9 +84,11 @@ def _link_dependencies(wheel: Path, folder: Path) -> None:
 def installed(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("wheel")
     dist = tmp / "dist"
-    # setuptools builds in the checkout's build/ and keeps what an earlier build copied there: a module moved or
-    # deleted since would still ship in the wheel (build/ is setuptools' scratch folder, ignored by git)
-    shutil.rmtree(ROOT / "build", ignore_errors=True)
+    # setuptools builds in the checkout's build/lib and keeps what an earlier build copied there: a module moved or
+    # deleted since would still ship in the wheel (setuptools' scratch folders; build/ also holds other tools, e.g.
+    # the OMSimulator .ci/run unpacks, which stay)
+    for scratch in [ROOT / "build" / "lib", *(ROOT / "build").glob("bdist.*")]:
+        shutil.rmtree(scratch, ignore_errors=True)
     p = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(dist), str(ROOT)],
                        capture_output=True, text=True, timeout=300, cwd=tmp)
     assert p.returncode == 0, p.stderr
