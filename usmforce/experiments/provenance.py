@@ -108,7 +108,6 @@ def components(specs) -> dict:
 
 
 @functools.lru_cache(maxsize=1)
-@functools.lru_cache(maxsize=1)
 def git_state() -> dict | None:
     """{"commit", "dirty"} of the source checkout, or None for an installed wheel, a tree that is not a git
     checkout, or no git. Asked once per process (two git calls: a batch's worker records it with every run)."""
