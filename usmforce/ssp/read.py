@@ -201,13 +201,16 @@ class SspFolder:
     def variants(self) -> dict:
         """Controller variant name -> SSD file: a variant is named after the FMU file of the component
         with the controller interface (inputs x, f, f_ref; output u), whatever the component is called."""
-        out = {}
-        for ssd in sorted(self.root.glob("*.ssd")):
-            root = _parse(ssd)
-            for c in root.iterfind(".//ssd:Component", NS):
+        def find(ssd):
+            out = {}
+            for c in _parse(ssd).iterfind(".//ssd:Component", NS):
                 conns = {e.get("name"): e.get("kind") for e in c.iterfind("ssd:Connectors/ssd:Connector", NS)}
                 if has_role(conns, "controller"):
                     out[Path(c.get("source")).stem] = ssd
+            return out
+        out = {}
+        for ssd in sorted(self.root.glob("*.ssd")):
+            out.update(_once("variants", ssd, lambda ssd=ssd: find(ssd)))   # once per SSD file version
         return out
 
     def ssd(self, variant: str | None = None) -> SystemDescription:
