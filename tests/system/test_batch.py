@@ -398,8 +398,10 @@ def test_a_failed_runs_error_json_keeps_its_kind_exit_code_and_a_bugs_traceback(
     assert "beyond the sensor range" in docs["diverged"]["error"]
     assert not any("traceback" in d for d in docs.values())
     # a bug in a worker: its traceback travels with it
+    from usmforce.batch.sweep import planned
     sw = load_sweep(sweep, "native")
-    digest, data, tables = make_bundle(sw.runs[:1])
+    with planned(sw, sw.runs[:1]) as plans:
+        digest, data, tables = make_bundle(sw.runs[:1], plans)
 
     def broken(*a, **k):
         raise KeyError("a bug")
@@ -408,3 +410,31 @@ def test_a_failed_runs_error_json_keeps_its_kind_exit_code_and_a_bugs_traceback(
     rec = res["error_record"]
     assert not res["ok"] and (rec["kind"], rec["exit_code"]) == ("KeyError", 4) and rec["error"] == "KeyError: 'a bug'"
     assert "Traceback (most recent call last)" in rec["traceback"] and "broken" in rec["traceback"]
+
+
+def test_a_worker_runs_the_clients_plan_without_the_ssp(tmp_path):
+    """Each run is resolved once, on the client (usmforce.batch.sweep.planned): the bundle holds the FMUs its plan
+    names and the worker runs the plan as it is. A worker whose system folder is gone gives the same result as a
+    run resolved where the system is."""
+    import shutil
+    from usmforce.batch import tasks
+    from usmforce.batch.bundle import make_bundle
+    from usmforce.batch.sweep import planned
+    system = tmp_path / "system"
+    shutil.copytree(ROOT / "ssp" / "native", system)
+    (tmp_path / "short.toml").write_text(f'base = "{PAPER_BASE}"\nsystem = "{system}"\nstop_time = 0.5\n'
+                                         'metrics_window = [0.1, 0.5]\n')
+    sweep = tmp_path / "s.toml"
+    sweep.write_text('base = "short.toml"\n[axes]\n"controller.k_1" = [0.02, 0.05]\n')
+    sw = load_sweep(sweep)
+    with planned(sw, sw.runs) as plans:
+        digest, data, tables = make_bundle(sw.runs, plans)
+        direct = {r.id: run_scenario(r.scenario, tmp_path / "direct").metrics["measured"] for r in sw.runs}
+    shutil.rmtree(system)                                   # the worker never opens the SSP
+    for r in sw.runs:
+        res = tasks.task_fmu((digest, data), r.id, tables[r.id], True)
+        assert res["ok"], res["error"]
+        assert res["metrics"]["measured"] == direct[r.id]
+        prov = json.loads(res["files"]["provenance.json"])
+        assert prov["scenario"]["system"] == str(system)       # the run's record names the user's system
+        assert prov["components"]["controller"]["parameters"]["k_1"] == r.params["controller.k_1"]

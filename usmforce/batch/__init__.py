@@ -49,14 +49,14 @@ that has no record is computed again, with a line saying how many and why (resul
 Execution. Local (default): `concurrent.futures.ProcessPoolExecutor`, one worker process per
 core (`--workers N`). Chosen over a dask LocalCluster for the default because it starts in
 well under a second, needs no scheduler/nanny processes, and its workers die with the client;
-dask.distributed (`--scheduler ADDRESS`) runs the same tasks on an existing cluster. The files
-a batch needs (the SSD folder or .ssp with its FMUs, extra .ssv files, a replacement controller
-FMU) are zipped once on the client into a bundle; local workers receive it once each (pool
+dask.distributed (`--scheduler ADDRESS`) runs the same tasks on an existing cluster. Every run is
+resolved once on the client (sweep.planned: the check of every run before anything runs); the FMUs
+its plan names are zipped once into a bundle; local workers receive it once each (pool
 initializer), dask workers through one broadcast `client.scatter`. Each worker process extracts
-it once into a temporary folder and then runs its tasks one at a time: pythonfmu puts every
-FMU's Python into the process's one interpreter, so a worker process creates and frees its own
-FMU instances for each run (several threads per dask worker are serialised by a lock: start
-workers with `--nthreads 1`). Workers write nothing where the client reads: results (files
+it once into a temporary folder and then runs its plans one at a time, without the SSP: pythonfmu
+puts every FMU's Python into the process's one interpreter (several threads per dask worker are
+serialised by a lock: start workers with `--nthreads 1`); a worker keeps its instances of the
+project's native FMUs between runs (usmforce.fmi.fmu.release). Workers write nothing where the client reads: results (files
 included) travel back to the client, so the cluster needs no shared file system.
 """
 from usmforce.errors import EXIT_USAGE, UsmforceError

@@ -50,6 +50,16 @@ class Bundle:
             self._names[p] = arc
         return BUNDLE + self._names[p]
 
+    def fmu(self, p: str) -> str:
+        """An FMU file under its own name (files/<n>/<name>: a run's provenance names the FMU file)."""
+        p = str(p)
+        if p not in self._names:
+            arc = f"files/{len(self._names)}/{Path(p).name}"
+            if Path(p).is_file():
+                self._add(Path(p).read_bytes(), arc)
+            self._names[p] = arc
+        return BUNDLE + self._names[p]
+
     def single(self, p: str) -> str:
         p = str(p)
         if p not in self._names:
@@ -65,18 +75,20 @@ class Bundle:
         return hashlib.sha256(data).hexdigest(), data
 
 
-def make_bundle(runs: list) -> tuple:
-    """(digest, zip bytes, {run id: scenario table with paths inside the bundle})."""
+def make_bundle(runs: list, plans: dict) -> tuple:
+    """(digest, zip bytes, {run id: (scenario table, plan table with its FMUs' paths inside the bundle)}): the
+    bundle holds the FMUs the runs' plans (usmforce.experiments.run.RunPlan, resolved on the client) name, each
+    once; a worker runs a plan as it is, without the SSP. The scenario table keeps the client's paths (the run's
+    provenance names them)."""
     bundle, tables = Bundle(), {}
     for run in runs:
         t = json.loads(json.dumps(run.raw))
-        t.pop("flavour", None)   # the flavour picked the system: the bundle ships that one
-        t["system"] = bundle.system(str(run.scenario.system))
-        if isinstance(t.get("controller_fmu"), str):
-            t["controller_fmu"] = bundle.single(t["controller_fmu"])
-        for comp, sets in (t.get("parameter_sets") or {}).items():
-            t["parameter_sets"][comp] = [bundle.single(s) if s.endswith(".ssv") else s for s in sets]
-        tables[run.id] = t
+        t.pop("flavour", None)   # the flavour picked the system: its path stays in the table
+        t["system"] = str(run.scenario.system)
+        p = plans[run.id].table()
+        for spec in p["specs"]:
+            spec["fmu"] = bundle.fmu(spec["fmu"])
+        tables[run.id] = (t, p)
     return (*bundle.payload(), tables)
 
 

@@ -12,7 +12,7 @@ from usmforce.batch import BatchError
 from usmforce.batch.bundle import make_bundle
 from usmforce.batch.executors import ClusterLost, executor
 from usmforce.batch.results import cell, run_inputs, status, write_tables
-from usmforce.batch.sweep import Sweep, load_sweep, precheck
+from usmforce.batch.sweep import Sweep, load_sweep, planned, precheck
 from usmforce.batch.tasks import task_fmu
 from usmforce.files import check_replaceable, remove_folder, remove_stale_partials, results_lock, write_folder
 from usmforce.progress import Tally
@@ -157,8 +157,8 @@ def execute(sweep: Sweep, out: Path, workers=None, scheduler=None, echo=print, m
         if on_start is not None:
             on_start()
         return skipped, 0
-    precheck(sweep)
-    digest, data, tables = make_bundle(todo)
+    with planned(sweep, todo) as plans:    # every run resolved once: its check, the bundle's FMUs, the workers' plans
+        digest, data, tables = make_bundle(todo, plans)
     items = [(r.id, (r.id, tables[r.id], metrics_only)) for r in todo]
     by_id = {r.id: r for r in todo}
     if on_start is not None:

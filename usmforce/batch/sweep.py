@@ -6,6 +6,8 @@ import itertools
 import json
 import math
 import re
+from contextlib import ExitStack, contextmanager
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -259,25 +261,42 @@ def load_sweep(path, flavour: str | None = None) -> Sweep:
     return sweep
 
 
-def precheck(sweep: Sweep) -> None:
-    """Every parameter name a run sets exists in its FMUs (once per distinct combination)."""
-    from usmforce.experiments.run import scenario_specs
+def plan_key(sc) -> tuple:
+    """What a run's resolution depends on besides its override values: runs of one key share one plan."""
+    return (str(sc.system), sc.variant, str(sc.controller_fmu), json.dumps(sc.parameter_sets, sort_keys=True),
+            json.dumps({c: sorted(v) for c, v in sc.overrides.items()}, sort_keys=True),
+            json.dumps(sc.roles, sort_keys=True), json.dumps(sc.ports, sort_keys=True))
+
+
+@contextmanager
+def planned(sweep: Sweep, runs: list):
+    """{run id: usmforce.experiments.run.RunPlan} of `runs`, each scenario resolved against its system once per
+    plan_key and given its own override values (RunPlan.with_values): the check of every run before anything
+    runs (a ScenarioError naming the run), the FMUs the bundle ships, what each worker runs. The plans' FMU paths
+    are valid inside the `with` (an .ssp archive is extracted for as long)."""
+    from usmforce.experiments.run import plan
     from usmforce.ssp.read import SspFolder
     from usmforce.ssp import SspError
     from usmforce.fmi.fmu import FmuError
-    seen = set()
-    for run in sweep.runs:
-        sc = run.scenario
-        key = (str(sc.system), sc.variant, str(sc.controller_fmu),
-               json.dumps({c: sorted(v) for c, v in sc.overrides.items()}, sort_keys=True),
-               json.dumps(sc.parameter_sets, sort_keys=True))
-        if key in seen:
-            continue
-        seen.add(key)
-        try:
-            with SspFolder(sc.system) as folder:
-                scenario_specs(sc, folder)  # as run.simulate_scenario
-        except (SspError, FmuError, ScenarioError) as exc:
-            raise ScenarioError(f"{sweep.path}: run {run.id}: {exc}") from None
+    with ExitStack() as stack:
+        folders, by_key, out = {}, {}, {}
+        for run in runs:
+            sc = run.scenario
+            key = plan_key(sc)
+            try:
+                if key not in by_key:
+                    if str(sc.system) not in folders:
+                        folders[str(sc.system)] = stack.enter_context(SspFolder(sc.system))
+                    by_key[key] = dataclasses.replace(plan(sc, folders[str(sc.system)]), notes=[])
+                    out[run.id] = by_key[key]   # (unit-slip notes are a single run's: a sweep varies values)
+                else:
+                    out[run.id] = by_key[key].with_values(sc)
+            except (SspError, FmuError, ScenarioError) as exc:
+                raise ScenarioError(f"{sweep.path}: run {run.id}: {exc}") from None
+        yield out
 
 
+def precheck(sweep: Sweep) -> None:
+    """Every run of the sweep resolves: its FMUs are there, every parameter name it sets exists (planned)."""
+    with planned(sweep, sweep.runs):
+        pass

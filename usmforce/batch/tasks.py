@@ -22,18 +22,21 @@ def stamp() -> dict:
             "time_ns": time.time_ns()}
 
 
-def task_fmu(payload, rid: str, table: dict, metrics_only: bool = False) -> dict:
-    """One run through the FMU co-simulation (usmforce.run.run_scenario) in a private folder."""
-    from usmforce.experiments.run import RunError, run_scenario
+def task_fmu(payload, rid: str, tables: tuple, metrics_only: bool = False) -> dict:
+    """One run through the FMU co-simulation (usmforce.experiments.run.run_scenario) in a private folder: `tables`,
+    the run's scenario table and its plan's (make_bundle), the plan's FMUs in the bundle."""
+    from usmforce.experiments.run import RunError, RunPlan, run_scenario
     root = bundle_root(payload)
     tmp = Path(tempfile.mkdtemp(prefix="usmforce_run_"))
     try:
         t0 = time.perf_counter()
         record = None
         try:
-            sc = from_dict(localize(table, root), f"run {rid}", name=rid)
+            table, plan_table = tables
+            sc = from_dict(table, f"run {rid}", name=rid)
             sc.name = rid
-            o = run_scenario(sc, tmp, metrics_only=metrics_only)   # (the batch's figures: once, for all runs)
+            run_plan = RunPlan.from_table(localize(plan_table, root))
+            o = run_scenario(sc, tmp, metrics_only=metrics_only, run_plan=run_plan)   # (figures: once, for all runs)
             folder, metrics = o.folder, o.metrics
         except RunError as exc:
             folder, metrics, record = tmp / f"{rid}.failed", None, error_record(exc)

@@ -9,6 +9,7 @@ renamed when complete, so a folder that exists is whole. A run that fails writes
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import shutil
@@ -157,24 +158,65 @@ def unit_slips(sc: Scenario, desc, roles: dict) -> list:
     return notes
 
 
-def simulate_scenario(sc: Scenario, progress=None):
-    """Run a scenario; returns the master's Result (raises SimulationError with partial rows). Its
-    columns are named by component; `meta["roles"]` maps the roles to them, so that
-    `column("plant.f")` finds the plant's f whatever the plant is called."""
-    with SspFolder(sc.system) as folder:
-        desc, roles = system_roles(sc, folder)
-        specs = scenario_specs(sc, folder, roles, desc)
-        for line in unit_slips(sc, desc, roles):
-            LOG.warning("%s: %s", sc.name, line)
-        record = None if sc.record is None else \
-            [role_column(roles, c) for c in dict.fromkeys([*metrics_mod.METRIC_COLUMNS, *sc.record])]
-        result = simulate(specs, sc.stop_time, sc.step_size, mode=sc.mode, record=record, progress=progress,
-                          **timing_options(sc, specs, roles))
-        result.meta["roles"] = roles
-        result.meta["u_limit"] = u_limit(specs, roles["controller"])
-        from usmforce.experiments.provenance import components
-        result.meta["components"] = components(specs)  # FMU hashes, resolved parameters, units (provenance)
-        return result
+@dataclass
+class RunPlan:
+    """A scenario resolved once against its system: the SSD read, the roles found, the parameter sets and overrides
+    merged into each component's values, the FMUs named (plan). A batch's client makes it (the check of every
+    run), its bundle ships the FMUs it names, its worker runs it as it is (RunPlan.table / from_table, the FMU
+    paths moved into the worker's bundle), its provenance records it; a single run makes it and runs it."""
+    roles: dict          # role -> component
+    specs: list          # the master's ComponentSpecs (usmforce.cosim.master)
+    notes: list          # likely unit slips (unit_slips), said before the run
+
+    def table(self) -> dict:
+        """The plan as JSON-able data (FMU paths as strings)."""
+        return {"roles": dict(self.roles), "notes": list(self.notes),
+                "specs": [{"name": s.name, "fmu": str(s.fmu), "parameters": dict(s.parameters),
+                           "outputs": list(s.outputs), "inputs": [list(i) for i in s.inputs],
+                           "ports": dict(s.ports), "scales": dict(s.scales)} for s in self.specs]}
+
+    @staticmethod
+    def from_table(t: dict) -> "RunPlan":
+        from usmforce.cosim.master import ComponentSpec
+        specs = [ComponentSpec(s["name"], Path(s["fmu"]), dict(s["parameters"]), list(s["outputs"]),
+                               [tuple(i) for i in s["inputs"]], dict(s["ports"]), dict(s["scales"]))
+                 for s in t["specs"]]
+        return RunPlan(dict(t["roles"]), specs, list(t["notes"]))
+
+    def with_values(self, sc: Scenario) -> "RunPlan":
+        """This plan for another run of the same system, variant, controller FMU, parameter sets, roles, ports and
+        override names (a sweep's runs differ in the override values): those values set on copies."""
+        by_comp = {self.roles.get(r, r): v for r, v in sc.overrides.items()}
+        specs = [dataclasses.replace(s, parameters={**s.parameters, **by_comp.get(s.name, {})}) for s in self.specs]
+        return RunPlan(self.roles, specs, [])
+
+
+def plan(sc: Scenario, folder: SspFolder) -> RunPlan:
+    """The scenario resolved in an open SSP folder (its FMU paths live as long as the folder): RunPlan."""
+    desc, roles = system_roles(sc, folder)
+    specs = scenario_specs(sc, folder, roles, desc)
+    return RunPlan(roles, specs, unit_slips(sc, desc, roles))
+
+
+def simulate_scenario(sc: Scenario, progress=None, run_plan: RunPlan | None = None):
+    """Run a scenario (as resolved in `run_plan`, else resolved now); returns the master's Result (raises
+    SimulationError with partial rows). Its columns are named by component; `meta["roles"]` maps the roles to them,
+    so that `column("plant.f")` finds the plant's f whatever the plant is called."""
+    if run_plan is None:
+        with SspFolder(sc.system) as folder:
+            return simulate_scenario(sc, progress, plan(sc, folder))
+    for line in run_plan.notes:
+        LOG.warning("%s: %s", sc.name, line)
+    roles, specs = run_plan.roles, run_plan.specs
+    record = None if sc.record is None else \
+        [role_column(roles, c) for c in dict.fromkeys([*metrics_mod.METRIC_COLUMNS, *sc.record])]
+    result = simulate(specs, sc.stop_time, sc.step_size, mode=sc.mode, record=record, progress=progress,
+                      **timing_options(sc, specs, roles))
+    result.meta["roles"] = roles
+    result.meta["u_limit"] = u_limit(specs, roles["controller"])
+    from usmforce.experiments.provenance import components
+    result.meta["components"] = components(specs)  # FMU hashes, resolved parameters, units (provenance)
+    return result
 
 
 def role_column(roles: dict, name: str) -> str:
@@ -210,7 +252,7 @@ def timing_options(sc: Scenario, specs, roles: dict) -> dict:
 
 
 def run_scenario(sc: Scenario, out_dir: Path, progress=None, metrics_only: bool = False,
-                 figure: bool = False) -> Outcome:
+                 figure: bool = False, run_plan: RunPlan | None = None) -> Outcome:
     """Run a scenario into out_dir/<name>/ (timeseries.csv, metrics.json, provenance, columns.json; with figure,
     force.png, which costs several times a native run's whole simulation (matplotlib: its import and the drawing),
     so it is drawn where asked: `usmforce run --figure`, `usmforce plot FOLDER` later; metrics_only: no time
@@ -226,17 +268,17 @@ def run_scenario(sc: Scenario, out_dir: Path, progress=None, metrics_only: bool 
         remove_stale_partials(out_dir, f"{sc.name}.failed")
         for folder in (out_dir / sc.name, out_dir / f"{sc.name}.failed"):   # refused before simulating
             check_replaceable(folder)
-        return _run_into(sc, out_dir, progress, metrics_only, figure and not metrics_only)
+        return _run_into(sc, out_dir, progress, metrics_only, figure and not metrics_only, run_plan)
 
 
-def _run_into(sc: Scenario, out_dir: Path, progress, metrics_only: bool, figure: bool) -> Outcome:
+def _run_into(sc: Scenario, out_dir: Path, progress, metrics_only: bool, figure: bool, run_plan=None) -> Outcome:
     final = out_dir / sc.name
     failed = out_dir / f"{sc.name}.failed"
     tmp = partial_folder(out_dir, sc.name)
     t0 = time.perf_counter()
     try:
         try:
-            result = simulate_scenario(sc, progress)
+            result = simulate_scenario(sc, progress, run_plan)
         except SimulationError as exc:
             write_csv(tmp / "timeseries.csv", exc.result.names, exc.result.data)
             kept = f" ({len(exc.result.data)} rows kept in {failed})" if len(exc.result.data) else ""
