@@ -427,9 +427,12 @@ def test_a_worker_runs_the_clients_plan_without_the_ssp(tmp_path):
     sweep = tmp_path / "s.toml"
     sweep.write_text('base = "short.toml"\n[axes]\n"controller.k_1" = [0.02, 0.05]\n')
     sw = load_sweep(sweep)
+    from usmforce.experiments.provenance import input_hashes
     with planned(sw, sw.runs) as plans:
         digest, data, tables = make_bundle(sw.runs, plans)
         direct = {r.id: run_scenario(r.scenario, tmp_path / "direct").metrics["measured"] for r in sw.runs}
+        # the hashes a run's record compares come with its plan: the same as reading the system again
+        assert all(plans[r.id].inputs == input_hashes(r.scenario) and plans[r.id].inputs for r in sw.runs)
     shutil.rmtree(system)                                   # the worker never opens the SSP
     for r in sw.runs:
         res = tasks.task_fmu((digest, data), r.id, tables[r.id], True)

@@ -31,15 +31,18 @@ def input_files(sweep: Sweep) -> dict:
     """run id -> {file: sha256} of the files each run reads (usmforce.experiments.provenance.input_hashes), read
     once per sweep (kept on it: the batch records the hashes its bundle was made from) and once per distinct
     system, variant, controller FMU and parameter sets."""
-    if sweep.inputs is None:
+    if sweep.inputs is None or any(run.id not in sweep.inputs for run in sweep.runs):
         from usmforce.experiments.provenance import input_hashes
-        by_key, sweep.inputs = {}, {}
+        by_key, known = {}, dict(sweep.inputs or {})   # (the runs planned already: their plans' hashes)
         for run in sweep.runs:
+            if run.id in known:
+                continue
             sc = run.scenario
             key = (str(sc.system), sc.variant, str(sc.controller_fmu), json.dumps(sc.parameter_sets, sort_keys=True))
             if key not in by_key:
                 by_key[key] = input_hashes(sc)
-            sweep.inputs[run.id] = by_key[key]
+            known[run.id] = by_key[key]
+        sweep.inputs = known
     return sweep.inputs
 
 

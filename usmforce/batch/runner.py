@@ -145,19 +145,20 @@ def execute(sweep: Sweep, out: Path, workers=None, scheduler=None, echo=print, m
     runs_dir = sweep.runs_dir(out)
     runs_dir.mkdir(parents=True, exist_ok=True)
     remove_stale_partials(runs_dir)
-    st = status(sweep, out)
-    todo = [r for r in sweep.runs if st[r.id] != "done"]
-    for r in todo:   # a folder of the user's with a run's id: refused before anything runs
-        check_replaceable(runs_dir / r.id)
-        check_replaceable(runs_dir / f"{r.id}.failed")
-    skipped = len(sweep.runs) - len(todo)
-    echo(f"{what} {sweep.name}: {len(sweep.runs)} runs, {skipped} already done, {len(todo)} to run "
-         f"({systems_note(sweep)[2:]}); results in {out}")
-    if not todo:
-        if on_start is not None:
-            on_start()
-        return skipped, 0
-    with planned(sweep, todo) as plans:    # every run resolved once: its check, the bundle's FMUs, the workers' plans
+    # every run resolved once (sweep.planned): its check, the hashes its record compares, the bundle's FMUs, its plan
+    with planned(sweep, sweep.runs) as plans:
+        st = status(sweep, out)
+        todo = [r for r in sweep.runs if st[r.id] != "done"]
+        for r in todo:   # a folder of the user's with a run's id: refused before anything runs
+            check_replaceable(runs_dir / r.id)
+            check_replaceable(runs_dir / f"{r.id}.failed")
+        skipped = len(sweep.runs) - len(todo)
+        echo(f"{what} {sweep.name}: {len(sweep.runs)} runs, {skipped} already done, {len(todo)} to run "
+             f"({systems_note(sweep)[2:]}); results in {out}")
+        if not todo:
+            if on_start is not None:
+                on_start()
+            return skipped, 0
         digest, data, tables = make_bundle(todo, plans)
     items = [(r.id, (r.id, tables[r.id], metrics_only)) for r in todo]
     by_id = {r.id: r for r in todo}

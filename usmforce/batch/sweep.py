@@ -287,12 +287,15 @@ def planned(sweep: Sweep, runs: list):
                 if key not in by_key:
                     if str(sc.system) not in folders:
                         folders[str(sc.system)] = stack.enter_context(SspFolder(sc.system))
-                    by_key[key] = dataclasses.replace(plan(sc, folders[str(sc.system)]), notes=[])
+                    by_key[key] = dataclasses.replace(plan(sc, folders[str(sc.system)], hashes=True), notes=[])
                     out[run.id] = by_key[key]   # (unit-slip notes are a single run's: a sweep varies values)
                 else:
                     out[run.id] = by_key[key].with_values(sc)
             except (SspError, FmuError, ScenarioError) as exc:
                 raise ScenarioError(f"{sweep.path}: run {run.id}: {exc}") from None
+            if sweep.inputs is None:
+                sweep.inputs = {}
+            sweep.inputs.setdefault(run.id, out[run.id].inputs)   # what run.json records (results.input_files)
         yield out
 
 

@@ -178,27 +178,29 @@ def column_units(names, meta: dict) -> dict:
     return out
 
 
-def input_hashes(sc) -> dict:
+def input_hashes(sc, folder=None, desc=None) -> dict:
     """file -> sha256 of every file a run of the scenario reads besides its table: the SSD of its variant, the
     FMUs and .ssv sets it names (the SSD's bindings, the parameter sets, a controller_fmu), an .ssp archive as a
-    whole. Files inside the system are named relative to it. A
-    resumed batch reuses a finished run only if these equal the ones recorded with it (usmforce.batch.results)."""
-    from usmforce.ssp.read import SspFolder
+    whole. Files inside the system are named relative to it. A resumed batch reuses a finished run only if these
+    equal the ones recorded with it (usmforce.batch.results). folder, desc: the scenario's open SSP folder and its
+    system description when the caller resolved it (usmforce.experiments.run.plan), else they are read here."""
     system = Path(sc.system)
     files = {}
     if system.is_file():
         files[str(system)] = system
+    elif folder is None:
+        from usmforce.ssp.read import SspFolder
+        with SspFolder(system) as opened:
+            return input_hashes(sc, opened, opened.ssd(sc.variant if sc.controller_fmu is None else None))
     else:
-        with SspFolder(system) as folder:
-            desc = folder.ssd(sc.variant if sc.controller_fmu is None else None)
-            files[str(desc.path)] = desc.path
-            for comp in desc.components.values():
-                files[str(comp.source)] = comp.source
-                files.update({str(p): Path(p) for p in comp.origins.values()})
-            for names in sc.parameter_sets.values():
-                for n in names:
-                    p = Path(n) if n.endswith(".ssv") else folder.root / "resources" / f"{n}.ssv"
-                    files[str(p)] = p
+        files[str(desc.path)] = desc.path
+        for comp in desc.components.values():
+            files[str(comp.source)] = comp.source
+            files.update({str(p): Path(p) for p in comp.origins.values()})
+        for names in sc.parameter_sets.values():
+            for n in names:
+                p = Path(n) if n.endswith(".ssv") else folder.root / "resources" / f"{n}.ssv"
+                files[str(p)] = p
     if sc.controller_fmu is not None:
         files[str(sc.controller_fmu)] = Path(sc.controller_fmu)
     out = {}

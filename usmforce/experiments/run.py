@@ -167,6 +167,7 @@ class RunPlan:
     roles: dict          # role -> component
     specs: list          # the master's ComponentSpecs (usmforce.cosim.master)
     notes: list          # likely unit slips (unit_slips), said before the run
+    inputs: dict = dataclasses.field(default_factory=dict)   # file -> sha256 of what it was made from (input_hashes)
 
     def table(self) -> dict:
         """The plan as JSON-able data (FMU paths as strings)."""
@@ -188,14 +189,15 @@ class RunPlan:
         override names (a sweep's runs differ in the override values): those values set on copies."""
         by_comp = {self.roles.get(r, r): v for r, v in sc.overrides.items()}
         specs = [dataclasses.replace(s, parameters={**s.parameters, **by_comp.get(s.name, {})}) for s in self.specs]
-        return RunPlan(self.roles, specs, [])
+        return RunPlan(self.roles, specs, [], self.inputs)
 
 
-def plan(sc: Scenario, folder: SspFolder) -> RunPlan:
-    """The scenario resolved in an open SSP folder (its FMU paths live as long as the folder): RunPlan."""
+def plan(sc: Scenario, folder: SspFolder, hashes: bool = False) -> RunPlan:
+    """The scenario resolved in an open SSP folder (its FMU paths live as long as the folder): RunPlan; with
+    `hashes`, the sha256 of every file it reads too (a batch records them with each run)."""
     desc, roles = system_roles(sc, folder)
     specs = scenario_specs(sc, folder, roles, desc)
-    return RunPlan(roles, specs, unit_slips(sc, desc, roles))
+    return RunPlan(roles, specs, unit_slips(sc, desc, roles), provenance.input_hashes(sc, folder, desc) if hashes else {})
 
 
 def simulate_scenario(sc: Scenario, progress=None, run_plan: RunPlan | None = None):
