@@ -514,8 +514,10 @@ def test_an_archive_larger_than_the_limits_is_refused_before_extraction(tmp_path
     import tempfile
     from usmforce.fmi import fmu as fmu_mod
     fmu = ROOT / "fmus" / "native" / "PIDC.fmu"
-    with zipfile.ZipFile(fmu) as zf:
-        sizes = [i.file_size for i in zf.infolist() if not i.filename.startswith("sources/")]   # not extracted
+    from fmpy import platform
+    with zipfile.ZipFile(fmu) as zf:   # what an instance extracts: not the C sources, nor other platforms' binaries
+        sizes = [i.file_size for i in zf.infolist() if not i.filename.startswith("sources/")
+                 and (not i.filename.startswith("binaries/") or i.filename.startswith(f"binaries/{platform}/"))]
     monkeypatch.setattr(fmu_mod, limit, max(sizes) - 1 if limit == "MAX_ENTRY_BYTES" else sum(sizes) - 1)
     private = tmp_path / "tmp"
     private.mkdir()

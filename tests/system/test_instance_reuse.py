@@ -66,3 +66,25 @@ def test_a_pythonfmu_or_foreign_fmus_instance_is_never_kept(worker):
     raw.update(stop_time=0.5, metrics_window=[0.1, 0.5])
     simulate_scenario(from_dict(with_flavour(raw, "python", "test"), "test"))
     assert fmu._POOL == {}
+
+
+def test_an_instance_extracts_what_it_runs_only(tmp_path, monkeypatch):
+    """An FMU's C sources and other platforms' binaries stay in the archive (the extraction of a native FMU with
+    linux64 and win64 binaries holds this platform's folder only); the archive's platforms are still known."""
+    import zipfile
+    from fmpy import platform
+    from conftest import native_fmu_path
+    path = native_fmu_path("PIDC")
+    with zipfile.ZipFile(path) as zf:
+        folders = {n.split("/")[1] for n in zf.namelist() if n.startswith("binaries/") and n.count("/") >= 2}
+    if len(folders) < 2:
+        pytest.skip("the FMU has binaries for this platform only (built without the win64 cross compiler)")
+    monkeypatch.setattr(fmu, "KEEP_EXTRACTED", tmp_path)
+    monkeypatch.setattr(fmu, "_EXTRACTED", {})
+    inst = fmu.FmuInstance(path, "controller")
+    try:
+        folder = next(tmp_path.iterdir())
+        assert sorted(p.name for p in (folder / "binaries").iterdir()) == [platform]
+        assert not (folder / "sources").exists() and inst.binaries == sorted(folders)
+    finally:
+        inst.free()

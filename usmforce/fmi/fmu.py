@@ -335,9 +335,8 @@ class FmuInstance:
             self.calls = _CALLS[self.fmi]
             binary = Path(binary_path(self.md))
             if not (unzipped / binary).is_file():
-                have = sorted(p.name for p in (unzipped / "binaries").iterdir()) if (unzipped / "binaries").is_dir() else []
                 raise FmuError(f"{self.path}: has no binary for this platform ({binary.as_posix()} missing; "
-                               f"binaries for: {', '.join(have) or 'none'})")
+                               f"binaries for: {', '.join(self.binaries) or 'none'})")
             slave = FMU3Slave if self.fmi == 3 else FMU2Slave
             try:
                 self._fmu = slave(guid=self.md.guid, unzipDirectory=str(unzipped),
@@ -369,10 +368,22 @@ class FmuInstance:
             self.free()
             raise
 
+    def _not_run(self) -> tuple:
+        """The archive folders this instance does not run, left out of its extraction: a native FMU's C sources and
+        the binaries of other platforms (self.binaries: the platforms the archive has binaries for)."""
+        with zipfile.ZipFile(self.path) as zf:
+            names = zf.namelist()
+        self.binaries = sorted({n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") >= 2
+                                and n.split("/")[1]})
+        if self.md.coSimulation is None:
+            return ("sources/",)
+        here = binary_path(self.md).rsplit("/", 1)[0] + "/"
+        return ("sources/",) + tuple(f"binaries/{b}/" for b in self.binaries if f"binaries/{b}/" != here)
+
     def _unzip(self, name: str) -> Path:
         """The FMU extracted (its C sources left out): into a folder of this instance's own, or, in a batch's worker
         (KEEP_EXTRACTED set), once per FMU file version into that folder, shared by the worker's later runs."""
-        version = None
+        skip, version = self._not_run(), None
         if KEEP_EXTRACTED is not None and KEEP_EXTRACTED.is_dir():
             st = self.path.stat()
             version = (str(self.path.resolve()), st.st_size, st.st_mtime_ns)
@@ -382,7 +393,7 @@ class FmuInstance:
                                        dir=KEEP_EXTRACTED if version is not None else None))
         if version is None:
             self._tmp = folder
-        safe_extract(self.path, folder, skip=("sources/",))  # a native FMU's C sources: not run
+        safe_extract(self.path, folder, skip=skip)
         if (self.md.generationTool or "").startswith("PythonFMU"):
             check_unzip_folder(folder, f"FMU {name!r} ({self.path.name})")
         if version is not None:
