@@ -85,6 +85,6 @@ def test_an_instance_extracts_what_it_runs_only(tmp_path, monkeypatch):
     try:
         folder = next(tmp_path.iterdir())
         assert sorted(p.name for p in (folder / "binaries").iterdir()) == [platform]
-        assert not (folder / "sources").exists() and inst.binaries == sorted(folders)
+        assert not (folder / "sources").exists() and fmu.archive_platforms(path) == sorted(folders)
     finally:
         inst.free()

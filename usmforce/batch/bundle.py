@@ -19,7 +19,7 @@ BUNDLE = "@bundle/"
 
 class Bundle:
     """A zip being filled with the files runs need: `system(path)` adds an SSD folder (its SSDs, FMUs and .ssv sets)
-    or an .ssp archive, `single(path)` one file; each returns the path inside the bundle (BUNDLE + its name there;
+    or an .ssp archive, `file(path)` one file; each returns the path inside the bundle (BUNDLE + its name there;
     localize turns it into the worker's path). A missing file stays missing: the run fails with its reader's
     message. `payload()`: (sha256, zip bytes), what the executors ship."""
 
@@ -50,20 +50,11 @@ class Bundle:
             self._names[p] = arc
         return BUNDLE + self._names[p]
 
-    def fmu(self, p: str) -> str:
-        """An FMU file under its own name (files/<n>/<name>: a run's provenance names the FMU file)."""
+    def file(self, p: str) -> str:
+        """One file (an FMU) under its own name, files/<n>/<name>: a run's provenance names the FMU file."""
         p = str(p)
         if p not in self._names:
             arc = f"files/{len(self._names)}/{Path(p).name}"
-            if Path(p).is_file():
-                self._add(Path(p).read_bytes(), arc)
-            self._names[p] = arc
-        return BUNDLE + self._names[p]
-
-    def single(self, p: str) -> str:
-        p = str(p)
-        if p not in self._names:
-            arc = f"files/{len(self._names)}_{Path(p).name}"
             if Path(p).is_file():
                 self._add(Path(p).read_bytes(), arc)
             self._names[p] = arc
@@ -87,7 +78,7 @@ def make_bundle(runs: list, plans: dict) -> tuple:
         t["system"] = str(run.scenario.system)
         p = plans[run.id].table()
         for spec in p["specs"]:
-            spec["fmu"] = bundle.fmu(spec["fmu"])
+            spec["fmu"] = bundle.file(spec["fmu"])
         tables[run.id] = (t, p)
     return (*bundle.payload(), tables)
 

@@ -299,6 +299,13 @@ class StepCalls:
             self.get_outputs = get_outputs
 
 
+def archive_platforms(path: Path) -> list:
+    """The platform folders an FMU archive has binaries for (binaries/<platform>/...), sorted."""
+    with zipfile.ZipFile(path) as zf:
+        names = zf.namelist()
+    return sorted({n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") >= 2 and n.split("/")[1]})
+
+
 def binary_path(md) -> str:
     """The archive path of a co-simulation FMU's binary for this platform, where FMPy loads it from: FMI 2.0's
     binaries/linux64/, FMI 3.0's binaries/x86_64-linux/ (md: its fmpy model description)."""
@@ -336,7 +343,7 @@ class FmuInstance:
             binary = Path(binary_path(self.md))
             if not (unzipped / binary).is_file():
                 raise FmuError(f"{self.path}: has no binary for this platform ({binary.as_posix()} missing; "
-                               f"binaries for: {', '.join(self.binaries) or 'none'})")
+                               f"binaries for: {', '.join(archive_platforms(self.path)) or 'none'})")
             slave = FMU3Slave if self.fmi == 3 else FMU2Slave
             try:
                 self._fmu = slave(guid=self.md.guid, unzipDirectory=str(unzipped),
@@ -370,20 +377,16 @@ class FmuInstance:
 
     def _not_run(self) -> tuple:
         """The archive folders this instance does not run, left out of its extraction: a native FMU's C sources and
-        the binaries of other platforms (self.binaries: the platforms the archive has binaries for)."""
-        with zipfile.ZipFile(self.path) as zf:
-            names = zf.namelist()
-        self.binaries = sorted({n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") >= 2
-                                and n.split("/")[1]})
+        the binaries of other platforms."""
         if self.md.coSimulation is None:
             return ("sources/",)
         here = binary_path(self.md).rsplit("/", 1)[0] + "/"
-        return ("sources/",) + tuple(f"binaries/{b}/" for b in self.binaries if f"binaries/{b}/" != here)
+        return ("sources/",) + tuple(f"binaries/{b}/" for b in archive_platforms(self.path) if f"binaries/{b}/" != here)
 
     def _unzip(self, name: str) -> Path:
         """The FMU extracted (its C sources left out): into a folder of this instance's own, or, in a batch's worker
         (KEEP_EXTRACTED set), once per FMU file version into that folder, shared by the worker's later runs."""
-        skip, version = self._not_run(), None
+        version = None
         if KEEP_EXTRACTED is not None and KEEP_EXTRACTED.is_dir():
             st = self.path.stat()
             version = (str(self.path.resolve()), st.st_size, st.st_mtime_ns)
@@ -393,7 +396,7 @@ class FmuInstance:
                                        dir=KEEP_EXTRACTED if version is not None else None))
         if version is None:
             self._tmp = folder
-        safe_extract(self.path, folder, skip=skip)
+        safe_extract(self.path, folder, skip=self._not_run())
         if (self.md.generationTool or "").startswith("PythonFMU"):
             check_unzip_folder(folder, f"FMU {name!r} ({self.path.name})")
         if version is not None:

@@ -327,7 +327,7 @@ def _shipped(specs: list, scheduler) -> tuple:
     shipped = {"system": bundle.system(str(system_of("native")))}
     for _, spec in specs:
         if spec.get("controller_fmu"):
-            shipped[spec["controller_fmu"]] = bundle.single(spec["controller_fmu"])
+            shipped[spec["controller_fmu"]] = bundle.file(spec["controller_fmu"])
     return bundle.payload(), shipped
 
 
